@@ -1,0 +1,1 @@
+"""Grasp Explorer: the numerical engine (``server.engine``) and, later, its REST API."""

@@ -1,0 +1,310 @@
+"""Force decomposition in whole-limb manipulation (Bicchi 1993, §4-6).
+
+``decompose`` computes, for a :class:`~server.engine.system.System`:
+
+* ``A``: a basis of the internal forces ``ker G`` (eq. 2);
+* ``G_K^R = K G^T (G K G^T)^-1``, the K-weighted right inverse (Proposition 1,
+  eq. 15-18) and the load share ``t_p = -G_K^R w``;
+* ``E``: a basis of the *active* internal forces, by the null-space method of
+  eq. (25): ``F_hr = R(A B_1)`` with ``B`` a basis of ``ker [A, -KJ, KG^T]``;
+* ``P``: a basis of the *preload* internal forces ``R(A) ∩ ker J^T``, by
+  eq. (27): ``F_ho = R(A B_o1)`` with ``B_o`` a basis of ``ker [A, -C]``;
+* the properties of Definition 1 of Prattichizzo & Bicchi 1996.
+
+Then ``t = -G_K^R w + E y + P z`` (eq. 31) for any ``y`` and ``z``.
+
+Bases (``A``, ``E``, ``P``) have orthonormal columns in the Euclidean metric
+of ``t`` and are canonical (see :func:`server.engine.linalg.canonical_basis`):
+column ``k`` is anchored to the contact-force component ``pivots[k]`` and has a
+positive entry there.  So ``y_k`` has the unit of force (or torque) of the
+component it is anchored to, and the same model always gives the same basis.
+
+Indeterminate systems (``G`` not of full row rank) get the same treatment with
+``(G K G^T)^-1`` replaced by the pseudo-inverse on ``range G``: ``t_p`` is then
+the K-weighted least-squares solution, and the part of ``w`` along ``ker G^T``
+that no contact force can balance is reported as the residual.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Any, Optional
+
+import numpy as np
+
+from .errors import PhysicsError
+from scipy.linalg import lapack
+
+from .linalg import DEFAULT_RTOL, canonical_basis, matrix_norm, pinv, pivoted_range, svd_rank
+from .system import System
+
+
+@dataclass
+class Decomposition:
+    """The three-term decomposition of the contact forces of one system (eq. 31)."""
+
+    system: System
+    G: np.ndarray
+    J: np.ndarray
+    K: np.ndarray
+    GKR: np.ndarray
+    A: np.ndarray
+    E: np.ndarray
+    P: np.ndarray
+    t_p: np.ndarray
+    residual: np.ndarray
+    rank_G: int
+    rank_J: int
+    E_pivots: np.ndarray
+    P_pivots: np.ndarray
+    rtol: float
+    warnings: list[str] = field(default_factory=list)
+    # Factors of G and J kept for the derived bases below.
+    _u_G: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
+    _range_J: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
+    _vt_J: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
+    _col_J: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
+
+    @property
+    def dims(self) -> dict[str, int]:
+        """``t`` force components, ``q`` joints, ``h = dim ker G``, ``e = dim E``, ``p = dim P``."""
+        return {"t": self.G.shape[1], "q": self.J.shape[1], "h": self.A.shape[1],
+                "e": self.E.shape[1], "p": self.P.shape[1]}
+
+    @property
+    def properties(self) -> dict[str, bool]:
+        """Definition 1 (Prattichizzo & Bicchi 1996)."""
+        d, t = self.G.shape
+        q = self.J.shape[1]
+        return {
+            "defective": self.rank_J < t,  # ker J^T != 0
+            "indeterminate": self.rank_G < d,  # ker G^T != 0
+            "redundant": self.rank_J < q,  # ker J != 0
+            "graspable": self.A.shape[1] > 0,  # ker G != 0
+            "hyperstatic": self.P.shape[1] > 0,  # ker J^T ∩ ker G != 0
+        }
+
+    @property
+    def layout(self) -> list[dict[str, str]]:
+        return self.system.layout
+
+    @cached_property
+    def ker_GT(self) -> np.ndarray:
+        """Orthonormal basis of ``ker G^T`` (object motions no contact resists), ``d x (d - rank G)``."""
+        return self._u_G[:, self.rank_G:].copy()
+
+    @cached_property
+    def ker_JT(self) -> np.ndarray:
+        """``C``: canonical basis of ``ker J^T`` (contact forces that load no joint), eq. (27)."""
+        t = self.G.shape[1]
+        u = np.linalg.svd(self._range_J, full_matrices=True)[0] if self.rank_J else np.eye(t)
+        return canonical_basis(u[:, self.rank_J:].copy())[0]
+
+    @cached_property
+    def ker_J(self) -> np.ndarray:
+        """``Γ_r``: canonical basis of ``ker J`` (redundant joint motions)."""
+        q = self.J.shape[1]
+        vt = np.linalg.svd(self._vt_J[: self.rank_J], full_matrices=True)[2] if self.rank_J else np.eye(q)
+        k = vt[self.rank_J:].T / self._col_J[:, None]
+        if k.shape[1] == 0:
+            return np.zeros((self.J.shape[1], 0))
+        return canonical_basis(np.linalg.qr(k)[0])[0]
+
+    @cached_property
+    def motion_map(self) -> np.ndarray:
+        """``[J, -G^T]^+``: from a contact-spring deformation to the least-norm ``(Δq, Δu)``.
+
+        Applied to ``K^-1 E y`` it gives eq. (26) with an orthonormal ``B``
+        (see :func:`server.engine.response.command`).
+        """
+        S = np.hstack([self.J, -self.G.T])
+        return pinv(S, matrix_norm(S), self.rtol)
+
+    def basis_labels(self, which: str) -> list[str]:
+        """``"contact.component"`` each column of ``E`` or ``P`` is anchored to."""
+        piv = self.E_pivots if which == "E" else self.P_pivots
+        return [f"{self.layout[i]['contact']}.{self.layout[i]['component']}" for i in piv]
+
+    def to_dict(self, extras: bool = False) -> dict[str, Any]:
+        """The Decomposition JSON (basis vectors as columns, matrices as lists of rows).
+
+        With ``extras=True`` an ``"extras"`` entry adds the rank decisions,
+        ``ker G^T``, ``ker J^T``, ``ker J``, the residual and the anchors of the bases.
+        """
+        out: dict[str, Any] = {
+            "dims": self.dims,
+            "layout": [dict(e) for e in self.layout],
+            "G": self.G.tolist(),
+            "J": self.J.tolist(),
+            "K": self.K.tolist(),
+            "GKR": self.GKR.tolist(),
+            "A": self.A.tolist(),
+            "E": self.E.tolist(),
+            "P": self.P.tolist(),
+            "t_p": self.t_p.tolist(),
+            "properties": self.properties,
+            "warnings": list(self.warnings),
+        }
+        if extras:
+            out["extras"] = {
+                "d": int(self.G.shape[0]),
+                "rank_G": self.rank_G,
+                "rank_J": self.rank_J,
+                "rtol": self.rtol,
+                "ker_GT": self.ker_GT.tolist(),
+                "ker_JT": self.ker_JT.tolist(),
+                "ker_J": self.ker_J.tolist(),
+                "residual": self.residual.tolist(),
+                "E_anchors": self.basis_labels("E"),
+                "P_anchors": self.basis_labels("P"),
+            }
+        return out
+
+
+def _scale_columns(m: np.ndarray, reference: float, rtol: float):
+    """Columns of ``m`` scaled to unit norm; columns below ``rtol * reference`` become 0.
+
+    Column scaling does not change a null space (``ker(M D) = D^-1 ker M``) nor a
+    range, but makes rank decisions independent of the units of each column.
+    Returns ``(scaled, norms)`` with ``norms`` 1 for the zeroed columns.
+    """
+    norms = np.sqrt((m * m).sum(axis=0))
+    small = norms <= rtol * reference
+    if small.any():
+        norms[small] = 1.0
+        scaled = m / norms
+        scaled[:, small] = 0.0
+        return scaled, norms
+    return m / norms, norms
+
+
+def grasp_matrix_right_inverse(G: np.ndarray, K: np.ndarray, rtol: float = DEFAULT_RTOL):
+    """``G_K^R = K G^T (G K G^T)^-1`` (Proposition 1), on ``range G`` when ``G`` is rank deficient.
+
+    With the SVD ``G = U S V^T`` truncated to rank ``r`` (singular values above
+    ``rtol ||G||``): ``G_K^R = K V_r (V_r^T K V_r)^-1 S_r^-1 U_r^T``, which
+    equals the formula above for full-row-rank ``G`` and is
+    ``K G^T (G K G^T)^+`` otherwise.  Returns ``(GKR, U, s, Vt, r)``.
+    """
+    u, s, vt, info = svd_rank(G, matrix_norm(G), rtol)
+    r = info.rank
+    vr = vt[:r].T
+    kv = K @ vr
+    x, info_p = lapack.dposv(vr.T @ kv, (u[:, :r] / s[:r]).T)[1:]
+    if info_p != 0:
+        raise PhysicsError("K", "V_r^T K V_r is not positive definite: K is not a stiffness matrix")
+    return kv @ x, u, s, vt, r
+
+
+def internal_forces(vt: np.ndarray, rank_G: int):
+    """``A``: canonical basis of ``ker G`` (eq. 2) from the SVD ``G = U S V^T``. Returns ``(A, pivots)``."""
+    return canonical_basis(vt[rank_G:].T)
+
+
+def active_internal_forces(A: np.ndarray, K: np.ndarray, J: np.ndarray, G: np.ndarray,
+                           rtol: float = DEFAULT_RTOL):
+    """``E``: basis of the active internal forces by the null-space method, eq. (25).
+
+    ``Q = [A, -KJ, KG^T]``; ``B = ker Q = [B_1; B_2; B_3]``; ``F_hr = R(A B_1)``.
+    The blocks ``KJ`` and ``KG^T`` are column-equilibrated first (joints and
+    object freedoms have different units); their columns below
+    ``rtol ||K|| ||J||`` (``rtol ||K|| ||G||``) count as zero.  ``B`` is
+    orthonormal, so ``R(A B_1) = A R(B_1)`` and the rank decision on ``B_1``
+    (pivoted QR) has scale ``||B|| = 1``.  Returns ``(E, pivots)``.
+    """
+    t, h = A.shape
+    if h == 0 or J.shape[1] == 0:
+        return np.zeros((t, 0)), np.zeros(0, dtype=int)
+    knorm = matrix_norm(K)
+    kj, _ = _scale_columns(K @ J, knorm * matrix_norm(J), rtol)
+    kg, _ = _scale_columns(K @ G.T, knorm * matrix_norm(G), rtol)
+    Q = np.hstack([A, -kj, kg])
+    _, _, vt, info = svd_rank(Q, matrix_norm(Q), rtol)
+    B1 = vt[info.rank:, :h].T
+    return canonical_basis(A @ pivoted_range(B1, 1.0, rtol))
+
+
+def active_internal_forces_direct(GKR: np.ndarray, G: np.ndarray, K: np.ndarray, J: np.ndarray,
+                                  rtol: float = DEFAULT_RTOL):
+    """``E`` by the direct formula of eq. (23): ``R((I - G_K^R G) K J)`` (for checks)."""
+    t = G.shape[1]
+    proj = np.eye(t) - GKR @ G
+    m = proj @ K @ J
+    u, _, _, info = svd_rank(m, matrix_norm(proj) * matrix_norm(K) * matrix_norm(J), rtol)
+    return canonical_basis(u[:, : info.rank])
+
+
+def preload_forces(A: np.ndarray, range_J: np.ndarray, rtol: float = DEFAULT_RTOL):
+    """``P``: basis of the preload internal forces ``R(A) ∩ R(C)``, ``C = ker J^T``, eq. (27).
+
+    ``B_o = ker [A, -C]``; ``F_ho = R(A B_o1)``.  Solved blockwise: ``A z_1`` lies
+    in ``R(C) = R(J)^⊥`` exactly when ``U_J^T A z_1 = 0``, with ``U_J`` an
+    orthonormal basis of ``R(J)`` (``range_J``), so ``R(B_o1) = ker(U_J^T A)``.
+    Both factors are orthonormal: the rank decision has scale 1.
+    Returns ``(P, pivots)``.
+    """
+    t, h = A.shape
+    if h == 0 or range_J.shape[1] == t:
+        return np.zeros((t, 0)), np.zeros(0, dtype=int)
+    if range_J.shape[1] == 0:
+        return canonical_basis(A)
+    _, _, vt, info = svd_rank(range_J.T @ A, 1.0, rtol)
+    return canonical_basis(A @ vt[info.rank:].T)
+
+
+def decompose(system: System, rtol: float = DEFAULT_RTOL) -> Decomposition:
+    """Decompose the contact forces of ``system``: ``t = -G_K^R w + E y + P z`` (eq. 31).
+
+    ``rtol`` is the relative tolerance of every rank decision (each relative to
+    the norms of the matrices involved; see :mod:`server.engine.linalg`).
+    """
+    G, J, K = system.G, system.J, system.K
+    d, t = G.shape
+    q = J.shape[1]
+    warnings = list(system.warnings)
+
+    GKR, u, s, vt, rG = grasp_matrix_right_inverse(G, K, rtol)
+    A, _ = internal_forces(vt, rG)
+
+    # R(J), ker J^T and ker J from the column-equilibrated J.
+    js, jcol = _scale_columns(J, matrix_norm(J), rtol)
+    uj, _, vtj, info_j = svd_rank(js, matrix_norm(js), rtol, full=False)
+    rJ = info_j.rank
+
+    E, E_piv = active_internal_forces(A, K, J, G, rtol)
+    P, P_piv = preload_forces(A, uj[:, :rJ], rtol)
+
+    w = system.wrench
+    t_p = -GKR @ w
+    residual = w + G @ t_p
+    dec = Decomposition(
+        system=system, G=G, J=J, K=K, GKR=GKR, A=A, E=E, P=P, t_p=t_p, residual=residual,
+        rank_G=rG, rank_J=rJ, E_pivots=E_piv, P_pivots=P_piv, rtol=rtol, warnings=warnings,
+        _u_G=u, _range_J=uj[:, :rJ], _vt_J=vtj, _col_J=jcol,
+    )
+    if not np.isfinite(GKR.sum() + E.sum() + P.sum() + t_p.sum()):  # NaN and inf propagate into the sum
+        raise PhysicsError("model", "numerical breakdown: the decomposition is not finite (the system is too ill-conditioned)")
+
+    if rG < d:
+        kg = "; ".join("(" + ", ".join(f"{x:.3g}" for x in col) + ")" for col in dec.ker_GT.T)
+        warnings.append(
+            f"indeterminate: G has rank {rG} < {d}, so no contact force resists object motions along "
+            f"ker G^T = span{{{kg}}}; t_p is the K-weighted least-squares solution and leaves the residual "
+            f"w + G t_p = ({', '.join(f'{x:.3g}' for x in residual)})"
+        )
+    elif s.size and s[rG - 1] < 1e-8 * s[0]:
+        warnings.append(f"ill-conditioned: G is close to rank deficient (sigma_min/sigma_max = {s[rG - 1] / s[0]:.2e})")
+    h, e, p = A.shape[1], E.shape[1], P.shape[1]
+    if e + p != h:
+        warnings.append(
+            f"numerical: dim E + dim P = {e} + {p} differs from dim ker G = {h}; "
+            "the system is close to a rank boundary (try another rtol)"
+        )
+    if h == 0:
+        warnings.append("not graspable: ker G = 0, there are no internal forces")
+    elif e == 0 and q > 0:
+        warnings.append("no active internal forces: the joints cannot change any internal force (E is empty)")
+    if rJ < q:
+        warnings.append(f"redundant: ker J has dimension {q - rJ} (joint motions that move no contact)")
+    return dec

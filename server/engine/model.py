@@ -1,0 +1,158 @@
+"""The public model format (JSON, version 1), validated with pydantic.
+
+A model file describes a manipulation system either by its geometry (links,
+joints, contacts, an object) or by raw matrices (``G``, ``J`` and ``K`` or
+``Cs``/``Cq``).  This module checks the *shape* of a model (types, lengths,
+finite numbers, positivity); :mod:`server.engine.system` checks its meaning
+(link names, the joint tree, the stiffness) and builds the matrices.
+
+Conventions (see README "Model files"):
+
+* normals point *into* the object; contact forces are those exerted *on* the
+  object by the links, so a compressive force has a positive normal component;
+* moments and object displacements are about the base-frame origin;
+* ``C_q = diag(1/stiffness)``; ``C_s`` is diagonal from the per-contact
+  ``compliance`` unless ``structural_compliance`` (a full ``t x t`` matrix in
+  the ordering of ``t``) is given.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal, Optional, Union
+
+from pydantic import BaseModel, ConfigDict, Field, StringConstraints
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+Vec3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
+Name = Annotated[str, StringConstraints(min_length=1, max_length=64, strip_whitespace=True)]
+Row = Annotated[list[Finite], Field(max_length=2000)]
+Matrix = Annotated[list[Row], Field(max_length=2000)]
+
+CONTACT_MODELS = ("frictionless", "hard_finger", "soft_finger", "complete")
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+class Units(_Strict):
+    length: Name = "mm"
+    force: Name = "N"
+
+
+class Link(_Strict):
+    name: Name
+    #: ``None``: inferred (fixed unless some joint has the link as its child).
+    fixed: Optional[bool] = None
+
+
+class Joint(_Strict):
+    name: Name
+    type: Literal["revolute", "prismatic"] = "revolute"
+    axis: Vec3
+    #: A point on the joint axis (irrelevant for a prismatic joint).
+    origin: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+    parent: Name = "ground"
+    child: Name
+    #: Steady-state gain k_p of the joint's position servo (C_q = 1/k_p).
+    stiffness: Positive
+
+
+class Compliance(_Strict):
+    #: Compliance of each linear contact spring (length / force).
+    force: Positive
+    #: Compliance of each rotational contact spring (rad / (force * length));
+    #: needed by soft-finger and complete-constraint contacts.
+    torque: Optional[Positive] = None
+
+
+class Contact(_Strict):
+    name: Name
+    link: Name
+    position: Vec3
+    #: Unit normal pointing into the object (normalised if not unit; zero is an error).
+    normal: Vec3
+    model: Literal["frictionless", "hard_finger", "soft_finger", "complete"] = "hard_finger"
+    compliance: Optional[Compliance] = None
+    friction: Optional[NonNegative] = None
+    torsional_friction: Optional[NonNegative] = None
+
+
+class Box(_Strict):
+    type: Literal["box"]
+    size: Annotated[list[Positive], Field(min_length=3, max_length=3)]
+
+
+class Sphere(_Strict):
+    type: Literal["sphere"]
+    radius: Positive
+
+
+class Cylinder(_Strict):
+    type: Literal["cylinder"]
+    radius: Positive
+    height: Positive
+    axis: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 1.0])
+
+
+class ConvexHull(_Strict):
+    type: Literal["convex_hull"]
+    #: Points in the base frame (``object.center`` is not added to them).
+    points: Annotated[list[Vec3], Field(min_length=4, max_length=5000)]
+
+
+class MeshFile(_Strict):
+    type: Literal["mesh"]
+    #: A file name in ``models/`` (no directories): .stl, .obj, .ply or .glb.
+    file: Annotated[str, StringConstraints(pattern=r"^[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}\.(stl|obj|ply|glb)$")]
+    scale: Positive = 1.0
+
+
+Shape = Annotated[Union[Box, Sphere, Cylinder, ConvexHull, MeshFile], Field(discriminator="type")]
+
+
+class ObjectSpec(_Strict):
+    shape: Optional[Shape] = None
+    #: Where box, sphere, cylinder and mesh shapes are centred (base frame).
+    center: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+    mass: Optional[Positive] = None
+    inertia: Optional[Annotated[list[Vec3], Field(min_length=3, max_length=3)]] = None
+
+
+class Load(_Strict):
+    #: External wrench on the object (force, then moment about the base origin).
+    wrench: Annotated[list[Finite], Field(min_length=1, max_length=6)]
+
+
+class LayoutEntry(_Strict):
+    contact: Name
+    component: Name
+
+
+class Matrices(_Strict):
+    """Raw matrices for researchers who bring their own kinematics."""
+
+    G: Matrix
+    J: Optional[Matrix] = None
+    K: Optional[Matrix] = None
+    Cs: Optional[Matrix] = None
+    #: Either a q x q matrix or its diagonal as a list.
+    Cq: Optional[Union[Matrix, Row]] = None
+    layout: Optional[list[LayoutEntry]] = None
+
+
+class Model(_Strict):
+    version: Literal[1] = 1
+    name: Name = "untitled"
+    source: Optional[str] = Field(default=None, max_length=2000)
+    lesson: Optional[str] = Field(default=None, max_length=20000)
+    units: Units = Field(default_factory=Units)
+    links: list[Link] = Field(default_factory=list, max_length=1000)
+    joints: list[Joint] = Field(default_factory=list, max_length=1000)
+    contacts: Optional[list[Contact]] = Field(default=None, max_length=1000)
+    structural_compliance: Optional[Matrix] = None
+    object: Optional[ObjectSpec] = None
+    load: Optional[Load] = None
+    matrices: Optional[Matrices] = None

@@ -1,0 +1,146 @@
+"""What a joint command does: eq. (22), (23), (26) of Bicchi 1993.
+
+* :func:`command` goes from a chosen active internal force ``E y`` to the
+  joint set-point change ``Δq`` that realises it and the object displacement
+  ``Δu`` that accompanies it (eq. 25-26), and gives the total contact force
+  ``t = -G_K^R w + E y + P z`` (eq. 31).
+* :func:`respond` is the forward map: the contact-force change and object
+  displacement caused by a set-point change ``Δq`` (eq. 22-23).
+
+Every ``(Δq, Δu)`` with ``K (J Δq - G^T Δu) = E y`` realises ``E y``; when the
+mechanism has rigid-body or redundant motions (``Γ = ker [J, -G^T] != 0``)
+there are many, differing by elements of ``Γ``.  Eq. (26),
+``(Δq, Δu) = (B_2, B_3) (A B_1)^+ E y``, picks with an orthonormal ``B`` the
+one of least ``|Δq|^2 + |Δu|^2`` (in the model's units), i.e. the one
+orthogonal to ``Γ``; :func:`command` computes exactly that, as
+``(Δq, Δu) = [J, -G^T]^+ K^-1 E y``.  Where ``Γ = 0`` the answer is unique.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Optional, Sequence
+
+import numpy as np
+
+from .decomposition import Decomposition
+from .errors import ModelError
+from .system import System
+
+
+@dataclass
+class Response:
+    """Contact forces, joint and object displacements for one command."""
+
+    t: np.ndarray
+    dq: np.ndarray
+    du: np.ndarray
+    tau: np.ndarray
+    dq_actual: Optional[np.ndarray]
+    dt: np.ndarray
+    y: np.ndarray
+    z: np.ndarray
+    wrench: np.ndarray
+    layout: list[dict[str, str]]
+    warnings: list[str] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        """``t`` (eq. 31), ``dq`` (eq. 26), ``du``, ``tau = J^T t``,
+        ``dq_actual = Δq - C_q J^T E y``, ``dt`` (internal forces ``E y + P z``),
+        and the ``y``, ``z``, ``wrench`` used."""
+        return {
+            "t": self.t.tolist(),
+            "dq": self.dq.tolist(),
+            "du": self.du.tolist(),
+            "tau": self.tau.tolist(),
+            "dq_actual": None if self.dq_actual is None else self.dq_actual.tolist(),
+            "dt": self.dt.tolist(),
+            "y": self.y.tolist(),
+            "z": self.z.tolist(),
+            "wrench": self.wrench.tolist(),
+            "layout": [dict(e) for e in self.layout],
+            "warnings": list(self.warnings),
+        }
+
+
+def _vector(value, n: int, name: str) -> np.ndarray:
+    try:
+        v = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ModelError.single((name,), f"must be a list of {n} numbers") from None
+    if v.ndim == 0 and n == 1:
+        v = v.reshape(1)
+    if v.ndim != 1 or v.size != n:
+        raise ModelError.single((name,), f"must have {n} entries, got {v.size if v.ndim == 1 else v.shape}")
+    if not np.all(np.isfinite(v)):
+        raise ModelError.single((name,), "must contain finite numbers only (no NaN or infinity)")
+    return v
+
+
+def _servo_deflection(system: System, dt: np.ndarray) -> Optional[np.ndarray]:
+    """``C_q J^T Δt``: how much the joint servos yield under the torque change."""
+    if system.Cq is None:
+        return None
+    return system.Cq @ (system.J.T @ dt)
+
+
+def command(
+    system: System,
+    decomposition: Decomposition,
+    y: Sequence[float],
+    z: Optional[Sequence[float]] = None,
+    wrench: Optional[Sequence[float]] = None,
+) -> Response:
+    """Realise the active internal force ``E y`` (with preload ``P z`` and load ``w``).
+
+    ``y`` has ``e`` entries (coordinates in ``decomposition.E``), ``z`` has ``p``
+    (default 0), ``wrench`` has ``d`` (default: the model's load).
+    """
+    dec = decomposition
+    e, p = dec.E.shape[1], dec.P.shape[1]
+    yv = _vector(y, e, "y")
+    zv = np.zeros(p) if z is None else _vector(z, p, "z")
+    w = system.wrench if wrench is None else _vector(wrench, dec.G.shape[0], "wrench")
+    active = dec.E @ yv
+    target = system.compliance @ active  # K^-1 E y: the contact-spring deformation to impose
+    motion = dec.motion_map @ target
+    q = dec.J.shape[1]
+    dq, du = motion[:q], motion[q:]
+    dt = active + dec.P @ zv
+    t = -dec.GKR @ w + dt
+    deflection = _servo_deflection(system, active)
+    warnings = []
+    if deflection is None:
+        warnings.append("dq_actual needs C_q, which this model (given by K) does not provide")
+    return Response(
+        t=t, dq=dq, du=du, tau=dec.J.T @ t,
+        dq_actual=None if deflection is None else dq - deflection,
+        dt=dt, y=yv, z=zv, wrench=np.array(w, dtype=float), layout=system.layout, warnings=warnings,
+    )
+
+
+def respond(system: System, decomposition: Decomposition, dq: Sequence[float],
+            wrench: Optional[Sequence[float]] = None) -> Response:
+    """Forward map: the effect of a joint set-point change ``Δq`` (eq. 22-23).
+
+    ``Δu = (G K G^T)^-1 G K J Δq = (G_K^R)^T J Δq`` and
+    ``Δt = (I - G_K^R G) K J Δq``; ``t = -G_K^R w + Δt`` and ``y = E^T Δt``
+    (the coordinates of ``Δt``, an active internal force, in ``E``).
+    """
+    dec = decomposition
+    dqv = _vector(dq, dec.J.shape[1], "dq")
+    w = system.wrench if wrench is None else _vector(wrench, dec.G.shape[0], "wrench")
+    kjdq = dec.K @ (dec.J @ dqv)
+    du = dec.GKR.T @ (dec.J @ dqv)
+    dt = kjdq - dec.GKR @ (dec.G @ kjdq)
+    t = -dec.GKR @ w + dt
+    deflection = _servo_deflection(system, dt)
+    warnings = []
+    if deflection is None:
+        warnings.append("dq_actual needs C_q, which this model (given by K) does not provide")
+    return Response(
+        t=t, dq=dqv, du=du, tau=dec.J.T @ t,
+        dq_actual=None if deflection is None else dqv - deflection,
+        dt=dt, y=dec.E.T @ dt, z=np.zeros(dec.P.shape[1]), wrench=np.array(w, dtype=float),
+        layout=system.layout, warnings=warnings,
+    )

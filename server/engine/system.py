@@ -1,0 +1,524 @@
+"""From a model file to the matrices of the quasi-static model (Bicchi 1993, §3).
+
+``load_model`` validates a model (pydantic for its shape, this module for its
+meaning) and returns a :class:`System`: the grasp matrix ``G`` (eq. 4 and
+``G = G~ H^T``), the Jacobian ``J`` (eq. 6 and ``J = H J~``), the structural
+and joint compliances and the stiffness ``K = (C_s + J C_q J^T)^-1`` (eq. 11).
+
+The contact-force vector ``t`` follows the paper's ordering: the force
+components of every contact in contact order, then the torque components of
+every contact in contact order.  Force components are base-frame ``fx fy fz``
+(hard finger, soft finger, complete constraint) or the scalar ``fn`` along the
+normal (frictionless); torque components are the scalar ``mn`` about the
+normal (soft finger) or base-frame ``mx my mz`` (complete constraint).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Optional, Union
+
+import numpy as np
+from pydantic import ValidationError
+
+from .errors import ModelError, PhysicsError, format_loc
+from .model import Model
+
+#: A direction whose norm differs from 1 by more than this is reported when normalised.
+UNIT_TOLERANCE = 1e-6
+#: A direction shorter than this is rejected as zero.
+ZERO_DIRECTION = 1e-9
+#: ``C_s + J C_q J^T`` is singular when its eigenvalues span more than this ratio.
+SINGULAR_COMPLIANCE_RTOL = 1e-13
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Size limits on what a model may contain (oversized models are refused)."""
+
+    max_contacts: int = 200
+    max_joints: int = 200
+    max_links: int = 400
+    max_components: int = 1200
+
+
+@dataclass
+class Geometry:
+    """The resolved geometry of a model built from contacts and joints."""
+
+    contact_positions: np.ndarray  # (n, 3)
+    contact_normals: np.ndarray  # (n, 3), unit
+    contact_models: list[str]
+    contact_links: list[str]
+    joint_axes: np.ndarray  # (q, 3), unit
+    joint_origins: np.ndarray  # (q, 3)
+    joint_types: list[str]
+    joint_parents: list[str]
+    joint_children: list[str]
+    fixed_links: list[str]
+    #: For each contact, the indices of the joints that move it (root first).
+    contact_joints: list[list[int]]
+
+
+@dataclass
+class System:
+    """A manipulation system in the form the decomposition works on.
+
+    ``G`` is ``d x t``, ``J`` is ``t x q``, ``K`` and its inverse ``compliance``
+    are ``t x t``, ``wrench`` is the model's load (``d``).
+    """
+
+    name: str
+    G: np.ndarray
+    J: np.ndarray
+    K: np.ndarray
+    compliance: np.ndarray
+    wrench: np.ndarray
+    layout: list[dict[str, str]]
+    joint_names: list[str]
+    contact_names: list[str]
+    Cs: Optional[np.ndarray] = None
+    Cq: Optional[np.ndarray] = None
+    warnings: list[str] = field(default_factory=list)
+    model: Optional[Model] = None
+    geometry: Optional[Geometry] = None
+    units: dict[str, str] = field(default_factory=lambda: {"length": "mm", "force": "N"})
+
+    @property
+    def dims(self) -> tuple[int, int, int]:
+        """``(d, t, q)``: object freedoms, contact-force components, joints."""
+        return self.G.shape[0], self.G.shape[1], self.J.shape[1]
+
+
+def skew(c: np.ndarray) -> np.ndarray:
+    """Cross-product matrix ``S(c)`` with ``S(c) p = c x p``."""
+    x, y, z = c
+    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+
+
+def _contact_directions(model: str, normal: np.ndarray):
+    """Force and torque directions (rows) selected by the contact model (the rows of ``H``)."""
+    eye = np.eye(3)
+    forces = normal[None, :] if model == "frictionless" else eye
+    if model == "soft_finger":
+        torques = normal[None, :]
+    elif model == "complete":
+        torques = eye
+    else:
+        torques = np.zeros((0, 3))
+    return forces, torques
+
+
+_FORCE_LABELS = {1: ["fn"], 3: ["fx", "fy", "fz"]}
+_TORQUE_LABELS = {0: [], 1: ["mn"], 3: ["mx", "my", "mz"]}
+
+
+def grasp_matrix(positions: np.ndarray, normals: np.ndarray, models: list[str]) -> np.ndarray:
+    """Grasp matrix ``G = G~ H^T`` (eq. 4, 9): ``w = -G t``, moments about the base origin.
+
+    A force component along unit direction ``d`` applied at ``c`` contributes the
+    column ``(d, c x d)``; a torque component along ``d`` the column ``(0, d)``.
+    """
+    force_cols, torque_cols = [], []
+    for c, n, m in zip(positions, normals, models):
+        fdirs, tdirs = _contact_directions(m, n)
+        for d in fdirs:
+            force_cols.append(np.concatenate([d, np.cross(c, d)]))
+        for d in tdirs:
+            torque_cols.append(np.concatenate([np.zeros(3), d]))
+    cols = force_cols + torque_cols
+    return np.array(cols).T if cols else np.zeros((6, 0))
+
+
+def jacobian(
+    positions: np.ndarray,
+    normals: np.ndarray,
+    models: list[str],
+    axes: np.ndarray,
+    origins: np.ndarray,
+    types: list[str],
+    contact_joints: list[list[int]],
+) -> np.ndarray:
+    """Jacobian ``J = H J~`` (eq. 6, 9): contact-frame displacements from joint displacements.
+
+    For a joint ``j`` on the path to contact ``i`` (``D_ij``, ``L_ij`` of eq. 6):
+    revolute, a force row along ``d`` gets ``d . (z_j x (c_i - o_j))`` and a
+    torque row ``d . z_j``; prismatic, a force row gets ``d . z_j`` and a torque
+    row 0.  Joints not on the path contribute 0.
+    """
+    q = len(types)
+    force_rows, torque_rows = [], []
+    for i, (c, n, m) in enumerate(zip(positions, normals, models)):
+        fdirs, tdirs = _contact_directions(m, n)
+        lin = np.zeros((3, q))  # displacement of the contact point on the link
+        ang = np.zeros((3, q))  # rotation of the link at the contact
+        for j in contact_joints[i]:
+            z = axes[j]
+            if types[j] == "revolute":
+                lin[:, j] = np.cross(z, c - origins[j])
+                ang[:, j] = z
+            else:
+                lin[:, j] = z
+        force_rows.extend(fdirs @ lin)
+        torque_rows.extend(tdirs @ ang)
+    rows = force_rows + torque_rows
+    return np.array(rows).reshape(len(rows), q)
+
+
+def stiffness_matrix(compliance: np.ndarray, field_name: str) -> np.ndarray:
+    """``K = C^-1`` for a symmetric positive-definite compliance ``C`` (eq. 11).
+
+    Raises :class:`PhysicsError` naming ``field_name`` when ``C`` is singular or
+    not positive definite (then no stiffness exists and no decomposition either).
+    """
+    t = compliance.shape[0]
+    if t == 0:
+        return np.zeros((0, 0))
+    lam = np.linalg.eigvalsh(compliance)
+    top = float(max(abs(lam[0]), abs(lam[-1])))
+    if top == 0.0 or lam[0] <= SINGULAR_COMPLIANCE_RTOL * top:
+        raise PhysicsError(
+            field_name,
+            "the compliance C_s + J C_q J^T is singular or not positive definite "
+            f"(eigenvalues from {lam[0]:.3g} to {lam[-1]:.3g}), so the stiffness K does not exist; "
+            "every contact-force component needs a positive compliance",
+        )
+    k = np.linalg.inv(compliance)
+    return 0.5 * (k + k.T)
+
+
+def _unit(v, loc, what, errors, warnings):
+    v = np.asarray(v, dtype=float)
+    norm = float(np.linalg.norm(v))
+    if norm < ZERO_DIRECTION:
+        errors.append({"loc": loc, "msg": f"{what} must not be zero", "type": "value_error.zero_vector"})
+        return None
+    if abs(norm - 1.0) > UNIT_TOLERANCE:
+        warnings.append(f"normalised: {format_loc(loc)} had norm {norm:.6g}; it was divided by it")
+    return v / norm
+
+
+def _check_unique(items, key, errors):
+    seen: dict[str, int] = {}
+    for i, it in enumerate(items):
+        name = it.name
+        if name in seen:
+            errors.append({"loc": (key, i, "name"), "msg": f"duplicate name '{name}' (also {key}[{seen[name]}])",
+                           "type": "value_error.duplicate"})
+        else:
+            seen[name] = i
+
+
+def _parse(source: Union[str, Path, Mapping[str, Any], Model]) -> Model:
+    if isinstance(source, Model):
+        return source
+    if isinstance(source, (str, Path)):
+        path = Path(source)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except OSError as exc:
+            raise ModelError.single((), f"cannot read model file {str(path)!r}: {exc.strerror or exc}") from None
+        try:
+            source = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ModelError.single((), f"not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
+    if not isinstance(source, Mapping):
+        raise ModelError.single((), "a model must be a JSON object")
+    try:
+        return Model.model_validate(dict(source))
+    except ValidationError as exc:
+        raise ModelError(
+            {"loc": tuple(e["loc"]), "msg": e["msg"], "type": e["type"]} for e in exc.errors()
+        ) from None
+
+
+def load_model(
+    source: Union[str, Path, Mapping[str, Any], Model], limits: Limits = Limits()
+) -> System:
+    """Validate a model (a path to a JSON file, a dict, or a :class:`Model`) and build its :class:`System`.
+
+    Raises :class:`ModelError` listing every problem found (each with its field
+    path) or :class:`PhysicsError` for a well-formed but impossible system.
+    """
+    model = _parse(source)
+    if model.matrices is not None:
+        return _from_matrices(model, limits)
+    return _from_geometry(model, limits)
+
+
+def _resolve_links(model: Model, errors: list) -> tuple[dict[str, Optional[int]], list[str]]:
+    """Map every link name to the index of its parent joint (``None`` for fixed links)."""
+    parent_joint: dict[str, Optional[int]] = {"ground": None}
+    listed: dict[str, Any] = {}
+    for i, link in enumerate(model.links):
+        if link.name == "ground":
+            if link.fixed is False:
+                errors.append({"loc": ("links", i, "fixed"), "msg": "the link 'ground' is always fixed"})
+            continue
+        listed[link.name] = (i, link)
+        parent_joint[link.name] = None
+    for j, joint in enumerate(model.joints):
+        child = joint.child
+        if child == "ground":
+            errors.append({"loc": ("joints", j, "child"), "msg": "'ground' cannot be the child of a joint"})
+            continue
+        if child in listed and listed[child][1].fixed is True:
+            errors.append({"loc": ("joints", j, "child"),
+                           "msg": f"link '{child}' is declared fixed (links[{listed[child][0]}]) but is the child of this joint"})
+            continue
+        if parent_joint.get(child) is not None:
+            errors.append({"loc": ("joints", j, "child"),
+                           "msg": f"link '{child}' already has parent joint '{model.joints[parent_joint[child]].name}'; "
+                                  "each link has at most one parent joint"})
+            continue
+        parent_joint[child] = j
+    for name, (i, link) in listed.items():
+        if link.fixed is False and parent_joint.get(name) is None:
+            errors.append({"loc": ("links", i, "fixed"),
+                           "msg": f"link '{name}' is not fixed but no joint has it as its child"})
+    for j, joint in enumerate(model.joints):
+        if joint.parent not in parent_joint:
+            errors.append({"loc": ("joints", j, "parent"),
+                           "msg": f"unknown link '{joint.parent}' (known: {', '.join(sorted(parent_joint))})"})
+    # Cycles: following parent joints from any link must reach a fixed link.
+    for j, joint in enumerate(model.joints):
+        seen = {j}
+        link = joint.parent
+        while link in parent_joint and parent_joint[link] is not None:
+            k = parent_joint[link]
+            if k in seen:
+                errors.append({"loc": ("joints", j, "parent"),
+                               "msg": f"the joints form a cycle through link '{link}'; joints must form a tree rooted at fixed links"})
+                break
+            seen.add(k)
+            link = model.joints[k].parent
+    fixed = [name for name, pj in parent_joint.items() if pj is None]
+    return parent_joint, fixed
+
+
+def _from_geometry(model: Model, limits: Limits) -> System:
+    errors: list[dict] = []
+    warnings: list[str] = []
+    contacts = model.contacts or []
+    if not contacts:
+        raise ModelError.single(("contacts",), "a model needs at least one contact (or 'matrices')")
+    if len(contacts) > limits.max_contacts:
+        raise ModelError.single(("contacts",), f"too many contacts: {len(contacts)} > {limits.max_contacts}")
+    if len(model.joints) > limits.max_joints:
+        raise ModelError.single(("joints",), f"too many joints: {len(model.joints)} > {limits.max_joints}")
+    if len(model.links) > limits.max_links:
+        raise ModelError.single(("links",), f"too many links: {len(model.links)} > {limits.max_links}")
+    _check_unique(contacts, "contacts", errors)
+    _check_unique(model.joints, "joints", errors)
+    _check_unique(model.links, "links", errors)
+    parent_joint, fixed = _resolve_links(model, errors)
+
+    axes, origins = [], []
+    for j, joint in enumerate(model.joints):
+        axes.append(_unit(joint.axis, ("joints", j, "axis"), "a joint axis", errors, warnings))
+        origins.append(np.asarray(joint.origin, dtype=float))
+
+    positions, normals, models, contact_joints = [], [], [], []
+    for i, c in enumerate(contacts):
+        n = _unit(c.normal, ("contacts", i, "normal"), "a contact normal", errors, warnings)
+        positions.append(np.asarray(c.position, dtype=float))
+        normals.append(n)
+        models.append(c.model)
+        path: list[int] = []
+        if c.link not in parent_joint:
+            errors.append({"loc": ("contacts", i, "link"),
+                           "msg": f"unknown link '{c.link}' (known: {', '.join(sorted(parent_joint))})"})
+        else:
+            link, guard = c.link, 0
+            while parent_joint.get(link) is not None and guard <= len(model.joints):
+                j = parent_joint[link]
+                path.append(j)
+                link = model.joints[j].parent
+                guard += 1
+            path.reverse()
+        contact_joints.append(path)
+        needs_torque = c.model in ("soft_finger", "complete")
+        if model.structural_compliance is None:
+            if c.compliance is None:
+                errors.append({"loc": ("contacts", i, "compliance"),
+                               "msg": "required (or give structural_compliance for the whole model)"})
+            elif needs_torque and c.compliance.torque is None:
+                errors.append({"loc": ("contacts", i, "compliance", "torque"),
+                               "msg": f"required for a {c.model} contact (or give structural_compliance)"})
+        if c.model == "frictionless" and c.friction:
+            warnings.append(f"ignored: contacts[{i}].friction on a frictionless contact")
+    if model.load is not None and len(model.load.wrench) != 6:
+        errors.append({"loc": ("load", "wrench"), "msg": f"must have 6 entries (force, moment), got {len(model.load.wrench)}"})
+    if errors:
+        raise ModelError(errors)
+
+    P = np.array(positions)
+    N = np.array(normals)
+    q = len(model.joints)
+    Z = np.array(axes).reshape(q, 3)
+    O = np.array(origins).reshape(q, 3)
+    types = [jt.type for jt in model.joints]
+    G = grasp_matrix(P, N, models)
+    J = jacobian(P, N, models, Z, O, types, contact_joints)
+    t = G.shape[1]
+    if t > limits.max_components:
+        raise ModelError.single(("contacts",), f"too many contact-force components: {t} > {limits.max_components}")
+
+    layout: list[dict[str, str]] = []
+    cs_diag: list[float] = []
+    for kind in ("force", "torque"):
+        for c, n in zip(contacts, N):
+            fdirs, tdirs = _contact_directions(c.model, n)
+            dirs = fdirs if kind == "force" else tdirs
+            labels = (_FORCE_LABELS if kind == "force" else _TORQUE_LABELS)[len(dirs)]
+            for label in labels:
+                layout.append({"contact": c.name, "component": label, "kind": kind})
+                if c.compliance is not None:
+                    cs_diag.append(c.compliance.force if kind == "force" else (c.compliance.torque or 0.0))
+    if model.structural_compliance is not None:
+        Cs = _matrix(model.structural_compliance, ("structural_compliance",), (t, t), errors)
+        if errors:
+            raise ModelError(errors)
+        _check_symmetric(Cs, ("structural_compliance",))
+        cs_field = "structural_compliance"
+    else:
+        Cs = np.diag(cs_diag)
+        cs_field = "contacts[*].compliance"
+    kp = np.array([jt.stiffness for jt in model.joints], dtype=float)
+    Cq = np.diag(1.0 / kp) if q else np.zeros((0, 0))
+    C = Cs + J @ Cq @ J.T
+    K = stiffness_matrix(0.5 * (C + C.T), cs_field)
+
+    if q == 0:
+        warnings.append("no joints: every contact force is a preload (nothing can be commanded)")
+    elif all(not path for path in contact_joints):
+        warnings.append("all contacts are on fixed links: the joints cannot change any contact force")
+    for j in range(q):
+        if not any(j in path for path in contact_joints):
+            warnings.append(f"joint '{model.joints[j].name}' moves no contact (its column of J is zero)")
+    wrench = np.asarray(model.load.wrench, dtype=float) if model.load else np.zeros(6)
+    geometry = Geometry(
+        contact_positions=P, contact_normals=N, contact_models=models,
+        contact_links=[c.link for c in contacts], joint_axes=Z, joint_origins=O, joint_types=types,
+        joint_parents=[jt.parent for jt in model.joints], joint_children=[jt.child for jt in model.joints],
+        fixed_links=fixed, contact_joints=contact_joints,
+    )
+    return System(
+        name=model.name, G=G, J=J, K=K, compliance=C, wrench=wrench, layout=layout,
+        joint_names=[jt.name for jt in model.joints], contact_names=[c.name for c in contacts],
+        Cs=Cs, Cq=Cq, warnings=warnings, model=model, geometry=geometry,
+        units={"length": model.units.length, "force": model.units.force},
+    )
+
+
+def _matrix(rows, loc, shape, errors) -> Optional[np.ndarray]:
+    """A list of rows as an array of the expected ``shape`` (``None`` entries are free)."""
+    if len(rows) and any(len(r) != len(rows[0]) for r in rows):
+        errors.append({"loc": loc, "msg": "rows must all have the same length"})
+        return None
+    m = np.array(rows, dtype=float).reshape(len(rows), len(rows[0]) if rows else 0)
+    want_r, want_c = shape
+    if (want_r is not None and m.shape[0] != want_r) or (want_c is not None and m.shape[1] != want_c):
+        exp = f"{'?' if want_r is None else want_r}x{'?' if want_c is None else want_c}"
+        errors.append({"loc": loc, "msg": f"must be {exp}, got {m.shape[0]}x{m.shape[1]}"})
+        return None
+    return m
+
+
+def _check_symmetric(m: np.ndarray, loc) -> None:
+    scale = float(np.max(np.abs(m))) if m.size else 0.0
+    if m.size and float(np.max(np.abs(m - m.T))) > 1e-9 * max(scale, np.finfo(float).tiny):
+        raise ModelError.single(loc, "must be symmetric")
+
+
+def _from_matrices(model: Model, limits: Limits) -> System:
+    mats = model.matrices
+    assert mats is not None
+    errors: list[dict] = []
+    if model.contacts or model.joints or model.links or model.structural_compliance is not None:
+        raise ModelError.single(("matrices",), "give either 'matrices' or the geometry (links, joints, contacts), not both")
+    G = _matrix(mats.G, ("matrices", "G"), (None, None), errors)
+    if errors:
+        raise ModelError(errors)
+    d, t = G.shape
+    if not 1 <= d <= 6:
+        raise ModelError.single(("matrices", "G"), f"must have 1 to 6 rows (object freedoms), got {d}")
+    if t == 0:
+        raise ModelError.single(("matrices", "G"), "must have at least one column (contact-force component)")
+    if t > limits.max_components:
+        raise ModelError.single(("matrices", "G"), f"too many columns: {t} > {limits.max_components}")
+    if mats.J is None or all(len(r) == 0 for r in mats.J):
+        if mats.J is not None and len(mats.J) not in (0, t):
+            raise ModelError.single(("matrices", "J"), f"must have {t} rows (one per column of G), got {len(mats.J)}")
+        J = np.zeros((t, 0))
+    else:
+        J = _matrix(mats.J, ("matrices", "J"), (t, None), errors)
+        if errors:
+            raise ModelError(errors)
+    q = J.shape[1]
+    if q > limits.max_joints:
+        raise ModelError.single(("matrices", "J"), f"too many joints (columns): {q} > {limits.max_joints}")
+    Cs = Cq = None
+    if mats.K is not None:
+        if mats.Cs is not None or mats.Cq is not None:
+            raise ModelError.single(("matrices", "K"), "give K, or Cs and Cq, not both")
+        K = _matrix(mats.K, ("matrices", "K"), (t, t), errors)
+        if errors:
+            raise ModelError(errors)
+        _check_symmetric(K, ("matrices", "K"))
+        K = 0.5 * (K + K.T)
+        lam = np.linalg.eigvalsh(K)
+        if lam[0] <= SINGULAR_COMPLIANCE_RTOL * max(abs(lam[-1]), np.finfo(float).tiny):
+            raise PhysicsError("matrices.K", f"must be positive definite (eigenvalues from {lam[0]:.3g} to {lam[-1]:.3g})")
+        C = np.linalg.inv(K)
+        C = 0.5 * (C + C.T)
+    else:
+        if mats.Cs is None:
+            raise ModelError.single(("matrices",), "give K, or Cs (and Cq when J has columns)")
+        Cs = _matrix(mats.Cs, ("matrices", "Cs"), (t, t), errors)
+        if errors:
+            raise ModelError(errors)
+        _check_symmetric(Cs, ("matrices", "Cs"))
+        if q and mats.Cq is None:
+            raise ModelError.single(("matrices", "Cq"), "required when J has columns")
+        if mats.Cq is None:
+            Cq = np.zeros((0, 0))
+        elif mats.Cq and not isinstance(mats.Cq[0], list):
+            diag = np.asarray(mats.Cq, dtype=float)
+            if diag.size != q:
+                raise ModelError.single(("matrices", "Cq"), f"must have {q} entries, got {diag.size}")
+            Cq = np.diag(diag)
+        else:
+            Cq = _matrix(mats.Cq, ("matrices", "Cq"), (q, q), errors)
+            if errors:
+                raise ModelError(errors)
+            _check_symmetric(Cq, ("matrices", "Cq"))
+        if q and np.linalg.eigvalsh(0.5 * (Cq + Cq.T))[0] < 0:
+            raise ModelError.single(("matrices", "Cq"), "must be positive semi-definite")
+        C = Cs + J @ Cq @ J.T
+        C = 0.5 * (C + C.T)
+        K = stiffness_matrix(C, "matrices.Cs")
+    if mats.layout is not None:
+        if len(mats.layout) != t:
+            raise ModelError.single(("matrices", "layout"), f"must have {t} entries, got {len(mats.layout)}")
+        layout = [{"contact": e.contact, "component": e.component, "kind": "unknown"} for e in mats.layout]
+    else:
+        layout = [{"contact": f"t{i + 1}", "component": "t", "kind": "unknown"} for i in range(t)]
+    if model.load is not None:
+        if len(model.load.wrench) != d:
+            raise ModelError.single(("load", "wrench"), f"must have {d} entries (rows of G), got {len(model.load.wrench)}")
+        wrench = np.asarray(model.load.wrench, dtype=float)
+    else:
+        wrench = np.zeros(d)
+    warnings = ["no joints: every contact force is a preload (nothing can be commanded)"] if q == 0 else []
+    for j in range(q):
+        if not np.any(J[:, j]):
+            warnings.append(f"joint {j + 1} moves no contact (its column of J is zero)")
+    return System(
+        name=model.name, G=G, J=J, K=K, compliance=C, wrench=wrench, layout=layout,
+        joint_names=[f"q{j + 1}" for j in range(q)], contact_names=sorted({e["contact"] for e in layout}),
+        Cs=Cs, Cq=Cq, warnings=warnings, model=model, geometry=None,
+        units={"length": model.units.length, "force": model.units.force},
+    )
