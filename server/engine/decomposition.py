@@ -162,21 +162,25 @@ class Decomposition:
         return out
 
 
-def _scale_columns(m: np.ndarray, reference: float, rtol: float):
-    """Columns of ``m`` scaled to unit norm; columns below ``rtol * reference`` become 0.
+def _scale_columns(m: np.ndarray, zero: np.ndarray):
+    """Columns of ``m`` scaled to unit norm, except those flagged ``zero``, which become 0.
 
-    Column scaling does not change a null space (``ker(M D) = D^-1 ker M``) nor a
-    range, but makes rank decisions independent of the units of each column.
+    Column scaling changes neither a null space (``ker(M D) = D^-1 ker M``) nor
+    a range, but makes rank decisions independent of the units of each column.
     Returns ``(scaled, norms)`` with ``norms`` 1 for the zeroed columns.
     """
     norms = np.sqrt((m * m).sum(axis=0))
-    small = norms <= rtol * reference
-    if small.any():
-        norms[small] = 1.0
+    if zero.any():
+        norms[zero] = 1.0
         scaled = m / norms
-        scaled[:, small] = 0.0
+        scaled[:, zero] = 0.0
         return scaled, norms
     return m / norms, norms
+
+
+def _zero_columns(m: np.ndarray, rtol: float) -> np.ndarray:
+    """Columns of an input matrix at or below ``rtol ||m||`` (they are zero up to rounding)."""
+    return np.sqrt((m * m).sum(axis=0)) <= rtol * matrix_norm(m)
 
 
 def grasp_matrix_right_inverse(G: np.ndarray, K: np.ndarray, rtol: float = DEFAULT_RTOL):
@@ -208,17 +212,17 @@ def active_internal_forces(A: np.ndarray, K: np.ndarray, J: np.ndarray, G: np.nd
 
     ``Q = [A, -KJ, KG^T]``; ``B = ker Q = [B_1; B_2; B_3]``; ``F_hr = R(A B_1)``.
     The blocks ``KJ`` and ``KG^T`` are column-equilibrated first (joints and
-    object freedoms have different units); their columns below
-    ``rtol ||K|| ||J||`` (``rtol ||K|| ||G||``) count as zero.  ``B`` is
+    object freedoms have different units); a column counts as zero where the
+    column of ``J`` (row of ``G``) is below ``rtol ||J||`` (``rtol ||G||``),
+    since ``K`` is invertible.  ``B`` is
     orthonormal, so ``R(A B_1) = A R(B_1)`` and the rank decision on ``B_1``
     (pivoted QR) has scale ``||B|| = 1``.  Returns ``(E, pivots)``.
     """
     t, h = A.shape
     if h == 0 or J.shape[1] == 0:
         return np.zeros((t, 0)), np.zeros(0, dtype=int)
-    knorm = matrix_norm(K)
-    kj, _ = _scale_columns(K @ J, knorm * matrix_norm(J), rtol)
-    kg, _ = _scale_columns(K @ G.T, knorm * matrix_norm(G), rtol)
+    kj, _ = _scale_columns(K @ J, _zero_columns(J, rtol))
+    kg, _ = _scale_columns(K @ G.T, _zero_columns(G.T, rtol))
     Q = np.hstack([A, -kj, kg])
     _, _, vt, info = svd_rank(Q, matrix_norm(Q), rtol)
     B1 = vt[info.rank:, :h].T
@@ -227,11 +231,19 @@ def active_internal_forces(A: np.ndarray, K: np.ndarray, J: np.ndarray, G: np.nd
 
 def active_internal_forces_direct(GKR: np.ndarray, G: np.ndarray, K: np.ndarray, J: np.ndarray,
                                   rtol: float = DEFAULT_RTOL):
-    """``E`` by the direct formula of eq. (23): ``R((I - G_K^R G) K J)`` (for checks)."""
+    """``E`` by the direct formula of eq. (23): ``R((I - G_K^R G) K J)`` (an independent check).
+
+    The columns of ``KJ`` are equilibrated first (this changes no range); the
+    rank decision's scale is ``||I|| + ||G_K^R|| ||G||`` times the norm of the
+    equilibrated ``KJ``, the norms of the factors that produce the product.
+    """
     t = G.shape[1]
-    proj = np.eye(t) - GKR @ G
-    m = proj @ K @ J
-    u, _, _, info = svd_rank(m, matrix_norm(proj) * matrix_norm(K) * matrix_norm(J), rtol)
+    if J.shape[1] == 0:
+        return np.zeros((t, 0)), np.zeros(0, dtype=int)
+    kj, _ = _scale_columns(K @ J, _zero_columns(J, rtol))
+    m = kj - GKR @ (G @ kj)
+    scale = (np.sqrt(t) + matrix_norm(GKR) * matrix_norm(G)) * matrix_norm(kj)
+    u, _, _, info = svd_rank(m, scale, rtol)
     return canonical_basis(u[:, : info.rank])
 
 
@@ -268,7 +280,7 @@ def decompose(system: System, rtol: float = DEFAULT_RTOL) -> Decomposition:
     A, _ = internal_forces(vt, rG)
 
     # R(J), ker J^T and ker J from the column-equilibrated J.
-    js, jcol = _scale_columns(J, matrix_norm(J), rtol)
+    js, jcol = _scale_columns(J, _zero_columns(J, rtol))
     uj, _, vtj, info_j = svd_rank(js, matrix_norm(js), rtol, full=False)
     rJ = info_j.rank
 

@@ -1,0 +1,103 @@
+"""Command line: ``grasp-explorer analyze | command | models``.
+
+``grasp-explorer`` with no arguments analyses the default preset.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Optional, Sequence
+
+from .engine import ModelError, PhysicsError, command, decompose, load_model, respond
+from .presets import DEFAULT_MODEL, preset_ids, preset_path
+from .report import decomposition_report, response_report
+
+
+def _resolve(model: Optional[str]) -> Path:
+    """A file path, or the id of a preset in ``models/``."""
+    if model is None:
+        return preset_path(DEFAULT_MODEL)
+    path = Path(model)
+    if path.suffix == ".json" or path.exists():
+        return path
+    try:
+        return preset_path(model)
+    except KeyError:
+        raise ModelError.single((), f"no model file {model!r} and no preset of that id "
+                                    f"(presets: {', '.join(preset_ids())})") from None
+
+
+def _numbers(text: Optional[str]) -> Optional[list[float]]:
+    if text is None:
+        return None
+    parts = [p for p in text.replace(",", " ").split() if p]
+    try:
+        return [float(p) for p in parts]
+    except ValueError:
+        raise ModelError.single((), f"not a list of numbers: {text!r}") from None
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="grasp-explorer", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="cmd")
+    a = sub.add_parser("analyze", help="decompose a model and print the report")
+    a.add_argument("model", nargs="?", help=f"a model JSON file or a preset id (default {DEFAULT_MODEL})")
+    a.add_argument("--json", action="store_true", help="print the Decomposition JSON instead")
+    a.add_argument("--extras", action="store_true", help="with --json: add rank decisions and null spaces")
+    a.add_argument("--rtol", type=float, default=None, help="relative tolerance of rank decisions")
+    c = sub.add_parser("command", help="realise an active internal force y (or apply a set-point change dq)")
+    c.add_argument("model", nargs="?", help="a model JSON file or a preset id")
+    c.add_argument("--y", help="coordinates in E, e.g. '0.01' or '-0.3,0'")
+    c.add_argument("--z", help="preload coordinates in P")
+    c.add_argument("--wrench", help="external wrench (default: the model's load)")
+    c.add_argument("--dq", help="joint set-point change (forward map, eq. 22-23) instead of --y")
+    c.add_argument("--json", action="store_true", help="print the Response JSON")
+    sub.add_parser("models", help="list the presets")
+    return p
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        if args.cmd == "models":
+            for pid in preset_ids():
+                dec = decompose(load_model(preset_path(pid)))
+                d = dec.dims
+                print(f"{pid:<36} t={d['t']:<3} q={d['q']:<3} h={d['h']:<3} e={d['e']:<3} p={d['p']:<3} {dec.system.name}")
+            return 0
+        if args.cmd in (None, "analyze"):
+            model = getattr(args, "model", None)
+            system = load_model(_resolve(model))
+            kwargs = {} if getattr(args, "rtol", None) is None else {"rtol": args.rtol}
+            dec = decompose(system, **kwargs)
+            if getattr(args, "json", False):
+                print(json.dumps(dec.to_dict(extras=args.extras), indent=1))
+            else:
+                print(decomposition_report(dec))
+            return 0
+        if args.cmd == "command":
+            system = load_model(_resolve(args.model))
+            dec = decompose(system)
+            if args.dq is not None:
+                resp = respond(system, dec, _numbers(args.dq), wrench=_numbers(args.wrench))
+            else:
+                y = _numbers(args.y) if args.y is not None else [0.0] * dec.dims["e"]
+                resp = command(system, dec, y, z=_numbers(args.z), wrench=_numbers(args.wrench))
+            print(json.dumps(resp.to_dict(), indent=1) if args.json else response_report(dec, resp))
+            return 0
+    except ModelError as exc:
+        for e in exc.errors:
+            loc = ".".join(str(x) if not isinstance(x, int) else f"[{x}]" for x in e["loc"]).replace(".[", "[")
+            print(f"error: {loc or 'model'}: {e['msg']}", file=sys.stderr)
+        return 2
+    except PhysicsError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

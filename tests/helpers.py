@@ -1,0 +1,31 @@
+"""Shared test helpers: subspace comparison by principal angles."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import subspace_angles
+
+
+def max_angle(a: np.ndarray, b: np.ndarray) -> float:
+    """Largest principal angle (rad) between range(a) and range(b); both must be non-empty."""
+    return float(np.max(subspace_angles(np.asarray(a, float), np.asarray(b, float))))
+
+
+def assert_same_span(a: np.ndarray, b: np.ndarray, tol: float = 1e-7) -> None:
+    """range(a) == range(b): same dimension (columns of independent bases) and all principal angles < tol."""
+    a = np.asarray(a, float)
+    b = np.asarray(b, float)
+    assert np.linalg.matrix_rank(a) == a.shape[1], "first basis is not of full column rank"
+    assert np.linalg.matrix_rank(b) == b.shape[1], "second basis is not of full column rank"
+    assert a.shape[1] == b.shape[1], f"dimensions differ: {a.shape[1]} != {b.shape[1]}"
+    if a.shape[1]:
+        assert max_angle(a, b) < tol, f"largest principal angle {max_angle(a, b):.3g} rad"
+
+
+def assert_in_span(vectors: np.ndarray, basis: np.ndarray, tol: float = 1e-7) -> None:
+    """Every column of ``vectors`` lies in range(basis) (relative residual of the projection < tol)."""
+    vectors = np.asarray(vectors, float)
+    q, _ = np.linalg.qr(basis)
+    resid = vectors - q @ (q.T @ vectors)
+    rel = np.linalg.norm(resid, axis=0) / np.linalg.norm(vectors, axis=0)
+    assert np.all(rel < tol), f"relative residuals {rel}"
