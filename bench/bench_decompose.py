@@ -25,11 +25,19 @@ count is reached (whichever comes first), with a minimum count for slow calls.
 
 The script always exits 0 when it could run; the targets at the end are
 reported as PASS/FAIL, not enforced.
+
+BLAS threads: numpy and scipy wheels each carry an OpenBLAS with its own thread
+pool; on a 2-core machine the two pools oversubscribe the cores and small
+factorisations stall for whole scheduler ticks (4 ms) whenever another process
+runs.  Like the ``grasp-explorer`` processes (see ``server/__init__.py``), the
+script therefore runs single-threaded BLAS unless ``OPENBLAS_NUM_THREADS`` is set
+(``OPENBLAS_NUM_THREADS=2 python bench/bench_decompose.py`` to compare).
 """
 
 from __future__ import annotations
 
 import argparse
+import ctypes
 import gc
 import os
 import platform
@@ -39,13 +47,15 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Optional, Sequence
 
-import numpy as np
-import scipy
-import scipy.linalg as sla
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy is imported (see the docstring)
 
-from server.engine import decompose, load_model
-from server.engine.random_systems import random_model
-from server.engine.system import System
+import numpy as np  # noqa: E402
+import scipy  # noqa: E402
+import scipy.linalg as sla  # noqa: E402
+
+from server.engine import decompose, load_model  # noqa: E402
+from server.engine.random_systems import random_model  # noqa: E402
+from server.engine.system import System  # noqa: E402
 
 #: Preset models (every ``*.json`` there is benchmarked).
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
@@ -55,6 +65,8 @@ SECTION7_GLOB = "bicchi_7_*.json"
 RANDOM_SIZES: tuple[tuple[int, int], ...] = ((3, 4), (5, 8), (10, 12), (20, 24), (30, 36), (50, 60))
 #: Two subspaces "agree" when all their principal angles (radians) are below this.
 SPAN_ATOL = 1e-6
+#: A mismatch on a system whose ``G K G^T`` has a larger condition number is flagged as such.
+BAD_CONDITION = 1e8
 
 #: Targets.
 PRESET_TARGET_NS = 150_000
@@ -182,8 +194,13 @@ def _max_angle(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.max(sla.subspace_angles(a, b)))
 
 
-def compare(engine_E: np.ndarray, engine_P: np.ndarray, h: int, naive: Naive) -> str:
-    """``"OK"`` when the baseline agrees with the engine on ``e``, ``p`` and the spans of ``E``, ``P``."""
+def compare(engine_E: np.ndarray, engine_P: np.ndarray, G: np.ndarray, naive: Naive) -> str:
+    """``"OK"`` when the baseline agrees with the engine on ``e``, ``p`` and the spans of ``E``, ``P``.
+
+    On a mismatch, also says which side breaks ``e + p = h`` and whether the
+    baseline's ``E`` or ``P`` leaves ``ker G`` (then it is not a set of internal forces).
+    """
+    h = naive.A.shape[1]
     problems: list[str] = []
     for name, ours, theirs in (("E", engine_E, naive.E), ("P", engine_P, naive.P)):
         if ours.shape[1] != theirs.shape[1]:
@@ -194,11 +211,14 @@ def compare(engine_E: np.ndarray, engine_P: np.ndarray, h: int, naive: Naive) ->
                 problems.append(f"span {name} angle {angle:.1e}")
     if not problems:
         return "OK"
-    ne, np_ = naive.E.shape[1], naive.P.shape[1]
-    if ne + np_ != h:
-        problems.append(f"baseline e+p={ne + np_}≠h={h}")
-    if engine_E.shape[1] + engine_P.shape[1] != h:
-        problems.append(f"engine e+p={engine_E.shape[1] + engine_P.shape[1]}≠h={h}")
+    for side, E, P in (("baseline", naive.E, naive.P), ("engine", engine_E, engine_P)):
+        if E.shape[1] + P.shape[1] != h:
+            problems.append(f"{side} e+p={E.shape[1] + P.shape[1]}≠h={h}")
+    g_norm = max(float(np.linalg.norm(G, 2)), np.finfo(float).tiny)
+    for name, basis in (("E", naive.E), ("P", naive.P)):
+        leak = float(np.linalg.norm(G @ basis, 2)) / g_norm if basis.size else 0.0
+        if leak > SPAN_ATOL:
+            problems.append(f"baseline {name} ⊄ ker G (‖G {name}‖/‖G‖={leak:.1e})")
     return "MISMATCH (" + "; ".join(problems) + ")"
 
 
@@ -213,8 +233,8 @@ def bench_system(label: str, system: System, budget: Budget) -> Row:
     except (np.linalg.LinAlgError, ValueError) as exc:
         return Row(label, dec.dims, engine, None, f"baseline failed: {exc}", cond)
     baseline = measure(lambda: naive_decompose(G, J, K, w), budget)
-    check = compare(dec.E, dec.P, dec.dims["h"], naive)
-    if check != "OK" and cond > 1e8:
+    check = compare(dec.E, dec.P, G, naive)
+    if check != "OK" and cond > BAD_CONDITION:
         check += f" — badly conditioned G K G^T (cond {cond:.1e})"
     return Row(label, dec.dims, engine, baseline, check, cond)
 
@@ -266,23 +286,68 @@ def blas_summary() -> list[str]:
     try:
         deps = np.show_config(mode="dicts")["Build Dependencies"]  # type: ignore[call-arg,index]
     except (TypeError, KeyError):
-        return ["unknown (numpy.show_config(mode='dicts') unavailable)"]
+        return ["numpy build: unknown (numpy.show_config(mode='dicts') unavailable)"]
     return [
-        f"{kind}: {info.get('name')} {info.get('version')} "
-        f"[{info.get('openblas configuration', '').strip() or 'no OpenBLAS configuration'}] "
-        "(numpy.show_config; threadpoolctl not installed, thread count unknown)"
+        f"numpy build {kind}: {info.get('name')} {info.get('version')} "
+        f"[{info.get('openblas configuration', '').strip() or 'no OpenBLAS configuration'}]"
         for kind, info in deps.items() if kind in ("blas", "lapack")
     ]
 
 
+def _openblas_symbol(lib: ctypes.CDLL, name: str) -> Optional[Callable[..., object]]:
+    """``openblas_<name>`` under the prefixes and suffixes the numpy and scipy wheels use."""
+    for prefix in ("scipy_openblas_", "openblas_"):
+        for suffix in ("64_", ""):
+            fn = getattr(lib, f"{prefix}{name}{suffix}", None)
+            if fn is not None:
+                return fn
+    return None
+
+
+def openblas_runtime() -> list[tuple[str, Optional[int], str]]:
+    """``(package, threads, core)`` of each OpenBLAS bundled in the numpy and scipy wheels.
+
+    Best effort, for when threadpoolctl is not installed: the wheels ship one
+    OpenBLAS each (numpy's ILP64, scipy's LP64), i.e. two separate thread pools,
+    and ``numpy.show_config`` only describes numpy's at build time.
+    """
+    site = Path(np.__file__).resolve().parent.parent
+    found: list[tuple[str, Optional[int], str]] = []
+    for pkg in ("numpy", "scipy"):
+        for path in sorted((site / f"{pkg}.libs").glob("*openblas*")):
+            try:
+                lib = ctypes.CDLL(str(path))  # already loaded by the import: the same handle
+            except OSError:
+                continue
+            get_threads = _openblas_symbol(lib, "get_num_threads")
+            get_core = _openblas_symbol(lib, "get_corename")
+            threads = int(get_threads()) if get_threads is not None else None  # type: ignore[call-overload]
+            core = "?"
+            if get_core is not None:
+                get_core.restype = ctypes.c_char_p  # type: ignore[attr-defined]
+                core = (get_core() or b"?").decode()  # type: ignore[union-attr]
+            found.append((f"{pkg} ({path.name})", threads, core))
+    return found
+
+
 def environment() -> list[str]:
     affinity = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None
+    cpus = affinity or os.cpu_count() or 1
     lines = [
         f"python {platform.python_version()} on {platform.platform()} ({platform.processor() or platform.machine()})",
         f"numpy {np.__version__}, scipy {scipy.__version__}",
         f"CPUs: os.cpu_count()={os.cpu_count()}, usable by this process={affinity if affinity is not None else '?'}",
     ]
+    if hasattr(os, "getloadavg"):
+        lines.append("load average at start (1/5/15 min): " + " ".join(f"{x:.2f}" for x in os.getloadavg()))
     lines += [f"BLAS {line}" for line in blas_summary()]
+    pools = openblas_runtime()
+    lines += [f"OpenBLAS runtime, {name}: {threads if threads is not None else '?'} thread(s), core {core}"
+              for name, threads, core in pools]
+    total = sum(t for _, t, _ in pools if t is not None)
+    if len(pools) > 1 and total > cpus:
+        lines.append(f"note: {len(pools)} OpenBLAS thread pools with {total} threads in all on {cpus} CPU(s) "
+                     "can oversubscribe them; compare with OPENBLAS_NUM_THREADS=1")
     coretype = os.environ.get("OPENBLAS_CORETYPE")
     lines.append(f"OPENBLAS_CORETYPE: {'set to ' + repr(coretype) if coretype is not None else 'not set'}")
     threads = {k: os.environ[k] for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS") if k in os.environ}

@@ -14,7 +14,8 @@ import pytest
 from scipy.linalg import null_space, orth
 
 from helpers import assert_in_span, assert_same_span
-from server.engine import active_internal_forces_direct, command, decompose, load_model, respond
+from server.engine import (active_internal_forces_direct, active_internal_forces_nullspace, command, decompose,
+                           load_model, preload_forces_nullspace, respond)
 from server.engine.random_systems import random_model
 
 SEEDS = range(300)
@@ -54,10 +55,11 @@ def test_decomposition_identities(seed):
     # Orthonormal, canonical bases.
     for basis in (dec.A, dec.E, dec.P):
         np.testing.assert_allclose(basis.T @ basis, np.eye(basis.shape[1]), atol=1e-10)
-    # E by eq. (25) spans the same space as the direct formula eq. (23).
-    E23, _ = active_internal_forces_direct(dec.GKR, G, K, J)
-    assert_same_span(dec.E, E23, tol=1e-6)
-    # P = ker G ∩ ker J^T, computed in one go.
+    # E by eq. (25) solved blockwise = E by the literal null space of Q (eq. 25) = eq. (23).
+    assert_same_span(dec.E, active_internal_forces_nullspace(dec.A, K, J, G)[0], tol=1e-6)
+    assert_same_span(dec.E, active_internal_forces_direct(dec.GKR, G, K, J)[0], tol=1e-6)
+    # P by eq. (27) solved blockwise = literal eq. (27) = ker G ∩ ker J^T computed in one go.
+    assert_same_span(dec.P, preload_forces_nullspace(dec.A, J)[0], tol=1e-6)
     assert_same_span(dec.P, null_space(np.vstack([G, J.T])), tol=1e-6)
     # Eq. (29)-(30): R(P) ⊕ R(E) = ker G and R(P) ⊕ R(E) ⊕ R(G_K^R) = R^t.
     if dims["h"]:

@@ -143,7 +143,7 @@ def test_general_linear_change_of_variables(seed):
     s = load_model(_model(seed))
     rng = np.random.default_rng(seed)
     t = s.G.shape[1]
-    Tt = np.eye(t) + 0.3 * rng.normal(size=(t, t))
+    Tt = np.eye(t) + 0.5 * rng.normal(size=(t, t)) / np.sqrt(t)  # well conditioned: Prop. 2, not conditioning, is tested
     Tw = np.eye(6) + 0.3 * rng.normal(size=(6, 6))
     G2 = Tw @ s.G @ np.linalg.inv(Tt)
     K2 = Tt @ s.K @ Tt.T

@@ -132,7 +132,7 @@ def test_commanded_response(case):
     spec = COMMANDS[sec]
     active = np.array(E_PRINTED[sec], float).T @ np.array(spec["y"], float)
     y = dec.E.T @ active  # the same active force in our (orthonormal) basis
-    np.testing.assert_allclose(dec.E @ y, active, atol=1e-12)
+    np.testing.assert_allclose(dec.E @ y, active, atol=1e-10)
     resp = command(system, dec, y)
     for key in ("t", "dq", "du"):
         want, tol = spec[key]

@@ -11,10 +11,13 @@ from .decomposition import (
     Decomposition,
     active_internal_forces,
     active_internal_forces_direct,
+    active_internal_forces_nullspace,
+    coupling_split,
     decompose,
     grasp_matrix_right_inverse,
     internal_forces,
     preload_forces,
+    preload_forces_nullspace,
 )
 from .errors import ModelError, PhysicsError
 from .linalg import DEFAULT_RTOL, canonical_basis, principal_angles
@@ -24,7 +27,8 @@ from .system import Limits, System, grasp_matrix, jacobian, load_model, stiffnes
 
 __all__ = [
     "DEFAULT_RTOL", "Decomposition", "Limits", "Model", "ModelError", "PhysicsError", "Response", "System",
-    "active_internal_forces", "active_internal_forces_direct", "canonical_basis", "command", "decompose",
+    "active_internal_forces", "active_internal_forces_direct", "active_internal_forces_nullspace",
+    "coupling_split", "canonical_basis", "command", "decompose",
     "grasp_matrix", "grasp_matrix_right_inverse", "internal_forces", "jacobian", "load_model",
-    "preload_forces", "principal_angles", "respond", "stiffness_matrix",
+    "preload_forces", "preload_forces_nullspace", "principal_angles", "respond", "stiffness_matrix",
 ]

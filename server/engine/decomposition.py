@@ -5,19 +5,37 @@
 * ``A``: a basis of the internal forces ``ker G`` (eq. 2);
 * ``G_K^R = K G^T (G K G^T)^-1``, the K-weighted right inverse (Proposition 1,
   eq. 15-18) and the load share ``t_p = -G_K^R w``;
-* ``E``: a basis of the *active* internal forces, by the null-space method of
-  eq. (25): ``F_hr = R(A B_1)`` with ``B`` a basis of ``ker [A, -KJ, KG^T]``;
-* ``P``: a basis of the *preload* internal forces ``R(A) ∩ ker J^T``, by
-  eq. (27): ``F_ho = R(A B_o1)`` with ``B_o`` a basis of ``ker [A, -C]``;
+* ``E``: a basis of the *active* internal forces by the null-space method of
+  eq. (25), ``F_hr = R(A B_1)`` with ``B = ker [A, -KJ, KG^T]``;
+* ``P``: a basis of the *preload* internal forces by eq. (27),
+  ``F_ho = R(A B_o1)`` with ``B_o = ker [A, -C]``, ``C`` a basis of ``ker J^T``;
 * the properties of Definition 1 of Prattichizzo & Bicchi 1996.
 
 Then ``t = -G_K^R w + E y + P z`` (eq. 31) for any ``y`` and ``z``.
 
+**How (25) and (27) are solved.**  Both null spaces are solved blockwise,
+without forming ``Q`` or ``Q_o``.  Write ``A`` for an orthonormal basis of
+``ker G`` (so ``R(G^T) = R(A)^⊥``) and ``C_c = K^-1`` for the compliance.
+
+* (25): ``(x, Δq, Δu) ∈ ker Q`` means ``A x = K (J Δq - G^T Δu)``, i.e.
+  ``C_c A x - J Δq ∈ R(G^T)``; projecting on ``R(A)``: ``A^T C_c A x ∈ R(A^T J)``.
+  So ``R(B_1) = H^-1 R(L)`` with ``H = A^T C_c A`` and ``L = A^T J``, and
+  ``F_hr = A H^-1 R(L)``.
+* (27): ``A z_1 ∈ R(C) = R(J)^⊥`` means ``J^T A z_1 = 0``: ``R(B_o1) = ker L^T``
+  and ``F_ho = A ker L^T`` (no ``K`` in it, as the paper remarks).
+
+One SVD of the small ``h x q`` matrix ``L`` gives both, with one rank decision:
+``e = rank L`` and ``p = h - rank L``, so ``e + p = h`` holds by construction
+(the dimension count of Theorem 1 of the 1996 paper, ``e = rank J -
+dim(R(J) ∩ R(G^T))``, is the same statement).  The literal null-space
+computations are kept as :func:`active_internal_forces_nullspace` and
+:func:`preload_forces_nullspace`, and the direct formula of eq. (23) as
+:func:`active_internal_forces_direct`; the tests check all three agree.
+
 Bases (``A``, ``E``, ``P``) have orthonormal columns in the Euclidean metric
 of ``t`` and are canonical (see :func:`server.engine.linalg.canonical_basis`):
 column ``k`` is anchored to the contact-force component ``pivots[k]`` and has a
-positive entry there.  So ``y_k`` has the unit of force (or torque) of the
-component it is anchored to, and the same model always gives the same basis.
+positive entry there, and the same model always gives the same basis.
 
 Indeterminate systems (``G`` not of full row rank) get the same treatment with
 ``(G K G^T)^-1`` replaced by the pseudo-inverse on ``range G``: ``t_p`` is then
@@ -33,10 +51,10 @@ from typing import Any, Optional
 
 import numpy as np
 
-from .errors import PhysicsError
 from scipy.linalg import lapack
 
-from .linalg import DEFAULT_RTOL, canonical_basis, matrix_norm, pinv, pivoted_range, svd_rank
+from .errors import PhysicsError
+from .linalg import DEFAULT_RTOL, canonical_basis, matrix_norm, pinv, svd_rank
 from .system import System
 
 
@@ -49,7 +67,6 @@ class Decomposition:
     J: np.ndarray
     K: np.ndarray
     GKR: np.ndarray
-    A: np.ndarray
     E: np.ndarray
     P: np.ndarray
     t_p: np.ndarray
@@ -60,16 +77,14 @@ class Decomposition:
     P_pivots: np.ndarray
     rtol: float
     warnings: list[str] = field(default_factory=list)
-    # Factors of G and J kept for the derived bases below.
+    # Factors kept for the bases derived on demand below.
+    _ker_G: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
     _u_G: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
-    _range_J: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
-    _vt_J: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
-    _col_J: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
 
     @property
     def dims(self) -> dict[str, int]:
         """``t`` force components, ``q`` joints, ``h = dim ker G``, ``e = dim E``, ``p = dim P``."""
-        return {"t": self.G.shape[1], "q": self.J.shape[1], "h": self.A.shape[1],
+        return {"t": self.G.shape[1], "q": self.J.shape[1], "h": self._ker_G.shape[1],
                 "e": self.E.shape[1], "p": self.P.shape[1]}
 
     @property
@@ -81,7 +96,7 @@ class Decomposition:
             "defective": self.rank_J < t,  # ker J^T != 0
             "indeterminate": self.rank_G < d,  # ker G^T != 0
             "redundant": self.rank_J < q,  # ker J != 0
-            "graspable": self.A.shape[1] > 0,  # ker G != 0
+            "graspable": self._ker_G.shape[1] > 0,  # ker G != 0
             "hyperstatic": self.P.shape[1] > 0,  # ker J^T ∩ ker G != 0
         }
 
@@ -90,23 +105,34 @@ class Decomposition:
         return self.system.layout
 
     @cached_property
+    def A(self) -> np.ndarray:
+        """Canonical basis of the internal forces ``ker G`` (eq. 2), ``t x h`` (= :func:`internal_forces`)."""
+        return canonical_basis(self._ker_G)[0]
+
+    @cached_property
     def ker_GT(self) -> np.ndarray:
         """Orthonormal basis of ``ker G^T`` (object motions no contact resists), ``d x (d - rank G)``."""
         return self._u_G[:, self.rank_G:].copy()
 
     @cached_property
+    def _svd_J(self):
+        """SVD of the column-equilibrated ``J`` (the factor of the rank decision on ``J``)."""
+        js, col = _scale_columns(self.J, _zero_columns(self.J, self.rtol))
+        u, _, vt, info = svd_rank(js, matrix_norm(js), self.rtol)
+        assert info.rank == self.rank_J
+        return u, vt, col
+
+    @cached_property
     def ker_JT(self) -> np.ndarray:
         """``C``: canonical basis of ``ker J^T`` (contact forces that load no joint), eq. (27)."""
-        t = self.G.shape[1]
-        u = np.linalg.svd(self._range_J, full_matrices=True)[0] if self.rank_J else np.eye(t)
+        u, _, _ = self._svd_J
         return canonical_basis(u[:, self.rank_J:].copy())[0]
 
     @cached_property
     def ker_J(self) -> np.ndarray:
         """``Γ_r``: canonical basis of ``ker J`` (redundant joint motions)."""
-        q = self.J.shape[1]
-        vt = np.linalg.svd(self._vt_J[: self.rank_J], full_matrices=True)[2] if self.rank_J else np.eye(q)
-        k = vt[self.rank_J:].T / self._col_J[:, None]
+        _, vt, col = self._svd_J
+        k = vt[self.rank_J:].T / col[:, None]
         if k.shape[1] == 0:
             return np.zeros((self.J.shape[1], 0))
         return canonical_basis(np.linalg.qr(k)[0])[0]
@@ -183,6 +209,24 @@ def _zero_columns(m: np.ndarray, rtol: float) -> np.ndarray:
     return np.sqrt((m * m).sum(axis=0)) <= rtol * matrix_norm(m)
 
 
+def _equilibrate(m: np.ndarray, rtol: float):
+    """``m`` with unit columns, its columns at or below ``rtol ||m||_F`` set to 0.
+
+    Returns ``(scaled, norm)``; ``norm = sqrt(#non-zero columns)`` is the
+    Frobenius norm of ``scaled``, the scale of rank decisions on it.
+    """
+    col2 = (m * m).sum(axis=0)
+    threshold = (rtol * rtol) * col2.sum()
+    if col2.min() > threshold:  # the usual case: no zero column
+        return m / np.sqrt(col2), float(np.sqrt(m.shape[1]))
+    zero = col2 <= threshold
+    n_zero = int(np.count_nonzero(zero))
+    norms = np.sqrt(np.where(zero, 1.0, col2))
+    scaled = m / norms
+    scaled[:, zero] = 0.0
+    return scaled, float(np.sqrt(m.shape[1] - n_zero))
+
+
 def grasp_matrix_right_inverse(G: np.ndarray, K: np.ndarray, rtol: float = DEFAULT_RTOL):
     """``G_K^R = K G^T (G K G^T)^-1`` (Proposition 1), on ``range G`` when ``G`` is rank deficient.
 
@@ -201,22 +245,83 @@ def grasp_matrix_right_inverse(G: np.ndarray, K: np.ndarray, rtol: float = DEFAU
     return kv @ x, u, s, vt, r
 
 
-def internal_forces(vt: np.ndarray, rank_G: int):
-    """``A``: canonical basis of ``ker G`` (eq. 2) from the SVD ``G = U S V^T``. Returns ``(A, pivots)``."""
-    return canonical_basis(vt[rank_G:].T)
+def internal_forces(G: np.ndarray, rtol: float = DEFAULT_RTOL):
+    """``A``: canonical basis of the internal forces ``ker G`` (eq. 2). Returns ``(A, pivots)``."""
+    _, _, vt, info = svd_rank(G, matrix_norm(G), rtol)
+    return canonical_basis(vt[info.rank:].T)
 
 
-def active_internal_forces(A: np.ndarray, K: np.ndarray, J: np.ndarray, G: np.ndarray,
-                           rtol: float = DEFAULT_RTOL):
-    """``E``: basis of the active internal forces by the null-space method, eq. (25).
+def _rank(ms: np.ndarray, norm: float, rtol: float) -> int:
+    """Numerical rank of ``ms`` (from :func:`_equilibrate`) against ``rtol * norm``."""
+    if ms.size == 0 or norm == 0.0:
+        return 0
+    s, info = lapack.dgesdd(ms, compute_uv=0)[1::2]
+    if info != 0:  # pragma: no cover
+        s = np.linalg.svd(ms, compute_uv=False)
+    return int(np.count_nonzero(s > rtol * norm))
+
+
+def coupling_split(A: np.ndarray, J: np.ndarray, rtol: float = DEFAULT_RTOL, _equilibrated=None):
+    """SVD of ``L = A^T J`` (internal forces x joints), the matrix both (25) and (27) reduce to.
+
+    ``J`` is column-equilibrated first (columns below ``rtol ||J||`` are zero),
+    which changes neither ``R(L)`` nor ``ker L^T``; ``A`` is orthonormal, so the
+    rank decision has the scale of the equilibrated ``J``.  Returns ``(U, e)``:
+    ``U[:, :e]`` spans ``R(L)`` and ``U[:, e:]`` spans ``ker L^T``.
+    """
+    h = A.shape[1]
+    if h == 0 or J.shape[1] == 0:
+        return np.eye(h), 0
+    js, norm = _equilibrated if _equilibrated is not None else _equilibrate(J, rtol)
+    u, _, _, info = svd_rank(A.T @ js, norm, rtol)
+    return u, info.rank
+
+
+def active_internal_forces(A: np.ndarray, compliance: np.ndarray, J: np.ndarray,
+                           rtol: float = DEFAULT_RTOL, split=None):
+    """``E``: basis of the active internal forces, eq. (25) solved blockwise.
+
+    ``F_hr = R(A B_1) = A H^-1 R(A^T J)`` with ``H = A^T K^-1 A`` (see the module
+    docstring for the derivation).  ``compliance`` is ``K^-1 = C_s + J C_q J^T``;
+    ``split`` may pass a precomputed :func:`coupling_split`.  Returns ``(E, pivots)``.
+    """
+    t, h = A.shape
+    u, e = split if split is not None else coupling_split(A, J, rtol)
+    if e == 0:
+        return np.zeros((t, 0)), np.zeros(0, dtype=int)
+    H = A.T @ compliance @ A
+    _, x, info = lapack.dposv(H, u[:, :e])
+    if info != 0:
+        raise PhysicsError("K", "A^T K^-1 A is not positive definite: K is not a stiffness matrix")
+    qr_, tau, _, _ = lapack.dgeqrf(x)
+    q = lapack.dorgqr(qr_, tau)[0]
+    return canonical_basis(A @ q)
+
+
+def preload_forces(A: np.ndarray, J: np.ndarray, rtol: float = DEFAULT_RTOL, split=None):
+    """``P``: basis of the preload internal forces ``R(A) ∩ ker J^T``, eq. (27) solved blockwise.
+
+    ``A z_1 = C z_2`` with ``R(C) = ker J^T`` means ``J^T A z_1 = 0``, so
+    ``R(B_o1) = ker (A^T J)^T`` and ``F_ho = A ker (A^T J)^T``; ``split`` may pass
+    a precomputed :func:`coupling_split`.  Returns ``(P, pivots)``.
+    """
+    t, h = A.shape
+    u, e = split if split is not None else coupling_split(A, J, rtol)
+    if e == h:
+        return np.zeros((t, 0)), np.zeros(0, dtype=int)
+    return canonical_basis(A @ u[:, e:])
+
+
+def active_internal_forces_nullspace(A: np.ndarray, K: np.ndarray, J: np.ndarray, G: np.ndarray,
+                                     rtol: float = DEFAULT_RTOL):
+    """``E`` by the literal null-space method of eq. (25) (a check of :func:`active_internal_forces`).
 
     ``Q = [A, -KJ, KG^T]``; ``B = ker Q = [B_1; B_2; B_3]``; ``F_hr = R(A B_1)``.
-    The blocks ``KJ`` and ``KG^T`` are column-equilibrated first (joints and
-    object freedoms have different units); a column counts as zero where the
-    column of ``J`` (row of ``G``) is below ``rtol ||J||`` (``rtol ||G||``),
-    since ``K`` is invertible.  ``B`` is
+    The blocks ``KJ`` and ``KG^T`` are column-equilibrated first; a column
+    counts as zero where the column of ``J`` (row of ``G``) is below
+    ``rtol ||J||`` (``rtol ||G||``), since ``K`` is invertible.  ``B`` is
     orthonormal, so ``R(A B_1) = A R(B_1)`` and the rank decision on ``B_1``
-    (pivoted QR) has scale ``||B|| = 1``.  Returns ``(E, pivots)``.
+    has scale ``||B|| = 1``.  Returns ``(E, pivots)``.
     """
     t, h = A.shape
     if h == 0 or J.shape[1] == 0:
@@ -226,7 +331,30 @@ def active_internal_forces(A: np.ndarray, K: np.ndarray, J: np.ndarray, G: np.nd
     Q = np.hstack([A, -kj, kg])
     _, _, vt, info = svd_rank(Q, matrix_norm(Q), rtol)
     B1 = vt[info.rank:, :h].T
-    return canonical_basis(A @ pivoted_range(B1, 1.0, rtol))
+    u, _, _, info_b = svd_rank(B1, 1.0, rtol)
+    return canonical_basis(A @ u[:, : info_b.rank])
+
+
+def preload_forces_nullspace(A: np.ndarray, J: np.ndarray, rtol: float = DEFAULT_RTOL):
+    """``P`` by the literal eq. (27) (a check of :func:`preload_forces`).
+
+    ``C`` = orthonormal basis of ``ker J^T``; ``B_o = ker [A, -C]``;
+    ``F_ho = R(A B_o1)``.  Both blocks are orthonormal: the rank decisions have scale 1.
+    """
+    t, h = A.shape
+    if J.shape[1]:
+        js, _ = _scale_columns(J, _zero_columns(J, rtol))
+        u, _, _, info = svd_rank(js, matrix_norm(js), rtol)
+        C = u[:, info.rank:]
+    else:
+        C = np.eye(t)
+    if h == 0 or C.shape[1] == 0:
+        return np.zeros((t, 0)), np.zeros(0, dtype=int)
+    Qo = np.hstack([A, -C])
+    _, _, vt, info_o = svd_rank(Qo, matrix_norm(Qo), rtol)
+    Bo1 = vt[info_o.rank:, :h].T
+    u, _, _, info_b = svd_rank(Bo1, 1.0, rtol)
+    return canonical_basis(A @ u[:, : info_b.rank])
 
 
 def active_internal_forces_direct(GKR: np.ndarray, G: np.ndarray, K: np.ndarray, J: np.ndarray,
@@ -247,24 +375,6 @@ def active_internal_forces_direct(GKR: np.ndarray, G: np.ndarray, K: np.ndarray,
     return canonical_basis(u[:, : info.rank])
 
 
-def preload_forces(A: np.ndarray, range_J: np.ndarray, rtol: float = DEFAULT_RTOL):
-    """``P``: basis of the preload internal forces ``R(A) ∩ R(C)``, ``C = ker J^T``, eq. (27).
-
-    ``B_o = ker [A, -C]``; ``F_ho = R(A B_o1)``.  Solved blockwise: ``A z_1`` lies
-    in ``R(C) = R(J)^⊥`` exactly when ``U_J^T A z_1 = 0``, with ``U_J`` an
-    orthonormal basis of ``R(J)`` (``range_J``), so ``R(B_o1) = ker(U_J^T A)``.
-    Both factors are orthonormal: the rank decision has scale 1.
-    Returns ``(P, pivots)``.
-    """
-    t, h = A.shape
-    if h == 0 or range_J.shape[1] == t:
-        return np.zeros((t, 0)), np.zeros(0, dtype=int)
-    if range_J.shape[1] == 0:
-        return canonical_basis(A)
-    _, _, vt, info = svd_rank(range_J.T @ A, 1.0, rtol)
-    return canonical_basis(A @ vt[info.rank:].T)
-
-
 def decompose(system: System, rtol: float = DEFAULT_RTOL) -> Decomposition:
     """Decompose the contact forces of ``system``: ``t = -G_K^R w + E y + P z`` (eq. 31).
 
@@ -277,25 +387,25 @@ def decompose(system: System, rtol: float = DEFAULT_RTOL) -> Decomposition:
     warnings = list(system.warnings)
 
     GKR, u, s, vt, rG = grasp_matrix_right_inverse(G, K, rtol)
-    A, _ = internal_forces(vt, rG)
+    A = vt[rG:].T  # an orthonormal basis of ker G; its canonical form is Decomposition.A
+    equilibrated = _equilibrate(J, rtol) if q else (J, 0.0)
+    rJ = _rank(*equilibrated, rtol)
 
-    # R(J), ker J^T and ker J from the column-equilibrated J.
-    js, jcol = _scale_columns(J, _zero_columns(J, rtol))
-    uj, _, vtj, info_j = svd_rank(js, matrix_norm(js), rtol, full=False)
-    rJ = info_j.rank
-
-    E, E_piv = active_internal_forces(A, K, J, G, rtol)
-    P, P_piv = preload_forces(A, uj[:, :rJ], rtol)
+    split = coupling_split(A, J, rtol, equilibrated)
+    E, E_piv = active_internal_forces(A, system.compliance, J, rtol, split)
+    P, P_piv = preload_forces(A, J, rtol, split)
 
     w = system.wrench
     t_p = -GKR @ w
     residual = w + G @ t_p
     dec = Decomposition(
-        system=system, G=G, J=J, K=K, GKR=GKR, A=A, E=E, P=P, t_p=t_p, residual=residual,
+        system=system, G=G, J=J, K=K, GKR=GKR, E=E, P=P, t_p=t_p, residual=residual,
         rank_G=rG, rank_J=rJ, E_pivots=E_piv, P_pivots=P_piv, rtol=rtol, warnings=warnings,
-        _u_G=u, _range_J=uj[:, :rJ], _vt_J=vtj, _col_J=jcol,
+        _ker_G=A, _u_G=u,
     )
-    if not np.isfinite(GKR.sum() + E.sum() + P.sum() + t_p.sum()):  # NaN and inf propagate into the sum
+    # Validated inputs are finite and bounded and every solve checks its pivots, so this
+    # only guards against a LAPACK breakdown; NaN and inf propagate into the sums.
+    if not np.isfinite(GKR.sum() + E.sum()):
         raise PhysicsError("model", "numerical breakdown: the decomposition is not finite (the system is too ill-conditioned)")
 
     if rG < d:

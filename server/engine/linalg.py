@@ -19,7 +19,7 @@ lives in (reported as ``pivots``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import scipy.linalg as sla
@@ -41,8 +41,7 @@ def matrix_norm(m: np.ndarray) -> float:
     return float(np.sqrt(flat @ flat))
 
 
-@dataclass(frozen=True)
-class RankInfo:
+class RankInfo(NamedTuple):
     """Outcome of one rank decision, kept for reports and tests."""
 
     rank: int

@@ -1,0 +1,99 @@
+"""The command line, run as a user runs it (a subprocess of the installed console script)."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from server.engine import decompose, load_model
+from server.presets import DEFAULT_MODEL, preset_ids, preset_path
+
+ROOT = Path(__file__).resolve().parents[1]
+EXE = shutil.which("grasp-explorer", path=str(Path(sys.executable).parent))
+
+DECOMPOSITION_KEYS = {"dims", "layout", "G", "J", "K", "GKR", "A", "E", "P", "t_p", "properties", "warnings"}
+
+
+def run(*args: str) -> subprocess.CompletedProcess:
+    cmd = [EXE, *args] if EXE else [sys.executable, "-m", "server.cli", *args]
+    return subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=120)
+
+
+def test_default_run_prints_the_analysis_of_the_default_model():
+    out = run()
+    assert out.returncode == 0, out.stderr
+    assert load_model(preset_path(DEFAULT_MODEL)).name in out.stdout
+    assert "dims: t=12 q=3 h=6 e=3 p=3" in out.stdout
+
+
+def test_analyze_report_names_every_entry():
+    out = run("analyze", "models/bicchi_7_1_simple_gripper.json")
+    assert out.returncode == 0, out.stderr
+    text = out.stdout
+    for needle in ("dims: t=12 q=1 h=6 e=1 p=5", "defective", "Load share t_p", "Active internal forces E",
+                   "Preload internal forces P", "c1          fy", "c3          mn", "Warnings: none"):
+        assert needle in text, needle
+
+
+def test_analyze_json_is_the_decomposition_json():
+    out = run("analyze", "bicchi_7_2_two_joint_hand", "--json")
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    assert set(data) == DECOMPOSITION_KEYS
+    assert set(data["dims"]) == {"t", "q", "h", "e", "p"}
+    assert set(data["properties"]) == {"defective", "indeterminate", "redundant", "graspable", "hyperstatic"}
+    ref = decompose(load_model(preset_path("bicchi_7_2_two_joint_hand")))
+    np.testing.assert_allclose(np.array(data["E"]), ref.E)  # columns are basis vectors, rows are t entries
+    assert len(data["E"]) == 12 and len(data["E"][0]) == 2
+    np.testing.assert_allclose(data["t_p"], ref.t_p)
+    assert data["layout"][0] == {"contact": "c1", "component": "fx", "kind": "force"}
+    extras = json.loads(run("analyze", "bicchi_7_2_two_joint_hand", "--json", "--extras").stdout)["extras"]
+    assert extras["rank_G"] == 6 and len(extras["E_anchors"]) == 2
+
+
+@pytest.mark.parametrize("pid", preset_ids())
+def test_every_preset_json_is_finite(pid):
+    data = decompose(load_model(preset_path(pid))).to_dict(extras=True)
+    text = json.dumps(data, allow_nan=False)  # raises on NaN or infinity
+    assert set(json.loads(text)) == DECOMPOSITION_KEYS | {"extras"}
+
+
+def test_command_subcommand():
+    out = run("command", "bicchi_7_1_simple_gripper", "--y", "0.02", "--json")
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    assert {"t", "dq", "du", "tau", "dq_actual", "dt", "y"} <= set(data)
+    # y = 0.02 along the unit E column puts c1.fy = 0.02 sqrt(2/3); §7.1 needs Δq = -0.020015 rad
+    # for c1.fy = 0.02 (the paper's y = 0.01), and Δq is linear in y.
+    assert data["dq"][0] == pytest.approx(-0.020015 * math.sqrt(2 / 3), rel=1e-4)
+    fwd = json.loads(run("command", "bicchi_7_1_simple_gripper", "--dq", str(data["dq"][0]), "--json").stdout)
+    np.testing.assert_allclose(fwd["t"], data["t"], atol=1e-9)
+    assert "Object displacement" in run("command", "bicchi_7_1_simple_gripper", "--y", "0.02").stdout
+
+
+def test_models_subcommand_lists_presets():
+    out = run("models")
+    assert out.returncode == 0, out.stderr
+    for pid in preset_ids():
+        assert pid in out.stdout
+
+
+def test_errors_name_the_field_and_exit_2(tmp_path):
+    bad = tmp_path / "bad.json"
+    m = json.loads(preset_path("bicchi_7_1_simple_gripper").read_text())
+    m["contacts"][1]["link"] = "pam"
+    bad.write_text(json.dumps(m))
+    out = run("analyze", str(bad))
+    assert out.returncode == 2
+    assert "contacts[1].link: unknown link 'pam'" in out.stderr
+    out = run("analyze", "no_such_preset")
+    assert out.returncode == 2 and "no preset" in out.stderr
+    out = run("command", "bicchi_7_1_simple_gripper", "--y", "1,2")
+    assert out.returncode == 2 and "y: must have 1 entries" in out.stderr
