@@ -77,11 +77,23 @@ def _vector(value, n: int, name: str) -> np.ndarray:
     return v
 
 
-def _servo_deflection(system: System, dt: np.ndarray) -> Optional[np.ndarray]:
-    """``C_q J^T Δt``: how much the joint servos yield under the torque change."""
+def _response(system: System, dec: Decomposition, dq, du, active, dt, y, z, w) -> Response:
+    """Assemble a :class:`Response`: ``t = -G_K^R w + Δt``, ``τ = J^T t`` and the servo deflection.
+
+    ``active`` is the internal-force change the joints cause (``E y``); the
+    servos yield ``C_q J^T E y`` under it, so the joints turn ``Δq - C_q J^T E y``.
+    """
+    t = -dec.GKR @ w + dt
+    warnings = []
     if system.Cq is None:
-        return None
-    return system.Cq @ (system.J.T @ dt)
+        warnings.append("dq_actual needs C_q, which this model (given by K) does not provide")
+        dq_actual = None
+    else:
+        dq_actual = dq - system.Cq @ (system.J.T @ active)
+    return Response(
+        t=t, dq=dq, du=du, tau=dec.J.T @ t, dq_actual=dq_actual, dt=dt, y=y, z=z,
+        wrench=np.array(w, dtype=float), layout=system.layout, warnings=warnings,
+    )
 
 
 def command(
@@ -105,18 +117,7 @@ def command(
     target = system.compliance @ active  # K^-1 E y: the contact-spring deformation to impose
     motion = dec.motion_map @ target
     q = dec.J.shape[1]
-    dq, du = motion[:q], motion[q:]
-    dt = active + dec.P @ zv
-    t = -dec.GKR @ w + dt
-    deflection = _servo_deflection(system, active)
-    warnings = []
-    if deflection is None:
-        warnings.append("dq_actual needs C_q, which this model (given by K) does not provide")
-    return Response(
-        t=t, dq=dq, du=du, tau=dec.J.T @ t,
-        dq_actual=None if deflection is None else dq - deflection,
-        dt=dt, y=yv, z=zv, wrench=np.array(w, dtype=float), layout=system.layout, warnings=warnings,
-    )
+    return _response(system, dec, motion[:q], motion[q:], active, active + dec.P @ zv, yv, zv, w)
 
 
 def respond(system: System, decomposition: Decomposition, dq: Sequence[float],
@@ -130,17 +131,7 @@ def respond(system: System, decomposition: Decomposition, dq: Sequence[float],
     dec = decomposition
     dqv = _vector(dq, dec.J.shape[1], "dq")
     w = system.wrench if wrench is None else _vector(wrench, dec.G.shape[0], "wrench")
-    kjdq = dec.K @ (dec.J @ dqv)
-    du = dec.GKR.T @ (dec.J @ dqv)
+    jdq = dec.J @ dqv
+    kjdq = dec.K @ jdq
     dt = kjdq - dec.GKR @ (dec.G @ kjdq)
-    t = -dec.GKR @ w + dt
-    deflection = _servo_deflection(system, dt)
-    warnings = []
-    if deflection is None:
-        warnings.append("dq_actual needs C_q, which this model (given by K) does not provide")
-    return Response(
-        t=t, dq=dqv, du=du, tau=dec.J.T @ t,
-        dq_actual=None if deflection is None else dqv - deflection,
-        dt=dt, y=dec.E.T @ dt, z=np.zeros(dec.P.shape[1]), wrench=np.array(w, dtype=float),
-        layout=system.layout, warnings=warnings,
-    )
+    return _response(system, dec, dqv, dec.GKR.T @ jdq, dt, dt, dec.E.T @ dt, np.zeros(dec.P.shape[1]), w)
