@@ -82,7 +82,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             system = load_model(_resolve(args.model))
             dec = decompose(system)
             if args.dq is not None:
-                resp = respond(system, dec, _numbers(args.dq), wrench=_numbers(args.wrench))
+                resp = respond(system, _numbers(args.dq), wrench=_numbers(args.wrench), decomposition=dec)
             else:
                 y = _numbers(args.y) if args.y is not None else [0.0] * dec.dims["e"]
                 resp = command(system, dec, y, z=_numbers(args.z), wrench=_numbers(args.wrench))

@@ -198,7 +198,7 @@ def test_command_arguments_are_checked():
             command(s, dec, **kwargs)
         assert locs(info.value) == [(field,)]
     with pytest.raises(ModelError) as info:
-        respond(s, dec, [1.0, 2.0])
+        respond(s, [1.0, 2.0], decomposition=dec)
     assert locs(info.value) == [("dq",)]
 
 

@@ -108,7 +108,7 @@ def test_command_realises_the_active_force(seed):
         motion = np.concatenate([r.dq, r.du])
         assert rel(gamma.T @ motion, max(np.abs(motion).max(initial=0), 1e-12)) < 1e-6
     # The forward map of that Δq gives back the same active force (eq. 22-23).
-    back = respond(s, dec, r.dq)
+    back = respond(s, r.dq, decomposition=dec)
     assert rel(back.dt - active, scale) < 1e-6
     np.testing.assert_allclose(back.y, y, atol=1e-6 * (1 + np.abs(y).max(initial=0)))
     if dec.rank_G == s.G.shape[0]:
@@ -121,7 +121,7 @@ def test_forward_map_lands_in_active_forces(seed):
     _, s, dec = make(seed)
     q = s.J.shape[1]
     dq = np.random.default_rng(seed).normal(size=q)
-    r = respond(s, dec, dq)
+    r = respond(s, dq)
     push = np.abs(s.K @ s.J @ dq).max(initial=0.0)  # the force scale of this Δq
     if push == 0.0:
         return

@@ -23,7 +23,7 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 
-from .decomposition import Decomposition
+from .decomposition import Decomposition, decompose
 from .errors import ModelError
 from .system import System
 
@@ -120,15 +120,16 @@ def command(
     return _response(system, dec, motion[:q], motion[q:], active, active + dec.P @ zv, yv, zv, w)
 
 
-def respond(system: System, decomposition: Decomposition, dq: Sequence[float],
-            wrench: Optional[Sequence[float]] = None) -> Response:
+def respond(system: System, dq: Sequence[float], *, wrench: Optional[Sequence[float]] = None,
+            decomposition: Optional[Decomposition] = None) -> Response:
     """Forward map: the effect of a joint set-point change ``Δq`` (eq. 22-23).
 
     ``Δu = (G K G^T)^-1 G K J Δq = (G_K^R)^T J Δq`` and
     ``Δt = (I - G_K^R G) K J Δq``; ``t = -G_K^R w + Δt`` and ``y = E^T Δt``
     (the coordinates of ``Δt``, an active internal force, in ``E``).
+    Pass ``decomposition`` (from :func:`decompose`) to avoid recomputing it.
     """
-    dec = decomposition
+    dec = decomposition if decomposition is not None else decompose(system)
     dqv = _vector(dq, dec.J.shape[1], "dq")
     w = system.wrench if wrench is None else _vector(wrench, dec.G.shape[0], "wrench")
     jdq = dec.J @ dqv
