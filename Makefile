@@ -1,4 +1,4 @@
-# Grasp Explorer: `make run` starts the explorer on the default model, `make test` passes the tests.
+# Grasp Explorer: `make run` starts the server on the default model, `make test` passes the tests.
 # Both create a local virtual environment (.venv) and install what they need into it.
 
 PYTHON ?= python3
@@ -15,13 +15,14 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/grasp-explorer analyze
+	$(BIN)/grasp-explorer serve
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench_decompose.py
+	$(BIN)/python bench/bench_api.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache

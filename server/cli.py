@@ -1,4 +1,4 @@
-"""Command line: ``grasp-explorer analyze | command | models``.
+"""Command line: ``grasp-explorer serve | analyze | command | models``.
 
 ``grasp-explorer`` with no arguments analyses the default preset.
 """
@@ -56,12 +56,28 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--dq", help="joint set-point change (forward map, eq. 22-23) instead of --y")
     c.add_argument("--json", action="store_true", help="print the Response JSON")
     sub.add_parser("models", help="list the presets")
+    v = sub.add_parser("serve", help="serve the REST API (under /api, docs at /docs)")
+    v.add_argument("--host", default="127.0.0.1",
+                   help="interface to listen on (default 127.0.0.1; 0.0.0.0 opens it to the network)")
+    v.add_argument("--port", type=int, default=8000)
+    v.add_argument("--max-body-bytes", type=int, default=1 << 20, help="larger request bodies get 413")
+    v.add_argument("--max-contacts", type=int, default=200, help="larger models get 422")
+    v.add_argument("--max-joints", type=int, default=200, help="larger models get 422")
     return p
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     args = _parser().parse_args(argv)
     try:
+        if args.cmd == "serve":
+            from .api import ApiSettings
+            from .engine import Limits
+            from .main import serve
+
+            settings = ApiSettings(max_body_bytes=args.max_body_bytes,
+                                   limits=Limits(max_contacts=args.max_contacts, max_joints=args.max_joints))
+            serve(args.host, args.port, settings)
+            return 0
         if args.cmd == "models":
             for pid in preset_ids():
                 dec = decompose(load_model(preset_path(pid)))

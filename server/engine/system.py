@@ -121,15 +121,14 @@ def grasp_matrix(positions: np.ndarray, normals: np.ndarray, models: list[str]) 
     A force component along unit direction ``d`` applied at ``c`` contributes the
     column ``(d, c x d)``; a torque component along ``d`` the column ``(0, d)``.
     """
-    force_cols, torque_cols = [], []
+    force_blocks, torque_blocks = [], []
     for c, n, m in zip(positions, normals, models):
         fdirs, tdirs = _contact_directions(m, n)
-        for d in fdirs:
-            force_cols.append(np.concatenate([d, np.cross(c, d)]))
-        for d in tdirs:
-            torque_cols.append(np.concatenate([np.zeros(3), d]))
-    cols = force_cols + torque_cols
-    return np.array(cols).T if cols else np.zeros((6, 0))
+        force_blocks.append(np.vstack([fdirs.T, skew(c) @ fdirs.T]))
+        if len(tdirs):
+            torque_blocks.append(np.vstack([np.zeros((3, len(tdirs))), tdirs.T]))
+    blocks = force_blocks + torque_blocks
+    return np.hstack(blocks) if blocks else np.zeros((6, 0))
 
 
 def jacobian(
@@ -157,7 +156,7 @@ def jacobian(
         for j in contact_joints[i]:
             z = axes[j]
             if types[j] == "revolute":
-                lin[:, j] = np.cross(z, c - origins[j])
+                lin[:, j] = skew(z) @ (c - origins[j])
                 ang[:, j] = z
             else:
                 lin[:, j] = z

@@ -1,0 +1,270 @@
+"""The engine over HTTP: a FastAPI application under ``/api``.
+
+Layering: this module imports the engine (``server.engine``) and nothing of the
+frontend; the process that serves both composes them (``server.main``).
+Engine calls are synchronous numpy work, so every route is a plain ``def``:
+FastAPI runs it in its thread pool and the event loop keeps serving others.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from dataclasses import dataclass, field
+from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
+from typing import Any, Optional
+
+import numpy as np
+import orjson
+from fastapi import Body, FastAPI, HTTPException, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse, RedirectResponse, Response
+
+from ..engine import Limits, Model, ModelError, PhysicsError, command, decompose, load_model, respond
+from ..engine.linalg import DEFAULT_RTOL
+from ..presets import DEFAULT_MODEL, models_dir
+from .limits import BodySizeLimit
+from .schemas import (
+    CommandRequest, DecomposeRequest, DecompositionOut, Health, PresetSummary, ResponseOut, SystemSpec,
+    ValidationOut,
+)
+
+try:
+    __version__ = version("grasp-explorer")
+except PackageNotFoundError:  # pragma: no cover - running from a source tree without install
+    __version__ = "0"
+
+
+@dataclass(frozen=True)
+class ApiSettings:
+    """What a deployment may configure."""
+
+    #: Bodies over this many bytes get 413.
+    max_body_bytes: int = 1 << 20
+    #: Models over these limits get 422.
+    limits: Limits = field(default_factory=lambda: Limits(max_contacts=200, max_joints=200))
+    #: Where the presets are read from (once, at start-up).
+    models_dir: Path = field(default_factory=models_dir)
+
+
+ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
+    413: {"description": "Request body too large", "content": {"application/json": {"schema": {
+        "type": "object", "properties": {"detail": {"type": "string"}}, "required": ["detail"]}}}},
+    422: {"description": "Invalid input (a list of problems, each naming its field) or a physically "
+                         "impossible system (a plain message)",
+          "content": {"application/json": {"schema": {
+              "type": "object", "required": ["detail"], "properties": {"detail": {"anyOf": [
+                  {"type": "string"},
+                  {"type": "array", "items": {"type": "object", "required": ["loc", "msg", "type"], "properties": {
+                      "loc": {"type": "array", "items": {"anyOf": [{"type": "string"}, {"type": "integer"}]}},
+                      "msg": {"type": "string"}, "type": {"type": "string"}}}}]}}}}}},
+}
+
+
+class _Presets:
+    """The preset models, read and validated once."""
+
+    def __init__(self, folder: Path, limits: Limits):
+        self.raw: dict[str, dict] = {}
+        self.models: dict[str, Model] = {}
+        self.summaries: list[PresetSummary] = []
+        for path in sorted(folder.glob("*.json")) if folder.is_dir() else []:
+            raw = json.loads(path.read_text(encoding="utf-8"))
+            model = Model.model_validate(raw)
+            dec = decompose(load_model(model, limits))
+            self.raw[path.stem] = raw
+            self.models[path.stem] = model
+            self.summaries.append(PresetSummary(
+                id=path.stem, name=model.name, source=model.source, summary=_one_line(model.lesson, dec.dims),
+                dims=dec.dims, default=path.stem == DEFAULT_MODEL))
+
+
+def _one_line(lesson: Optional[str], dims: dict) -> str:
+    """First sentence of the lesson, markdown removed (or the dimensions)."""
+    if not lesson:
+        return "t={t} q={q} h={h} e={e} p={p}".format(**dims)
+    text = re.sub(r"[*_`#>]", "", lesson).strip()
+    first = re.split(r"(?<=[.!?])\s", text, maxsplit=1)[0]
+    return first[:240]
+
+
+def _problems(err: ModelError, prefix: tuple) -> list[dict[str, Any]]:
+    return [{"loc": list(prefix + tuple(e["loc"])), "msg": e["msg"], "type": e["type"]} for e in err.errors]
+
+
+def _load(model: Any, limits: Limits, prefix: tuple):
+    """``load_model`` of a dict or :class:`Model` (never a str: that would be a path), errors under ``prefix``."""
+    if not isinstance(model, (dict, Model)):
+        raise ModelError.single(prefix, "a model must be a JSON object")
+    try:
+        return load_model(model, limits)
+    except ModelError as err:
+        raise ModelError({**e, "loc": prefix + tuple(e["loc"])} for e in err.errors) from None
+
+
+def _resolve(spec: SystemSpec, presets: _Presets, limits: Limits):
+    """The :class:`System` a request names (errors name fields relative to the body)."""
+    given = [name for name in ("model", "matrices", "preset") if getattr(spec, name) is not None]
+    if len(given) != 1:
+        raise ModelError.single((), "give exactly one of 'model', 'matrices' or 'preset'"
+                                    + (f" (got {', '.join(given)})" if given else ""))
+    if spec.load is not None and spec.matrices is None:
+        raise ModelError.single(("load",), "'load' goes with 'matrices' (a model has its own load)")
+    if spec.model is not None:
+        return _load(spec.model, limits, ("model",))
+    if spec.matrices is not None:
+        return _load(Model(matrices=spec.matrices, load=spec.load), limits, ())
+    if spec.preset not in presets.models:
+        raise ModelError.single(("preset",), f"no preset {spec.preset!r} (see GET /api/models)")
+    return _load(presets.models[spec.preset], limits, ("preset",))
+
+
+def _json(doc: dict, *arrays: np.ndarray) -> Response:
+    """A JSON response (orjson); refuses to send a non-finite number, which is not JSON.
+
+    The documents are the engine's ``to_dict()`` output, described in the
+    OpenAPI schema by the models of :mod:`server.api.schemas`.
+    """
+    if arrays and not np.isfinite(sum(float(a.sum()) for a in arrays)):
+        raise PhysicsError("model", "the result is not finite: the system is too ill-conditioned")
+    return Response(orjson.dumps(doc), media_type="application/json")
+
+
+def _ok(model: type) -> dict:
+    return {200: {"model": model, "description": "Successful Response"}, **ERROR_RESPONSES}
+
+
+def _examples(presets: _Presets, extra: dict) -> dict[str, dict]:
+    return {pid: {"summary": presets.models[pid].name, "value": {"model": presets.raw[pid], **extra}}
+            for pid in presets.raw}
+
+
+def create_app(settings: ApiSettings = ApiSettings()) -> FastAPI:
+    """The REST API as an ASGI application (mount it, or serve it with uvicorn)."""
+    presets = _Presets(settings.models_dir, settings.limits)
+    limits = settings.limits
+    app = FastAPI(
+        title="Grasp Explorer API",
+        version=__version__,
+        description=(
+            "Force decomposition in whole-limb manipulation (Bicchi 1993; Prattichizzo & Bicchi 1996): "
+            "t = -G_K^R w + E y + P z. Models in the version 1 format (see the README). Errors: 422 "
+            "with a list of problems naming their fields, or a plain message for physically impossible "
+            f"systems; 413 for bodies over {settings.max_body_bytes} bytes."
+        ),
+    )
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    app.state.settings = settings
+    app.state.presets = presets
+
+    @app.exception_handler(RequestValidationError)
+    async def _invalid(_: Request, exc: RequestValidationError) -> JSONResponse:
+        detail = [{"loc": list(e.get("loc", ())), "msg": str(e.get("msg", "")), "type": str(e.get("type", ""))}
+                  for e in exc.errors()]
+        return JSONResponse(status_code=422, content={"detail": detail})
+
+    @app.exception_handler(PhysicsError)
+    async def _impossible(_: Request, exc: PhysicsError) -> JSONResponse:
+        return JSONResponse(status_code=422, content={"detail": str(exc)})
+
+    @app.get("/", include_in_schema=False)
+    def index() -> RedirectResponse:
+        return RedirectResponse("/docs")
+
+    @app.get("/api/health", response_model=Health, tags=["service"])
+    def health() -> dict:
+        """Liveness: the service answers and has its presets."""
+        return {"status": "ok", "version": __version__, "presets": len(presets.raw)}
+
+    @app.get("/api/models", response_model=list[PresetSummary], tags=["models"])
+    def list_models() -> list[PresetSummary]:
+        """The preset models: id, name, source, a one-line summary and the dimensions."""
+        return presets.summaries
+
+    @app.get("/api/models/{model_id}", tags=["models"],
+             responses={200: {"description": "The model file (version 1 format)",
+                              "content": {"application/json": {"schema": {"type": "object"}}}},
+                        404: {"description": "No such preset", "content": {"application/json": {"schema": {
+                            "type": "object", "properties": {"detail": {"type": "string"}}}}}}})
+    def get_model(model_id: str) -> JSONResponse:
+        """One preset's model file. Only the ids listed by ``GET /api/models`` exist."""
+        if model_id not in presets.raw:
+            raise HTTPException(status_code=404, detail=f"no preset {model_id!r}")
+        return JSONResponse(presets.raw[model_id])
+
+    @app.post("/api/decompose", response_class=Response, responses=_ok(DecompositionOut), tags=["analysis"])
+    def post_decompose(
+        body: DecomposeRequest = Body(openapi_examples=_examples(presets, {})),
+    ) -> Response:
+        """The Decomposition JSON of a system (keys as in the README)."""
+        try:
+            system = _resolve(body, presets, limits)
+        except ModelError as err:
+            raise RequestValidationError(_problems(err, ("body",))) from None
+        dec = decompose(system, rtol=body.rtol or DEFAULT_RTOL)
+        return _json(dec.to_dict(extras=body.extras))  # decompose() checked it is finite
+
+    @app.post("/api/command", response_class=Response, responses=_ok(ResponseOut), tags=["analysis"])
+    def post_command(
+        body: CommandRequest = Body(openapi_examples=_examples(presets, {"y": None})),
+    ) -> Response:
+        """What a command does: from ``y`` (or an ``active_force``, projected onto R(E)) to Δq, Δu and t
+        (eq. 26, 31); or, with ``dq``, the forward map (eq. 22-23)."""
+        try:
+            system = _resolve(body, presets, limits)
+            dec = decompose(system, rtol=body.rtol or DEFAULT_RTOL)
+            chosen = [name for name in ("y", "active_force", "dq") if getattr(body, name) is not None]
+            if len(chosen) > 1:
+                raise ModelError.single((), f"give one of 'y', 'active_force' or 'dq', not {' and '.join(chosen)}")
+            residual = None
+            if body.dq is not None:
+                if body.z is not None:
+                    raise ModelError.single(("z",), "'z' goes with 'y' or 'active_force', not with 'dq'")
+                resp = respond(system, body.dq, wrench=body.wrench, decomposition=dec)
+            else:
+                if body.active_force is not None:
+                    f = np.asarray(body.active_force, dtype=float)
+                    if f.size != dec.dims["t"]:
+                        raise ModelError.single(("active_force",), f"must have {dec.dims['t']} entries, got {f.size}")
+                    y = dec.E.T @ f  # E is orthonormal: the orthogonal projection onto R(E)
+                    residual = f - dec.E @ y
+                else:
+                    y = body.y if body.y is not None else np.zeros(dec.dims["e"])
+                resp = command(system, dec, y, z=body.z, wrench=body.wrench)
+        except ModelError as err:
+            raise RequestValidationError(_problems(err, ("body",))) from None
+        doc = resp.to_dict()
+        if residual is not None:
+            doc["active_force_residual"] = residual.tolist()
+            norm, total = float(np.linalg.norm(residual)), float(np.linalg.norm(body.active_force))
+            if norm > 1e-9 * max(total, 1e-300):
+                doc["warnings"].append(
+                    f"projected: active_force has a part of norm {norm:.3g} (of {total:.3g}) outside R(E), "
+                    "which no joint command can produce; it is reported as active_force_residual")
+        return _json(doc, resp.t, resp.dq, resp.du, resp.tau)
+
+    @app.post("/api/validate", response_model=ValidationOut, responses={413: ERROR_RESPONSES[413]},
+              tags=["models"])
+    def post_validate(
+        body: dict[str, Any] = Body(openapi_examples=_examples(presets, {})),
+    ) -> dict:
+        """Check a model (``{"model": …}``, ``{"matrices": …, "load": …}`` or a bare model) and list every
+        problem found with its field path; ``valid`` is true when it can be decomposed."""
+        if "model" in body:
+            candidate, prefix = body["model"], ["model"]
+            extra = sorted(set(body) - {"model"})
+        else:
+            candidate, prefix, extra = body, [], []
+        errors = [{"loc": [k], "msg": "unexpected field next to 'model'", "type": "extra_forbidden"} for k in extra]
+        try:
+            dec = decompose(_load(candidate, limits, tuple(prefix)))
+        except ModelError as err:
+            errors += [{"loc": list(e["loc"]), "msg": e["msg"], "type": e["type"]} for e in err.errors]
+            return {"valid": False, "errors": errors, "warnings": []}
+        except PhysicsError as err:
+            errors.append({"loc": prefix + err.field.split("."), "msg": err.msg, "type": "physics"})
+            return {"valid": False, "errors": errors, "warnings": []}
+        return {"valid": not errors, "errors": errors, "warnings": dec.warnings, "dims": dec.dims}
+
+    return app
