@@ -19,7 +19,7 @@ import numpy as np
 import orjson
 from fastapi import Body, FastAPI, HTTPException, Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse, RedirectResponse, Response
+from fastapi.responses import JSONResponse, Response
 
 from ..engine import Limits, Model, ModelError, PhysicsError, command, decompose, load_model, respond
 from ..engine.linalg import DEFAULT_RTOL
@@ -167,10 +167,6 @@ def create_app(settings: ApiSettings = ApiSettings()) -> FastAPI:
     @app.exception_handler(PhysicsError)
     async def _impossible(_: Request, exc: PhysicsError) -> JSONResponse:
         return JSONResponse(status_code=422, content={"detail": str(exc)})
-
-    @app.get("/", include_in_schema=False)
-    def index() -> RedirectResponse:
-        return RedirectResponse("/docs")
 
     @app.get("/api/health", response_model=Health, tags=["service"])
     def health() -> dict:

@@ -1,0 +1,605 @@
+"""The Viser explorer: every browser tab gets its own session, scene and panel.
+
+:class:`Explorer` owns the Viser server (on an internal loopback port; the web
+process relays it, see :mod:`frontend.web`).  Each connecting tab gets a
+:class:`Tab`: a :class:`~frontend.session.Session` (its model, sliders and
+undo history), the 3-D scene drawn in ``client.scene`` and the panel in
+``client.gui``.  Closing the tab drops all of it.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+import threading
+import time
+from typing import Optional
+
+import numpy as np
+import viser
+
+from server.presets import DEFAULT_MODEL, preset_ids
+
+from .geometry import friction_cone, link_frames, pick_surface, rotation_vector, shape_mesh, wxyz
+from .session import Session
+
+COLORS = {
+    "t": (220, 40, 40), "t_p": (40, 90, 220), "E": (20, 160, 60), "P": (200, 120, 0),
+    "torque": (150, 40, 190), "link": (70, 110, 200), "fixed": (120, 120, 120), "joint": (240, 140, 20),
+    "object": (180, 200, 220), "inside": (40, 190, 70), "outside": (225, 50, 50), "normal": (90, 90, 90),
+}
+FAMILIES = (("t_p", "load share t_p"), ("t", "total force t"), ("E", "active basis E"), ("P", "preload basis P"))
+FRAMES = 48
+FRAME_DT = 1 / 30
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Explorer:
+    """The Viser server and its tabs."""
+
+    def __init__(self, port: Optional[int] = None) -> None:
+        self.server = viser.ViserServer(host="127.0.0.1", port=port or free_port(), verbose=False)
+        self.server.gui.configure_theme(control_width="large", show_logo=False)
+        self.tabs: dict[int, Tab] = {}
+        self._lock = threading.Lock()
+        self.server.on_client_connect(self._connect)
+        self.server.on_client_disconnect(self._disconnect)
+
+    @property
+    def port(self) -> int:
+        return self.server.get_port()
+
+    def _connect(self, client: viser.ClientHandle) -> None:
+        tab = Tab(client)
+        with self._lock:
+            self.tabs[client.client_id] = tab
+
+    def _disconnect(self, client: viser.ClientHandle) -> None:
+        with self._lock:
+            tab = self.tabs.pop(client.client_id, None)
+        if tab is not None:
+            tab.close()
+
+    def stop(self) -> None:
+        self.server.stop()
+
+
+class Tab:
+    """One browser tab: session + scene + panel."""
+
+    def __init__(self, client: viser.ClientHandle) -> None:
+        self.client = client
+        self.session = Session.from_preset(DEFAULT_MODEL)
+        self.lock = threading.RLock()
+        self.closed = False
+        self.mesh = None
+        self.scale = 1.0
+        self.k = 1.0
+        self.arrow_gain = 1.0
+        self.anim_thread: Optional[threading.Thread] = None
+        self.sliders: list = []
+        self.selected_contact: Optional[str] = None
+        self.selected_joint: Optional[str] = None
+        self.gizmo = None
+        self._building_panel = False
+        self._build_panel()
+        self.redraw(full=True, camera=True, rebuild_sliders=True)
+
+    def close(self) -> None:
+        self.closed = True
+
+    # ================================================================= panel
+    def _build_panel(self) -> None:
+        gui = self.client.gui
+        gui.add_markdown("## Grasp Explorer\nForce decomposition in whole-limb manipulation: "
+                         "**t = −G_K^R w + E y + P z**")
+        self.preset = gui.add_dropdown("Preset", preset_ids(), initial_value=DEFAULT_MODEL)
+        self.preset.on_update(lambda _: self._do(lambda: self.session.load_preset(self.preset.value), camera=True))
+        self.error_md = gui.add_markdown("", visible=False)
+        self.analysis_md = gui.add_markdown("")
+        tabs = gui.add_tab_group()
+        with tabs.add_tab("Explore"):
+            self.lesson_folder = gui.add_folder("Lesson", expand_by_default=True)
+            with self.lesson_folder:
+                self.lesson_md = gui.add_markdown("")
+            self.y_folder = gui.add_folder("Active internal forces y")
+            self.z_folder = gui.add_folder("Preload forces z", expand_by_default=False)
+            with gui.add_folder("External wrench w", expand_by_default=False):
+                self.force_in = gui.add_vector3("Force (fx, fy, fz)", (0.0, 0.0, 0.0), step=0.1)
+                self.moment_in = gui.add_vector3("Moment (mx, my, mz)", (0.0, 0.0, 0.0), step=1.0)
+                self.force_in.on_update(lambda _: self._wrench_changed())
+                self.moment_in.on_update(lambda _: self._wrench_changed())
+            with gui.add_folder("Arrows"):
+                self.show = {}
+                for key, label in FAMILIES:
+                    self.show[key] = gui.add_checkbox(f"Show {label}", initial_value=key in ("t",))
+                    self.show[key].on_update(lambda _: self._redraw_forces())
+                self.basis_pick = gui.add_dropdown("Basis vector", ["all"], initial_value="all")
+                self.basis_pick.on_update(lambda _: self._redraw_forces())
+                self.gain = gui.add_slider("Arrow scale", min=0.1, max=5.0, step=0.1, initial_value=1.0)
+                self.gain.on_update(lambda _: self._redraw_forces())
+                self.legend_md = gui.add_markdown("")
+            self.table_md = gui.add_markdown("")
+        with tabs.add_tab("Animate"):
+            self.play = gui.add_button("Play Δq/Δu")
+            self.play.on_click(lambda _: self._play())
+            self.magnify = gui.add_slider("Magnification", min=1.0, max=500.0, step=1.0, initial_value=50.0)
+            self.motion_kind = gui.add_dropdown("Joint motion", ["set-point Δq", "actual Δq − C_q Jᵀ E y"],
+                                                initial_value="set-point Δq")
+            self.anim_md = gui.add_markdown("")
+        with tabs.add_tab("Build"):
+            self.undo_btn = gui.add_button("Undo last edit")
+            self.undo_btn.on_click(lambda _: self._do(self.session.undo))
+            with gui.add_folder("Contacts"):
+                self.click_add = gui.add_checkbox("Add contact on click", initial_value=False)
+                self.new_model = gui.add_dropdown("New contact model",
+                                                  ["hard_finger", "soft_finger", "frictionless", "complete"],
+                                                  initial_value="hard_finger")
+                self.new_link = gui.add_dropdown("New contact link", ["ground"], initial_value="ground")
+                self.contact_pick = gui.add_dropdown("Selected contact", ["(none)"], initial_value="(none)")
+                self.contact_pick.on_update(lambda _: self._select_contact())
+                self.contact_model = gui.add_dropdown("Contact model",
+                                                      ["hard_finger", "soft_finger", "frictionless", "complete"])
+                self.contact_model.on_update(lambda _: self._contact_field("model", self.contact_model.value))
+                self.contact_link = gui.add_dropdown("Contact link", ["ground"])
+                self.contact_link.on_update(lambda _: self._contact_field("link", self.contact_link.value))
+                self.contact_pos = gui.add_vector3("Contact position", (0.0, 0.0, 0.0), step=1.0)
+                self.contact_pos.on_update(lambda _: self._contact_field("position", list(self.contact_pos.value)))
+                self.contact_normal = gui.add_vector3("Contact normal", (0.0, 0.0, 1.0), step=0.1)
+                self.contact_normal.on_update(lambda _: self._contact_field("normal", list(self.contact_normal.value)))
+                self.del_contact = gui.add_button("Delete contact")
+                self.del_contact.on_click(lambda _: self._selected_contact_do(self.session.delete_contact))
+            with gui.add_folder("Joints", expand_by_default=False):
+                self.joint_pick = gui.add_dropdown("Selected joint", ["(none)"], initial_value="(none)")
+                self.joint_pick.on_update(lambda _: self._select_joint())
+                self.joint_parent = gui.add_dropdown("Joint parent", ["ground"])
+                self.joint_parent.on_update(lambda _: self._joint_field("parent", self.joint_parent.value))
+                self.joint_origin = gui.add_vector3("Joint origin", (0.0, 0.0, 0.0), step=1.0)
+                self.joint_origin.on_update(lambda _: self._joint_field("origin", list(self.joint_origin.value)))
+                self.joint_axis = gui.add_vector3("Joint axis", (1.0, 0.0, 0.0), step=0.1)
+                self.joint_axis.on_update(lambda _: self._joint_field("axis", list(self.joint_axis.value)))
+                self.del_joint = gui.add_button("Delete joint")
+                self.del_joint.on_click(lambda _: self._selected_joint_do(self.session.delete_joint))
+                self.add_joint_btn = gui.add_button("Add joint (child of the joint parent)")
+                self.add_joint_btn.on_click(lambda _: self._add_joint())
+            with gui.add_folder("Links", expand_by_default=False):
+                self.link_name = gui.add_text("New fixed link", "palm2")
+                self.add_link_btn = gui.add_button("Add fixed link")
+                self.add_link_btn.on_click(lambda _: self._do(lambda: self.session.add_link(self.link_name.value)))
+                self.link_pick = gui.add_dropdown("Fixed link to delete", ["(none)"], initial_value="(none)")
+                self.del_link = gui.add_button("Delete link")
+                self.del_link.on_click(lambda _: self._do(lambda: self.session.delete_link(self.link_pick.value)))
+            with gui.add_folder("Files", expand_by_default=False):
+                self.upload = gui.add_upload_button("Upload model JSON", mime_type="application/json")
+                self.upload.on_upload(lambda _: self._upload())
+                self.download = gui.add_button("Download model JSON")
+                self.download.on_click(lambda _: self._download())
+        self.client.scene.on_pointer_event("click")(self._scene_click)
+
+    # ------------------------------------------------------------- handlers
+    def _do(self, action, camera: bool = False) -> None:
+        """Run an edit; redraw on success, show the engine's message otherwise."""
+        with self.lock:
+            result = action()
+            if result is False and self.session.error:
+                self._show_error(self.session.error)
+                return
+            self._show_error(None)
+            self.redraw(full=True, camera=camera, rebuild_sliders=True)
+
+    def _show_error(self, text: Optional[str]) -> None:
+        if text:
+            self.error_md.content = (f"**⚠ Invalid edit — nothing was changed.**\n\n{text}\n\n"
+                                     "The picture shows the last valid system; use *Undo* to step back.")
+            self.error_md.visible = True
+        else:
+            self.error_md.visible = False
+
+    def _wrench_changed(self) -> None:
+        with self.lock:
+            self.session.wrench = np.array(list(self.force_in.value) + list(self.moment_in.value))
+            self._redraw_forces()
+
+    def _slider_changed(self, kind: str, k: int, value: float) -> None:
+        with self.lock:
+            vec = self.session.y if kind == "y" else self.session.z
+            if k < vec.size:
+                vec[k] = value
+            self._redraw_forces()
+
+    def _upload(self) -> None:
+        f = self.upload.value
+        try:
+            model = json.loads(f.content.decode("utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            self._show_error(f"{f.name}: not a JSON file ({exc})")
+            return
+        if not isinstance(model, dict):
+            self._show_error(f"{f.name}: a model must be a JSON object")
+            return
+        self._do(lambda: self.session.load_model_dict(model), camera=True)
+
+    def _download(self) -> None:
+        name = (self.session.preset or self.session.model.get("name") or "model").replace(" ", "_")
+        self.client.send_file_download(f"{name}.json", json.dumps(self.session.model, indent=2).encode())
+
+    def _scene_click(self, event) -> None:
+        if not self.click_add.value or self.mesh is None:
+            return
+        hit = pick_surface(self.mesh, np.asarray(event.ray_origin) / self.k, event.ray_direction)
+        if hit is None:
+            return
+        point, normal = hit
+        self._do(lambda: self.session.add_contact(point, normal, self.new_link.value, self.new_model.value))
+
+    def _select_contact(self) -> None:
+        name = self.contact_pick.value
+        self.selected_contact = None if name == "(none)" else name
+        self._sync_contact_fields()
+        self._draw_gizmo()
+
+    def _sync_contact_fields(self) -> None:
+        c = next((c for c in self.session.model.get("contacts", []) if c["name"] == self.selected_contact), None)
+        if c is None:
+            return
+        self._building_panel = True
+        try:
+            self.contact_model.value = c["model"]
+            self.contact_link.value = c["link"]
+            self.contact_pos.value = tuple(c["position"])
+            self.contact_normal.value = tuple(c["normal"])
+        finally:
+            self._building_panel = False
+
+    def _contact_field(self, key: str, value) -> None:
+        if self._building_panel or self.selected_contact is None:
+            return
+        current = next((c for c in self.session.model["contacts"] if c["name"] == self.selected_contact), None)
+        if current is None or current.get(key) == value:
+            return
+        self._do(lambda: self.session.update_contact(self.selected_contact, **{key: value}))
+
+    def _selected_contact_do(self, action) -> None:
+        if self.selected_contact is not None:
+            name, self.selected_contact = self.selected_contact, None
+            self._do(lambda: action(name))
+
+    def _select_joint(self) -> None:
+        name = self.joint_pick.value
+        self.selected_joint = None if name == "(none)" else name
+        j = next((j for j in self.session.model.get("joints", []) if j["name"] == self.selected_joint), None)
+        if j is not None:
+            self._building_panel = True
+            try:
+                self.joint_parent.value = j["parent"]
+                self.joint_origin.value = tuple(j.get("origin", [0, 0, 0]))
+                self.joint_axis.value = tuple(j["axis"])
+            finally:
+                self._building_panel = False
+        self._draw_gizmo()
+
+    def _joint_field(self, key: str, value) -> None:
+        if self._building_panel or self.selected_joint is None:
+            return
+        current = next((j for j in self.session.model["joints"] if j["name"] == self.selected_joint), None)
+        if current is None or current.get(key) == value:
+            return
+        self._do(lambda: self.session.update_joint(self.selected_joint, **{key: value}))
+
+    def _selected_joint_do(self, action) -> None:
+        if self.selected_joint is not None:
+            name, self.selected_joint = self.selected_joint, None
+            self._do(lambda: action(name))
+
+    def _add_joint(self) -> None:
+        parent = self.joint_parent.value
+        existing = set(self.session.link_names())
+        child = next(f"link{k}" for k in range(1, 10_000) if f"link{k}" not in existing)
+        origin = self.mesh.bounds[0] - 0.2 * self.scale if self.mesh is not None else np.zeros(3)
+        self._do(lambda: self.session.add_joint(parent, child, origin, (1.0, 0.0, 0.0)))
+
+    def _draw_gizmo(self) -> None:
+        scene = self.client.scene
+        if self.gizmo is not None:
+            self.gizmo.remove()
+            self.gizmo = None
+        target = None
+        if self.selected_contact is not None:
+            c = next((c for c in self.session.model["contacts"] if c["name"] == self.selected_contact), None)
+            if c is not None:
+                target = ("contact", c["name"], np.asarray(c["position"], float))
+        elif self.selected_joint is not None:
+            j = next((j for j in self.session.model["joints"] if j["name"] == self.selected_joint), None)
+            if j is not None:
+                target = ("joint", j["name"], np.asarray(j.get("origin", [0, 0, 0]), float))
+        if target is None:
+            return
+        kind, name, pos = target
+        self.gizmo = scene.add_transform_controls(f"/world/gizmo/{name}", scale=2 * self.scale,
+                                                  position=tuple(self.k * pos),
+                                                  disable_rotations=True, depth_test=False)
+
+        @self.gizmo.on_drag_end
+        def _(_event) -> None:
+            new = [float(v) / self.k for v in self.gizmo.position]
+            if kind == "contact":
+                self._do(lambda: self.session.update_contact(name, position=new))
+            else:
+                self._do(lambda: self.session.update_joint(name, origin=new))
+
+    # ================================================================= scene
+    def redraw(self, full: bool = False, camera: bool = False, rebuild_sliders: bool = False) -> None:
+        with self.lock, self.client.atomic():
+            if full:
+                self._refresh_panel(rebuild_sliders)
+                self._draw_static(camera)
+            self._redraw_forces()
+
+    def _refresh_panel(self, rebuild_sliders: bool) -> None:
+        s = self.session
+        d = s.dims
+        props = s.decomposition.properties
+        units = s.system.units
+        yes = ", ".join(k for k, v in props.items() if v) or "—"
+        warnings = "\n".join(f"- {w}" for w in s.decomposition.warnings) or "none"
+        self.analysis_md.content = (
+            f"**{s.system.name}**  \n"
+            f"dims: t={d['t']} q={d['q']} h={d['h']} e={d['e']} p={d['p']}  \n"
+            f"properties: {yes}  \nunits: {units['length']}, {units['force']}  \n"
+            f"<details><summary>warnings</summary>\n\n{warnings}\n\n</details>")
+        self.lesson_md.content = s.model.get("lesson") or "(this model has no lesson)"
+        self.legend_md.content = (
+            "Arrows end at the contact they act on (forces on the object).  \n"
+            "<span style='color:#dc2828'>■</span> total t = t_p + E y + P z · "
+            "<span style='color:#285adc'>■</span> load share t_p · "
+            "<span style='color:#14a03c'>■</span> E basis · <span style='color:#c87800'>■</span> P basis · "
+            "<span style='color:#9628be'>■</span> contact torques (thin) · cones: "
+            "<span style='color:#28be46'>■</span> inside, <span style='color:#e13232'>■</span> outside / pulling")
+        self._building_panel = True
+        try:
+            if s.preset is not None and self.preset.value != s.preset:
+                self.preset.value = s.preset
+            links = s.link_names()
+            self.new_link.options = links
+            self.contact_link.options = links
+            self.joint_parent.options = links
+            contacts = ["(none)"] + s.contact_names()
+            self.contact_pick.options = contacts
+            if self.selected_contact not in contacts:
+                self.selected_contact = None
+                self.contact_pick.value = "(none)"
+            joints = ["(none)"] + s.joint_names()
+            self.joint_pick.options = joints
+            if self.selected_joint not in joints:
+                self.selected_joint = None
+                self.joint_pick.value = "(none)"
+            self.link_pick.options = ["(none)"] + [l["name"] for l in s.model.get("links", [])]
+            basis = ["all"] + [f"E{k + 1}" for k in range(d["e"])] + [f"P{k + 1}" for k in range(d["p"])]
+            self.basis_pick.options = basis
+            if self.basis_pick.value not in basis:
+                self.basis_pick.value = "all"
+            w = s.system.wrench if s.wrench is None else s.wrench
+            self.force_in.value = tuple(float(v) for v in w[:3])
+            self.moment_in.value = tuple(float(v) for v in w[3:6])
+        finally:
+            self._building_panel = False
+        self._sync_contact_fields()
+        if rebuild_sliders:
+            self._rebuild_sliders()
+
+    def _rebuild_sliders(self) -> None:
+        for handle in self.sliders:
+            handle.remove()
+        self.sliders = []
+        s = self.session
+        dec = s.decomposition
+        span = max(5.0 * float(np.abs(dec.t_p).max(initial=0.0)), 1.0)
+        for kind, folder, vec, labels in (("y", self.y_folder, s.y, dec.basis_labels("E")),
+                                          ("z", self.z_folder, s.z, dec.basis_labels("P"))):
+            with folder:
+                if vec.size == 0:
+                    self.sliders.append(self.client.gui.add_markdown(
+                        "none: " + ("the joints cannot change any internal force" if kind == "y"
+                                    else "every internal force is active")))
+                for k in range(vec.size):
+                    sl = self.client.gui.add_slider(f"{kind}{k + 1} ({labels[k]})", min=-span, max=span,
+                                                    step=span / 500, initial_value=float(vec[k]))
+                    sl.on_update(lambda ev, kind=kind, k=k: self._slider_changed(kind, k, float(ev.target.value)))
+                    self.sliders.append(sl)
+
+    def _draw_static(self, camera: bool) -> None:
+        s, scene = self.session, self.client.scene
+        geo = s.system.geometry
+        scene.reset()
+        self.gizmo = None
+        self.mesh = shape_mesh(s.model.get("object"), geo.contact_positions)
+        pts = np.vstack([self.mesh.vertices, geo.contact_positions, geo.joint_origins.reshape(-1, 3)])
+        lo, hi = pts.min(0), pts.max(0)
+        extent = float(np.linalg.norm(hi - lo)) or 1.0
+        # The scene is drawn in display units, k per model length unit, so that it is about
+        # 2 units across whatever the model's length unit; glyphs are a tenth of that.
+        self.k = 2.0 / extent
+        self.scale = 0.2
+        k = self.k
+        obj = scene.add_mesh_simple("/world/object", (k * self.mesh.vertices).astype(np.float32),
+                                    self.mesh.faces.astype(np.uint32), color=COLORS["object"], opacity=0.55)
+        obj.on_click(self._scene_click)
+        self.obj_handle = obj
+        r = 0.12 * self.scale
+        self.contact_handles = {}
+        for i, c in enumerate(s.model["contacts"]):
+            fixed = not geo.contact_joints[i]
+            h = scene.add_icosphere(f"/world/contacts/{c['name']}", radius=r, color=COLORS["fixed" if fixed else "link"],
+                                    position=tuple(k * geo.contact_positions[i]))
+            self.contact_handles[c["name"]] = h
+            scene.add_label(f"/world/contacts/{c['name']}/label", c["name"], position=(0.0, 0.0, 1.6 * r))
+        normals = np.stack([k * geo.contact_positions, k * geo.contact_positions + 0.6 * self.scale * geo.contact_normals], 1)
+        scene.add_arrows("/world/normals", normals.astype(np.float32), COLORS["normal"], shaft_radius=0.012 * self.scale,
+                         head_radius=0.03 * self.scale, head_length=0.08 * self.scale)
+        self._draw_mechanism(np.zeros(len(s.model.get("joints", []))), np.zeros(6))
+        if camera:
+            center = 0.5 * (lo + hi) * self.k
+            # Look along the direction in which the system is thinnest (face-on for the planar
+            # §7 systems), tilted a little so depth still shows.
+            spread = pts - pts.mean(0)
+            thin = np.linalg.svd(spread, full_matrices=False)[2][-1]
+            if thin @ np.array([1.0, -0.7, 0.5]) < 0:
+                thin = -thin
+            up = np.array([0.0, 0.0, 1.0])
+            view = thin + 0.35 * np.cross(up, thin) + 0.3 * up
+            view /= np.linalg.norm(view)
+            # Position first: viser keeps the view direction when the position changes.
+            self.client.camera.position = tuple(center + 2.4 * view)
+            self.client.camera.look_at = tuple(center)
+            self.client.camera.up_direction = tuple(up)
+
+    def _draw_mechanism(self, dq: np.ndarray, du: np.ndarray) -> None:
+        """Links, joints and fixed links after the joint motion ``dq`` (and the object after ``du``)."""
+        s, scene = self.session, self.client.scene
+        geo = s.system.geometry
+        frames = link_frames(s.model, dq)
+        joints = s.model.get("joints", [])
+
+        k = self.k
+
+        def moved(link: str, x: np.ndarray) -> np.ndarray:
+            """Where point ``x`` of ``link`` is after the motion, in display units."""
+            R, p = frames.get(link, (np.eye(3), np.zeros(3)))
+            return k * (R @ x + p)
+
+        segs, colors, fixed_pts = [], [], {}
+        for j, joint in enumerate(joints):
+            o = moved(joint["parent"], geo.joint_origins[j])
+            for i, link in enumerate(geo.contact_links):
+                if link == joint["child"]:
+                    segs.append([o, moved(link, geo.contact_positions[i])])
+                    colors.append(COLORS["link"])
+            for jj, other in enumerate(joints):
+                if other["parent"] == joint["child"]:
+                    segs.append([o, moved(joint["child"], geo.joint_origins[jj])])
+                    colors.append(COLORS["link"])
+        for i, link in enumerate(geo.contact_links):
+            if link in geo.fixed_links:
+                fixed_pts.setdefault(link, []).append(k * geo.contact_positions[i])
+        for j, joint in enumerate(joints):
+            if joint["parent"] in geo.fixed_links:
+                fixed_pts.setdefault(joint["parent"], []).append(k * geo.joint_origins[j])
+        if segs:
+            scene.add_line_segments("/world/links", np.array(segs, dtype=np.float32),
+                                    np.repeat(np.array(colors, dtype=np.uint8)[:, None, :], 2, axis=1),
+                                    thickness=0.06 * self.scale)
+        for link, pts in fixed_pts.items():
+            pts = np.array(pts)
+            centroid = pts.mean(0)
+            scene.add_box(f"/world/fixed/{link}", color=COLORS["fixed"], dimensions=(0.5 * self.scale,) * 3,
+                          position=tuple(centroid))
+            scene.add_label(f"/world/fixed/{link}/label", f"{link} (fixed)", position=(0.0, 0.0, 0.5 * self.scale))
+            scene.add_line_segments(f"/world/fixed_arms/{link}", np.array([[centroid, p] for p in pts], dtype=np.float32),
+                                    COLORS["fixed"], thickness=0.1 * self.scale)
+        if joints:
+            starts = np.array([moved(jt["parent"], geo.joint_origins[j]) for j, jt in enumerate(joints)])
+            axes = np.array([frames.get(jt["parent"], (np.eye(3), None))[0] @ geo.joint_axes[j]
+                             for j, jt in enumerate(joints)])
+            pts = np.stack([starts - 0.5 * self.scale * axes, starts + 0.5 * self.scale * axes], 1)
+            scene.add_arrows("/world/joints", pts.astype(np.float32), COLORS["joint"], shaft_radius=0.03 * self.scale,
+                             head_radius=0.07 * self.scale, head_length=0.12 * self.scale)
+            for j, jt in enumerate(joints):
+                scene.add_label(f"/world/joint_labels/{jt['name']}", jt["name"], position=tuple(starts[j]))
+        for i, c in enumerate(s.model["contacts"]):
+            h = self.contact_handles.get(c["name"])
+            if h is not None:
+                h.position = tuple(moved(geo.contact_links[i], geo.contact_positions[i]))
+        R = rotation_vector(du[3:6])
+        self.obj_handle.wxyz = wxyz(R)
+        self.obj_handle.position = tuple(k * du[:3])
+
+    def _redraw_forces(self) -> None:
+        if self._building_panel:
+            return
+        with self.lock:
+            s, scene = self.session, self.client.scene
+            dec = s.decomposition
+            geo = s.system.geometry
+            resp = s.response()
+            families = {"t": [resp.t], "t_p": [-dec.GKR @ (s.system.wrench if s.wrench is None else s.wrench)]}
+            pick = self.basis_pick.value
+            families["E"] = [dec.E[:, k] for k in range(dec.E.shape[1]) if pick in ("all", f"E{k + 1}")]
+            families["P"] = [dec.P[:, k] for k in range(dec.P.shape[1]) if pick in ("all", f"P{k + 1}")]
+            peak = max(float(np.abs(resp.t).max(initial=0.0)), float(np.abs(families["t_p"][0]).max(initial=0.0)),
+                       1e-12)
+            unit = 2.0 * self.scale / peak * float(self.gain.value)
+            for key, _label in FAMILIES:
+                force_pts, torque_pts = [], []
+                if self.show[key].value:
+                    for vec in families[key]:
+                        gain = unit if key in ("t", "t_p") else 2.0 * self.scale * float(self.gain.value)
+                        for i, c in enumerate(s.model["contacts"]):
+                            f, m = _wrench(s, vec, c["name"], geo.contact_normals[i])
+                            p = self.k * geo.contact_positions[i]
+                            if np.linalg.norm(f) > 1e-12 * peak:
+                                force_pts.append([p - gain * f, p])
+                            if np.linalg.norm(m) > 1e-12 * peak:
+                                torque_pts.append([p, p + gain * m * self.k])
+                self._arrows(f"/forces/{key}", force_pts, COLORS[key], 0.035)
+                self._arrows(f"/torques/{key}", torque_pts, COLORS["torque"], 0.015)
+            rows = s.contact_rows(resp.t)
+            for i, c in enumerate(s.model["contacts"]):
+                mu = c.get("friction")
+                if c["model"] == "frictionless" or mu is None:
+                    continue
+                verts, faces = friction_cone(self.k * geo.contact_positions[i], geo.contact_normals[i], float(mu),
+                                             0.9 * self.scale)
+                scene.add_mesh_simple(f"/world/cones/{c['name']}", verts, faces,
+                                      color=COLORS["inside" if rows[i].inside else "outside"], opacity=0.35)
+            self._table(rows, resp)
+
+    def _arrows(self, name: str, pts: list, color, shaft: float) -> None:
+        scene = self.client.scene
+        if not pts:
+            scene.add_arrows(name, np.zeros((0, 2, 3), np.float32), color, visible=False)
+            return
+        scene.add_arrows(name, np.array(pts, dtype=np.float32), color, shaft_radius=shaft * self.scale,
+                         head_radius=2.5 * shaft * self.scale, head_length=5 * shaft * self.scale)
+
+    def _table(self, rows, resp) -> None:
+        f, length = self.session.system.units["force"], self.session.system.units["length"]
+        lines = [f"**Contact forces** ({f}; torques {f}·{length}; margin: angle to the cone, rad)", "",
+                 "| contact | model | normal | tangential | torque | margin | ok |", "|---|---|---|---|---|---|---|"]
+        for r in rows:
+            lines.append(f"| {r.name} | {r.model} | {r.normal_force:.4g} | {r.tangential_force:.4g} | "
+                         f"{r.torque:.3g} | {r.margin:.3g} | {'✓' if r.inside else '✗'} |")
+        self.table_md.content = "\n".join(lines)
+        dq = ", ".join(f"{v:.3g}" for v in resp.dq)
+        du = ", ".join(f"{v:.3g}" for v in resp.du)
+        self.anim_md.content = f"Δq (set-point) = ({dq})  \nΔu = ({du})"
+
+    # ============================================================= animation
+    def _play(self) -> None:
+        if self.anim_thread is not None and self.anim_thread.is_alive():
+            return
+        self.anim_thread = threading.Thread(target=self._animate, daemon=True)
+        self.anim_thread.start()
+
+    def _animate(self) -> None:
+        with self.lock:
+            resp = self.session.response()
+            dq = resp.dq if self.motion_kind.value.startswith("set-point") or resp.dq_actual is None else resp.dq_actual
+            du = resp.du
+            gain = float(self.magnify.value)
+        for k in range(FRAMES + 1):
+            if self.closed:
+                return
+            s = gain * np.sin(np.pi * k / FRAMES)
+            with self.lock, self.client.atomic():
+                self._draw_mechanism(s * dq, s * du)
+            time.sleep(FRAME_DT)
+
+
+def _wrench(session: Session, vec: np.ndarray, contact: str, normal: np.ndarray):
+    from .session import contact_wrench
+    return contact_wrench(session.system.layout, vec, contact, normal)

@@ -1,0 +1,268 @@
+"""One browser tab's state: its model, its decomposition, its sliders, its undo history.
+
+Pure Python on top of :mod:`server.engine` (no viser here), so every edit a user
+can make in the explorer is a method that can be tested on its own.  An edit
+that makes the model invalid leaves the last valid state in place and reports
+the engine's message; :meth:`Session.undo` steps back through valid states.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Any, Optional
+
+import numpy as np
+
+from server.engine import Decomposition, ModelError, PhysicsError, Response, command, decompose, load_model
+from server.engine.errors import format_loc
+from server.engine.model import CONTACT_MODELS
+from server.presets import DEFAULT_MODEL, preset_ids, preset_path
+
+#: How many valid states ``undo`` can step back through.
+UNDO_DEPTH = 50
+#: Compliance given to contacts added in the explorer (the paper's §7 values).
+DEFAULT_COMPLIANCE = {"force": 0.05, "torque": 0.01}
+DEFAULT_FRICTION = 0.5
+
+
+def _error_text(exc: Exception) -> str:
+    if isinstance(exc, ModelError):
+        return "; ".join(f"{format_loc(e['loc'])}: {e['msg']}" for e in exc.errors)
+    return str(exc)
+
+
+@dataclass
+class ContactRow:
+    """One line of the contact-force table."""
+
+    name: str
+    model: str
+    normal_force: float
+    tangential_force: float
+    torque: float
+    #: Angle (rad) from the force to the friction-cone surface: > 0 inside, < 0 outside;
+    #: for a frictionless contact, the normal force itself.
+    margin: float
+    inside: bool
+
+
+@dataclass
+class Session:
+    """The state of one tab (see the module docstring)."""
+
+    model: dict = field(default_factory=dict)
+    preset: Optional[str] = None
+    decomposition: Optional[Decomposition] = None
+    y: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    z: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    wrench: Optional[np.ndarray] = None
+    error: Optional[str] = None
+    history: list[dict] = field(default_factory=list)
+
+    # ----------------------------------------------------------------- loading
+    @classmethod
+    def from_preset(cls, preset_id: str = DEFAULT_MODEL) -> "Session":
+        s = cls()
+        s.load_preset(preset_id)
+        return s
+
+    def load_preset(self, preset_id: str) -> None:
+        if preset_id not in preset_ids():
+            raise KeyError(preset_id)
+        self.load_model_dict(json.loads(preset_path(preset_id).read_text(encoding="utf-8")), preset=preset_id)
+
+    def load_model_dict(self, model: dict, preset: Optional[str] = None) -> bool:
+        """Replace the model (an upload or a preset); ``False`` (and ``error``) if it is invalid."""
+        ok = self._apply(copy.deepcopy(model), remember=self.decomposition is not None)
+        if ok:
+            self.preset = preset
+            self.y = np.zeros(self.dims["e"])
+            self.z = np.zeros(self.dims["p"])
+            self.wrench = None
+        return ok
+
+    def _apply(self, model: dict, remember: bool = True) -> bool:
+        """Make ``model`` current if it decomposes; otherwise keep everything and set ``error``."""
+        try:
+            dec = decompose(load_model(model))
+        except (ModelError, PhysicsError) as exc:
+            self.error = _error_text(exc)
+            return False
+        if dec.system.geometry is None:
+            self.error = ("the explorer draws models with geometry (contacts, joints); this one gives raw "
+                          "matrices — analyse it with the REST API or the CLI")
+            return False
+        if remember and self.model:
+            self.history.append({"model": self.model, "y": self.y, "z": self.z, "preset": self.preset})
+            del self.history[:-UNDO_DEPTH]
+        old_e = self.y
+        self.model, self.decomposition, self.error = model, dec, None
+        e, p = dec.dims["e"], dec.dims["p"]
+        self.y = old_e[:e] if old_e.size >= e else np.concatenate([old_e, np.zeros(e - old_e.size)])
+        self.z = self.z[:p] if self.z.size >= p else np.concatenate([self.z, np.zeros(p - self.z.size)])
+        return True
+
+    def undo(self) -> bool:
+        """Back to the previous valid state (``False`` when there is none)."""
+        if not self.history:
+            return False
+        prev = self.history.pop()
+        self.model = prev["model"]
+        self.decomposition = decompose(load_model(self.model))
+        self.y, self.z, self.preset, self.error = prev["y"], prev["z"], prev["preset"], None
+        return True
+
+    def edit(self, change) -> bool:
+        """Apply ``change(model_copy)`` (a function that edits a dict in place) as one undoable edit."""
+        candidate = copy.deepcopy(self.model)
+        try:
+            change(candidate)
+        except (KeyError, IndexError, ValueError, TypeError) as exc:
+            self.error = f"edit refused: {exc}"
+            return False
+        return self._apply(candidate)
+
+    # ----------------------------------------------------------------- derived
+    @property
+    def system(self):
+        return self.decomposition.system
+
+    @property
+    def dims(self) -> dict[str, int]:
+        return self.decomposition.dims
+
+    def response(self) -> Response:
+        """Contact forces and displacements for the current sliders (eq. 26, 31)."""
+        return command(self.system, self.decomposition, self.y, self.z, self.wrench)
+
+    def link_names(self) -> list[str]:
+        names = ["ground"] + [l["name"] for l in self.model.get("links", [])]
+        names += [j["child"] for j in self.model.get("joints", [])]
+        return list(dict.fromkeys(names))
+
+    def contact_names(self) -> list[str]:
+        return [c["name"] for c in self.model.get("contacts", [])]
+
+    def joint_names(self) -> list[str]:
+        return [j["name"] for j in self.model.get("joints", [])]
+
+    def contact_rows(self, t: Optional[np.ndarray] = None) -> list[ContactRow]:
+        """Per contact: normal and tangential force, torque, friction margin (of ``t``, default current)."""
+        t = self.response().t if t is None else t
+        geo = self.system.geometry
+        rows = []
+        for i, c in enumerate(self.model["contacts"]):
+            f, m = contact_wrench(self.system.layout, t, c["name"], geo.contact_normals[i])
+            n = geo.contact_normals[i]
+            fn = float(f @ n)
+            ft = float(np.linalg.norm(f - fn * n))
+            mn = float(m @ n) if c["model"] == "soft_finger" else float(np.linalg.norm(m))
+            mu = c.get("friction")
+            if c["model"] == "frictionless" or mu is None:
+                margin, inside = fn, fn > 0
+            else:
+                margin = math.atan(mu) - math.atan2(ft, fn)
+                inside = fn > 0 and margin >= 0
+                mu_t = c.get("torsional_friction")
+                if c["model"] == "soft_finger" and mu_t is not None and abs(mn) > mu_t * max(fn, 0.0):
+                    inside = False
+            rows.append(ContactRow(c["name"], c["model"], fn, ft, mn, margin, inside))
+        return rows
+
+    # ------------------------------------------------------------------ edits
+    def add_contact(self, position, normal, link: str, model: str = "hard_finger",
+                    name: Optional[str] = None) -> bool:
+        if model not in CONTACT_MODELS:
+            self.error = f"unknown contact model {model!r}"
+            return False
+        existing = set(self.contact_names())
+        name = name or next(f"c{k}" for k in range(1, 10_000) if f"c{k}" not in existing)
+
+        def change(m):
+            m.setdefault("contacts", []).append({
+                "name": name, "link": link, "position": [float(x) for x in position],
+                "normal": [float(x) for x in normal], "model": model,
+                "compliance": dict(DEFAULT_COMPLIANCE), "friction": DEFAULT_FRICTION,
+            })
+        return self.edit(change)
+
+    def _index(self, kind: str, name: str) -> int:
+        for i, item in enumerate(self.model.get(kind, [])):
+            if item["name"] == name:
+                return i
+        raise KeyError(f"no {kind[:-1]} named {name!r}")
+
+    def update_contact(self, name: str, **fields: Any) -> bool:
+        i = self._index("contacts", name)
+
+        def change(m):
+            for k, v in fields.items():
+                m["contacts"][i][k] = [float(x) for x in v] if k in ("position", "normal") else v
+        return self.edit(change)
+
+    def delete_contact(self, name: str) -> bool:
+        i = self._index("contacts", name)
+        return self.edit(lambda m: m["contacts"].pop(i))
+
+    def add_joint(self, parent: str, child: str, origin, axis, type_: str = "revolute",
+                  stiffness: float = 100.0, name: Optional[str] = None) -> bool:
+        existing = set(self.joint_names())
+        name = name or next(f"j{k}" for k in range(1, 10_000) if f"j{k}" not in existing)
+
+        def change(m):
+            m.setdefault("joints", []).append({
+                "name": name, "type": type_, "axis": [float(x) for x in axis],
+                "origin": [float(x) for x in origin], "parent": parent, "child": child,
+                "stiffness": float(stiffness)})
+        return self.edit(change)
+
+    def update_joint(self, name: str, **fields: Any) -> bool:
+        i = self._index("joints", name)
+
+        def change(m):
+            for k, v in fields.items():
+                m["joints"][i][k] = [float(x) for x in v] if k in ("origin", "axis") else v
+        return self.edit(change)
+
+    def delete_joint(self, name: str) -> bool:
+        """Remove a joint, merging its child link into its parent link (contacts and joints move up)."""
+        i = self._index("joints", name)
+
+        def change(m):
+            joint = m["joints"].pop(i)
+            for c in m.get("contacts", []):
+                if c["link"] == joint["child"]:
+                    c["link"] = joint["parent"]
+            for j in m["joints"]:
+                if j["parent"] == joint["child"]:
+                    j["parent"] = joint["parent"]
+        return self.edit(change)
+
+    def add_link(self, name: str) -> bool:
+        return self.edit(lambda m: m.setdefault("links", []).append({"name": name, "fixed": True}))
+
+    def delete_link(self, name: str) -> bool:
+        i = self._index("links", name)
+        return self.edit(lambda m: m["links"].pop(i))
+
+
+def contact_wrench(layout, t: np.ndarray, contact: str, normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Force and torque (base frame 3-vectors) of one contact, read from ``t`` through the layout."""
+    f, m = np.zeros(3), np.zeros(3)
+    axes = {"x": 0, "y": 1, "z": 2}
+    for value, entry in zip(t, layout):
+        if entry["contact"] != contact:
+            continue
+        comp = entry["component"]
+        if comp == "fn":
+            f += value * normal
+        elif comp == "mn":
+            m += value * normal
+        elif comp[0] == "f":
+            f[axes[comp[1]]] += value
+        elif comp[0] == "m":
+            m[axes[comp[1]]] += value
+    return f, m
