@@ -179,7 +179,6 @@ class Tab:
                 self.upload.on_upload(lambda _: self._upload())
                 self.download = gui.add_button("Download model JSON")
                 self.download.on_click(lambda _: self._download())
-        self.client.scene.on_pointer_event("click")(self._scene_click)
 
     # ------------------------------------------------------------- handlers
     def _do(self, action, camera: bool = False) -> None:

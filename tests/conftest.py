@@ -45,3 +45,22 @@ def live_server():
 
     with LiveServer(build_app()) as srv:
         yield srv
+
+
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                 "--disable-background-networking", "--disable-component-update", "--disable-sync"]
+ARTIFACTS = Path(__file__).resolve().parents[1] / "tests" / "artifacts"
+
+
+@pytest.fixture(scope="session")
+def browser():
+    """Debian's Chromium driven by Playwright, headless ($GRASP_EXPLORER_CHROMIUM overrides the path)."""
+    import os
+
+    from playwright.sync_api import sync_playwright
+
+    path = os.environ.get("GRASP_EXPLORER_CHROMIUM", "/usr/bin/chromium")
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=path, args=CHROMIUM_ARGS, headless=True)
+        yield b
+        b.close()

@@ -1,0 +1,362 @@
+"""Server-side latency of the Viser explorer: from a user action to the updated scene.
+
+Run as ``python bench/bench_explorer.py [--quick] [--profile]``.  No browser is
+involved: a :class:`frontend.explorer.Tab` is built on a ``FakeClient`` whose
+``scene`` and ``gui`` are those of a real :class:`viser.ViserServer` with no
+client connected, so every handle, message and buffer push is the real one.
+What is timed is the Python callback a user action triggers, until all its
+messages are queued to viser (msgpack serialisation and the websocket send
+happen later, in viser's event-loop thread, and are *not* included).
+
+For every preset in ``models/*.json`` (via :func:`server.presets.preset_ids`):
+
+(a) ``slider``: a y-slider move, ``tab._slider_changed("y", 0, value)`` with
+    varying values (skipped when ``e = 0``: the preset has no y-slider);
+(b) ``edit``: an edit that re-decomposes and redraws everything,
+    ``tab._do(lambda: tab.session.update_contact(first, position=...))``,
+    alternating between the contact's position and one moved by 0.1 % of the
+    scene size; a breakdown of its median into the session edit (deep copy,
+    ``load_model``, ``decompose``), the panel refresh, the static scene
+    (``scene.reset`` and the object, contacts, mechanism) and the force
+    arrows / cones / table is printed in a second table;
+(c) ``load``: loading the preset, ``tab._do(lambda: tab.session.load_preset(id), camera=True)``;
+(d) ``decompose``: ``decompose(system)`` alone, for comparison.
+
+Median and p90 of ``time.perf_counter_ns`` over 200 repetitions for sliders
+and ``decompose``, 50 for edits and loads (``--quick``: 10 of each, timings
+indicative only), after a few untimed warm-up calls.  Unlike
+``bench_decompose.py`` the garbage collector is *not* paused: a user's action
+pays for it too (it is collected once before each measurement).
+
+Then two Tabs on two FakeClients sharing one server: a y change on one must
+leave the other's ``y`` (and its preset after a preset load) unchanged -- OK/FAIL.
+(The FakeClients share the server's scene and panel, so only the sessions are
+checked here; a real ``ClientHandle`` has its own scene and gui.)
+
+Target: the p90 of every user action (slider, edit, load) is below 30 ms for
+every preset; reported as PASS/FAIL on the last line, not enforced (exit code
+0 whenever the script ran and the functional checks passed; 1 if the two-tab
+check failed or an edit was refused).
+
+``--profile`` adds a cProfile of edits on the default preset (top functions by
+cumulative time).  BLAS runs single-threaded unless ``OPENBLAS_NUM_THREADS`` is
+set (see ``bench_decompose.py``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import gc
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Callable, Optional, Sequence
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy is imported (see the docstring)
+
+ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+import numpy as np  # noqa: E402
+import viser  # noqa: E402
+
+from frontend import explorer as X  # noqa: E402
+from server.engine import decompose, load_model  # noqa: E402
+from server.presets import DEFAULT_MODEL, preset_ids  # noqa: E402
+
+TARGET_MS = 30.0
+FULL_RUNS = {"slider": 200, "edit": 50, "load": 50, "decompose": 200}
+QUICK_RUNS = {"slider": 10, "edit": 10, "load": 10, "decompose": 10}
+WARMUP = {"full": 3, "quick": 1}
+SUMMARY = "server-side edit → scene < 30 ms for every preset"
+TWO_TABS = "two tabs keep their own sessions"
+
+
+class FakeClient:
+    """What :class:`~frontend.explorer.Tab` uses of a ``viser.ClientHandle``, on the server's scene and gui."""
+
+    def __init__(self, server: viser.ViserServer, client_id: int) -> None:
+        self._server = server
+        self.scene = server.scene
+        self.gui = server.gui
+        self.camera = type("FakeCamera", (), {})()
+        self.client_id = client_id
+
+    def atomic(self):
+        return self._server.atomic()
+
+    def send_file_download(self, *args, **kwargs) -> None:
+        pass
+
+
+class Stats:
+    """Wall times of one measurement, in milliseconds."""
+
+    def __init__(self, samples_ns: Sequence[int]) -> None:
+        self.ms = np.asarray(samples_ns, dtype=float) / 1e6
+
+    @property
+    def median(self) -> float:
+        return float(np.median(self.ms))
+
+    @property
+    def p90(self) -> float:
+        return float(np.percentile(self.ms, 90))
+
+
+def measure(fn: Callable[[int], object], runs: int, warmup: int) -> Stats:
+    """Time ``fn(i)`` for ``i = 0 .. runs-1`` after ``warmup`` untimed calls (GC left on)."""
+    for i in range(warmup):
+        fn(i)
+    gc.collect()
+    samples = []
+    for i in range(runs):
+        start = time.perf_counter_ns()
+        fn(i)
+        samples.append(time.perf_counter_ns() - start)
+    return Stats(samples)
+
+
+class Breakdown:
+    """Accumulates time spent in some of a Tab's methods (wrapped on the instance)."""
+
+    PARTS = ("session", "panel", "static", "forces")
+
+    def __init__(self, tab: X.Tab) -> None:
+        self.tab = tab
+        self.current = dict.fromkeys(self.PARTS, 0)
+        self.samples: dict[str, list[int]] = {p: [] for p in self.PARTS}
+        self._originals = {}
+        for part, name in (("panel", "_refresh_panel"), ("static", "_draw_static"), ("forces", "_redraw_forces")):
+            self._wrap(part, name)
+
+    def _wrap(self, part: str, name: str) -> None:
+        original = getattr(self.tab, name)  # bound method
+        self._originals[name] = original
+
+        def timed(*args, **kwargs):
+            start = time.perf_counter_ns()
+            try:
+                return original(*args, **kwargs)
+            finally:
+                self.current[part] += time.perf_counter_ns() - start
+        setattr(self.tab, name, timed)
+
+    def session(self, action: Callable[[], object]) -> Callable[[], object]:
+        def timed():
+            start = time.perf_counter_ns()
+            try:
+                return action()
+            finally:
+                self.current["session"] += time.perf_counter_ns() - start
+        return timed
+
+    def commit(self) -> None:
+        for part in self.PARTS:
+            self.samples[part].append(self.current[part])
+        self.current = dict.fromkeys(self.PARTS, 0)
+
+    def medians_ms(self) -> dict[str, float]:
+        return {p: float(np.median(v)) / 1e6 if v else float("nan") for p, v in self.samples.items()}
+
+    def unwrap(self) -> None:
+        for name in self._originals:
+            delattr(self.tab, name)  # back to the class's method
+
+
+def bench_preset(tab: X.Tab, preset: str, runs: dict[str, int], warmup: int) -> dict:
+    """All measurements of one preset (the tab ends with the preset loaded)."""
+    out: dict = {"preset": preset, "refused": 0}
+
+    # (c) load: the first call also switches the tab to this preset.
+    out["load"] = measure(lambda i: tab._do(lambda: tab.session.load_preset(preset), camera=True),
+                          runs["load"], warmup)
+    tab.session.history.clear()
+    s = tab.session
+    out["dims"] = dict(s.dims)
+
+    # (a) y-slider, over the slider's own range (as _rebuild_sliders sets it).
+    if s.dims["e"] > 0:
+        span = max(5.0 * float(np.abs(s.decomposition.t_p).max(initial=0.0)), 1.0)
+        values = span * np.sin(np.linspace(0.0, 2 * np.pi, 37))[:-1]
+        out["slider"] = measure(lambda i: tab._slider_changed("y", 0, float(values[i % values.size])),
+                                runs["slider"], warmup)
+        tab._slider_changed("y", 0, 0.0)
+    else:
+        out["slider"] = None
+
+    # (b) edit: move the first contact back and forth by 0.1 % of the scene size.
+    contact = s.model["contacts"][0]
+    name = contact["name"]
+    p0 = np.asarray(contact["position"], dtype=float)
+    step = 1e-3 * (2.0 / tab.k)  # tab.k display units per model length unit; the scene is ~2 units across
+    positions = [list(p0 + step * np.array([1.0, 0.7, 0.4]) / np.linalg.norm([1.0, 0.7, 0.4])), list(p0)]
+
+    breakdown = Breakdown(tab)  # wraps the redraw parts for the edits only
+
+    def edit(i: int) -> None:
+        before = tab.session.decomposition
+        tab._do(breakdown.session(lambda: tab.session.update_contact(name, position=positions[i % 2])))
+        breakdown.commit()
+        if tab.session.decomposition is before:
+            out["refused"] += 1
+
+    out["edit"] = measure(edit, runs["edit"], warmup)
+    out["breakdown"] = _breakdown_tail(breakdown, runs["edit"])
+    breakdown.unwrap()
+    tab.session.history.clear()
+
+    # (d) decompose alone, on the system as loaded.
+    system = load_model(s.model)
+    out["decompose"] = measure(lambda i: decompose(system), runs["decompose"], warmup)
+    return out
+
+
+def _breakdown_tail(breakdown: Breakdown, runs: int) -> dict[str, float]:
+    """Medians of the timed runs only (the warm-up calls were committed first)."""
+    for part in breakdown.PARTS:
+        breakdown.samples[part] = breakdown.samples[part][-runs:]
+    return breakdown.medians_ms()
+
+
+def two_tab_check(server: viser.ViserServer) -> tuple[bool, str]:
+    """Two Tabs on one server: each keeps its own session."""
+    a, b = X.Tab(FakeClient(server, 101)), X.Tab(FakeClient(server, 102))
+    problems = []
+    if a.session is b.session or a.session.y is b.session.y:
+        problems.append("the two tabs share a Session / y vector")
+    if a.session.dims["e"] == 0:
+        return False, f"default preset {DEFAULT_MODEL} has e = 0, cannot move a y-slider"
+    b_y = b.session.y.copy()
+    a._slider_changed("y", 0, 1.2345)
+    if a.session.y[0] != 1.2345:
+        problems.append(f"tab A's y[0] is {a.session.y[0]} after setting 1.2345")
+    if not np.array_equal(b.session.y, b_y):
+        problems.append(f"tab B's y changed to {b.session.y} when tab A's slider moved")
+    b._slider_changed("y", 0, -0.5)
+    if a.session.y[0] != 1.2345:
+        problems.append(f"tab A's y[0] changed to {a.session.y[0]} when tab B's slider moved")
+    other = next(p for p in preset_ids() if p != a.session.preset)
+    preset_b = b.session.preset
+    a._do(lambda: a.session.load_preset(other), camera=True)
+    if b.session.preset != preset_b or b.session.y[0] != -0.5:
+        problems.append(f"tab B changed (preset {b.session.preset}, y {b.session.y}) when tab A loaded {other}")
+    a.close()
+    b.close()
+    return not problems, "; ".join(problems) or f"A y[0]=1.2345, B y[0]=-0.5, A loaded {other}, B kept {preset_b}"
+
+
+def profile_edit(tab: X.Tab, edits: int, top: int = 12) -> None:
+    import cProfile
+    import io
+    import pstats
+
+    tab._do(lambda: tab.session.load_preset(DEFAULT_MODEL), camera=True)
+    c = tab.session.model["contacts"][0]
+    p0 = np.asarray(c["position"], dtype=float)
+    positions = [list(p0 + 1e-3), list(p0)]
+    prof = cProfile.Profile()
+    prof.enable()
+    for i in range(edits):
+        tab._do(lambda: tab.session.update_contact(c["name"], position=positions[i % 2]))
+    prof.disable()
+    buf = io.StringIO()
+    pstats.Stats(prof, stream=buf).sort_stats("cumulative").print_stats(top)
+    print(f"cProfile of {edits} edits on {DEFAULT_MODEL} (sorted by cumulative time)")
+    text = buf.getvalue()
+    start = text.find("   ncalls")
+    print(text[start:] if start >= 0 else text)
+
+
+def _loadavg() -> str:
+    """The 1-minute load average at start (other processes on the CPUs inflate the p90s)."""
+    try:
+        return f"{os.getloadavg()[0]:.2f}"
+    except (AttributeError, OSError):
+        return "n/a"
+
+
+def fmt(stats: Optional[Stats]) -> str:
+    return f"{'—':>8} {'—':>8}" if stats is None else f"{stats.median:8.2f} {stats.p90:8.2f}"
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="~10 repetitions each (a smoke run, < 20 s)")
+    parser.add_argument("--profile", action="store_true", help="also cProfile edits on the default preset")
+    args = parser.parse_args(argv)
+    runs = QUICK_RUNS if args.quick else FULL_RUNS
+    warmup = WARMUP["quick" if args.quick else "full"]
+    started = time.perf_counter()
+
+    server = viser.ViserServer(host="127.0.0.1", port=X.free_port(), verbose=False)
+    ok_functional = True
+    try:
+        print("Grasp Explorer — explorer server-side latency (action → scene messages queued to viser)"
+              + (" (--quick: timings are indicative only)" if args.quick else ""))
+        print(f"runs: slider {runs['slider']}, edit {runs['edit']}, load {runs['load']}, "
+              f"decompose {runs['decompose']} (+{warmup} warm-up); GC on; "
+              f"OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS')}; "
+              f"viser {viser.__version__}, numpy {np.__version__}, Python {sys.version.split()[0]}, "
+              f"{os.cpu_count()} CPUs, load average {_loadavg()}")
+        t0 = time.perf_counter_ns()
+        tab = X.Tab(FakeClient(server, 1))
+        print(f"Tab() construction (panel + first draw): {(time.perf_counter_ns() - t0) / 1e6:.1f} ms")
+        print()
+
+        head = (f"{'preset':<34} {'t':>3} {'q':>3} {'e':>2} {'p':>2} | {'slider y (ms)':>17} | {'edit (ms)':>17} | "
+                f"{'load (ms)':>17} | {'decompose (ms)':>17}")
+        sub = f"{'':<34} {'':>3} {'':>3} {'':>2} {'':>2} | " + " | ".join([f"{'median':>8} {'p90':>8}"] * 4)
+        print(head)
+        print(sub)
+        print("-" * len(head))
+        results = []
+        for preset in preset_ids():
+            r = bench_preset(tab, preset, runs, warmup)
+            results.append(r)
+            d = r["dims"]
+            print(f"{preset:<34} {d['t']:>3} {d['q']:>3} {d['e']:>2} {d['p']:>2} | {fmt(r['slider'])} | "
+                  f"{fmt(r['edit'])} | {fmt(r['load'])} | {fmt(r['decompose'])}", flush=True)
+
+        print()
+        print("edit breakdown, median ms (session = deepcopy + load_model + decompose; panel = _refresh_panel "
+              "incl. slider rebuild; static = _draw_static; forces = _redraw_forces)")
+        bhead = f"{'preset':<34} " + " ".join(f"{p:>8}" for p in Breakdown.PARTS) + f" {'sum':>8} {'edit':>8}"
+        print(bhead)
+        print("-" * len(bhead))
+        for r in results:
+            b = r["breakdown"]
+            print(f"{r['preset']:<34} " + " ".join(f"{b[p]:8.2f}" for p in Breakdown.PARTS)
+                  + f" {sum(b.values()):8.2f} {r['edit'].median:8.2f}")
+        refused = [r["preset"] for r in results if r["refused"]]
+        if refused:
+            ok_functional = False
+            print(f"\nWARNING: the contact move was refused on {', '.join(refused)} (nothing was redrawn there)")
+
+        if args.profile:
+            print()
+            profile_edit(tab, runs["edit"])
+
+        print()
+        ok, detail = two_tab_check(server)
+        ok_functional &= ok
+        print(f"{TWO_TABS}: {'OK' if ok else 'FAIL'} ({detail})")
+
+        worst, where = 0.0, ""
+        for r in results:
+            for kind in ("slider", "edit", "load"):
+                st = r[kind]
+                if st is not None and st.p90 > worst:
+                    worst, where = st.p90, f"{kind} on {r['preset']}"
+        print(f"(total benchmark time {time.perf_counter() - started:.1f} s; criterion: p90 of slider, edit "
+              f"and load; worst is {where})")
+        print(f"{SUMMARY}: {'PASS' if worst < TARGET_MS else 'FAIL'} (worst {worst:.1f} ms)")
+    finally:
+        server.stop()
+    return 0 if ok_functional else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

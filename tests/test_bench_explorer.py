@@ -1,0 +1,34 @@
+"""The explorer latency benchmark runs and reports (its timings are not asserted: timings are not tests)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SUMMARY_PREFIX = "server-side edit → scene < 30 ms for every preset: "
+TWO_TABS_PREFIX = "two tabs keep their own sessions: "
+
+
+def test_explorer_benchmark_runs_quick() -> None:
+    proc = subprocess.run(
+        [sys.executable, "bench/bench_explorer.py", "--quick"], cwd=ROOT, capture_output=True, text=True,
+        encoding="utf-8", timeout=120,
+        env={**os.environ, "PYTHONIOENCODING": "utf-8"},  # the report uses → and —
+    )
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    lines = [line.strip() for line in proc.stdout.splitlines()]
+
+    summary = [line for line in lines if line.startswith(SUMMARY_PREFIX)]
+    assert len(summary) == 1, f"missing summary line:\n{proc.stdout}"
+    assert summary[0][len(SUMMARY_PREFIX):].split()[0] in ("PASS", "FAIL"), summary[0]
+    assert "(worst " in summary[0] and summary[0].endswith(" ms)"), summary[0]
+
+    two_tabs = [line for line in lines if line.startswith(TWO_TABS_PREFIX)]
+    assert len(two_tabs) == 1, f"missing two-tab line:\n{proc.stdout}"
+    assert two_tabs[0][len(TWO_TABS_PREFIX):].split()[0] == "OK", two_tabs[0]
+
+    for preset in sorted(p.stem for p in (ROOT / "models").glob("*.json")):
+        assert any(line.startswith(preset) for line in lines), f"no row for {preset}:\n{proc.stdout}"

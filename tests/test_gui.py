@@ -1,0 +1,190 @@
+"""The explorer in a real headless browser (Playwright driving Debian's Chromium).
+
+Each step saves a screenshot in tests/artifacts/ (look at them: labels, legend
+and colours must be readable to a student).
+"""
+
+from __future__ import annotations
+
+import re
+import time
+
+import numpy as np
+import pytest
+
+from conftest import ARTIFACTS, LiveServer
+from server.engine import decompose, load_model
+from server.main import build_app
+from server.presets import DEFAULT_MODEL, preset_ids, preset_path
+
+
+@pytest.fixture(scope="module")
+def app_server():
+    app = build_app()
+    with LiveServer(app) as srv:
+        yield app, srv
+
+
+def dims_text(pid: str) -> str:
+    d = decompose(load_model(preset_path(pid))).dims
+    return f"dims: t={d['t']} q={d['q']} h={d['h']} e={d['e']} p={d['p']}"
+
+
+def open_tab(browser, url):
+    page = browser.new_page(viewport={"width": 1400, "height": 900})
+    page.goto(url)
+    page.get_by_text("Connected").first.wait_for(timeout=30_000)
+    page.get_by_text("dims: t=").first.wait_for(timeout=30_000)
+    return page
+
+
+def shot(page, name: str) -> None:
+    ARTIFACTS.mkdir(parents=True, exist_ok=True)
+    time.sleep(0.5)  # let the canvas render the last update
+    page.screenshot(path=str(ARTIFACTS / f"{name}.png"))
+
+
+def choose(page, label: str, option: str) -> None:
+    page.get_by_label(label).first.click()
+    page.get_by_role("option", name=option, exact=True).click()
+
+
+def row_of(page, label: str):
+    """The panel row (label and control) whose label text starts with ``label``."""
+    lab = page.get_by_text(label, exact=False).first
+    return lab.locator("xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]")
+
+
+def row_input(page, label: str):
+    """The number input of a slider or number field whose label text starts with ``label``."""
+    return row_of(page, label).locator("input.mantine-NumberInput-input").first
+
+
+def table_cell(page, contact: str, column: int):
+    """Text of a cell of the contact-force table (columns: contact, model, normal, tangential, …)."""
+    row = page.get_by_role("row").filter(has=page.get_by_role("cell", name=contact, exact=True)).first
+    return row.get_by_role("cell").nth(column)
+
+
+def tab_of(app, page_index: int = -1):
+    tabs = list(app.state.explorer.tabs.values())
+    return tabs[page_index]
+
+
+def wait_for(predicate, timeout=15.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def test_every_preset_shows_its_dims(browser, app_server):
+    app, srv = app_server
+    page = open_tab(browser, srv.url)
+    page.get_by_text(dims_text(DEFAULT_MODEL)).first.wait_for(timeout=15_000)
+    shot(page, "01_default_model")
+    for pid in preset_ids():
+        choose(page, "Preset", pid)
+        page.get_by_text(dims_text(pid)).first.wait_for(timeout=15_000)
+        shot(page, f"02_preset_{pid}")
+    page.close()
+
+
+def test_slider_changes_the_contact_table_as_the_engine_predicts(browser, app_server):
+    app, srv = app_server
+    page = open_tab(browser, srv.url)
+    pid = "bicchi_7_1_simple_gripper"
+    choose(page, "Preset", pid)
+    page.get_by_text(dims_text(pid)).first.wait_for(timeout=15_000)
+    system = load_model(preset_path(pid))
+    dec = decompose(system)
+    from server.engine import command
+    from frontend.session import Session
+
+    s = Session.from_preset(pid)
+    before = s.contact_rows()[0].normal_force
+    cell = table_cell(page, "c1", 2)
+    assert wait_for(lambda: cell.inner_text().strip() == f"{before:.4g}", 10), cell.inner_text()
+    box = row_input(page, "y1 (")
+    box.fill("0.05")
+    box.press("Enter")
+    s.y = np.array([0.05])
+    after = s.contact_rows()[0].normal_force
+    assert after > 0 > before  # the squeeze makes c1 compressive
+    assert wait_for(lambda: cell.inner_text().strip() == f"{after:.4g}", 10), cell.inner_text()
+    np.testing.assert_allclose(command(system, dec, [0.05]).t, s.response().t)
+    shot(page, "03_slider_y1")
+    page.close()
+
+
+def test_play_animation(browser, app_server):
+    app, srv = app_server
+    page = open_tab(browser, srv.url)
+    tab = tab_of(app)
+    page.get_by_role("tab", name="Animate").click()
+    page.get_by_role("button", name="Play Δq/Δu").click()
+    assert wait_for(lambda: tab.anim_thread is not None and tab.anim_thread.is_alive(), 10)
+    time.sleep(0.6)
+    shot(page, "04_animation_midway")
+    assert wait_for(lambda: not tab.anim_thread.is_alive(), 15)
+    page.get_by_text("Δq (set-point)").first.wait_for(timeout=5_000)
+    page.close()
+
+
+def test_add_contact_by_clicking_the_object(browser, app_server):
+    app, srv = app_server
+    page = open_tab(browser, srv.url)
+    tab = tab_of(app)
+    before = dict(tab.session.dims)
+    page.get_by_role("tab", name="Build").click()
+    page.get_by_label("Add contact on click").check()
+    assert wait_for(lambda: tab.click_add.value)
+    canvas = page.locator("canvas").first
+    bb = canvas.bounding_box()
+    # The camera looks at the object's centre, which projects to the middle of the canvas.
+    page.mouse.click(bb["x"] + bb["width"] / 2, bb["y"] + bb["height"] / 2)
+    assert wait_for(lambda: tab.session.dims["t"] > before["t"], 10), "no contact was added"
+    d = tab.session.dims
+    page.get_by_text(f"dims: t={d['t']} q={d['q']} h={d['h']} e={d['e']} p={d['p']}").first.wait_for(timeout=10_000)
+    shot(page, "05_contact_added")
+    # Undo restores the previous system.
+    page.get_by_role("button", name="Undo last edit").click()
+    page.get_by_text(dims_text(DEFAULT_MODEL)).first.wait_for(timeout=10_000)
+    page.close()
+
+
+def test_invalid_edit_shows_the_engine_message_and_keeps_the_picture(browser, app_server):
+    app, srv = app_server
+    page = open_tab(browser, srv.url)
+    tab = tab_of(app)
+    before = tab.session.model
+    page.get_by_role("tab", name="Build").click()
+    page.get_by_text("Links", exact=True).first.click()
+    box = row_of(page, "New fixed link").locator("input").first
+    box.fill("chest")
+    box.press("Enter")
+    page.get_by_role("button", name="Add fixed link").click()
+    page.get_by_text("Invalid edit").first.wait_for(timeout=10_000)
+    page.get_by_text(re.compile(r"duplicate name 'chest'")).first.wait_for(timeout=5_000)
+    assert tab.session.model is before
+    page.get_by_text(dims_text(DEFAULT_MODEL)).first.wait_for(timeout=5_000)
+    shot(page, "06_invalid_edit")
+    page.close()
+
+
+def test_two_tabs_keep_independent_state(browser, app_server):
+    app, srv = app_server
+    one = open_tab(browser, srv.url)
+    two = open_tab(browser, srv.url)
+    choose(one, "Preset", "bicchi_7_1_simple_gripper")
+    one.get_by_text(dims_text("bicchi_7_1_simple_gripper")).first.wait_for(timeout=15_000)
+    two.get_by_text(dims_text(DEFAULT_MODEL)).first.wait_for(timeout=5_000)
+    assert two.get_by_text(dims_text("bicchi_7_1_simple_gripper")).count() == 0
+    shot(one, "07_tab_one")
+    shot(two, "07_tab_two")
+    n = len(app.state.explorer.tabs)
+    one.close()
+    assert wait_for(lambda: len(app.state.explorer.tabs) == n - 1, 10), "closing a tab must free its state"
+    two.close()
