@@ -20,7 +20,8 @@ import viser
 
 from server.presets import DEFAULT_MODEL, preset_ids
 
-from .geometry import friction_cone, link_frames, pick_surface, rotation_vector, shape_mesh, wxyz
+from .geometry import (friction_cone, link_frames, pick_surface, quaternion_matrix, rotation_vector, shape_mesh,
+                       wxyz)
 from .session import Session
 
 COLORS = {
@@ -182,14 +183,21 @@ class Tab:
 
     # ------------------------------------------------------------- handlers
     def _do(self, action, camera: bool = False) -> None:
-        """Run an edit; redraw on success, show the engine's message otherwise."""
+        """Run an edit; redraw on success, show the engine's message otherwise.
+
+        Nothing a user does may take the tab down: an unexpected error is shown in
+        the panel and the last valid state stays.
+        """
         with self.lock:
-            result = action()
-            if result is False and self.session.error:
-                self._show_error(self.session.error)
-                return
-            self._show_error(None)
-            self.redraw(full=True, camera=camera, rebuild_sliders=True)
+            try:
+                result = action()
+                if result is False and self.session.error:
+                    self._show_error(self.session.error)
+                    return
+                self._show_error(None)
+                self.redraw(full=True, camera=camera, rebuild_sliders=True)
+            except Exception as exc:  # noqa: BLE001 - shown to the user, the tab keeps working
+                self._show_error(f"internal error ({type(exc).__name__}): {exc}")
 
     def _show_error(self, text: Optional[str]) -> None:
         if text:
@@ -225,7 +233,8 @@ class Tab:
 
     def _download(self) -> None:
         name = (self.session.preset or self.session.model.get("name") or "model").replace(" ", "_")
-        self.client.send_file_download(f"{name}.json", json.dumps(self.session.model, indent=2).encode())
+        self.client.send_file_download(f"{name}.json", json.dumps(self.session.model, indent=2).encode(),
+                                       save_immediately=True)
 
     def _scene_click(self, event) -> None:
         if not self.click_add.value or self.mesh is None:
@@ -319,9 +328,14 @@ class Tab:
         if target is None:
             return
         kind, name, pos = target
+        # Contacts: drag to move (the normal stays). Joints: drag to move the origin, rotate
+        # to turn the axis.
         self.gizmo = scene.add_transform_controls(f"/world/gizmo/{name}", scale=2 * self.scale,
                                                   position=tuple(self.k * pos),
-                                                  disable_rotations=True, depth_test=False)
+                                                  disable_rotations=kind == "contact", depth_test=False)
+        axis0 = None
+        if kind == "joint":
+            axis0 = np.asarray(next(j for j in self.session.model["joints"] if j["name"] == name)["axis"], float)
 
         @self.gizmo.on_drag_end
         def _(_event) -> None:
@@ -329,7 +343,9 @@ class Tab:
             if kind == "contact":
                 self._do(lambda: self.session.update_contact(name, position=new))
             else:
-                self._do(lambda: self.session.update_joint(name, origin=new))
+                R = quaternion_matrix(self.gizmo.wxyz)
+                axis = (R @ axis0).tolist()
+                self._do(lambda: self.session.update_joint(name, origin=new, axis=axis))
 
     # ================================================================= scene
     def redraw(self, full: bool = False, camera: bool = False, rebuild_sliders: bool = False) -> None:

@@ -40,6 +40,11 @@ def wxyz(R: np.ndarray) -> tuple[float, float, float, float]:
     return tuple(float(v) for v in q)
 
 
+def quaternion_matrix(q) -> np.ndarray:
+    """Rotation matrix of the unit quaternion ``q = (w, x, y, z)``."""
+    return trimesh.transformations.quaternion_matrix(np.asarray(q, dtype=float))[:3, :3]
+
+
 def shape_mesh(obj: Optional[dict], fallback_points: np.ndarray, root: Optional[Path] = None) -> trimesh.Trimesh:
     """The object's mesh in the base frame (a convex hull of the contacts when no shape is given)."""
     shape = (obj or {}).get("shape")
@@ -86,6 +91,7 @@ def friction_cone(apex: np.ndarray, normal: np.ndarray, mu: float, height: float
     the directions the finger's force may come from.  Returns ``(vertices, faces)``.
     """
     n = -np.asarray(normal, dtype=float)
+    n = n / np.linalg.norm(n)
     radius = mu * height
     a = np.cross(n, [1.0, 0, 0] if abs(n[0]) < 0.9 else [0, 1.0, 0])
     a /= np.linalg.norm(a)
@@ -131,9 +137,11 @@ def link_frames(model: dict, dq: np.ndarray) -> dict[str, tuple[np.ndarray, np.n
     Fixed links do not move; a joint's displacement composes with its parent link's.
     """
     joints = model.get("joints", [])
+    moving = {j["child"] for j in joints}
     frames: dict[str, tuple[np.ndarray, np.ndarray]] = {"ground": (np.eye(3), np.zeros(3))}
     for link in model.get("links", []):
-        frames.setdefault(link["name"], (np.eye(3), np.zeros(3)))
+        if link["name"] not in moving:  # a fixed link (a listed link moved by a joint is not)
+            frames.setdefault(link["name"], (np.eye(3), np.zeros(3)))
     pending = list(range(len(joints)))
     while pending:
         progressed = False

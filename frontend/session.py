@@ -96,13 +96,15 @@ class Session:
                           "matrices — analyse it with the REST API or the CLI")
             return False
         if remember and self.model:
-            self.history.append({"model": self.model, "y": self.y, "z": self.z, "preset": self.preset})
+            self.history.append({"model": self.model, "y": self.y.copy(), "z": self.z.copy(),
+                                 "wrench": None if self.wrench is None else self.wrench.copy(),
+                                 "preset": self.preset})
             del self.history[:-UNDO_DEPTH]
-        old_e = self.y
         self.model, self.decomposition, self.error = model, dec, None
         e, p = dec.dims["e"], dec.dims["p"]
-        self.y = old_e[:e] if old_e.size >= e else np.concatenate([old_e, np.zeros(e - old_e.size)])
-        self.z = self.z[:p] if self.z.size >= p else np.concatenate([self.z, np.zeros(p - self.z.size)])
+        # New arrays (never views of the saved ones: sliders write into them in place).
+        self.y = np.concatenate([self.y[:e], np.zeros(max(e - self.y.size, 0))])
+        self.z = np.concatenate([self.z[:p], np.zeros(max(p - self.z.size, 0))])
         return True
 
     def undo(self) -> bool:
@@ -112,7 +114,8 @@ class Session:
         prev = self.history.pop()
         self.model = prev["model"]
         self.decomposition = decompose(load_model(self.model))
-        self.y, self.z, self.preset, self.error = prev["y"], prev["z"], prev["preset"], None
+        self.y, self.z, self.preset, self.error = prev["y"].copy(), prev["z"].copy(), prev["preset"], None
+        self.wrench = prev.get("wrench")
         return True
 
     def edit(self, change) -> bool:
@@ -195,8 +198,9 @@ class Session:
                 return i
         raise KeyError(f"no {kind[:-1]} named {name!r}")
 
-    def update_contact(self, name: str, **fields: Any) -> bool:
-        i = self._index("contacts", name)
+    def update_contact(self, contact: str, /, **fields: Any) -> bool:
+        """Change fields of contact ``contact`` (``position``, ``normal``, ``model``, ``link``, ``name``, …)."""
+        i = self._index("contacts", contact)
 
         def change(m):
             for k, v in fields.items():
@@ -219,8 +223,9 @@ class Session:
                 "stiffness": float(stiffness)})
         return self.edit(change)
 
-    def update_joint(self, name: str, **fields: Any) -> bool:
-        i = self._index("joints", name)
+    def update_joint(self, joint: str, /, **fields: Any) -> bool:
+        """Change fields of joint ``joint`` (``origin``, ``axis``, ``parent``, ``name``, …)."""
+        i = self._index("joints", joint)
 
         def change(m):
             for k, v in fields.items():

@@ -45,7 +45,7 @@ def shot(page, name: str) -> None:
 
 
 def choose(page, label: str, option: str) -> None:
-    page.get_by_label(label).first.click()
+    page.get_by_label(label, exact=True).first.click()
     page.get_by_role("option", name=option, exact=True).click()
 
 
@@ -188,3 +188,54 @@ def test_two_tabs_keep_independent_state(browser, app_server):
     one.close()
     assert wait_for(lambda: len(app.state.explorer.tabs) == n - 1, 10), "closing a tab must free its state"
     two.close()
+
+
+def test_upload_and_download_model_json(browser, app_server, tmp_path):
+    import json
+
+    app, srv = app_server
+    page = open_tab(browser, srv.url)
+    tab = tab_of(app)
+    page.get_by_role("tab", name="Build").click()
+    page.get_by_text("Files", exact=True).first.click()
+    model = json.loads(preset_path("kerr_roth_7_5").read_text())
+    model["name"] = "my uploaded grasp"
+    path = tmp_path / "mine.json"
+    path.write_text(json.dumps(model))
+    page.locator("input[type=file]").first.set_input_files(str(path))
+    page.get_by_text("my uploaded grasp").first.wait_for(timeout=15_000)
+    page.get_by_text(dims_text("kerr_roth_7_5")).first.wait_for(timeout=5_000)
+    with page.expect_download(timeout=15_000) as dl:
+        page.get_by_role("button", name="Download model JSON").click()
+    assert json.loads(open(dl.value.path()).read()) == tab.session.model == model
+    # A broken upload is refused with a message; the uploaded model stays.
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"contacts": [')
+    page.locator("input[type=file]").first.set_input_files(str(bad))
+    page.get_by_text("not a JSON file").first.wait_for(timeout=10_000)
+    assert tab.session.model == model
+    shot(page, "08_upload_refused")
+    page.close()
+
+
+def test_select_and_move_a_contact(browser, app_server):
+    app, srv = app_server
+    page = open_tab(browser, srv.url)
+    tab = tab_of(app)
+    page.get_by_role("tab", name="Build").click()
+    choose(page, "Selected contact", "c2")
+    assert wait_for(lambda: tab.gizmo is not None and tab.selected_contact == "c2")
+    shot(page, "09_contact_selected_gizmo")
+    # Change the contact's model from the panel: t changes (soft finger 4 -> hard finger 3 components).
+    choose(page, "Contact model", "hard_finger")
+    assert wait_for(lambda: tab.session.dims["t"] == 11, 10)
+    page.get_by_text("dims: t=11").first.wait_for(timeout=10_000)
+    # Move it along x with the position field.
+    x = row_of(page, "Contact position").locator("input").first
+    x.fill("5")
+    x.press("Enter")
+    assert wait_for(lambda: tab.session.model["contacts"][1]["position"][0] == 5.0, 10)
+    page.get_by_role("button", name="Delete contact").click()
+    assert wait_for(lambda: len(tab.session.model["contacts"]) == 2, 10)
+    page.get_by_text("dims: t=8").first.wait_for(timeout=10_000)
+    page.close()

@@ -4,10 +4,6 @@ No viser: every edit a user can make is a :class:`Session` method, checked here
 against the engine (``load_model`` / ``decompose`` / ``command``) and against
 independent computations (contact forces read from ``t`` through the layout,
 rotation matrices, analytic ray-sphere intersections).
-
-Tests marked ``xfail(strict=True)`` document known bugs: they fail today and
-will start "passing" (turning into XPASS -> failure) once the bug is fixed, at
-which point the marker should be removed.
 """
 
 from __future__ import annotations
@@ -306,8 +302,6 @@ def test_update_unknown_contact_raises_keyerror():
         s.delete_joint("nope")
 
 
-@pytest.mark.xfail(strict=True, raises=TypeError,
-                   reason="BUG: update_contact(name, **fields) -- a 'name' field collides with the parameter")
 def test_rename_contact_to_duplicate_via_update_contact():
     s = Session.from_preset(S71)
     snap = _snapshot(s)
@@ -316,8 +310,6 @@ def test_rename_contact_to_duplicate_via_update_contact():
     _assert_unchanged(s, snap)
 
 
-@pytest.mark.xfail(strict=True, raises=TypeError,
-                   reason="BUG: update_joint(name, **fields) -- a 'name' field collides with the parameter")
 def test_rename_joint_via_update_joint():
     s = Session.from_preset(S73)
     assert s.update_joint("j3", name="elbow") is True
@@ -360,8 +352,6 @@ def test_undo_clears_an_error():
     assert s.model == _preset_dict(S71)
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: history snapshots share memory with the current y (a slice view), "
-                                        "so an in-place slider change (explorer: vec[k] = value) rewrites them")
 def test_undo_restores_slider_values_after_in_place_slider_change():
     s = Session.from_preset(S71)
     s.y[0] = 0.3  # what Tab._slider_changed does
@@ -686,6 +676,22 @@ def test_link_frames_s73_composition_matches_homogeneous_product():
     np.testing.assert_allclose(_apply_frame(link_frames(model, q2)["link2"], c2), want, atol=1e-10)
 
 
+def test_link_frames_composition_with_non_parallel_axes():
+    """§7.3 with skewed axes (its own are all parallel, so rotations there commute)."""
+    model = _preset_dict(S73)
+    axes = ([0, 0, 1], [1, 1, 0], [0.3, -1, 2])
+    for j, axis in zip(model["joints"], axes):
+        j["axis"] = axis
+    load_model(model)
+    q = np.array([0.6, -1.2, 0.9])
+    frames = link_frames(model, q)
+    T = np.eye(4)
+    for k, j in enumerate(model["joints"]):
+        T = T @ _rot_about(j["axis"], j["origin"], q[k])
+        R, p = frames[j["child"]]
+        np.testing.assert_allclose(_homog(R, p), T, atol=1e-9)
+
+
 def test_link_frames_prismatic_translates_child_and_composes():
     model = _preset_dict(S73)
     model["joints"][1]["type"] = "prismatic"
@@ -718,9 +724,6 @@ def test_link_frames_joint_order_does_not_matter_when_links_are_not_listed():
         np.testing.assert_allclose(got[link][1], ref[link][1], atol=1e-12)
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: link_frames seeds every listed link with the identity, so a joint "
-                                        "listed before the joint that moves its (listed, non-fixed) parent link "
-                                        "ignores the parent's motion")
 def test_link_frames_listed_moving_link_with_child_joint_first():
     model = _preset_dict(S73)
     model["links"] = [{"name": "link1"}, {"name": "link2"}]  # fixed inferred (False): they are joint children
