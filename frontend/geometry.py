@@ -52,8 +52,10 @@ def shape_mesh(obj: Optional[dict], fallback_points: np.ndarray, root: Optional[
     if shape is None:
         pts = np.asarray(fallback_points, dtype=float)
         if len(pts) < 4 or np.linalg.matrix_rank(pts - pts.mean(0)) < 3:
-            scale = max(float(np.ptp(pts, axis=0).max()) if len(pts) else 1.0, 1.0)
-            return trimesh.creation.icosphere(subdivisions=2, radius=0.3 * scale).apply_translation(pts.mean(0))
+            # Too few or coplanar contacts for a hull: the sphere through the farthest one.
+            center = pts.mean(0) if len(pts) else np.zeros(3)
+            radius = float(np.linalg.norm(pts - center, axis=1).max()) if len(pts) else 1.0
+            return trimesh.creation.icosphere(subdivisions=2, radius=radius or 1.0).apply_translation(center)
         return trimesh.convex.convex_hull(pts)
     kind = shape["type"]
     if kind == "box":

@@ -530,9 +530,9 @@ def test_shape_mesh_missing_shape_is_hull_of_contacts():
 
 
 @pytest.mark.parametrize("pts, radius", [
-    (np.array([[0, 0, 0], [4, 0, 0]], float), 0.3 * 4),  # collinear: a sphere around them
-    (np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], float), 0.3),  # coplanar, extent < 1
-    (np.array([[5, 5, 5]], float), 0.3),
+    (np.array([[0, 0, 0], [4, 0, 0]], float), 2.0),  # collinear: the sphere through the farthest contact
+    (np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], float), np.sqrt(0.5)),  # coplanar
+    (np.array([[5, 5, 5]], float), 1.0),  # a single contact: a unit sphere around it
 ])
 def test_shape_mesh_missing_shape_degenerate_contacts_give_a_sphere(pts, radius):
     mesh = shape_mesh(None, pts)
