@@ -129,7 +129,7 @@ class Tab:
         with tabs.add_tab("Animate"):
             self.play = gui.add_button("Play Δq/Δu")
             self.play.on_click(lambda _: self._play())
-            self.magnify = gui.add_slider("Magnification", min=1.0, max=500.0, step=1.0, initial_value=50.0)
+            self.magnify = gui.add_slider("Magnification", min=1.0, max=500.0, step=1.0, initial_value=5.0)
             self.motion_kind = gui.add_dropdown("Joint motion", ["set-point Δq", "actual Δq − C_q Jᵀ E y"],
                                                 initial_value="set-point Δq")
             self.anim_md = gui.add_markdown("")

@@ -35,6 +35,10 @@ def open_tab(browser, url):
     page.goto(url)
     page.get_by_text("Connected").first.wait_for(timeout=30_000)
     page.get_by_text("dims: t=").first.wait_for(timeout=30_000)
+    # Close the "software WebGL" notice headless Chromium gets, so the screenshots show the scene.
+    notice = page.locator(".mantine-Notification-closeButton")
+    if notice.count():
+        notice.first.click()
     return page
 
 
@@ -123,13 +127,23 @@ def test_play_animation(browser, app_server):
     app, srv = app_server
     page = open_tab(browser, srv.url)
     tab = tab_of(app)
+    box = row_input(page, "y1 (")
+    box.fill("0.5")
+    box.press("Enter")
+    assert wait_for(lambda: tab.session.y[0] == 0.5, 10)
+    dq = tab.session.response().dq
+    assert np.abs(dq).max() > 0
+    rest = tuple(tab.contact_handles["c3"].position)
     page.get_by_role("tab", name="Animate").click()
+    page.get_by_text("Δq (set-point) = (" + ", ".join(f"{v:.3g}" for v in dq) + ")").first.wait_for(timeout=5_000)
     page.get_by_role("button", name="Play Δq/Δu").click()
     assert wait_for(lambda: tab.anim_thread is not None and tab.anim_thread.is_alive(), 10)
-    time.sleep(0.6)
+    # c3 sits on the last link of the arm: it moves while the animation plays ...
+    assert wait_for(lambda: np.linalg.norm(np.subtract(tab.contact_handles["c3"].position, rest)) > 1e-3, 5)
     shot(page, "04_animation_midway")
     assert wait_for(lambda: not tab.anim_thread.is_alive(), 15)
-    page.get_by_text("Δq (set-point)").first.wait_for(timeout=5_000)
+    # ... and comes back to rest at the end.
+    np.testing.assert_allclose(tab.contact_handles["c3"].position, rest, atol=1e-6)
     page.close()
 
 
