@@ -583,8 +583,9 @@ class Tab:
 
     def _table(self, rows, resp) -> None:
         f, length = self.session.system.units["force"], self.session.system.units["length"]
-        lines = [f"**Contact forces** ({f}; torques {f}·{length}; margin: angle to the cone, rad)", "",
-                 "| contact | model | normal | tangential | torque | margin | ok |", "|---|---|---|---|---|---|---|"]
+        lines = [f"**Contact forces** ({f}; torsion about the normal {f}·{length}; margin: angle to the cone, "
+                 "rad)", "",
+                 "| contact | model | normal | tangential | torsion | margin | ok |", "|---|---|---|---|---|---|---|"]
         for r in rows:
             lines.append(f"| {r.name} | {r.model} | {r.normal_force:.4g} | {r.tangential_force:.4g} | "
                          f"{r.torque:.3g} | {r.margin:.3g} | {'✓' if r.inside else '✗'} |")

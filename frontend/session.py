@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import copy
 import json
-import math
 from dataclasses import dataclass, field
 from typing import Any, Optional
 
 import numpy as np
 
 from server.engine import Decomposition, ModelError, PhysicsError, Response, command, decompose, load_model
+from server.engine.optimize import contact_operators, friction_margins
 from server.engine.errors import format_loc
 from server.engine.model import CONTACT_MODELS
 from server.presets import DEFAULT_MODEL, preset_ids, preset_path
@@ -155,25 +155,9 @@ class Session:
     def contact_rows(self, t: Optional[np.ndarray] = None) -> list[ContactRow]:
         """Per contact: normal and tangential force, torque, friction margin (of ``t``, default current)."""
         t = self.response().t if t is None else t
-        geo = self.system.geometry
-        rows = []
-        for i, c in enumerate(self.model["contacts"]):
-            f, m = contact_wrench(self.system.layout, t, c["name"], geo.contact_normals[i])
-            n = geo.contact_normals[i]
-            fn = float(f @ n)
-            ft = float(np.linalg.norm(f - fn * n))
-            mn = float(m @ n) if c["model"] == "soft_finger" else float(np.linalg.norm(m))
-            mu = c.get("friction")
-            if c["model"] == "frictionless" or mu is None:
-                margin, inside = fn, fn > 0
-            else:
-                margin = math.atan(mu) - math.atan2(ft, fn)
-                inside = fn > 0 and margin >= 0
-                mu_t = c.get("torsional_friction")
-                if c["model"] == "soft_finger" and mu_t is not None and abs(mn) > mu_t * max(fn, 0.0):
-                    inside = False
-            rows.append(ContactRow(c["name"], c["model"], fn, ft, mn, margin, inside))
-        return rows
+        return [ContactRow(m["contact"], m["model"], m["normal_force"], m["tangential_force"], m["torsion"],
+                           m["margin"], m["inside"])
+                for m in friction_margins(contact_operators(self.system), t)]
 
     # ------------------------------------------------------------------ edits
     def add_contact(self, position, normal, link: str, model: str = "hard_finger",

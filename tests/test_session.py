@@ -120,7 +120,7 @@ def test_unknown_preset_is_refused():
 
 # ===================================================================== 2. contact rows
 def _independent_row(s: Session, t: np.ndarray, i: int) -> tuple[float, float, float]:
-    """(fn, ft, torque) of contact i read straight from t, the layout and the model's normal."""
+    """(fn, ft, torsion about the normal) of contact i read straight from t, the layout and the model's normal."""
     c = s.model["contacts"][i]
     n = np.asarray(c["normal"], float)
     n /= np.linalg.norm(n)
@@ -134,8 +134,8 @@ def _independent_row(s: Session, t: np.ndarray, i: int) -> tuple[float, float, f
     ft = float(np.linalg.norm(f - fn * n))
     if c["model"] == "soft_finger":
         torque = float(t[idx["mn"]])
-    elif c["model"] == "complete":
-        torque = float(np.linalg.norm([t[idx["mx"]], t[idx["my"]], t[idx["mz"]]]))
+    elif c["model"] == "complete":  # the torsion: the moment's component about the normal
+        torque = float(np.array([t[idx["mx"]], t[idx["my"]], t[idx["mz"]]]) @ n)
     else:
         torque = 0.0
     return fn, ft, torque

@@ -1,0 +1,490 @@
+"""Optimal active internal forces under friction constraints (Bicchi 1993, §6), and grasp quality.
+
+The joints can only change the active internal force ``E y`` (eq. 31): with the
+load ``w`` and the preload ``P z`` fixed, ``t(y) = -G_K^R w + P z + E y``.
+:func:`optimize` chooses ``y`` so that every contact is compressive and inside
+its friction cone, at least cost:
+
+* constraints per contact (normal ``n``, tangents ``u, v``, force ``f``, ``f_n = n.f``):
+  ``f_min <= f_n <= f_max``; hard and soft fingers and complete constraints with a
+  friction coefficient ``mu``: the cone ``|f_t| <= mu f_n``, either exactly (a
+  second-order cone, solved by clarabel) or linearised as the *inscribed* pyramid
+  of ``facets`` faces, ``d_k . f <= mu cos(pi/facets) f_n`` (conservative, as in
+  Cheng & Orin); soft fingers (and complete constraints) with a
+  ``torsional_friction`` ``mu_t``: ``|m_n| <= mu_t f_n``; a contact without a
+  friction coefficient is only unilateral (reported in the warnings);
+* objectives: ``"torque"``, the paper's ``V = tau^T W tau`` with ``tau = J^T t``
+  (``W`` positive definite, identity by default); ``"min_squeeze"``, the least sum
+  of squared normal forces that stays feasible; ``"max_margin"``, the largest
+  common margin ``s`` (in force units) by which every constraint holds
+  (``mu f_n - d_k.f >= s``, ``f_n - f_min >= s``, ``f_n - |m_n|/mu_t >= s``),
+  with the normal forces bounded by ``f_max`` so that it is finite.
+
+``space="A"`` optimises over all internal forces ``ker G`` instead (what
+Kerr & Roth did): the optimum may need preload the joints cannot produce; the
+result says so (its part outside ``R(E)`` for the given ``z``).
+
+An infeasible grasp is a result: the least-violating ``y`` (the smallest common
+violation ``s >= 0`` of all constraints) and the contacts that cannot be satisfied.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Optional, Sequence
+
+import numpy as np
+import scipy.sparse as sp
+
+from .decomposition import Decomposition
+from .errors import ModelError
+from .response import _vector, command
+from .system import System
+
+OBJECTIVES = ("torque", "min_squeeze", "max_margin")
+CONES = ("pyramid", "exact")
+SPACES = ("E", "A")
+#: Measured on the presets and on random 3-30 contact systems (bench/bench_optimize.py):
+#: daqp is the fastest on these small dense problems.
+DEFAULT_SOLVER = "daqp"
+QP_SOLVERS = ("daqp", "quadprog", "clarabel")
+
+
+@dataclass
+class ContactOperators:
+    """Linear maps from ``t`` to each contact's force and torque (base frame)."""
+
+    names: list[str]
+    models: list[str]
+    normals: np.ndarray  # (n, 3)
+    tangents: np.ndarray  # (n, 2, 3)
+    force: np.ndarray  # (n, 3, t): f_i = force[i] @ t
+    torque_n: np.ndarray  # (n, t): m_n,i = torque_n[i] @ t (zero rows where there is none)
+    mu: list[Optional[float]]
+    mu_t: list[Optional[float]]
+
+
+def contact_operators(system: System) -> ContactOperators:
+    """The per-contact selectors of ``t`` (from the layout and the contact normals)."""
+    geo = system.geometry
+    if geo is None or system.model is None:
+        raise ModelError.single(("matrices",), "friction constraints need contacts with normals "
+                                               "(a model with geometry, not raw matrices)")
+    contacts = system.model.contacts or []
+    index = {c.name: i for i, c in enumerate(contacts)}
+    n, t = len(contacts), len(system.layout)
+    force = np.zeros((n, 3, t))
+    torque_n = np.zeros((n, t))
+    axes = {"x": 0, "y": 1, "z": 2}
+    for j, entry in enumerate(system.layout):
+        i = index[entry["contact"]]
+        comp, normal = entry["component"], geo.contact_normals[i]
+        if comp == "fn":
+            force[i, :, j] = normal
+        elif comp == "mn":
+            torque_n[i, j] = 1.0
+        elif comp[0] == "f":
+            force[i, axes[comp[1]], j] = 1.0
+        else:  # complete constraint: mx, my, mz -> the component about the normal
+            torque_n[i, j] = normal[axes[comp[1]]]
+    tangents = np.zeros((n, 2, 3))
+    for i, normal in enumerate(geo.contact_normals):
+        a = np.cross(normal, [1.0, 0.0, 0.0] if abs(normal[0]) < 0.9 else [0.0, 1.0, 0.0])
+        a /= np.linalg.norm(a)
+        tangents[i] = [a, np.cross(normal, a)]
+    return ContactOperators(
+        names=[c.name for c in contacts], models=[c.model for c in contacts], normals=geo.contact_normals,
+        tangents=tangents, force=force, torque_n=torque_n,
+        mu=[c.friction if c.model != "frictionless" else None for c in contacts],
+        mu_t=[c.torsional_friction if c.model in ("soft_finger", "complete") else None for c in contacts])
+
+
+def friction_margins(ops: ContactOperators, t: np.ndarray) -> list[dict[str, Any]]:
+    """Per contact: normal force, tangential force, torsion, and the friction margin.
+
+    The margin is the angle (rad) from the force to the cone surface,
+    ``atan(mu) - atan2(|f_t|, f_n)``: positive inside; for a frictionless contact,
+    or one without a coefficient, the normal force itself.
+    """
+    out = []
+    tiny = 1e-9 * max(float(np.abs(t).max(initial=0.0)), 1e-300)
+    for i, name in enumerate(ops.names):
+        f = ops.force[i] @ t
+        fn = float(ops.normals[i] @ f)
+        ft = float(np.linalg.norm(f - fn * ops.normals[i]))
+        mn = float(ops.torque_n[i] @ t)
+        mu, mu_t = ops.mu[i], ops.mu_t[i]
+        if mu is None:
+            margin, inside = fn, fn > 0
+        elif abs(fn) <= tiny and ft <= tiny:  # no force at all: on the apex of the cone
+            margin, inside = 0.0, abs(mn) <= tiny
+        else:
+            margin = math.atan(mu) - math.atan2(ft, fn)
+            inside = fn > 0 and margin >= 0 and (mu_t is None or abs(mn) <= mu_t * fn)
+        out.append({"contact": name, "model": ops.models[i], "normal_force": fn, "tangential_force": ft,
+                    "torsion": mn, "margin": margin, "inside": bool(inside)})
+    return out
+
+
+@dataclass
+class _Constraints:
+    """``C t <= b`` (linear rows) and the second-order cones ``|U_i t| <= mu_i n_i.F_i t``."""
+
+    C: np.ndarray
+    b: np.ndarray
+    labels: list[tuple[str, str]]  # (contact, constraint)
+    margin_weight: np.ndarray  # coefficient of the margin s in each row (max_margin)
+    cones: list[tuple[int, np.ndarray, np.ndarray, float]]  # (contact index, n.F, U (2 x t), mu)
+
+
+def _constraints(ops: ContactOperators, cone: str, facets: int, f_min: float,
+                 f_max: Optional[float]) -> _Constraints:
+    rows, rhs, labels, weight, cones = [], [], [], [], []
+    inscribed = math.cos(math.pi / facets)
+    for i, name in enumerate(ops.names):
+        nF = ops.normals[i] @ ops.force[i]  # (t,): f_n
+        rows.append(-nF)
+        rhs.append(-f_min)
+        labels.append((name, "normal force >= f_min"))
+        weight.append(1.0)
+        if f_max is not None:
+            rows.append(nF)
+            rhs.append(f_max)
+            labels.append((name, "normal force <= f_max"))
+            weight.append(0.0)
+        mu = ops.mu[i]
+        if mu is not None:
+            U = ops.tangents[i] @ ops.force[i]  # (2, t): tangential components
+            if cone == "exact":
+                cones.append((i, nF, U, mu))
+            else:
+                for k in range(facets):
+                    ang = 2 * math.pi * (k + 0.5) / facets
+                    d = math.cos(ang) * U[0] + math.sin(ang) * U[1]
+                    rows.append(d - mu * inscribed * nF)
+                    rhs.append(0.0)
+                    labels.append((name, f"friction facet {k + 1}/{facets}"))
+                    weight.append(1.0)
+        mu_t = ops.mu_t[i]
+        if mu_t is not None and np.any(ops.torque_n[i]):
+            for sign in (1.0, -1.0):
+                rows.append((sign * ops.torque_n[i] - mu_t * nF) / mu_t)
+                rhs.append(0.0)
+                labels.append((name, "torsion <= mu_t f_n" if sign > 0 else "-torsion <= mu_t f_n"))
+                weight.append(1.0)
+    return _Constraints(np.array(rows), np.array(rhs), labels, np.array(weight), cones)
+
+
+@dataclass
+class OptimizationResult:
+    """The optimal (or least-violating) active internal force and what it does."""
+
+    y: np.ndarray
+    t: np.ndarray
+    tau: np.ndarray
+    dq: np.ndarray
+    du: np.ndarray
+    feasible: bool
+    cost: float
+    objective: str
+    cone: str
+    facets: int
+    space: str
+    solver: str
+    solve_time: float
+    active: list[dict[str, Any]]
+    violated: list[dict[str, Any]]
+    contacts: list[dict[str, Any]]
+    quality: dict[str, Any]
+    x: Optional[np.ndarray] = None  # coordinates in A when space == "A"
+    realisable: Optional[bool] = None
+    outside_E: Optional[np.ndarray] = None
+    warnings: list[str] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        out = {
+            "y": self.y.tolist(), "t": self.t.tolist(), "tau": self.tau.tolist(), "dq": self.dq.tolist(),
+            "du": self.du.tolist(), "feasible": self.feasible, "cost": self.cost, "objective": self.objective,
+            "cone": self.cone, "facets": self.facets, "space": self.space, "solver": self.solver,
+            "solve_time": self.solve_time, "active": self.active, "violated": self.violated,
+            "contacts": self.contacts, "quality": self.quality, "warnings": list(self.warnings),
+        }
+        if self.space == "A":
+            out["x"] = None if self.x is None else self.x.tolist()
+            out["realisable"] = self.realisable
+            out["outside_E"] = None if self.outside_E is None else self.outside_E.tolist()
+        return out
+
+
+def _solve_qp(P, q, G, h, solver: str):
+    import qpsolvers
+
+    return qpsolvers.solve_qp(P, q, G, h, solver=solver)
+
+
+def _solve_socp(P, q, G, h, cones, extra_rows, solver_time_limit: float = 10.0):
+    """clarabel: min 1/2 x'Px + q'x  s.t.  G x <= h,  (a_i'x + b_i, B_i x + c_i) in SOC."""
+    import clarabel
+
+    A_blocks, b_blocks, cone_types = [], [], []
+    if G.shape[0]:
+        A_blocks.append(G)
+        b_blocks.append(h)
+        cone_types.append(clarabel.NonnegativeConeT(G.shape[0]))
+    for a_row, a0, B, c0 in extra_rows:
+        # s = b - A x with s = (a'x + a0, B x + c0) in SOC  =>  A = -[a'; B], b = [a0; c0]
+        A_blocks.append(-np.vstack([a_row[None, :], B]))
+        b_blocks.append(np.concatenate([[a0], c0]))
+        cone_types.append(clarabel.SecondOrderConeT(1 + B.shape[0]))
+    A = sp.csc_matrix(np.vstack(A_blocks)) if A_blocks else sp.csc_matrix((0, P.shape[0]))
+    b = np.concatenate(b_blocks) if b_blocks else np.zeros(0)
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    settings.time_limit = solver_time_limit
+    solver = clarabel.DefaultSolver(sp.csc_matrix(np.triu(P)), q, A, b, cone_types, settings)
+    sol = solver.solve()
+    if str(sol.status) not in ("Solved", "AlmostSolved"):
+        return None
+    return np.asarray(sol.x)
+
+
+def optimize(
+    system: System,
+    decomposition: Decomposition,
+    objective: str = "torque",
+    cone: str = "pyramid",
+    facets: int = 8,
+    f_min: float = 0.0,
+    f_max: Optional[float] = None,
+    z: Optional[Sequence[float]] = None,
+    wrench: Optional[Sequence[float]] = None,
+    W: Optional[np.ndarray] = None,
+    solver: Optional[str] = None,
+    space: str = "E",
+) -> OptimizationResult:
+    """The §6 optimisation of the active internal force (see the module docstring)."""
+    dec = decomposition
+    if objective not in OBJECTIVES:
+        raise ModelError.single(("objective",), f"must be one of {', '.join(OBJECTIVES)}")
+    if cone not in CONES:
+        raise ModelError.single(("cone",), f"must be one of {', '.join(CONES)}")
+    if space not in SPACES:
+        raise ModelError.single(("space",), "must be 'E' (active forces) or 'A' (all internal forces)")
+    if not 3 <= int(facets) <= 64:
+        raise ModelError.single(("facets",), "must be between 3 and 64")
+    if not (math.isfinite(f_min) and f_min >= 0):
+        raise ModelError.single(("f_min",), "must be a finite number >= 0")
+    if f_max is not None and not (math.isfinite(f_max) and f_max > f_min):
+        raise ModelError.single(("f_max",), "must be a finite number > f_min")
+    solver = solver or (DEFAULT_SOLVER if cone == "pyramid" else "clarabel")
+    if cone == "exact" and solver != "clarabel":
+        raise ModelError.single(("solver",), "the exact cone needs the 'clarabel' solver")
+    if solver not in QP_SOLVERS:
+        raise ModelError.single(("solver",), f"must be one of {', '.join(QP_SOLVERS)}")
+    facets = int(facets)
+    ops = contact_operators(system)
+    p = dec.P.shape[1]
+    zv = np.zeros(p) if z is None else _vector(z, p, "z")
+    w = system.wrench if wrench is None else _vector(wrench, dec.G.shape[0], "wrench")
+    q_joints = dec.J.shape[1]
+    Wm = np.eye(q_joints) if W is None else np.asarray(W, dtype=float)
+    if Wm.shape != (q_joints, q_joints) or not np.all(np.isfinite(Wm)):
+        raise ModelError.single(("W",), f"must be a finite {q_joints}x{q_joints} matrix")
+    if q_joints and np.linalg.eigvalsh(0.5 * (Wm + Wm.T))[0] <= 0:
+        raise ModelError.single(("W",), "must be positive definite")
+    warnings: list[str] = []
+    for i, name in enumerate(ops.names):
+        if ops.mu[i] is None and ops.models[i] != "frictionless":
+            warnings.append(f"no friction coefficient: contact {name} is only constrained to push (f_n >= f_min)")
+
+    if space == "E":
+        basis, t0 = dec.E, -dec.GKR @ w + dec.P @ zv
+    else:
+        basis, t0 = dec.A, -dec.GKR @ w
+    n_var = basis.shape[1]
+    if objective == "max_margin" and f_max is None:
+        f_max = 10.0 * max(float(np.abs(w[:3]).sum()), float(np.abs(t0).max(initial=0.0)), 1.0)
+        warnings.append(f"max_margin: normal forces bounded by f_max = {f_max:.3g} (give f_max to choose)")
+    cons = _constraints(ops, cone, facets, f_min, f_max)
+
+    # Objective in the basis coordinates (t = t0 + basis @ x).
+    if objective == "torque":
+        JE, Jt0 = dec.J.T @ basis, dec.J.T @ t0
+        P_obj, q_obj = 2 * JE.T @ Wm @ JE, 2 * JE.T @ Wm @ Jt0
+    elif objective == "min_squeeze":
+        N = np.array([ops.normals[i] @ ops.force[i] for i in range(len(ops.names))])
+        NE = N @ basis
+        P_obj, q_obj = 2 * NE.T @ NE, 2 * NE.T @ (N @ t0)
+    else:
+        P_obj, q_obj = np.zeros((n_var, n_var)), np.zeros(n_var)
+    scale = max(float(np.abs(P_obj).max(initial=0.0)), 1.0)
+    reg = 1e-9 * scale
+
+    def solve(with_margin: bool, phase_one: bool):
+        """Solve in x (and s): returns (x, s) or None."""
+        C = cons.C @ basis
+        h = cons.b - cons.C @ t0
+        nv = n_var + (1 if with_margin else 0)
+        P = np.zeros((nv, nv))
+        q = np.zeros(nv)
+        if not phase_one:
+            P[:n_var, :n_var] = P_obj
+            q[:n_var] = q_obj
+        P += reg * np.eye(nv)
+        G, hh = C, h
+        socs = []
+        if with_margin:
+            wcol = np.ones(len(h)) if phase_one else cons.margin_weight
+            # max_margin: rows + s * w <= h; phase one: rows - s <= h with s >= 0 (minimise s).
+            G = np.hstack([C, (-wcol if phase_one else wcol)[:, None]])
+            q[-1] = 1.0 if phase_one else -1.0
+            if phase_one:
+                G = np.vstack([G, np.concatenate([np.zeros(n_var), [-1.0]])])
+                hh = np.concatenate([h, [0.0]])
+        for i, nF, U, mu in cons.cones:
+            a = mu * (nF @ basis)
+            a0 = mu * float(nF @ t0)
+            B, c0 = U @ basis, U @ t0
+            if with_margin:
+                a = np.concatenate([a, [1.0 if phase_one else -1.0]])  # (mu f_n -/+ s) >= |f_t|
+                B = np.hstack([B, np.zeros((2, 1))])
+            socs.append((a, a0, B, c0))
+        start = time.perf_counter()
+        if cone == "exact":
+            sol = _solve_socp(P, q, G, hh, cones=None, extra_rows=socs)
+        else:
+            sol = _solve_qp(P, q, G, hh, solver)
+        elapsed = time.perf_counter() - start
+        return sol, elapsed
+
+    if n_var == 0:
+        x, elapsed = np.zeros(0), 0.0
+    else:
+        x, elapsed = solve(objective == "max_margin", phase_one=False)
+        if x is not None and objective == "max_margin":
+            x = x[:n_var]
+    t = t0 + basis @ x if x is not None else None
+    slack = None if t is None else cons.b - cons.C @ t
+    tol = 1e-7 * max(float(np.abs(t0).max(initial=0.0)), 1.0)
+    soc_ok = t is not None and all(
+        np.linalg.norm(U @ t) <= mu * float(nF @ t) + tol for _, nF, U, mu in cons.cones)
+    feasible = t is not None and (slack.size == 0 or slack.min() >= -tol) and soc_ok
+    if not feasible:
+        # Least-violating choice: minimise the common violation s >= 0 of all constraints.
+        if n_var:
+            sol, more = solve(True, phase_one=True)
+            elapsed += more
+            x = sol[:n_var] if sol is not None else np.zeros(n_var)
+        else:
+            x = np.zeros(0)
+        t = t0 + basis @ x
+        slack = cons.b - cons.C @ t
+        warnings.append("infeasible: no active internal force satisfies every constraint; "
+                        "this is the least-violating choice")
+    margins = friction_margins(ops, t)
+    violated = [{"contact": c, "constraint": k, "violation": float(-s)}
+                for (c, k), s in zip(cons.labels, slack) if s < -tol]
+    if cons.cones:
+        for i, nF, U, mu in cons.cones:
+            excess = float(np.linalg.norm(U @ t) - mu * (nF @ t))
+            if excess > tol:
+                violated.append({"contact": ops.names[i], "constraint": "friction cone", "violation": excess})
+    act_tol = 1e-6 * max(float(np.abs(t).max(initial=0.0)), 1.0)
+    active = [{"contact": c, "constraint": k, "slack": float(s)}
+              for (c, k), s in zip(cons.labels, slack) if abs(s) <= act_tol]
+    if objective == "torque":
+        tau = dec.J.T @ t
+        cost = float(tau @ Wm @ tau)
+    elif objective == "min_squeeze":
+        cost = float(sum(m["normal_force"] ** 2 for m in margins))
+    else:  # the common margin s achieved (larger is better)
+        with_w = cons.margin_weight > 0
+        cost = float(slack[with_w].min()) if with_w.any() else 0.0
+        for i, nF, U, mu in cons.cones:
+            cost = min(cost, float(mu * (nF @ t) - np.linalg.norm(U @ t)))
+    result = OptimizationResult(
+        y=np.zeros(dec.E.shape[1]), t=t, tau=dec.J.T @ t, dq=np.zeros(q_joints), du=np.zeros(dec.G.shape[0]),
+        feasible=bool(feasible), cost=cost, objective=objective, cone=cone, facets=facets, space=space,
+        solver=solver, solve_time=elapsed, active=active, violated=violated, contacts=margins,
+        quality=grasp_quality(system, dec, ops, margins), warnings=warnings,
+    )
+    if space == "E":
+        result.y = x
+        resp = command(system, dec, x, zv, w)
+        result.dq, result.du = resp.dq, resp.du
+    else:
+        result.x = x
+        internal = basis @ x
+        EP = np.hstack([dec.E, dec.P])
+        coords = np.linalg.lstsq(EP, internal, rcond=None)[0] if EP.shape[1] else np.zeros(0)
+        y_part, z_part = coords[: dec.E.shape[1]], coords[dec.E.shape[1]:]
+        result.y = y_part
+        result.outside_E = dec.P @ (z_part - zv)
+        norm = float(np.linalg.norm(result.outside_E))
+        result.realisable = norm <= 1e-6 * max(float(np.linalg.norm(internal)), 1e-12)
+        if not result.realisable:
+            result.warnings.append(
+                f"not realisable: the optimum over ker G needs a preload change P dz of norm {norm:.3g}, "
+                "which no joint command produces (optimise over E instead)")
+        resp = command(system, dec, y_part, zv, w)
+        result.dq, result.du = resp.dq, resp.du
+    return result
+
+
+def ferrari_canny(system: System, ops: ContactOperators, facets: int = 8) -> tuple[float, str]:
+    """Ferrari–Canny epsilon for point contacts with friction (unit normal forces, L1 hull).
+
+    Every contact with a friction coefficient is taken as a point contact with
+    friction (torsion ignored); its cone is the ``facets``-edge pyramid. The
+    wrenches ``(f, (c - o) x f / L)`` use the object centre ``o`` and the largest
+    contact distance ``L`` (so moments are in force units); epsilon is the radius
+    of the largest origin-centred ball inside their convex hull (scipy's qhull),
+    0 when the origin is not inside (no force closure).  Returns ``(epsilon, note)``.
+    """
+    from scipy.spatial import ConvexHull, QhullError
+
+    geo = system.geometry
+    obj = system.model.object if system.model is not None else None
+    centre = np.asarray(obj.center, float) if obj is not None else geo.contact_positions.mean(0)
+    rel = geo.contact_positions - centre
+    L = float(np.linalg.norm(rel, axis=1).max()) or 1.0
+    points = []
+    for i, mu in enumerate(ops.mu):
+        if mu is None:
+            continue
+        n, (u, v) = ops.normals[i], ops.tangents[i]
+        for k in range(facets):
+            ang = 2 * math.pi * k / facets
+            f = n + mu * (math.cos(ang) * u + math.sin(ang) * v)
+            points.append(np.concatenate([f, np.cross(rel[i], f) / L]))
+    if len(points) < 7:
+        return 0.0, "fewer than 7 cone edges: no force closure possible"
+    try:
+        hull = ConvexHull(np.array(points))
+    except QhullError:
+        return 0.0, "the contact wrenches span less than 6 dimensions: no force closure"
+    offsets = -hull.equations[:, -1]  # n.x <= offset inside, |n| = 1
+    eps = float(offsets.min())
+    if eps <= 0:
+        return 0.0, "the origin is not inside the grasp wrench space: no force closure"
+    return eps, f"moments scaled by L = {L:.4g} {system.units['length']}"
+
+
+def grasp_quality(system: System, dec: Decomposition, ops: ContactOperators,
+                  margins: Optional[list[dict[str, Any]]] = None) -> dict[str, Any]:
+    """Quality indices: sigma_min(G), isotropy sigma_min/sigma_max, the optimum's least friction margin,
+    and the Ferrari–Canny epsilon."""
+    s = np.linalg.svd(dec.G, compute_uv=False)
+    eps, note = ferrari_canny(system, ops)
+    out = {
+        "sigma_min_G": float(s[-1]) if s.size else 0.0,
+        "isotropy_G": float(s[-1] / s[0]) if s.size and s[0] > 0 else 0.0,
+        "ferrari_canny_epsilon": eps,
+        "ferrari_canny_note": note,
+    }
+    if margins is not None:
+        friction = [m["margin"] for m in margins if ops.mu[ops.names.index(m["contact"])] is not None]
+        out["friction_margin"] = float(min(friction)) if friction else None
+    return out
