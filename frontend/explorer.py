@@ -27,7 +27,7 @@ from .session import Session
 COLORS = {
     "t": (220, 40, 40), "t_p": (40, 90, 220), "E": (20, 160, 60), "P": (200, 120, 0),
     "torque": (150, 40, 190), "link": (70, 110, 200), "fixed": (120, 120, 120), "joint": (240, 140, 20),
-    "object": (180, 200, 220), "inside": (40, 190, 70), "outside": (225, 50, 50), "normal": (90, 90, 90),
+    "object": (180, 200, 220), "A": (0, 190, 210), "inside": (40, 190, 70), "outside": (225, 50, 50), "normal": (90, 90, 90),
 }
 FAMILIES = (("t_p", "load share t_p"), ("t", "total force t"), ("E", "active basis E"), ("P", "preload basis P"))
 FRAMES = 48
@@ -87,6 +87,7 @@ class Tab:
         self.selected_contact: Optional[str] = None
         self.selected_joint: Optional[str] = None
         self.gizmo = None
+        self.compare_t: Optional[np.ndarray] = None
         self._building_panel = False
         self._build_panel()
         self.redraw(full=True, camera=True, rebuild_sliders=True)
@@ -133,6 +134,19 @@ class Tab:
             self.motion_kind = gui.add_dropdown("Joint motion", ["set-point Δq", "actual Δq − C_q Jᵀ E y"],
                                                 initial_value="set-point Δq")
             self.anim_md = gui.add_markdown("")
+        with tabs.add_tab("Optimise"):
+            self.opt_objective = gui.add_dropdown("Objective", ["torque", "min_squeeze", "max_margin"],
+                                                  initial_value="torque")
+            self.opt_cone = gui.add_dropdown("Friction cone", ["pyramid", "exact"], initial_value="pyramid")
+            self.opt_facets = gui.add_slider("Pyramid facets", min=3, max=64, step=1, initial_value=8)
+            self.opt_fmin = gui.add_number("Minimum normal force", 0.0, min=0.0, step=0.01)
+            self.opt_compare = gui.add_checkbox("Compare with the optimum over ker G (A)", initial_value=False)
+            self.opt_btn = gui.add_button("Optimise y")
+            self.opt_btn.on_click(lambda _: self._optimise())
+            self.opt_md = gui.add_markdown("Sets the y sliders to the active internal force that keeps every "
+                                           "contact compressive and inside its friction cone at least cost "
+                                           "(§6). *torque*: V = τᵀτ; *min_squeeze*: least normal forces; "
+                                           "*max_margin*: the largest common margin.")
         with tabs.add_tab("Build"):
             self.undo_btn = gui.add_button("Undo last edit")
             self.undo_btn.on_click(lambda _: self._do(self.session.undo))
@@ -195,6 +209,7 @@ class Tab:
                     self._show_error(self.session.error)
                     return
                 self._show_error(None)
+                self.compare_t = None
                 self.redraw(full=True, camera=camera, rebuild_sliders=True)
             except Exception as exc:  # noqa: BLE001 - shown to the user, the tab keeps working
                 self._show_error(f"internal error ({type(exc).__name__}): {exc}")
@@ -373,7 +388,8 @@ class Tab:
             "<span style='color:#dc2828'>■</span> total t = t_p + E y + P z · "
             "<span style='color:#285adc'>■</span> load share t_p · "
             "<span style='color:#14a03c'>■</span> E basis · <span style='color:#c87800'>■</span> P basis · "
-            "<span style='color:#9628be'>■</span> contact torques (thin) · cones: "
+            "<span style='color:#9628be'>■</span> contact torques (thin) · "
+            "<span style='color:#00bed2'>■</span> optimum over ker G (Optimise tab) · cones: "
             "<span style='color:#28be46'>■</span> inside, <span style='color:#e13232'>■</span> outside / pulling")
         self._building_panel = True
         try:
@@ -413,7 +429,8 @@ class Tab:
         self.sliders = []
         s = self.session
         dec = s.decomposition
-        span = max(5.0 * float(np.abs(dec.t_p).max(initial=0.0)), 1.0)
+        span = max(5.0 * float(np.abs(dec.t_p).max(initial=0.0)), 1.0,
+                   1.2 * float(np.abs(s.y).max(initial=0.0)), 1.2 * float(np.abs(s.z).max(initial=0.0)))
         for kind, folder, vec, labels in (("y", self.y_folder, s.y, dec.basis_labels("E")),
                                           ("z", self.z_folder, s.z, dec.basis_labels("P"))):
             with folder:
@@ -562,6 +579,14 @@ class Tab:
                                 torque_pts.append([p, p + gain * m * self.k])
                 self._arrows(f"/forces/{key}", force_pts, COLORS[key], 0.035)
                 self._arrows(f"/torques/{key}", torque_pts, COLORS["torque"], 0.015)
+            compare_pts = []
+            if self.compare_t is not None and self.compare_t.shape == resp.t.shape:
+                for i, c in enumerate(s.model["contacts"]):
+                    f, _m = _wrench(s, self.compare_t, c["name"], geo.contact_normals[i])
+                    p = self.k * geo.contact_positions[i]
+                    if np.linalg.norm(f) > 1e-12 * peak:
+                        compare_pts.append([p - unit * f, p])
+            self._arrows("/world/forces/A_optimum", compare_pts, COLORS["A"], 0.025)
             rows = s.contact_rows(resp.t)
             for i, c in enumerate(s.model["contacts"]):
                 mu = c.get("friction")
@@ -593,6 +618,45 @@ class Tab:
         dq = ", ".join(f"{v:.3g}" for v in resp.dq)
         du = ", ".join(f"{v:.3g}" for v in resp.du)
         self.anim_md.content = f"Δq (set-point) = ({dq})  \nΔu = ({du})"
+
+    # ============================================================ optimisation
+    def _optimise(self) -> None:
+        from server.engine import ModelError
+        from server.engine.optimize import optimize
+
+        with self.lock:
+            s = self.session
+            kwargs = dict(objective=self.opt_objective.value, cone=self.opt_cone.value,
+                          facets=int(self.opt_facets.value), f_min=float(self.opt_fmin.value),
+                          z=s.z, wrench=s.wrench)
+            try:
+                res = optimize(s.system, s.decomposition, **kwargs)
+                over_a = optimize(s.system, s.decomposition, space="A", **kwargs) if self.opt_compare.value else None
+            except ModelError as exc:
+                self._show_error("; ".join(e["msg"] for e in exc.errors))
+                return
+            self._show_error(None)
+            s.y = np.array(res.y, dtype=float)
+            self.compare_t = None if over_a is None else over_a.t
+            q = res.quality
+            bad = ", ".join(sorted({v["contact"] for v in res.violated})) or "none"
+            lines = [f"**{'Feasible' if res.feasible else 'Infeasible'}** — {res.objective}, {res.cone} cone"
+                     + (f" ({res.facets} facets)" if res.cone == "pyramid" else "") + f", solver {res.solver}",
+                     f"cost = {res.cost:.4g}; least friction margin = {q['friction_margin']:.3g} rad"
+                     if q.get("friction_margin") is not None else f"cost = {res.cost:.4g}",
+                     f"y = ({', '.join(f'{v:.4g}' for v in res.y)})",
+                     f"contacts that cannot be satisfied: {bad}",
+                     f"quality: σ_min(G) = {q['sigma_min_G']:.3g}, isotropy = {q['isotropy_G']:.3g}, "
+                     f"Ferrari–Canny ε = {q['ferrari_canny_epsilon']:.3g} ({q['ferrari_canny_note']})"]
+            if over_a is not None:
+                lines.append(f"over ker G: cost {over_a.cost:.4g}, "
+                             + ("realisable by the joints" if over_a.realisable else
+                                f"**not realisable** (needs preload of norm {np.linalg.norm(over_a.outside_E):.3g}) "
+                                "— cyan arrows"))
+            lines += [f"- {w}" for w in res.warnings]
+            self.opt_md.content = "  \n".join(lines)
+            self._rebuild_sliders()
+            self._redraw_forces()
 
     # ============================================================= animation
     def _play(self) -> None:

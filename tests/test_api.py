@@ -259,3 +259,49 @@ def test_openapi_has_the_presets_as_examples(client):
     body = spec["paths"]["/api/decompose"]["post"]["requestBody"]["content"]["application/json"]
     assert set(body["examples"]) == set(PRESETS)
     assert client.get("/docs").status_code == 200
+
+
+@pytest.mark.parametrize("pid", PRESETS)
+def test_every_preset_optimizes_like_the_engine(client, pid):
+    from server.engine.optimize import optimize
+
+    system = load_model(preset_path(pid))
+    dec = decompose(system)
+    for objective, cone in (("torque", "pyramid"), ("max_margin", "exact")):
+        ref = optimize(system, dec, objective=objective, cone=cone)
+        r = client.post("/api/optimize", json={"preset": pid, "objective": objective, "cone": cone, "compare": True})
+        assert r.status_code == 200, r.text
+        got = r.json()
+        assert got["feasible"] == ref.feasible and got["objective"] == objective
+        close(got["y"], ref.y, 1e-6)
+        close(got["t"], ref.t, 1e-6)
+        assert [c["contact"] for c in got["contacts"]] == [c["contact"] for c in ref.contacts]
+        assert set(got["quality"]) >= {"sigma_min_G", "isotropy_G", "ferrari_canny_epsilon", "friction_margin"}
+        assert got["over_A"]["space"] == "A" and isinstance(got["over_A"]["realisable"], bool)
+
+
+@pytest.mark.parametrize("body,loc", [
+    ({"preset": "kerr_roth_7_5", "objective": "fastest"}, ["body", "objective"]),
+    ({"preset": "kerr_roth_7_5", "facets": 2}, ["body", "facets"]),
+    ({"preset": "kerr_roth_7_5", "f_min": -1}, ["body", "f_min"]),
+    ({"preset": "kerr_roth_7_5", "f_min": 5, "f_max": 1}, ["body", "f_max"]),
+    ({"preset": "kerr_roth_7_5", "cone": "exact", "solver": "quadprog"}, ["body", "solver"]),
+    ({"preset": "kerr_roth_7_5", "z": [1, 2, 3]}, ["body", "z"]),
+    ({"preset": "kerr_roth_7_5", "W": [[1.0]]}, ["body", "W"]),
+    ({"matrices": {"G": [[1, 0], [0, 1]], "K": [[1, 0], [0, 1]]}}, ["body", "matrices"]),
+])
+def test_bad_optimize_arguments(client, body, loc):
+    r = client.post("/api/optimize", json=body)
+    assert r.status_code == 422, r.text
+    assert loc in [e["loc"] for e in r.json()["detail"]], r.json()
+
+
+def test_infeasible_grasp_is_a_result(client):
+    m = json.loads(preset_path("bicchi_7_1_simple_gripper").read_text())
+    for c in m["contacts"]:
+        c["friction"] = 0.05
+    r = client.post("/api/optimize", json={"model": m})
+    assert r.status_code == 200
+    got = r.json()
+    assert got["feasible"] is False and got["violated"]
+    assert any(w.startswith("infeasible") for w in got["warnings"])

@@ -253,3 +253,31 @@ def test_select_and_move_a_contact(browser, app_server):
     assert wait_for(lambda: len(tab.session.model["contacts"]) == 2, 10)
     page.get_by_text("dims: t=8").first.wait_for(timeout=10_000)
     page.close()
+
+
+def test_optimise_sets_the_sliders_and_compares_with_ker_G(browser, app_server):
+    from server.engine.optimize import optimize
+
+    app, srv = app_server
+    page = open_tab(browser, srv.url)
+    tab = tab_of(app)
+    pid = "kerr_roth_7_5"
+    choose(page, "Preset", pid)
+    page.get_by_text(dims_text(pid)).first.wait_for(timeout=15_000)
+    page.get_by_role("tab", name="Optimise").click()
+    choose(page, "Objective", "max_margin")
+    page.get_by_label("Compare with the optimum over ker G (A)").check()
+    assert wait_for(lambda: tab.opt_compare.value and tab.opt_objective.value == "max_margin")
+    page.get_by_role("button", name="Optimise y").click()
+    page.get_by_text("Feasible").first.wait_for(timeout=15_000)
+    system = load_model(preset_path(pid))
+    ref = optimize(system, decompose(system), objective="max_margin")
+    assert wait_for(lambda: np.allclose(tab.session.y, ref.y, atol=1e-6), 10)
+    # Every contact is now inside its cone (the table's last column) and the slider shows the optimum.
+    page.get_by_role("tab", name="Explore").click()
+    for contact in ("c1", "c2"):
+        assert wait_for(lambda: table_cell(page, contact, 6).inner_text().strip() == "✓", 10)
+    assert abs(float(row_input(page, "y1 (").input_value()) - ref.y[0]) < 1e-3 * max(1.0, abs(ref.y[0]))
+    assert tab.compare_t is not None
+    shot(page, "10_optimised")
+    page.close()

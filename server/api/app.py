@@ -25,9 +25,10 @@ from ..engine import Limits, Model, ModelError, PhysicsError, command, decompose
 from ..engine.linalg import DEFAULT_RTOL
 from ..presets import DEFAULT_MODEL, models_dir
 from .limits import BodySizeLimit
+from ..engine.optimize import optimize
 from .schemas import (
-    CommandRequest, DecomposeRequest, DecompositionOut, Health, PresetSummary, ResponseOut, SystemSpec,
-    ValidationOut,
+    CommandRequest, DecomposeRequest, DecompositionOut, Health, OptimizeOut, OptimizeRequest, PresetSummary,
+    ResponseOut, SystemSpec, ValidationOut,
 )
 
 try:
@@ -239,6 +240,27 @@ def create_app(settings: ApiSettings = ApiSettings()) -> FastAPI:
                     f"projected: active_force has a part of norm {norm:.3g} (of {total:.3g}) outside R(E), "
                     "which no joint command can produce; it is reported as active_force_residual")
         return _json(doc, resp.t, resp.dq, resp.du, resp.tau)
+
+    @app.post("/api/optimize", response_class=Response, responses=_ok(OptimizeOut), tags=["analysis"])
+    def post_optimize(
+        body: OptimizeRequest = Body(openapi_examples=_examples(presets, {"objective": "torque"})),
+    ) -> Response:
+        """The active internal force y that keeps every contact compressive and inside its friction cone at
+        least cost (§6): objective, cone (pyramid with ``facets`` or exact), bounds, solver; with
+        ``compare`` also the optimum over all of ker G and whether the joints can realise it."""
+        try:
+            system = _resolve(body, presets, limits)
+            dec = decompose(system, rtol=body.rtol or DEFAULT_RTOL)
+            kwargs = dict(objective=body.objective, cone=body.cone, facets=body.facets, f_min=body.f_min,
+                          f_max=body.f_max, z=body.z, wrench=body.wrench, solver=body.solver,
+                          W=None if body.W is None else np.asarray(body.W, dtype=float))
+            result = optimize(system, dec, space=body.space, **kwargs)
+            doc = result.to_dict()
+            if body.compare:
+                doc["over_A"] = optimize(system, dec, space="A", **kwargs).to_dict()
+        except ModelError as err:
+            raise RequestValidationError(_problems(err, ("body",))) from None
+        return _json(doc, result.t, result.y)
 
     @app.post("/api/validate", response_model=ValidationOut, responses={413: ERROR_RESPONSES[413]},
               tags=["models"])

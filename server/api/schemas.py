@@ -6,7 +6,7 @@ only describe them for clients and for schema-based testing.
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Optional
+from typing import Annotated, Any, Literal, Optional
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -145,3 +145,70 @@ class Health(BaseModel):
     status: str
     version: str
     presets: int
+
+
+class OptimizeRequest(SystemSpec):
+    """The §6 optimisation of the active internal force (see the README)."""
+
+    objective: Literal["torque", "min_squeeze", "max_margin"] = "torque"
+    cone: Literal["pyramid", "exact"] = Field(default="pyramid", description="linearised pyramid or exact cone")
+    facets: Annotated[int, Field(ge=3, le=64)] = 8
+    f_min: Annotated[float, Field(ge=0, le=MAX_MAGNITUDE, allow_inf_nan=False)] = 0.0
+    f_max: Optional[Annotated[float, Field(gt=0, le=MAX_MAGNITUDE, allow_inf_nan=False)]] = None
+    z: Optional[Vector] = None
+    wrench: Optional[Vector] = None
+    W: Optional[Annotated[list[Vector], Field(max_length=200)]] = Field(
+        default=None, description="Weight of V = tau^T W tau (q x q, positive definite; default identity).")
+    solver: Optional[Literal["daqp", "quadprog", "clarabel"]] = None
+    space: Literal["E", "A"] = Field(default="E", description="optimise over E (active) or all of ker G (A)")
+    compare: bool = Field(default=False, description="Also optimise over ker G and report it as 'over_A'.")
+
+
+class ConstraintOut(BaseModel):
+    contact: str
+    constraint: str
+    slack: Optional[float] = None
+    violation: Optional[float] = None
+
+
+class ContactMarginOut(BaseModel):
+    contact: str
+    model: str
+    normal_force: float
+    tangential_force: float
+    torsion: float
+    margin: float
+    inside: bool
+
+
+class QualityOut(BaseModel):
+    sigma_min_G: float
+    isotropy_G: float
+    ferrari_canny_epsilon: float
+    ferrari_canny_note: str
+    friction_margin: Optional[float] = None
+
+
+class OptimizeOut(BaseModel):
+    y: list[float]
+    t: list[float]
+    tau: list[float]
+    dq: list[float]
+    du: list[float]
+    feasible: bool
+    cost: float
+    objective: str
+    cone: str
+    facets: int
+    space: str
+    solver: str
+    solve_time: float
+    active: list[ConstraintOut]
+    violated: list[ConstraintOut]
+    contacts: list[ContactMarginOut]
+    quality: QualityOut
+    warnings: list[str]
+    x: Optional[list[float]] = None
+    realisable: Optional[bool] = None
+    outside_E: Optional[list[float]] = None
+    over_A: Optional["OptimizeOut"] = None
