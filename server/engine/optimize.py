@@ -46,8 +46,9 @@ from .system import System
 OBJECTIVES = ("torque", "min_squeeze", "max_margin")
 CONES = ("pyramid", "exact")
 SPACES = ("E", "A")
-#: Measured on the presets and on random 3-30 contact systems (bench/bench_optimize.py):
-#: daqp is the fastest on these small dense problems.
+#: Measured with bench/bench_optimize.py on the presets and random 3-30 contact systems: daqp and
+#: quadprog tie on the whole call (quadprog's solver time is ~1.3x lower, clarabel's ~9x higher), but
+#: quadprog declared a feasible problem with an empty interior infeasible where daqp and clarabel agreed.
 DEFAULT_SOLVER = "daqp"
 QP_SOLVERS = ("daqp", "quadprog", "clarabel")
 
@@ -67,7 +68,14 @@ class ContactOperators:
 
 
 def contact_operators(system: System) -> ContactOperators:
-    """The per-contact selectors of ``t`` (from the layout and the contact normals)."""
+    """The per-contact selectors of ``t`` (from the layout and the contact normals); cached on the system."""
+    cached = system.cache.get("contact_operators")
+    if cached is None:
+        cached = system.cache["contact_operators"] = _contact_operators(system)
+    return cached
+
+
+def _contact_operators(system: System) -> ContactOperators:
     geo = system.geometry
     if geo is None or system.model is None:
         raise ModelError.single(("matrices",), "friction constraints need contacts with normals "
@@ -290,10 +298,11 @@ def optimize(
     w = system.wrench if wrench is None else _vector(wrench, dec.G.shape[0], "wrench")
     q_joints = dec.J.shape[1]
     Wm = np.eye(q_joints) if W is None else np.asarray(W, dtype=float)
-    if Wm.shape != (q_joints, q_joints) or not np.all(np.isfinite(Wm)):
-        raise ModelError.single(("W",), f"must be a finite {q_joints}x{q_joints} matrix")
-    if q_joints and np.linalg.eigvalsh(0.5 * (Wm + Wm.T))[0] <= 0:
-        raise ModelError.single(("W",), "must be positive definite")
+    if W is not None:
+        if Wm.shape != (q_joints, q_joints) or not np.all(np.isfinite(Wm)):
+            raise ModelError.single(("W",), f"must be a finite {q_joints}x{q_joints} matrix")
+        if q_joints and np.linalg.eigvalsh(0.5 * (Wm + Wm.T))[0] <= 0:
+            raise ModelError.single(("W",), "must be positive definite")
     warnings: list[str] = []
     for i, name in enumerate(ops.names):
         if ops.mu[i] is None and ops.models[i] != "frictionless":
@@ -307,7 +316,10 @@ def optimize(
     if objective == "max_margin" and f_max is None:
         f_max = 10.0 * max(float(np.abs(w[:3]).sum()), float(np.abs(t0).max(initial=0.0)), 1.0)
         warnings.append(f"max_margin: normal forces bounded by f_max = {f_max:.3g} (give f_max to choose)")
-    cons = _constraints(ops, cone, facets, f_min, f_max)
+    key = ("constraints", cone, facets, f_min, f_max)
+    cons = system.cache.get(key)
+    if cons is None:  # depends on the system and these settings only
+        cons = system.cache[key] = _constraints(ops, cone, facets, f_min, f_max)
 
     # Objective in the basis coordinates (t = t0 + basis @ x).
     if objective == "torque":
@@ -434,6 +446,14 @@ def optimize(
 
 
 def ferrari_canny(system: System, ops: ContactOperators, facets: int = 8) -> tuple[float, str]:
+    """See :func:`_ferrari_canny`; it depends on the geometry and friction only, so it is cached on the system."""
+    key = ("ferrari_canny", facets)
+    if key not in system.cache:
+        system.cache[key] = _ferrari_canny(system, ops, facets)
+    return system.cache[key]
+
+
+def _ferrari_canny(system: System, ops: ContactOperators, facets: int = 8) -> tuple[float, str]:
     """Ferrari–Canny epsilon for point contacts with friction (unit normal forces, L1 hull).
 
     Every contact with a friction coefficient is taken as a point contact with

@@ -85,6 +85,8 @@ class System:
     model: Optional[Model] = None
     geometry: Optional[Geometry] = None
     units: dict[str, str] = field(default_factory=lambda: {"length": "mm", "force": "N"})
+    #: Results that depend only on the system (contact operators, Ferrari–Canny epsilon), computed once.
+    cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
     def dims(self) -> tuple[int, int, int]:
