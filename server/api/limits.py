@@ -11,14 +11,17 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 class BodySizeLimit:
     """ASGI middleware: a body over ``max_bytes`` gets ``413 Request Entity Too Large``.
 
-    A declared ``Content-Length`` over the limit is refused at once; a body
-    without one (chunked) is counted as it arrives and refused when it passes
-    the limit, so no more than ``max_bytes`` is ever buffered.
+    A body is counted as it arrives (declared ``Content-Length`` or chunked) and
+    never buffered beyond ``max_bytes``.  Past the limit the rest of the body is
+    read and discarded, up to ``drain_bytes``, so that a client still sending
+    gets a clean 413 instead of a reset connection; beyond that the 413 is sent
+    and the connection closed.
     """
 
-    def __init__(self, app: ASGIApp, max_bytes: int) -> None:
+    def __init__(self, app: ASGIApp, max_bytes: int, drain_bytes: int = 16 << 20) -> None:
         self.app = app
         self.max_bytes = max_bytes
+        self.drain_bytes = max(drain_bytes, max_bytes)
 
     def _detail(self) -> str:
         return f"request body larger than {self.max_bytes} bytes"
@@ -34,6 +37,8 @@ class BodySizeLimit:
                 except ValueError:
                     declared = -1
                 if declared > self.max_bytes:
+                    if declared <= self.drain_bytes:
+                        await self._drain(receive)
                     await self._refuse(send)
                     return
         received = 0
@@ -44,11 +49,23 @@ class BodySizeLimit:
             if message["type"] == "http.request":
                 received += len(message.get("body", b""))
                 if received > self.max_bytes:
+                    if message.get("more_body", False):
+                        await self._drain(receive, received)
                     # FastAPI re-raises HTTPExceptions met while reading the body.
                     raise HTTPException(status_code=413, detail=self._detail())
             return message
 
         await self.app(scope, limited_receive, send)
+
+    async def _drain(self, receive: Receive, received: int = 0) -> None:
+        """Read and discard the rest of the body (at most ``drain_bytes`` in all)."""
+        while received <= self.drain_bytes:
+            message = await receive()
+            if message["type"] != "http.request":
+                return
+            received += len(message.get("body", b""))
+            if not message.get("more_body", False):
+                return
 
     async def _refuse(self, send: Send) -> None:
         body = json.dumps({"detail": self._detail()}).encode()

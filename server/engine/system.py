@@ -219,8 +219,9 @@ def _parse(source: Union[str, Path, Mapping[str, Any], Model]) -> Model:
         path = Path(source)
         try:
             text = path.read_text(encoding="utf-8")
-        except OSError as exc:
-            raise ModelError.single((), f"cannot read model file {str(path)!r}: {exc.strerror or exc}") from None
+        except (OSError, ValueError) as exc:  # ValueError: a NUL byte in the path, or not UTF-8
+            raise ModelError.single((), f"cannot read model file {str(path)!r}: "
+                                        f"{getattr(exc, 'strerror', None) or exc}") from None
         try:
             source = json.loads(text)
         except json.JSONDecodeError as exc:
