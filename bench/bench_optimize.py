@@ -71,18 +71,18 @@ for _path in (ROOT, ROOT / "bench"):
         sys.path.insert(0, str(_path))
 
 import numpy as np  # noqa: E402
-import scipy.spatial  # noqa: E402
 
-from bench_decompose import environment, fmt_time  # noqa: E402
+from bench_decompose import Budget, Stats, environment, fmt_time  # noqa: E402
 from server.engine import command, decompose, load_model  # noqa: E402
 from server.engine.decomposition import Decomposition  # noqa: E402
 from server.engine.optimize import (  # noqa: E402
     DEFAULT_SOLVER,
     OptimizationResult,
     _constraints,
+    _contact_operators,
+    _ferrari_canny,
     contact_operators,
     friction_margins,
-    grasp_quality,
     optimize,
 )
 from server.engine.random_systems import random_model  # noqa: E402
@@ -111,37 +111,8 @@ BREAKDOWN_SIZE = (10, 12)
 BREAKDOWN_SEED = 0
 
 
-@dataclass(frozen=True)
-class Budget:
-    """How long to repeat one measurement."""
-
-    seconds: float
-    max_runs: int
-    min_runs: int
-    warmup: int
-
-
 FULL = Budget(seconds=0.5, max_runs=200, min_runs=5, warmup=2)
 QUICK = Budget(seconds=0.03, max_runs=10, min_runs=3, warmup=1)
-
-
-@dataclass(frozen=True)
-class Stats:
-    """Statistics of one set of samples, in nanoseconds."""
-
-    samples: np.ndarray
-
-    @property
-    def median(self) -> float:
-        return float(np.median(self.samples))
-
-    @property
-    def p90(self) -> float:
-        return float(np.percentile(self.samples, 90))
-
-    @property
-    def runs(self) -> int:
-        return int(self.samples.size)
 
 
 @dataclass
@@ -353,25 +324,6 @@ def summary(presets: Sequence[Case], randoms: Sequence[Case]) -> list[str]:
     return lines
 
 
-@contextmanager
-def timed_convex_hull(acc: list[int]) -> Iterator[None]:
-    """Accumulate the time spent constructing ``scipy.spatial.ConvexHull`` (qhull) into ``acc``."""
-    original = scipy.spatial.ConvexHull
-
-    def wrapped(*args, **kwargs):  # type: ignore[no-untyped-def]
-        start = time.perf_counter_ns()
-        try:
-            return original(*args, **kwargs)
-        finally:
-            acc.append(time.perf_counter_ns() - start)
-
-    scipy.spatial.ConvexHull = wrapped  # type: ignore[misc]  # ferrari_canny imports it at call time
-    try:
-        yield
-    finally:
-        scipy.spatial.ConvexHull = original  # type: ignore[misc]
-
-
 def median_ns(fn: Callable[[], object], runs: int) -> float:
     fn()
     samples = []
@@ -383,42 +335,44 @@ def median_ns(fn: Callable[[], object], runs: int) -> float:
 
 
 def breakdown(system: System, label: str, runs: int) -> list[str]:
-    """Median time of the parts of one ``optimize`` call (default solver, pyramid), each timed on its own."""
+    """Median time of one ``optimize`` call (default solver, pyramid): the first call on a new system, which
+    builds and caches the geometry-only parts (contact operators, constraint rows, Ferrari–Canny), and the
+    following ones, next to those parts timed on their own."""
     dec = decompose(system)
+    cold = []
+    for _ in range(max(3, runs // 5)):
+        fresh = load_model(system.model)
+        fresh_dec = decompose(fresh)
+        start = time.perf_counter_ns()
+        with quiet_solvers():
+            optimize(fresh, fresh_dec, solver=DEFAULT_SOLVER)
+        cold.append(time.perf_counter_ns() - start)
     ops = contact_operators(system)
     with quiet_solvers():
         whole, solve, result = measure(lambda: optimize(system, dec, solver=DEFAULT_SOLVER),
                                        Budget(seconds=0.0, max_runs=runs, min_runs=runs, warmup=2))
     z = np.zeros(dec.P.shape[1])
-    parts = [
-        ("contact_operators (per-contact selectors of t)", lambda: contact_operators(system)),
+    cached_parts = [
+        ("contact_operators (per-contact selectors of t)", lambda: _contact_operators(system)),
         ("_constraints (pyramid rows C t <= b)", lambda: _constraints(ops, "pyramid", FACETS, 0.0, None)),
+        ("Ferrari–Canny epsilon (qhull, 6-D)", lambda: _ferrari_canny(system, ops)),
+    ]
+    per_call = [
+        ("solver (" + DEFAULT_SOLVER + ", result.solve_time" + (", incl. phase one" if not result.feasible else "")
+         + ")", lambda: None),
         ("friction_margins", lambda: friction_margins(ops, result.t)),
-        ("grasp_quality (SVD of G + Ferrari–Canny)", lambda: grasp_quality(system, dec, ops, result.contacts)),
         ("command (dq, du of the optimum)", lambda: command(system, dec, result.y, z, system.wrench)),
     ]
-    hull_ns: list[int] = []
-    timed: list[tuple[str, float]] = [(f"solver ({DEFAULT_SOLVER}, result.solve_time"
-                                       + (", incl. phase one" if not result.feasible else "") + ")", solve.median)]
-    for name, fn in parts:
-        if name.startswith("grasp_quality"):
-            with timed_convex_hull(hull_ns):
-                timed.append((name, median_ns(fn, runs)))
-        else:
-            timed.append((name, median_ns(fn, runs)))
-    rest = whole.median - sum(ns for _, ns in timed)
-    n_points = sum(FACETS for mu in ops.mu if mu is not None)
-    lines = [f"where the time of one call goes: {DEFAULT_SOLVER}, pyramid, {label} (feasible: "
-             f"{'yes' if result.feasible else 'no'}); medians of {runs} calls of each part on its own",
-             f"  {'whole optimize() call':<58} {fmt_time(whole.median):>10}  100.0 %"]
-    for name, ns in timed:
-        lines.append(f"  {name:<58} {fmt_time(ns):>10}  {100 * ns / whole.median:5.1f} %")
-        if name.startswith("grasp_quality") and hull_ns:
-            hull = float(np.median(hull_ns))
-            lines.append(f"    {'of which scipy ConvexHull (qhull, ' + str(n_points) + ' points in 6-D)':<56} "
-                         f"{fmt_time(hull):>10}  {100 * hull / whole.median:5.1f} %")
-    lines.append(f"  {'rest (checks, objective, QP set-up in optimize)':<58} {fmt_time(rest):>10}  "
-                 f"{100 * rest / whole.median:5.1f} %")
+    lines = [f"where the time goes: {DEFAULT_SOLVER}, pyramid, {label} (feasible: "
+             f"{'yes' if result.feasible else 'no'}); medians",
+             f"  {'first call on a new system (builds the caches)':<58} {fmt_time(float(np.median(cold))):>10}",
+             f"  {'later calls (whole optimize())':<58} {fmt_time(whole.median):>10}  100.0 %"]
+    for name, fn in per_call:
+        ns = solve.median if name.startswith("solver") else median_ns(fn, runs)
+        lines.append(f"    {name:<56} {fmt_time(ns):>10}  {100 * ns / whole.median:5.1f} %")
+    lines.append("  built once per system and cached (timed on their own):")
+    for name, fn in cached_parts:
+        lines.append(f"    {name:<56} {fmt_time(median_ns(fn, max(3, runs // 5))):>10}")
     return lines
 
 
