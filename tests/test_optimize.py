@@ -7,9 +7,6 @@ normals, friction data from the model's contacts, costs from ``J``, ``E``,
 the implementation is the orientation of the linearised (pyramid) cone about
 each normal, which is a free choice; it is pinned by
 :func:`test_pyramid_tangent_convention`.
-
-Tests marked ``xfail(strict=True)`` describe the correct behaviour where the
-current implementation is wrong (see each ``reason``).
 """
 
 from __future__ import annotations
@@ -98,8 +95,19 @@ def breakdown(system, t):
     return forces, fn, ft, torsion
 
 
-def tangent_pair(n):
-    """The tangent frame the pyramid is oriented by (a free convention, pinned by a test)."""
+def tangent_pair(system, i):
+    """The tangent frame contact i's pyramid is oriented by (a convention, pinned by a test): u along the
+    contact's offset from the object centre projected on the tangent plane (tied to the grasp, so it turns
+    with the base frame), falling back to another contact's offset, then to a base axis."""
+    n = system.geometry.contact_normals[i]
+    obj = system.model.object
+    P = system.geometry.contact_positions
+    centre = np.asarray(obj.center, float) if obj is not None else P.mean(0)
+    for cand in [P[i] - centre, *(P - centre)]:
+        proj = cand - (cand @ n) * n
+        if np.linalg.norm(proj) > 1e-6 * max(np.linalg.norm(cand), 1e-300):
+            a = proj / np.linalg.norm(proj)
+            return a, np.cross(n, a)
     a = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
     a /= np.linalg.norm(a)
     return a, np.cross(n, a)
@@ -118,7 +126,7 @@ def margins(system, t, f_min=0.0, cone="pyramid", facets=8, f_max=None):
             if cone == "exact":
                 out.append((name, mu * fn[i] - np.linalg.norm(ft[i])))
             else:
-                u, v = tangent_pair(normals[i])
+                u, v = tangent_pair(system, i)
                 for k in range(facets):
                     ang = 2 * math.pi * (k + 0.5) / facets
                     d = math.cos(ang) * u + math.sin(ang) * v
@@ -173,13 +181,17 @@ def check_constraints(system, t, cone, facets=8, f_min=0.0, tol=None):
         if mu is not None:
             assert np.linalg.norm(ft[i]) <= mu * fn[i] + tol, f"{name}: outside the friction cone"
             if cone == "pyramid":
-                u, v = tangent_pair(normals[i])
+                u, v = tangent_pair(system, i)
                 for k in range(facets):
                     ang = 2 * math.pi * (k + 0.5) / facets
                     d = math.cos(ang) * u + math.sin(ang) * v
                     assert d @ ft[i] <= mu * math.cos(math.pi / facets) * fn[i] + tol, f"{name}: facet {k}"
         if mu_t is not None:
-            assert abs(torsion[i]) <= mu_t * fn[i] + tol, f"{name}: torsion {torsion[i]} > mu_t f_n"
+            # in force units, as the constraint is posed: |m_n| / mu_t <= f_n (m_n = 0 when mu_t = 0)
+            if mu_t > 0:
+                assert abs(torsion[i]) / mu_t <= fn[i] + tol, f"{name}: torsion {torsion[i]} > mu_t f_n"
+            else:
+                assert abs(torsion[i]) <= tol, f"{name}: torsion {torsion[i]} with no torsional friction"
 
 
 # --------------------------------------------------------------------------------------------
@@ -192,7 +204,7 @@ def test_pyramid_tangent_convention():
         system, _ = preset(pid)
         ops = contact_operators(system)
         for i, n in enumerate(system.geometry.contact_normals):
-            u, v = tangent_pair(n)
+            u, v = tangent_pair(system, i)
             assert np.allclose(ops.tangents[i], [u, v], atol=1e-12)
             assert abs(u @ n) < 1e-12 and abs(v @ n) < 1e-12 and abs(u @ v) < 1e-12
 
@@ -259,6 +271,35 @@ def test_f_min_and_f_max_respected():
     tight = optimize(system, dec, objective="min_squeeze", f_min=5.0)
     assert tight.feasible and breakdown(system, tight.t)[1].min() >= 5.0 - 1e-6
     assert tight.cost > loose.cost * (1 + 1e-6)  # f_min = 5 binds (the loose optimum has 3.56)
+
+
+@pytest.mark.parametrize("cone", CONES)
+@pytest.mark.parametrize("pid", ("bicchi_7_1_simple_gripper", "two_arm_hug"))
+def test_max_margin_is_the_largest_common_margin(pid, cone):
+    """With high friction the normal-force rows f_n - f_min >= s bind too; no y has a larger common margin."""
+    m = preset_json(pid)
+    for c in m["contacts"]:
+        c["friction"] = 4.0 * c["friction"]
+    system, dec = build(m)
+    f_min, f_max = 0.5, 20.0
+    r = optimize(system, dec, objective="max_margin", cone=cone, f_min=f_min, f_max=f_max)
+    assert r.feasible and r.cost > 0
+    check_constraints(system, r.t, cone, f_min=f_min)
+    assert breakdown(system, r.t)[1].max() <= f_max + 1e-6
+
+    def common(t):
+        return min(m for _, m in margins(system, t, f_min=f_min, cone=cone))
+
+    scale = max(float(np.abs(r.t).max()), 1.0)
+    assert r.cost == pytest.approx(common(r.t), abs=1e-6 * scale)
+    fn = breakdown(system, r.t)[1]
+    assert (fn - f_min).min() == pytest.approx(r.cost, abs=1e-6 * scale)  # a normal-force row binds
+    rng = np.random.default_rng(4)
+    for _ in range(200):
+        y = r.y + rng.normal(size=r.y.size) * 10 ** rng.uniform(-4, 0)
+        t = t_of(dec, y)
+        if breakdown(system, t)[1].max() <= f_max:
+            assert common(t) <= r.cost + 1e-7 * scale
 
 
 # --------------------------------------------------------------------------------------------
@@ -569,12 +610,6 @@ for _pid in PRESETS:
     for _obj in OBJECTIVES:
         for _cone in CONES:
             _marks = ()
-            if (_pid, _obj, _cone) == ("three_finger_power_grasp", "torque", "pyramid"):
-                _marks = pytest.mark.xfail(strict=True, reason=(
-                    "BUG: daqp's optimum over ker G violates a constraint by 9.6e-7 (> tol 1e-7), so optimize "
-                    "falls back to phase one, which finds a feasible point (violation ~0), yet reports "
-                    "feasible=False with an empty `violated` list, an 'infeasible' warning and cost 1425.8 "
-                    "(quadprog/clarabel: feasible, cost ~0); A contains E, whose optimum is feasible"))
             _A_CASES.append(pytest.param(_pid, _obj, _cone, marks=_marks, id=f"{_pid}-{_obj}-{_cone}"))
 
 
@@ -587,8 +622,7 @@ def test_space_A_no_worse_than_E(pid, objective, cone):
     assert rA.space == "A" and rA.x is not None
     assert rA.feasible, "ker G contains R(E): the A problem is feasible whenever the E problem is"
     assert rA.violated == []
-    scale = max(abs(rE.cost), abs(cost_of(system, dec, t_of(dec, np.zeros(dec.E.shape[1])), "torque"))
-                if objective == "torque" else abs(rE.cost), 1.0)
+    scale = max(abs(rE.cost), 1.0)
     if objective == "max_margin":
         assert rA.cost >= rE.cost - 1e-6 * scale
     else:
@@ -629,17 +663,13 @@ def test_kerr_roth_optimum_over_ker_G_needs_torsion_preload():
     assert rA2.realisable is True
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG: the torque objective is flat along P (J^T P = 0); with the exact cone clarabel returns an optimum "
-    "over ker G with a P part of norm 2.2e-5 and optimize says 'not realisable: ... needs a preload change', "
-    "although the E optimum has the same (zero) cost: realisable is judged on one point of a non-unique "
-    "optimal set, against a tolerance relative to the (tiny) internal force"))
 def test_space_A_realisable_when_E_attains_the_optimum():
     system, dec = preset("bicchi_7_1_simple_gripper")
-    rE = optimize(system, dec, objective="torque", cone="exact")
     rA = optimize(system, dec, objective="torque", cone="exact", space="A")
-    v0 = cost_of(system, dec, t_of(dec, np.zeros(dec.E.shape[1])), "torque")
-    assert abs(rA.cost - rE.cost) <= 1e-9 * v0  # E attains the optimum over ker G
+    assert rA.feasible
+    rE = optimize(system, dec, objective="torque", cone="pyramid")  # the pyramid is inside the exact cone
+    check_constraints(system, rE.t, "exact")
+    assert rE.cost <= rA.cost + 1e-12  # an E point is optimal over ker G (costs are >= 0)
     assert rA.realisable is True
 
 
@@ -715,7 +745,7 @@ def _wrench_points(system, facets):
         if mu is None:
             continue
         n = system.geometry.contact_normals[i]
-        u, v = tangent_pair(n)
+        u, v = tangent_pair(system, i)
         for k in range(facets):
             a = 2 * math.pi * k / facets
             f = n + mu * (math.cos(a) * u + math.sin(a) * v)
@@ -767,9 +797,9 @@ def test_ferrari_canny_grows_with_friction():
     assert values[0] < values[1] < values[2]
 
 
-def test_rotation_invariance_where_the_pyramid_convention_is_covariant():
-    """Rotations about x keep the pyramid's orientation attached to each normal (tangent = n x e_x):
-    epsilon, sigma_min(G) and the optima are then exactly frame independent."""
+def test_rotation_about_x_changes_nothing():
+    """The pyramid is oriented by the grasp, so a rotation of the base frame changes neither epsilon,
+    sigma_min(G) nor the pyramid optima."""
     R = Rotation.from_euler("x", 0.7).as_matrix()
     for pid in PRESETS:
         model = preset_json(pid)
@@ -796,16 +826,11 @@ def test_frame_independent_quantities_under_any_rotation(seed):
             c1 = optimize(s1, d1, objective=objective, cone="exact").cost
             c2 = optimize(s2, d2, objective=objective, cone="exact").cost
             assert c2 == pytest.approx(c1, rel=1e-6, abs=1e-8)
-        # The linearised epsilon moves with the pyramid's orientation (see the xfail below), but by less
-        # than the linearisation error 1 - cos(pi / 8) of the inscribed 8-facet pyramid.
+        # The pyramid is oriented by the grasp, so even the linearised epsilon is frame independent.
         e1, e2 = fc(s1), fc(s2)
-        assert e2 == pytest.approx(e1, rel=1 - math.cos(math.pi / 8), abs=1e-12)
+        assert e2 == pytest.approx(e1, rel=1e-6, abs=1e-12)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG: the Ferrari-Canny epsilon depends on the orientation of the base frame (up to 3.6% at the default "
-    "8 facets, e.g. 0.2707 -> 0.2619 for the 7.1 gripper): the cone pyramid is oriented about each normal by "
-    "tangent = n x e_x (or n x e_y), a base-frame direction, instead of by the grasp itself"))
 @pytest.mark.parametrize("seed", range(4))
 def test_ferrari_canny_invariant_under_base_rotation(seed):
     R = Rotation.random(random_state=seed).as_matrix()
@@ -815,11 +840,6 @@ def test_ferrari_canny_invariant_under_base_rotation(seed):
         assert fc(s2) == pytest.approx(fc(s1), rel=1e-6)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG: ferrari_canny turns any QhullError into 'the contact wrenches span less than 6 dimensions: no force "
-    "closure' and epsilon 0; on two_arm_hug with facets=52 (also 63) qhull raises a precision error (QH6297, "
-    "'large increase in qh.max_outside') on a full-dimensional force-closure hull (eps 0.3116 at 8-32 "
-    "facets, 0.3112 at 51 facets, and 0.311 at 52 facets with qhull option QJ)"))
 def test_ferrari_canny_robust_to_qhull_precision():
     system, _ = preset("two_arm_hug")
     reference = fc(system, 16)
@@ -875,10 +895,6 @@ def test_good_boundary_arguments_accepted():
 # --------------------------------------------------------------------------------------------
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "BUG: torsional_friction = 0 (valid: 'NonNegative') divides the torsion rows by mu_t = 0 "
-    "((+-m_n - mu_t f_n) / mu_t gives inf/NaN); Kerr-Roth, whose optimum has no torsion, is then reported "
-    "infeasible (pyramid: with an empty `violated` list) instead of the optimum y = 0.694 of mu_t -> 0"))
 @pytest.mark.parametrize("cone", CONES)
 def test_zero_torsional_friction(cone):
     m = preset_json("kerr_roth_7_5")
@@ -889,6 +905,9 @@ def test_zero_torsional_friction(cone):
     assert r.feasible
     check_constraints(system, r.t, cone)
     assert abs(breakdown(system, r.t)[3]).max() <= 1e-9
+    # The preset's optimum has no torsion either, so it is the same; so is mu_t -> 0.
+    s1, d1 = preset("kerr_roth_7_5")
+    assert r.y == pytest.approx(optimize(s1, d1, cone=cone).y, rel=1e-6)
     tiny = preset_json("kerr_roth_7_5")
     for c in tiny["contacts"]:
         c["torsional_friction"] = 1e-9

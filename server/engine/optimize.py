@@ -97,10 +97,21 @@ def _contact_operators(system: System) -> ContactOperators:
             force[i, axes[comp[1]], j] = 1.0
         else:  # complete constraint: mx, my, mz -> the component about the normal
             torque_n[i, j] = normal[axes[comp[1]]]
+    # Tangent frames tied to the grasp, not to the base axes (so the pyramid turns with the system):
+    # u along the contact's offset from the object centre, projected on the tangent plane.
+    obj = system.model.object
+    centre = np.asarray(obj.center, float) if obj is not None else geo.contact_positions.mean(0)
     tangents = np.zeros((n, 2, 3))
     for i, normal in enumerate(geo.contact_normals):
-        a = np.cross(normal, [1.0, 0.0, 0.0] if abs(normal[0]) < 0.9 else [0.0, 1.0, 0.0])
-        a /= np.linalg.norm(a)
+        a = None
+        for cand in [geo.contact_positions[i] - centre, *(geo.contact_positions - centre)]:
+            proj = cand - (cand @ normal) * normal
+            if np.linalg.norm(proj) > 1e-6 * max(np.linalg.norm(cand), 1e-300):
+                a = proj / np.linalg.norm(proj)
+                break
+        if a is None:  # every offset along this normal: any perpendicular will do
+            a = np.cross(normal, [1.0, 0.0, 0.0] if abs(normal[0]) < 0.9 else [0.0, 1.0, 0.0])
+            a /= np.linalg.norm(a)
         tangents[i] = [a, np.cross(normal, a)]
     return ContactOperators(
         names=[c.name for c in contacts], models=[c.model for c in contacts], normals=geo.contact_normals,
@@ -148,7 +159,8 @@ class _Constraints:
 
 
 def _constraints(ops: ContactOperators, cone: str, facets: int, f_min: float,
-                 f_max: Optional[float]) -> _Constraints:
+                 f_max: Optional[float], length: float = 1.0) -> _Constraints:
+    """The constraint rows; ``length`` is the grasp's size (torsional friction far below it counts as 0)."""
     rows, rhs, labels, weight, cones = [], [], [], [], []
     inscribed = math.cos(math.pi / facets)
     for i, name in enumerate(ops.names):
@@ -178,10 +190,15 @@ def _constraints(ops: ContactOperators, cone: str, facets: int, f_min: float,
         mu_t = ops.mu_t[i]
         if mu_t is not None and np.any(ops.torque_n[i]):
             for sign in (1.0, -1.0):
-                rows.append((sign * ops.torque_n[i] - mu_t * nF) / mu_t)
+                label = "torsion <= mu_t f_n" if sign > 0 else "-torsion <= mu_t f_n"
+                if mu_t > 1e-6 * length:  # in force units: f_n -/+ m_n / mu_t >= 0
+                    rows.append((sign * ops.torque_n[i] - mu_t * nF) / mu_t)
+                    weight.append(1.0)
+                else:  # (next to) no torsional friction: +-m_n <= mu_t f_n in torque units, no margin
+                    rows.append(sign * ops.torque_n[i] - mu_t * nF)
+                    weight.append(0.0)
                 rhs.append(0.0)
-                labels.append((name, "torsion <= mu_t f_n" if sign > 0 else "-torsion <= mu_t f_n"))
-                weight.append(1.0)
+                labels.append((name, label))
     return _Constraints(np.array(rows), np.array(rhs), labels, np.array(weight), cones)
 
 
@@ -319,7 +336,9 @@ def optimize(
     key = ("constraints", cone, facets, f_min, f_max)
     cons = system.cache.get(key)
     if cons is None:  # depends on the system and these settings only
-        cons = system.cache[key] = _constraints(ops, cone, facets, f_min, f_max)
+        P = system.geometry.contact_positions
+        length = float(np.linalg.norm(P - P.mean(0), axis=1).max()) or 1.0
+        cons = system.cache[key] = _constraints(ops, cone, facets, f_min, f_max, length)
 
     # Objective in the basis coordinates (t = t0 + basis @ x).
     if objective == "torque":
@@ -379,10 +398,15 @@ def optimize(
             x = x[:n_var]
     t = t0 + basis @ x if x is not None else None
     slack = None if t is None else cons.b - cons.C @ t
-    tol = 1e-7 * max(float(np.abs(t0).max(initial=0.0)), 1.0)
-    soc_ok = t is not None and all(
-        np.linalg.norm(U @ t) <= mu * float(nF @ t) + tol for _, nF, U, mu in cons.cones)
-    feasible = t is not None and (slack.size == 0 or slack.min() >= -tol) and soc_ok
+    tol = 1e-6 * max(float(np.abs(t0).max(initial=0.0)), 1.0)
+
+    def max_violation(tt: np.ndarray) -> float:
+        v = float(max(0.0, -(cons.b - cons.C @ tt).min(initial=0.0)))
+        for _, nF, U, mu in cons.cones:
+            v = max(v, float(np.linalg.norm(U @ tt) - mu * (nF @ tt)))
+        return v
+
+    feasible = t is not None and max_violation(t) <= tol
     if not feasible:
         # Least-violating choice: minimise the common violation s >= 0 of all constraints.
         if n_var:
@@ -393,8 +417,10 @@ def optimize(
             x = np.zeros(0)
         t = t0 + basis @ x
         slack = cons.b - cons.C @ t
-        warnings.append("infeasible: no active internal force satisfies every constraint; "
-                        "this is the least-violating choice")
+        feasible = max_violation(t) <= tol  # the solver's first answer may only have missed by rounding
+        if not feasible:
+            warnings.append("infeasible: no active internal force satisfies every constraint; "
+                            "this is the least-violating choice")
     margins = friction_margins(ops, t)
     violated = [{"contact": c, "constraint": k, "violation": float(-s)}
                 for (c, k), s in zip(cons.labels, slack) if s < -tol]
@@ -435,7 +461,19 @@ def optimize(
         result.y = y_part
         result.outside_E = dec.P @ (z_part - zv)
         norm = float(np.linalg.norm(result.outside_E))
-        result.realisable = norm <= 1e-6 * max(float(np.linalg.norm(internal)), 1e-12)
+        scale_t = max(float(np.abs(t).max(initial=0.0)), 1.0)
+        result.realisable = norm <= 1e-6 * scale_t
+        if not result.realisable and feasible:
+            # The optimum over ker G need not be unique: realisable when E reaches the same cost.
+            over_e = optimize(system, dec, objective=objective, cone=cone, facets=facets, f_min=f_min,
+                              f_max=f_max, z=zv, wrench=w, W=W, solver=solver, space="E")
+            same = over_e.feasible and (
+                over_e.cost <= cost + 1e-6 * max(abs(cost), 1.0) if objective != "max_margin"
+                else over_e.cost >= cost - 1e-6 * max(abs(cost), 1.0))
+            if same:
+                result.realisable = True
+                result.warnings.append("the optimum over ker G is not unique: an equally good one lies in R(E) "
+                                       "(the optimum over E)")
         if not result.realisable:
             result.warnings.append(
                 f"not realisable: the optimum over ker G needs a preload change P dz of norm {norm:.3g}, "
@@ -481,10 +519,14 @@ def _ferrari_canny(system: System, ops: ContactOperators, facets: int = 8) -> tu
             points.append(np.concatenate([f, np.cross(rel[i], f) / L]))
     if len(points) < 7:
         return 0.0, "fewer than 7 cone edges: no force closure possible"
-    try:
-        hull = ConvexHull(np.array(points))
-    except QhullError:
+    pts = np.array(points)
+    sv = np.linalg.svd(pts, compute_uv=False)
+    if sv.size < 6 or sv[5] <= 1e-9 * sv[0]:
         return 0.0, "the contact wrenches span less than 6 dimensions: no force closure"
+    try:
+        hull = ConvexHull(pts)
+    except QhullError:  # a precision problem (the points are full-dimensional): joggle them
+        hull = ConvexHull(pts, qhull_options="QJ")
     offsets = -hull.equations[:, -1]  # n.x <= offset inside, |n| = 1
     eps = float(offsets.min())
     if eps <= 0:
