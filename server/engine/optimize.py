@@ -25,7 +25,8 @@ Kerr & Roth did): the optimum may need preload the joints cannot produce; the
 result says so (its part outside ``R(E)`` for the given ``z``).
 
 An infeasible grasp is a result: the least-violating ``y`` (the smallest common
-violation ``s >= 0`` of all constraints) and the contacts that cannot be satisfied.
+violation ``s >= 0`` of all constraints; among those, the one of least cost) and the
+contacts that cannot be satisfied.
 """
 
 from __future__ import annotations
@@ -353,10 +354,10 @@ def optimize(
     scale = max(float(np.abs(P_obj).max(initial=0.0)), 1.0)
     reg = 1e-9 * scale
 
-    def solve(with_margin: bool, phase_one: bool):
-        """Solve in x (and s): returns (x, s) or None."""
+    def solve(with_margin: bool, phase_one: bool, relax: float = 0.0):
+        """Solve in x (and s), every constraint loosened by ``relax``: returns (solution or None, seconds)."""
         C = cons.C @ basis
-        h = cons.b - cons.C @ t0
+        h = cons.b - cons.C @ t0 + relax
         nv = n_var + (1 if with_margin else 0)
         P = np.zeros((nv, nv))
         q = np.zeros(nv)
@@ -376,7 +377,7 @@ def optimize(
                 hh = np.concatenate([h, [0.0]])
         for i, nF, U, mu in cons.cones:
             a = mu * (nF @ basis)
-            a0 = mu * float(nF @ t0)
+            a0 = mu * float(nF @ t0) + relax
             B, c0 = U @ basis, U @ t0
             if with_margin:
                 a = np.concatenate([a, [1.0 if phase_one else -1.0]])  # (mu f_n -/+ s) >= |f_t|
@@ -416,8 +417,16 @@ def optimize(
         else:
             x = np.zeros(0)
         t = t0 + basis @ x
+        least = max_violation(t)
+        feasible = least <= tol  # the solver's first answer may only have missed by rounding
+        if not feasible and objective != "max_margin":
+            # Among the least-violating choices, the one of least cost (phase one's is not unique).
+            sol, more = solve(False, phase_one=False, relax=least * (1 + 1e-6) + tol)
+            elapsed += more
+            if sol is not None and max_violation(t0 + basis @ sol) <= least * (1 + 1e-5) + 2 * tol:
+                x = sol
+                t = t0 + basis @ x
         slack = cons.b - cons.C @ t
-        feasible = max_violation(t) <= tol  # the solver's first answer may only have missed by rounding
         if not feasible:
             warnings.append("infeasible: no active internal force satisfies every constraint; "
                             "this is the least-violating choice")
