@@ -22,7 +22,7 @@ from server.presets import DEFAULT_MODEL, preset_ids
 
 from .geometry import (friction_cone, link_frames, pick_surface, quaternion_matrix, rotation_vector, shape_mesh,
                        wxyz)
-from .session import Session
+from .session import Session, contact_wrench
 
 COLORS = {
     "t": (220, 40, 40), "t_p": (40, 90, 220), "E": (20, 160, 60), "P": (200, 120, 0),
@@ -681,5 +681,5 @@ class Tab:
 
 
 def _wrench(session: Session, vec: np.ndarray, contact: str, normal: np.ndarray):
-    from .session import contact_wrench
+    """Force and torque of ``contact`` in the vector ``vec`` of contact-force components."""
     return contact_wrench(session.system.layout, vec, contact, normal)

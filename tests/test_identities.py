@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from scipy.linalg import null_space, orth
 
-from helpers import assert_in_span, assert_same_span
+from helpers import assert_same_span
 from server.engine import (active_internal_forces_direct, active_internal_forces_nullspace, command, decompose,
                            load_model, preload_forces_nullspace, respond)
 from server.engine.random_systems import random_model

@@ -116,7 +116,6 @@ def tangent_pair(system, i):
 def margins(system, t, f_min=0.0, cone="pyramid", facets=8, f_max=None):
     """Every constraint as a margin (>= 0 holds), in force units, with the contact it belongs to."""
     _, fn, ft, torsion = breakdown(system, t)
-    normals = system.geometry.contact_normals
     out = []
     for i, (name, mu, mu_t) in enumerate(contact_info(system)):
         out.append((name, fn[i] - f_min))
@@ -174,7 +173,6 @@ def linear_margins(system, dec, t0, facets=8, f_min=0.0):
 def check_constraints(system, t, cone, facets=8, f_min=0.0, tol=None):
     """Assert every contact is compressive and inside its friction/torsion limits (independently)."""
     tol = 1e-6 * max(float(np.abs(t).max()), 1.0) if tol is None else tol
-    normals = system.geometry.contact_normals
     _, fn, ft, torsion = breakdown(system, t)
     for i, (name, mu, mu_t) in enumerate(contact_info(system)):
         assert fn[i] >= f_min - tol, f"{name}: normal force {fn[i]} < f_min {f_min}"
