@@ -126,6 +126,25 @@ class ObjectSpec(_Strict):
     inertia: Optional[Annotated[list[Vec3], Field(min_length=3, max_length=3)]] = None
 
 
+class DynamicsSpec(_Strict):
+    """Parameters of the linearised dynamics (Prattichizzo & Bicchi 1996, §2); all optional.
+
+    Defaults: joint inertia M_h = identity; object mass and inertia from ``object``
+    (else 1 and identity); contact stiffness K = C_s^-1 (the structural part of the
+    quasi-static K); contact damping B = ``damping_ratio`` x K (0.1); servo gains
+    R_q = diag(joint stiffness) (so that the steady state is the quasi-static model)
+    and R_qd = ``servo_damping`` (default 2 sqrt(R_q M_h), critical for a free joint).
+    """
+
+    joint_inertia: Optional[Union[Matrix, Row]] = None
+    object_mass: Optional[Positive] = None
+    object_inertia: Optional[Annotated[list[Vec3], Field(min_length=3, max_length=3)]] = None
+    damping_ratio: Annotated[float, Field(ge=0, le=MAX_MAGNITUDE, allow_inf_nan=False)] = 0.1
+    contact_damping: Optional[Matrix] = None
+    servo_stiffness: Optional[Row] = None
+    servo_damping: Optional[Row] = None
+
+
 class Load(_Strict):
     #: External wrench on the object (force, then moment about the base origin).
     wrench: Annotated[list[Finite], Field(min_length=1, max_length=6)]
@@ -160,4 +179,5 @@ class Model(_Strict):
     structural_compliance: Optional[Matrix] = None
     object: Optional[ObjectSpec] = None
     load: Optional[Load] = None
+    dynamics: Optional[DynamicsSpec] = None
     matrices: Optional[Matrices] = None

@@ -1,0 +1,327 @@
+"""Linearised dynamics of a manipulation system (Prattichizzo & Bicchi 1996).
+
+State ``x = (Δq, Δu, q̇, u̇)`` (``n = q + d`` coordinates and their rates), with
+``S = [J, -G^T]`` mapping joint and object displacements to contact-spring
+deformations (§2):
+
+    M ẍ_pos + P_b ẋ_pos + P_k x_pos = [τ; w],   M = diag(M_h, M_o),
+    P_k = S^T K S,   P_b = S^T B S,
+
+so ``A = [[0, I], [-M^-1 P_k, -M^-1 P_b]]``, ``B_τ = [0; M^-1 [I; 0]]``,
+``B_w = [0; M^-1 [0; I]]``; contact forces ``t = K S x_pos + B S ẋ_pos``.
+With the joint servo ``τ = R_q (q_ref - q) - R_q̇ q̇`` the closed loop is
+``A - B_τ R`` with ``R = [R_q, 0, R_q̇, 0]`` and the set-point input
+``B_τ R_q``.  Lemma 1: if G has full row rank and R_q, R_q̇ are positive
+definite, the closed loop is asymptotically stable.
+
+Steady state (§4): with ``K̄^-1 = K^-1 + J R_q^-1 J^T`` the reproducible
+internal forces are ``F_hr = R((I - G_K̄^+ G) K̄ J)`` and object motions
+``U_r = R((G K̄ G^T)^-1 G K̄ J)``; with the defaults (K = C_s^-1, R_q =
+diag(k_p)) ``K̄`` is the quasi-static K and F_hr is the quasi-static E.
+Rigid-body motions ``Γ = ker [J, -G^T] = [[Γ_r, Γ_qc], [0, Γ_uc]]`` (eq. 4),
+and the output matrix C of Theorem 1 stacks ``Γ_uc^+ C_u``, ``E^+ C_t`` and
+``Γ_r^+ C_q``; its steady-state gain ``Z_C(0)`` is square (q x q) and of full rank.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional, Sequence
+
+import numpy as np
+import scipy.linalg as sla
+
+from .decomposition import Decomposition, active_internal_forces_direct, decompose, grasp_matrix_right_inverse
+from .errors import ModelError, PhysicsError
+from .linalg import DEFAULT_RTOL, canonical_basis, matrix_norm, null_space, range_space
+from .response import _vector
+from .system import System, skew
+
+#: Limits on what a transient may ask for.
+MAX_SAMPLES = 20_000
+
+
+def _spd(m: np.ndarray, field: str) -> np.ndarray:
+    m = 0.5 * (m + m.T)
+    if m.size and np.linalg.eigvalsh(m)[0] <= 0:
+        raise ModelError.single(("dynamics", field), "must be positive definite")
+    return m
+
+
+def _diag_or_matrix(value, n: int, field: str) -> np.ndarray:
+    a = np.asarray(value, dtype=float)
+    if a.ndim == 1:
+        if a.size != n:
+            raise ModelError.single(("dynamics", field), f"must have {n} entries, got {a.size}")
+        return np.diag(a)
+    if a.shape != (n, n):
+        raise ModelError.single(("dynamics", field), f"must be {n}x{n}, got {a.shape[0]}x{a.shape[1]}")
+    return a
+
+
+def object_mass_matrix(mass: float, inertia: np.ndarray, center: np.ndarray) -> np.ndarray:
+    """``M_o`` in the coordinates ``(Δr at the base origin, Δφ)`` of Δu.
+
+    Kinetic energy ``m |v_o + ω x c|^2 / 2 + ω^T I_c ω / 2`` gives
+    ``M_o = [[m I, -m S(c)], [m S(c), I_c - m S(c)^2]]``.
+    """
+    Sc = skew(center)
+    return np.block([[mass * np.eye(3), -mass * Sc], [mass * Sc, inertia - mass * Sc @ Sc]])
+
+
+@dataclass
+class DynamicModel:
+    """The linearised model of one system (see the module docstring)."""
+
+    system: System
+    M: np.ndarray  # (n, n)
+    K: np.ndarray  # contact stiffness (t, t)
+    B: np.ndarray  # contact damping (t, t)
+    S: np.ndarray  # [J, -G^T] (t, n)
+    Rq: np.ndarray  # (q, q)
+    Rqd: np.ndarray  # (q, q)
+
+    @property
+    def q(self) -> int:
+        return self.system.J.shape[1]
+
+    @property
+    def n(self) -> int:
+        return self.S.shape[1]
+
+    def matrices(self, closed_loop: bool = True):
+        """``(A, B_ref, B_w)``: closed loop (servo on, input the set-point q_ref) or open loop (input τ)."""
+        n, q = self.n, self.q
+        Minv = np.linalg.inv(self.M)
+        Pk = self.S.T @ self.K @ self.S
+        Pb = self.S.T @ self.B @ self.S
+        if closed_loop:
+            Pk = Pk.copy()
+            Pb = Pb.copy()
+            Pk[:q, :q] += self.Rq
+            Pb[:q, :q] += self.Rqd
+        A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ Pk, -Minv @ Pb]])
+        inj = np.zeros((n, q))
+        inj[:q] = self.Rq if closed_loop else np.eye(q)
+        B_in = np.vstack([np.zeros((n, q)), Minv @ inj])
+        inj_w = np.zeros((n, n - q))
+        inj_w[q:] = np.eye(n - q)
+        B_w = np.vstack([np.zeros((n, n - q)), Minv @ inj_w])
+        return A, B_in, B_w
+
+    def output_forces(self) -> np.ndarray:
+        """``C_t``: contact-force change from the state, ``t = K S x_pos + B S ẋ_pos``."""
+        return np.hstack([self.K @ self.S, self.B @ self.S])
+
+
+def dynamic_model(system: System, **overrides) -> DynamicModel:
+    """Build the linearised model from the model file's ``dynamics`` (and ``object``) fields.
+
+    ``overrides`` (keyword arguments named like the fields of
+    :class:`~server.engine.model.DynamicsSpec`) take precedence; see its docstring for defaults.
+    """
+    model = system.model
+    spec = model.dynamics if model is not None else None
+
+    def get(key: str):
+        if overrides.get(key) is not None:
+            return overrides[key]
+        return getattr(spec, key) if spec is not None else None
+    d, t = system.G.shape
+    q = system.J.shape[1]
+    if d != 6:
+        raise ModelError.single(("matrices", "G"), "the dynamics need a 3-D system (6 object freedoms)")
+    Mh = np.eye(q) if get("joint_inertia") is None else _diag_or_matrix(get("joint_inertia"), q, "joint_inertia")
+    obj = model.object if model is not None else None
+    mass = get("object_mass") or (obj.mass if obj is not None and obj.mass else 1.0)
+    inertia = get("object_inertia") or (obj.inertia if obj is not None and obj.inertia else np.eye(3).tolist())
+    center = np.asarray(obj.center, float) if obj is not None else np.zeros(3)
+    Mo = object_mass_matrix(float(mass), np.asarray(inertia, float), center)
+    M = sla.block_diag(_spd(Mh, "joint_inertia"), _spd(Mo, "object_inertia"))
+    if system.Cs is not None:
+        K = np.linalg.inv(system.Cs)  # the structural (contact) part of the quasi-static stiffness
+    else:
+        K = system.K
+    K = 0.5 * (K + K.T)
+    if get("contact_damping") is not None:
+        B = _diag_or_matrix(get("contact_damping"), t, "contact_damping")
+    else:
+        ratio = get("damping_ratio")
+        B = (0.1 if ratio is None else float(ratio)) * K
+    if get("servo_stiffness") is not None:
+        Rq = _diag_or_matrix(get("servo_stiffness"), q, "servo_stiffness")
+    elif system.Cq is not None and q:
+        Rq = np.diag(1.0 / np.diag(system.Cq))
+    else:
+        Rq = np.eye(q)
+    Rq = _spd(Rq, "servo_stiffness")
+    if get("servo_damping") is not None:
+        Rqd = _diag_or_matrix(get("servo_damping"), q, "servo_damping")
+    else:
+        Rqd = 2.0 * np.sqrt(np.diag(np.diag(Rq) * np.diag(Mh))) if q else np.zeros((0, 0))
+    S = np.hstack([system.J, -system.G.T])
+    return DynamicModel(system=system, M=M, K=K, B=0.5 * (B + B.T), S=S, Rq=Rq, Rqd=_spd(Rqd, "servo_damping"))
+
+
+def stability(dm: DynamicModel) -> dict:
+    """Eigenvalues of the open and closed loops, and Lemma 1's condition."""
+    A_open, _, _ = dm.matrices(closed_loop=False)
+    A_closed, _, _ = dm.matrices(closed_loop=True)
+    eo, ec = np.linalg.eigvals(A_open), np.linalg.eigvals(A_closed)
+    # Eigenvalue errors: about eps ||A|| for simple eigenvalues, sqrt(eps ||A||) for the zero
+    # eigenvalues of the open loop's Jordan blocks (rigid-body motions: ẍ = 0).
+    eps = np.finfo(float).eps
+    scale = max(float(np.linalg.norm(A_closed, 1)), float(np.linalg.norm(A_open, 1)), 1e-300)
+    g_rank = np.linalg.matrix_rank(dm.system.G)
+    lemma = {
+        "G_full_row_rank": bool(g_rank == dm.system.G.shape[0]),
+        "Rq_positive_definite": bool(dm.q == 0 or np.linalg.eigvalsh(dm.Rq)[0] > 0),
+        "Rqd_positive_definite": bool(dm.q == 0 or np.linalg.eigvalsh(dm.Rqd)[0] > 0),
+    }
+    lemma["predicts_asymptotic_stability"] = all(lemma.values())
+    return {
+        "eigenvalues_open": eo, "eigenvalues_closed": ec,
+        "open_loop_marginal": bool(np.all(eo.real <= 10 * np.sqrt(eps * scale))),
+        "closed_loop_asymptotically_stable": bool(np.all(ec.real < -100 * eps * scale)),
+        "lemma_1": lemma,
+    }
+
+
+@dataclass
+class RigidBodyMotions:
+    """``Γ = ker [J, -G^T]`` split as in eq. (4)."""
+
+    Gamma: np.ndarray  # (q + d, g)
+    Gamma_r: np.ndarray  # (q, r): redundant motions, ker J
+    Gamma_qc: np.ndarray  # (q, c)
+    Gamma_uc: np.ndarray  # (d, c)
+
+
+def rigid_body_motions(system: System, rtol: float = DEFAULT_RTOL) -> RigidBodyMotions:
+    """Eq. (4): ``Γ_r`` a basis of ker J; ``[Γ_qc; Γ_uc]`` a basis of the complement in Γ."""
+    J, G = system.J, system.G
+    q = J.shape[1]
+    S = np.hstack([J, -G.T])
+    N, _ = null_space(S, matrix_norm(S), rtol)
+    Gr, _ = null_space(J, matrix_norm(J), rtol) if q else (np.zeros((0, 0)), None)
+    Gr = canonical_basis(Gr)[0] if Gr.shape[1] else np.zeros((q, 0))
+    # The complement of (ker J x {0}) within Γ, orthogonal to it.
+    embed = np.vstack([Gr, np.zeros((G.shape[0], Gr.shape[1]))])
+    rest = N - embed @ (embed.T @ N)
+    comp, _ = range_space(rest, 1.0, rtol)
+    comp = canonical_basis(comp)[0] if comp.shape[1] else comp
+    return RigidBodyMotions(Gamma=N, Gamma_r=Gr, Gamma_qc=comp[:q], Gamma_uc=comp[q:])
+
+
+@dataclass
+class Reproducible:
+    """Asymptotically reproducible forces and object motions (§4.1–4.2) and Theorem 1's output."""
+
+    K_bar: np.ndarray
+    F_hr: np.ndarray  # basis of range Z_t,τ(0), eq. (2)
+    U_r: np.ndarray  # basis of range Z_u,τ(0), eq. (3)
+    C: np.ndarray  # output matrix of Theorem 1, (q, 2n) when square
+    checks: dict
+
+
+def reproducible(dm: DynamicModel, rtol: float = DEFAULT_RTOL) -> Reproducible:
+    """Eq. (2), (3) and Theorem 1 (with its two checks) for the closed loop."""
+    system = dm.system
+    J, G = system.J, system.G
+    q, d = J.shape[1], G.shape[0]
+    Kinv = np.linalg.inv(dm.K)
+    Kbar = np.linalg.inv(Kinv + J @ np.linalg.inv(dm.Rq) @ J.T) if q else dm.K
+    Kbar = 0.5 * (Kbar + Kbar.T)
+    GKR, *_ = grasp_matrix_right_inverse(G, Kbar, rtol)
+    F_hr, _ = active_internal_forces_direct(GKR, G, Kbar, J, rtol)
+    Zu0 = GKR.T @ J  # (G K̄ G^T)^-1 G K̄ J
+    U_r, _ = range_space(Zu0, matrix_norm(GKR) * matrix_norm(J), rtol) if q else (np.zeros((d, 0)), None)
+    rb = rigid_body_motions(system, rtol)
+    n = q + d
+    Cu = np.hstack([np.zeros((d, q)), np.eye(d), np.zeros((d, n))])
+    Cq = np.hstack([np.eye(q), np.zeros((q, d)), np.zeros((q, n))])
+    Ct = dm.output_forces()
+    blocks = []
+    if rb.Gamma_uc.shape[1]:
+        blocks.append(np.linalg.pinv(rb.Gamma_uc) @ Cu)
+    if F_hr.shape[1]:
+        blocks.append(F_hr.T @ Ct)  # F_hr orthonormal: its pseudo-inverse is its transpose
+    if rb.Gamma_r.shape[1]:
+        blocks.append(rb.Gamma_r.T @ Cq)
+    C = np.vstack(blocks) if blocks else np.zeros((0, 2 * n))
+    A, B_in, _ = dm.matrices(closed_loop=True)
+    ZC0 = -C @ np.linalg.solve(A, B_in) if C.shape[0] and q else np.zeros((C.shape[0], q))
+    count = rb.Gamma_uc.shape[1] + F_hr.shape[1] + rb.Gamma_r.shape[1]
+    rank = int(np.linalg.matrix_rank(ZC0)) if ZC0.size else 0
+    checks = {
+        "count": {"Gamma_uc": rb.Gamma_uc.shape[1], "E": F_hr.shape[1], "Gamma_r": rb.Gamma_r.shape[1],
+                  "q": q, "holds": count == q},
+        "Z_C0_full_row_rank": bool(rank == C.shape[0] and count == q),
+        "ker_GT_zero": bool(np.linalg.matrix_rank(G) == d),
+    }
+    return Reproducible(K_bar=Kbar, F_hr=F_hr, U_r=U_r, C=C, checks=checks)
+
+
+@dataclass
+class Transient:
+    """Sampled step response: time, state, contact forces (t_o + Δt) and object displacement."""
+
+    time: np.ndarray
+    dq: np.ndarray  # (k, q) actual joint displacement
+    du: np.ndarray  # (k, d)
+    t: np.ndarray  # (k, t) total contact forces (the quasi-static load share plus the change)
+    final: dict
+
+
+def step_response(dm: DynamicModel, dq_ref: Optional[Sequence[float]] = None,
+                  wrench_step: Optional[Sequence[float]] = None, horizon: float = 5.0,
+                  samples: int = 500) -> Transient:
+    """Response of the closed loop, from rest, to a step of the joint set-points and/or of the wrench.
+
+    Exact discretisation: ``x_{k+1} = Φ x_k + Γ u`` with ``Φ = e^{A h}`` and
+    ``Γ = ∫_0^h e^{A s} ds B`` from one matrix exponential of an augmented
+    matrix.  The returned contact forces are the model load's share plus the
+    change ``K S x_pos + B S ẋ_pos``.
+    """
+    q, n = dm.q, dm.n
+    d = n - q
+    if not (np.isfinite(horizon) and horizon > 0):
+        raise ModelError.single(("horizon",), "must be a positive number")
+    if not 2 <= int(samples) <= MAX_SAMPLES:
+        raise ModelError.single(("samples",), f"must be between 2 and {MAX_SAMPLES}")
+    r = np.zeros(q) if dq_ref is None else _vector(dq_ref, q, "dq")
+    w = np.zeros(d) if wrench_step is None else _vector(wrench_step, d, "wrench")
+    A, B_in, B_w = dm.matrices(closed_loop=True)
+    B = np.hstack([B_in, B_w])
+    u = np.concatenate([r, w])
+    h = horizon / (samples - 1)
+    m = A.shape[0]
+    aug = np.zeros((m + B.shape[1], m + B.shape[1]))
+    aug[:m, :m] = A * h
+    aug[:m, m:] = B * h
+    E = sla.expm(aug)
+    Phi, Gam = E[:m, :m], E[:m, m:]
+    x = np.zeros(m)
+    xs = np.empty((samples, m))
+    drive = Gam @ u
+    for k in range(samples):
+        xs[k] = x
+        x = Phi @ x + drive
+    if not np.all(np.isfinite(xs)):
+        raise PhysicsError("dynamics", "the transient is not finite (an unstable closed loop)")
+    t0 = -decompose(dm.system).GKR @ dm.system.wrench
+    forces = t0 + xs @ dm.output_forces().T
+    # Final (steady) values: A x = -B u.
+    x_inf = -np.linalg.solve(A, B @ u)
+    final = {"dq": x_inf[:q], "du": x_inf[q:n], "t": t0 + dm.output_forces() @ x_inf}
+    return Transient(time=np.linspace(0.0, horizon, samples), dq=xs[:, :q], du=xs[:, q:n], t=forces,
+                     final=final)
+
+
+def transfer(dm: DynamicModel, s: complex):
+    """``Z_u,τ(s)`` and ``Z_t,τ(s)`` of the closed loop (set-point input), at one complex frequency."""
+    A, B_in, _ = dm.matrices(closed_loop=True)
+    n, q = dm.n, dm.q
+    X = np.linalg.solve(s * np.eye(A.shape[0]) - A, B_in)
+    Cu = np.hstack([np.zeros((n - q, q)), np.eye(n - q), np.zeros((n - q, n))])
+    return Cu @ X, dm.output_forces() @ X
