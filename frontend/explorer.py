@@ -352,8 +352,10 @@ class Tab:
         if kind == "joint":
             axis0 = np.asarray(next(j for j in self.session.model["joints"] if j["name"] == name)["axis"], float)
 
-        @self.gizmo.on_drag_end
-        def _(_event) -> None:
+        @self.gizmo.on_update
+        def _(event) -> None:
+            if event.phase != "end":  # re-decompose when the user lets go, not on every pose
+                return
             new = [float(v) / self.k for v in self.gizmo.position]
             if kind == "contact":
                 self._do(lambda: self.session.update_contact(name, position=new))
