@@ -304,3 +304,38 @@ def test_infeasible_grasp_is_a_result(client):
     got = r.json()
     assert got["feasible"] is False and got["violated"]
     assert any(w.startswith("infeasible") for w in got["warnings"])
+
+
+@pytest.mark.parametrize("pid", PRESETS)
+def test_dynamics_and_simulate_like_the_engine(client, pid):
+    from server.engine.dynamics import dynamic_model, reproducible, step_response
+
+    system = load_model(preset_path(pid))
+    r = client.post("/api/dynamics", json={"preset": pid})
+    assert r.status_code == 200, r.text
+    got = r.json()
+    assert got["closed_loop_asymptotically_stable"] and got["lemma_1"]["predicts_asymptotic_stability"]
+    assert got["checks"]["count"]["holds"] and got["checks"]["Z_C0_full_row_rank"]
+    rp = reproducible(dynamic_model(system))
+    close(got["F_hr"], rp.F_hr)
+    dq = np.full(system.J.shape[1], 0.01)
+    r = client.post("/api/simulate", json={"preset": pid, "dq": dq.tolist(), "horizon": 2.0, "samples": 20})
+    assert r.status_code == 200, r.text
+    ref = step_response(dynamic_model(system), dq, None, 2.0, 20)
+    close(r.json()["t"], ref.t, 1e-9)
+    close(r.json()["final"]["t"], respond(system, dq).t, 1e-7)
+
+
+@pytest.mark.parametrize("body,loc", [
+    ({"preset": "kerr_roth_7_5", "samples": 1}, ["body", "samples"]),
+    ({"preset": "kerr_roth_7_5", "samples": 100000}, ["body", "samples"]),
+    ({"preset": "kerr_roth_7_5", "horizon": 0}, ["body", "horizon"]),
+    ({"preset": "kerr_roth_7_5", "horizon": 1e9}, ["body", "horizon"]),
+    ({"preset": "kerr_roth_7_5", "dq": [1.0]}, ["body", "dq"]),
+    ({"preset": "kerr_roth_7_5", "y": [1.0], "dq": [0] * 6}, ["body"]),
+    ({"matrices": {"G": [[1, 0], [0, 1]], "K": [[1, 0], [0, 1]]}}, ["body", "matrices", "G"]),
+])
+def test_bad_simulate_arguments(client, body, loc):
+    r = client.post("/api/simulate", json=body)
+    assert r.status_code == 422, r.text
+    assert loc in [e["loc"] for e in r.json()["detail"]], r.json()

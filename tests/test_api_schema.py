@@ -18,7 +18,8 @@ from schemathesis.specs.openapi.checks import (
 
 CHECKS = [not_a_server_error, status_code_conformance, content_type_conformance, response_schema_conformance]
 OPERATIONS = ["GET /api/health", "GET /api/models", "GET /api/models/{model_id}", "POST /api/decompose",
-              "POST /api/command", "POST /api/optimize", "POST /api/validate"]
+              "POST /api/command", "POST /api/optimize", "POST /api/dynamics", "POST /api/simulate",
+              "POST /api/validate"]
 
 
 @pytest.fixture(scope="module")

@@ -25,10 +25,11 @@ from ..engine import Limits, Model, ModelError, PhysicsError, command, decompose
 from ..engine.linalg import DEFAULT_RTOL
 from ..presets import DEFAULT_MODEL, models_dir
 from .limits import BodySizeLimit
+from ..engine.dynamics import dynamic_model, reproducible, rigid_body_motions, stability, step_response
 from ..engine.optimize import optimize
 from .schemas import (
-    CommandRequest, DecomposeRequest, DecompositionOut, Health, OptimizeOut, OptimizeRequest, PresetSummary,
-    ResponseOut, SystemSpec, ValidationOut,
+    CommandRequest, DecomposeRequest, DecompositionOut, DynamicsOut, DynamicsRequest, Health, OptimizeOut,
+    OptimizeRequest, PresetSummary, ResponseOut, SimulateOut, SimulateRequest, SystemSpec, ValidationOut,
 )
 
 try:
@@ -261,6 +262,49 @@ def create_app(settings: ApiSettings = ApiSettings()) -> FastAPI:
         except ModelError as err:
             raise RequestValidationError(_problems(err, ("body",))) from None
         return _json(doc, result.t, result.y)
+
+    @app.post("/api/dynamics", response_class=Response, responses=_ok(DynamicsOut), tags=["dynamics"])
+    def post_dynamics(body: DynamicsRequest = Body(openapi_examples=_examples(presets, {}))) -> Response:
+        """The linearised dynamics: eigenvalues of the open and closed loops, Lemma 1, the rigid-body
+        motions Γ, Γ_r, Γ_qc, Γ_uc (eq. 4), F_hr (eq. 2), U_r (eq. 3) and Theorem 1's output matrix C."""
+        try:
+            system = _resolve(body, presets, limits)
+            dm = dynamic_model(system)
+            st = stability(dm)
+            rb = rigid_body_motions(system)
+            rp = reproducible(dm)
+        except ModelError as err:
+            raise RequestValidationError(_problems(err, ("body",))) from None
+        doc = {
+            "eigenvalues_open": [[float(z.real), float(z.imag)] for z in st["eigenvalues_open"]],
+            "eigenvalues_closed": [[float(z.real), float(z.imag)] for z in st["eigenvalues_closed"]],
+            "open_loop_marginal": st["open_loop_marginal"],
+            "closed_loop_asymptotically_stable": st["closed_loop_asymptotically_stable"],
+            "lemma_1": st["lemma_1"], "Gamma": rb.Gamma.tolist(), "Gamma_r": rb.Gamma_r.tolist(),
+            "Gamma_qc": rb.Gamma_qc.tolist(), "Gamma_uc": rb.Gamma_uc.tolist(), "F_hr": rp.F_hr.tolist(),
+            "U_r": rp.U_r.tolist(), "C": rp.C.tolist(), "checks": rp.checks,
+        }
+        return _json(doc, rp.C, rp.F_hr)
+
+    @app.post("/api/simulate", response_class=Response, responses=_ok(SimulateOut), tags=["dynamics"])
+    def post_simulate(body: SimulateRequest = Body(openapi_examples=_examples(presets, {}))) -> Response:
+        """Step response of the closed loop (exact discretisation), with limits on the horizon (1e4) and
+        the number of samples (5000); the final values equal the quasi-static results."""
+        try:
+            system = _resolve(body, presets, limits)
+            if body.y is not None and body.dq is not None:
+                raise ModelError.single((), "give 'y' or 'dq', not both")
+            dq = body.dq
+            if body.y is not None:
+                dec = decompose(system, rtol=body.rtol or DEFAULT_RTOL)
+                dq = command(system, dec, body.y).dq.tolist()
+            tr = step_response(dynamic_model(system), dq, body.wrench_step, body.horizon, body.samples)
+        except ModelError as err:
+            raise RequestValidationError(_problems(err, ("body",))) from None
+        doc = {"time": tr.time.tolist(), "dq": tr.dq.tolist(), "du": tr.du.tolist(), "t": tr.t.tolist(),
+               "final": {k: v.tolist() for k, v in tr.final.items()},
+               "dq_ref": list(dq) if dq is not None else [0.0] * system.J.shape[1]}
+        return _json(doc, tr.t, tr.dq)
 
     @app.post("/api/validate", response_model=ValidationOut, responses={413: ERROR_RESPONSES[413]},
               tags=["models"])

@@ -212,3 +212,44 @@ class OptimizeOut(BaseModel):
     realisable: Optional[bool] = None
     outside_E: Optional[list[float]] = None
     over_A: Optional["OptimizeOut"] = None
+
+
+class DynamicsRequest(SystemSpec):
+    """The linearised dynamics (Prattichizzo & Bicchi 1996) of a system; parameters from the model's
+    ``dynamics`` field."""
+
+
+class SimulateRequest(SystemSpec):
+    """A step response of the closed loop from rest: a set-point step ``dq`` (or the ``dq`` that realises
+    the active force ``y``) and/or a wrench step."""
+
+    dq: Optional[Vector] = None
+    y: Optional[Vector] = None
+    wrench_step: Optional[Vector] = None
+    horizon: Annotated[float, Field(gt=0, le=1e4, allow_inf_nan=False)] = 5.0
+    samples: Annotated[int, Field(ge=2, le=5000)] = 500
+
+
+class DynamicsOut(BaseModel):
+    eigenvalues_open: list[list[float]]
+    eigenvalues_closed: list[list[float]]
+    open_loop_marginal: bool
+    closed_loop_asymptotically_stable: bool
+    lemma_1: dict[str, bool]
+    Gamma: list[list[float]]
+    Gamma_r: list[list[float]]
+    Gamma_qc: list[list[float]]
+    Gamma_uc: list[list[float]]
+    F_hr: list[list[float]]
+    U_r: list[list[float]]
+    C: list[list[float]]
+    checks: dict[str, Any]
+
+
+class SimulateOut(BaseModel):
+    time: list[float]
+    dq: list[list[float]]
+    du: list[list[float]]
+    t: list[list[float]]
+    final: dict[str, list[float]]
+    dq_ref: list[float]
