@@ -29,6 +29,9 @@ test: $(STAMP) $(CHROMIUM)
 bench: $(STAMP)
 	$(BIN)/python bench/bench_decompose.py
 	$(BIN)/python bench/bench_api.py
+	$(BIN)/python bench/bench_explorer.py
+	$(BIN)/python bench/bench_optimize.py
+	$(BIN)/python bench/bench_dynamics.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache

@@ -1,0 +1,18 @@
+"""The dynamics benchmark runs and reports a row per preset (timings are not asserted)."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+from server.presets import preset_ids
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_dynamics_benchmark_runs_quick():
+    out = subprocess.run([sys.executable, "bench/bench_dynamics.py", "--quick"], cwd=ROOT, capture_output=True,
+                         text=True, timeout=180)
+    assert out.returncode == 0, out.stderr
+    for pid in preset_ids():
+        assert pid in out.stdout
+    assert "500-sample transient" in out.stdout
