@@ -129,14 +129,16 @@ def dynamic_model(system: System, **overrides) -> DynamicModel:
         return getattr(spec, key) if spec is not None else None
     d, t = system.G.shape
     q = system.J.shape[1]
-    if d != 6:
-        raise ModelError.single(("matrices", "G"), "the dynamics need a 3-D system (6 object freedoms)")
+    if d not in (3, 6):
+        raise ModelError.single(("matrices", "G"), "the dynamics need 6 object freedoms (3-D) or 3 (planar)")
     Mh = np.eye(q) if get("joint_inertia") is None else _diag_or_matrix(get("joint_inertia"), q, "joint_inertia")
     obj = model.object if model is not None else None
     mass = get("object_mass") or (obj.mass if obj is not None and obj.mass else 1.0)
     inertia = get("object_inertia") or (obj.inertia if obj is not None and obj.inertia else np.eye(3).tolist())
     center = np.asarray(obj.center, float) if obj is not None else np.zeros(3)
     Mo = object_mass_matrix(float(mass), np.asarray(inertia, float), center)
+    if d == 3:  # planar: (x, y, rotation about z)
+        Mo = Mo[np.ix_([0, 1, 5], [0, 1, 5])]
     M = sla.block_diag(_spd(Mh, "joint_inertia"), _spd(Mo, "object_inertia"))
     if system.Cs is not None:
         K = np.linalg.inv(system.Cs)  # the structural (contact) part of the quasi-static stiffness

@@ -170,6 +170,9 @@ class Matrices(_Strict):
 class Model(_Strict):
     version: Literal[1] = 1
     name: Name = "untitled"
+    #: Motion in the x-y plane only: object freedoms (x, y, rotation about z), d = 3;
+    #: contact forces in the plane (fx, fy, or fn), torques about z (complete constraint).
+    planar: bool = False
     source: Optional[str] = Field(default=None, max_length=2000)
     lesson: Optional[str] = Field(default=None, max_length=20000)
     units: Units = Field(default_factory=Units)

@@ -300,6 +300,31 @@ def _resolve_links(model: Model, errors: list) -> tuple[dict[str, Optional[int]]
     return parent_joint, fixed
 
 
+def _planar_problems(model: Model, normals, axes) -> list[dict]:
+    """A planar model lives in z = 0: positions, normals and origins in the plane, revolute axes along z."""
+    out = []
+    scale = max([1.0] + [abs(x) for c in model.contacts or [] for x in c.position])
+    for i, c in enumerate(model.contacts or []):
+        if abs(c.position[2]) > 1e-9 * scale:
+            out.append({"loc": ("contacts", i, "position", 2), "msg": "must be 0 in a planar model"})
+        if normals[i] is not None and abs(normals[i][2]) > 1e-9:
+            out.append({"loc": ("contacts", i, "normal", 2), "msg": "must be 0 in a planar model"})
+        if c.model == "soft_finger":
+            out.append({"loc": ("contacts", i, "model"),
+                        "msg": "a soft finger's torsion is out of the plane: use hard_finger or complete"})
+    for j, jt in enumerate(model.joints):
+        z = axes[j]
+        if z is None:
+            continue
+        if jt.type == "revolute" and abs(abs(z[2]) - 1.0) > 1e-9:
+            out.append({"loc": ("joints", j, "axis"), "msg": "a revolute joint of a planar model turns about z"})
+        if jt.type == "prismatic" and abs(z[2]) > 1e-9:
+            out.append({"loc": ("joints", j, "axis"), "msg": "a prismatic joint of a planar model slides in the plane"})
+        if abs(jt.origin[2]) > 1e-9 * scale:
+            out.append({"loc": ("joints", j, "origin", 2), "msg": "must be 0 in a planar model"})
+    return out
+
+
 def _from_geometry(model: Model, limits: Limits) -> System:
     errors: list[dict] = []
     warnings: list[str] = []
@@ -351,8 +376,12 @@ def _from_geometry(model: Model, limits: Limits) -> System:
                                "msg": f"required for a {c.model} contact (or give structural_compliance)"})
         if c.model == "frictionless" and c.friction:
             warnings.append(f"ignored: contacts[{i}].friction on a frictionless contact")
-    if model.load is not None and len(model.load.wrench) != 6:
-        errors.append({"loc": ("load", "wrench"), "msg": f"must have 6 entries (force, moment), got {len(model.load.wrench)}"})
+    d = 3 if model.planar else 6
+    if model.load is not None and len(model.load.wrench) != d:
+        what = "fx, fy, mz of a planar model" if model.planar else "force, moment"
+        errors.append({"loc": ("load", "wrench"), "msg": f"must have {d} entries ({what}), got {len(model.load.wrench)}"})
+    if model.planar:
+        errors.extend(_planar_problems(model, normals, axes))
     if errors:
         raise ModelError(errors)
 
@@ -364,9 +393,6 @@ def _from_geometry(model: Model, limits: Limits) -> System:
     types = [jt.type for jt in model.joints]
     G = grasp_matrix(P, N, models)
     J = jacobian(P, N, models, Z, O, types, contact_joints)
-    t = G.shape[1]
-    if t > limits.max_components:
-        raise ModelError.single(("contacts",), f"too many contact-force components: {t} > {limits.max_components}")
 
     layout: list[dict[str, str]] = []
     cs_diag: list[float] = []
@@ -377,8 +403,19 @@ def _from_geometry(model: Model, limits: Limits) -> System:
             labels = (_FORCE_LABELS if kind == "force" else _TORQUE_LABELS)[len(dirs)]
             for label in labels:
                 layout.append({"contact": c.name, "component": label, "kind": kind})
-                if c.compliance is not None:
-                    cs_diag.append(c.compliance.force if kind == "force" else (c.compliance.torque or 0.0))
+                comp = c.compliance
+                cs_diag.append(0.0 if comp is None else comp.force if kind == "force" else (comp.torque or 0.0))
+    if model.planar:
+        # The plane's part of the 3-D model: object rows (fx, fy, mz), in-plane force components,
+        # torques about z.
+        keep = [i for i, e in enumerate(layout) if e["component"] in ("fx", "fy", "fn", "mz")]
+        G = G[[0, 1, 5]][:, keep]
+        J = J[keep]
+        layout = [layout[i] for i in keep]
+        cs_diag = [cs_diag[i] for i in keep]
+    t = G.shape[1]
+    if t > limits.max_components:
+        raise ModelError.single(("contacts",), f"too many contact-force components: {t} > {limits.max_components}")
     if model.structural_compliance is not None:
         Cs = _matrix(model.structural_compliance, ("structural_compliance",), (t, t), errors)
         if errors:
@@ -400,7 +437,7 @@ def _from_geometry(model: Model, limits: Limits) -> System:
     for j in range(q):
         if not any(j in path for path in contact_joints):
             warnings.append(f"joint '{model.joints[j].name}' moves no contact (its column of J is zero)")
-    wrench = np.asarray(model.load.wrench, dtype=float) if model.load else np.zeros(6)
+    wrench = np.asarray(model.load.wrench, dtype=float) if model.load else np.zeros(d)
     geometry = Geometry(
         contact_positions=P, contact_normals=N, contact_models=models,
         contact_links=[c.link for c in contacts], joint_axes=Z, joint_origins=O, joint_types=types,
