@@ -267,7 +267,7 @@ class Tab:
         self._draw_gizmo()
 
     def _sync_contact_fields(self) -> None:
-        c = next((c for c in self.session.model.get("contacts", []) if c["name"] == self.selected_contact), None)
+        c = self._item("contacts", self.selected_contact)
         if c is None:
             return
         self._building_panel = True
@@ -279,13 +279,23 @@ class Tab:
         finally:
             self._building_panel = False
 
-    def _contact_field(self, key: str, value) -> None:
-        if self._building_panel or self.selected_contact is None:
+    def _item(self, kind: str, name: Optional[str]) -> Optional[dict]:
+        """The contact or joint (``kind`` "contacts" or "joints") of that name in the model, or None."""
+        return next((c for c in self.session.model.get(kind, []) if c["name"] == name), None)
+
+    def _field(self, kind: str, key: str, value) -> None:
+        """A panel field of the selected contact or joint changed: one undoable edit if the value did."""
+        selected = self.selected_contact if kind == "contacts" else self.selected_joint
+        if self._building_panel or selected is None:
             return
-        current = next((c for c in self.session.model["contacts"] if c["name"] == self.selected_contact), None)
+        current = self._item(kind, selected)
         if current is None or current.get(key) == value:
             return
-        self._do(lambda: self.session.update_contact(self.selected_contact, **{key: value}))
+        update = self.session.update_contact if kind == "contacts" else self.session.update_joint
+        self._do(lambda: update(selected, **{key: value}))
+
+    def _contact_field(self, key: str, value) -> None:
+        self._field("contacts", key, value)
 
     def _selected_contact_do(self, action) -> None:
         if self.selected_contact is not None:
@@ -295,7 +305,7 @@ class Tab:
     def _select_joint(self) -> None:
         name = self.joint_pick.value
         self.selected_joint = None if name == "(none)" else name
-        j = next((j for j in self.session.model.get("joints", []) if j["name"] == self.selected_joint), None)
+        j = self._item("joints", self.selected_joint)
         if j is not None:
             self._building_panel = True
             try:
@@ -307,12 +317,7 @@ class Tab:
         self._draw_gizmo()
 
     def _joint_field(self, key: str, value) -> None:
-        if self._building_panel or self.selected_joint is None:
-            return
-        current = next((j for j in self.session.model["joints"] if j["name"] == self.selected_joint), None)
-        if current is None or current.get(key) == value:
-            return
-        self._do(lambda: self.session.update_joint(self.selected_joint, **{key: value}))
+        self._field("joints", key, value)
 
     def _selected_joint_do(self, action) -> None:
         if self.selected_joint is not None:
@@ -333,11 +338,11 @@ class Tab:
             self.gizmo = None
         target = None
         if self.selected_contact is not None:
-            c = next((c for c in self.session.model["contacts"] if c["name"] == self.selected_contact), None)
+            c = self._item("contacts", self.selected_contact)
             if c is not None:
                 target = ("contact", c["name"], np.asarray(c["position"], float))
         elif self.selected_joint is not None:
-            j = next((j for j in self.session.model["joints"] if j["name"] == self.selected_joint), None)
+            j = self._item("joints", self.selected_joint)
             if j is not None:
                 target = ("joint", j["name"], np.asarray(j.get("origin", [0, 0, 0]), float))
         if target is None:
