@@ -192,7 +192,8 @@ def bench_preset(tab: X.Tab, preset: str, runs: dict[str, int], warmup: int) -> 
     name = contact["name"]
     p0 = np.asarray(contact["position"], dtype=float)
     step = 1e-3 * (2.0 / tab.k)  # tab.k display units per model length unit; the scene is ~2 units across
-    positions = [list(p0 + step * np.array([1.0, 0.7, 0.4]) / np.linalg.norm([1.0, 0.7, 0.4])), list(p0)]
+    direction = np.array([1.0, 0.7, 0.0 if s.model.get("planar") else 0.4])  # a planar model stays in z = 0
+    positions = [list(p0 + step * direction / np.linalg.norm(direction)), list(p0)]
 
     breakdown = Breakdown(tab)  # wraps the redraw parts for the edits only
 

@@ -9,6 +9,7 @@ undo history), the 3-D scene drawn in ``client.scene`` and the panel in
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import socket
 import threading
@@ -32,6 +33,10 @@ COLORS = {
 FAMILIES = (("t_p", "load share t_p"), ("t", "total force t"), ("E", "active basis E"), ("P", "preload basis P"))
 FRAMES = 48
 FRAME_DT = 1 / 30
+#: Frames of a transient's playback (about three seconds) and of a rigid-body motion's.
+TRANSIENT_FRAMES = 90
+PALETTE = ("#dc2828", "#285adc", "#14a03c", "#c87800", "#9628be", "#00a0b4", "#787878", "#e6409b", "#6e8c00",
+           "#8c5a28", "#3c3cb4", "#b4b400")
 
 
 def free_port() -> int:
@@ -88,6 +93,11 @@ class Tab:
         self.selected_joint: Optional[str] = None
         self.gizmo = None
         self.compare_t: Optional[np.ndarray] = None
+        self.motion_buttons: list = []
+        self.plots: list = []
+        self.run = None  # the last TransientRun
+        self._playing = False
+        self._displaced = False  # the mechanism is drawn at a transient's sample, not at rest
         self._building_panel = False
         self._build_panel()
         self.redraw(full=True, camera=True, rebuild_sliders=True)
@@ -134,6 +144,23 @@ class Tab:
             self.motion_kind = gui.add_dropdown("Joint motion", ["set-point Δq", "actual Δq − C_q Jᵀ E y"],
                                                 initial_value="set-point Δq")
             self.anim_md = gui.add_markdown("")
+        with tabs.add_tab("Dynamics"):
+            self.dyn_md = gui.add_markdown("")
+            self.motion_folder = gui.add_folder("Rigid-body motions Γ = ker[J −Gᵀ]")
+            with gui.add_folder("Transient: step response of the closed loop"):
+                self.step_kind = gui.add_dropdown(
+                    "Step", ["joint set-points Δq(y)", "wrench Δw", "both"], initial_value="joint set-points Δq(y)")
+                self.step_force = gui.add_vector3("Δw force", (0.0, 0.0, 0.0), step=0.001)
+                self.step_moment = gui.add_vector3("Δw moment", (0.0, 0.0, 0.0), step=0.001)
+                self.horizon = gui.add_number("Horizon (s)", 10.0, min=1e-3, max=1e4, step=0.01)
+                self.samples = gui.add_slider("Samples", min=20, max=2000, step=10, initial_value=300)
+                self.play_tr = gui.add_button("Play transient")
+                self.play_tr.on_click(lambda _: self._play_transient())
+                self.time_slider = gui.add_slider("Time (s)", min=0.0, max=1.0, step=0.001, initial_value=0.0,
+                                                  disabled=True)
+                self.time_slider.on_update(lambda _: self._time_changed())
+                self.tr_md = gui.add_markdown("")
+            self.plot_folder = gui.add_folder("Plots")
         with tabs.add_tab("Optimise"):
             self.opt_objective = gui.add_dropdown("Objective", ["torque", "min_squeeze", "max_margin"],
                                                   initial_value="torque")
@@ -224,7 +251,7 @@ class Tab:
 
     def _wrench_changed(self) -> None:
         with self.lock:
-            self.session.wrench = np.array(list(self.force_in.value) + list(self.moment_in.value))
+            self.session.set_wrench(self.force_in.value, self.moment_in.value)
             self._redraw_forces()
 
     def _slider_changed(self, kind: str, k: int, value: float) -> None:
@@ -362,6 +389,8 @@ class Tab:
             if event.phase != "end":  # re-decompose when the user lets go, not on every pose
                 return
             new = [float(v) / self.k for v in self.gizmo.position]
+            if self.session.planar:  # a planar model's points stay in z = 0
+                new[2] = 0.0
             if kind == "contact":
                 self._do(lambda: self.session.update_contact(name, position=new))
             else:
@@ -421,7 +450,7 @@ class Tab:
             self.basis_pick.options = basis
             if self.basis_pick.value not in basis:
                 self.basis_pick.value = "all"
-            w = s.system.wrench if s.wrench is None else s.wrench
+            w = s.spatial(s.system.wrench if s.wrench is None else s.wrench)
             self.force_in.value = tuple(float(v) for v in w[:3])
             self.moment_in.value = tuple(float(v) for v in w[3:6])
         finally:
@@ -429,6 +458,7 @@ class Tab:
         self._sync_contact_fields()
         if rebuild_sliders:
             self._rebuild_sliders()
+            self._refresh_dynamics()
 
     def _rebuild_sliders(self) -> None:
         for handle in self.sliders:
@@ -491,15 +521,21 @@ class Tab:
                 thin = -thin
             up = np.array([0.0, 0.0, 1.0])
             view = thin + 0.35 * np.cross(up, thin) + 0.3 * up
+            if s.planar:  # from above the x-y plane, y up on the screen, tilted a little
+                up, view = np.array([0.0, 1.0, 0.0]), np.array([0.0, -0.3, 1.0])
             view /= np.linalg.norm(view)
             # Position first: viser keeps the view direction when the position changes.
             self.client.camera.position = tuple(center + 2.4 * view)
             self.client.camera.look_at = tuple(center)
             self.client.camera.up_direction = tuple(up)
 
-    def _draw_mechanism(self, dq: np.ndarray, du: np.ndarray) -> None:
-        """Links, joints and fixed links after the joint motion ``dq`` (and the object after ``du``)."""
+    def _draw_mechanism(self, dq: np.ndarray, du: np.ndarray) -> dict[str, np.ndarray]:
+        """Links, joints and fixed links after the joint motion ``dq`` (and the object after ``du``).
+
+        Returns where each contact (on its link) is drawn, in display units.
+        """
         s, scene = self.session, self.client.scene
+        du = s.spatial(du)
         geo = s.system.geometry
         frames = link_frames(s.model, dq)
         joints = s.model.get("joints", [])
@@ -549,15 +585,21 @@ class Tab:
                              head_radius=0.07 * self.scale, head_length=0.12 * self.scale)
             for j, jt in enumerate(joints):
                 scene.add_label(f"/world/joint_labels/{jt['name']}", jt["name"], position=tuple(starts[j]))
+        where = {}
         for i, c in enumerate(s.model["contacts"]):
+            where[c["name"]] = moved(geo.contact_links[i], geo.contact_positions[i])
             h = self.contact_handles.get(c["name"])
             if h is not None:
-                h.position = tuple(moved(geo.contact_links[i], geo.contact_positions[i]))
+                h.position = tuple(where[c["name"]])
         R = rotation_vector(du[3:6])
         self.obj_handle.wxyz = wxyz(R)
         self.obj_handle.position = tuple(k * du[:3])
+        return where
 
-    def _redraw_forces(self) -> None:
+    def _redraw_forces(self, t: Optional[np.ndarray] = None, where: Optional[dict] = None,
+                       peak: Optional[float] = None) -> None:
+        """Arrows, cones and the table for the sliders' t, or for ``t`` (a transient's sample) with
+        the contacts drawn at ``where`` and the arrows scaled to ``peak``."""
         if self._building_panel:
             return
         with self.lock:
@@ -565,12 +607,21 @@ class Tab:
             dec = s.decomposition
             geo = s.system.geometry
             resp = s.response()
+            if t is not None:
+                resp = dataclasses.replace(resp, t=np.asarray(t, float))
+            if where is None and self._displaced and not self._playing:  # back to rest after a transient
+                self._displaced = False
+                self._draw_mechanism(np.zeros(s.dims["q"]), np.zeros(s.system.G.shape[0]))
             families = {"t": [resp.t], "t_p": [-dec.GKR @ (s.system.wrench if s.wrench is None else s.wrench)]}
             pick = self.basis_pick.value
             families["E"] = [dec.E[:, k] for k in range(dec.E.shape[1]) if pick in ("all", f"E{k + 1}")]
             families["P"] = [dec.P[:, k] for k in range(dec.P.shape[1]) if pick in ("all", f"P{k + 1}")]
-            peak = max(float(np.abs(resp.t).max(initial=0.0)), float(np.abs(families["t_p"][0]).max(initial=0.0)),
-                       1e-12)
+            if peak is None:
+                peak = max(float(np.abs(resp.t).max(initial=0.0)),
+                           float(np.abs(families["t_p"][0]).max(initial=0.0)), 1e-12)
+
+            def at(i: int, name: str) -> np.ndarray:
+                return where[name] if where is not None and name in where else self.k * geo.contact_positions[i]
             unit = 2.0 * self.scale / peak * float(self.gain.value)
             for key, _label in FAMILIES:
                 force_pts, torque_pts = [], []
@@ -579,7 +630,7 @@ class Tab:
                         gain = unit if key in ("t", "t_p") else 2.0 * self.scale * float(self.gain.value)
                         for i, c in enumerate(s.model["contacts"]):
                             f, m = _wrench(s, vec, c["name"], geo.contact_normals[i])
-                            p = self.k * geo.contact_positions[i]
+                            p = at(i, c["name"])
                             if np.linalg.norm(f) > 1e-12 * peak:
                                 force_pts.append([p - gain * f, p])
                             if np.linalg.norm(m) > 1e-12 * peak:
@@ -599,8 +650,7 @@ class Tab:
                 mu = c.get("friction")
                 if c["model"] == "frictionless" or mu is None:
                     continue
-                verts, faces = friction_cone(self.k * geo.contact_positions[i], geo.contact_normals[i], float(mu),
-                                             0.9 * self.scale)
+                verts, faces = friction_cone(at(i, c["name"]), geo.contact_normals[i], float(mu), 0.9 * self.scale)
                 scene.add_mesh_simple(f"/world/cones/{c['name']}", verts, faces,
                                       color=COLORS["inside" if rows[i].inside else "outside"], opacity=0.35)
             self._table(rows, resp)
@@ -625,6 +675,169 @@ class Tab:
         dq = ", ".join(f"{v:.3g}" for v in resp.dq)
         du = ", ".join(f"{v:.3g}" for v in resp.du)
         self.anim_md.content = f"Δq (set-point) = ({dq})  \nΔu = ({du})"
+
+    # ============================================================== dynamics
+    def _refresh_dynamics(self) -> None:
+        """The Dynamics tab for a new system: classification, stability, motion buttons; no transient."""
+        from server.engine import ModelError, PhysicsError
+
+        for handle in self.motion_buttons + self.plots:
+            handle.remove()
+        self.motion_buttons, self.plots, self.run = [], [], None
+        self.time_slider.disabled = True
+        self.tr_md.content = "Press *Play transient* for the response to a step (set y on the Explore tab first)."
+        s = self.session
+        try:
+            dyn = s.dynamics()
+        except (ModelError, PhysicsError) as exc:
+            msg = "; ".join(e["msg"] for e in exc.errors) if isinstance(exc, ModelError) else str(exc)
+            self.dyn_md.content = f"**The dynamics cannot be built:** {msg}"
+            return
+        self.dyn_md.content = dynamics_markdown(s, dyn)
+        self.horizon.value = float(f"{dyn.horizon:.3g}")
+        planar = s.planar
+        with self.motion_folder:
+            motions = dyn.basis_motions()
+            if not motions:
+                self.motion_buttons.append(self.client.gui.add_markdown(
+                    "Γ = 0: nothing can move without deforming a contact."))
+            for m in motions:
+                what = ("links move, the contacts and the object stay" if m.kind == "redundant"
+                        else "links and object move together, no contact deforms")
+                b = self.client.gui.add_button(f"Animate {m.label} ({m.kind})")
+                b.on_click(lambda _, m=m: self._play_motion(m))
+                self.motion_buttons.append(b)
+                self.motion_buttons.append(self.client.gui.add_markdown(
+                    f"{m.label}: {what}. Δq = ({_fmt(m.dq)}), Δu = ({_fmt(m.du)})"
+                    + (" — (Δx, Δy, Δθ)" if planar else "")))
+
+    def _play_motion(self, motion) -> None:
+        """Animate one rigid-body (or redundant) motion basis vector, swinging back and forth twice."""
+        if self.anim_thread is not None and self.anim_thread.is_alive():
+            return
+        amp = self._amplitude(motion.dq[None, :], motion.du[None, :])
+
+        def run() -> None:
+            for k in range(2 * FRAMES + 1):
+                if self.closed:
+                    return
+                a = amp * np.sin(2 * np.pi * k / FRAMES)
+                with self.lock, self.client.atomic():
+                    where = self._draw_mechanism(a * motion.dq, a * motion.du)
+                    self._redraw_forces(where=where)
+                time.sleep(FRAME_DT)
+        self.anim_thread = threading.Thread(target=run, daemon=True)
+        self.anim_thread.start()
+
+    def _amplitude(self, dq: np.ndarray, du: np.ndarray) -> float:
+        """Magnification that shows the largest displacement in ``dq``/``du`` (rows: samples) as about
+        a tenth of the scene (translations) or 0.35 rad (rotations)."""
+        s = self.session
+        joints = s.model.get("joints", [])
+        spatial = np.array([s.spatial(row) for row in du]) if du.size else np.zeros((0, 6))
+        lin = [np.abs(spatial[:, :3]).max(initial=0.0)] if spatial.size else []
+        ang = [np.abs(spatial[:, 3:]).max(initial=0.0)] if spatial.size else []
+        for j, jt in enumerate(joints):
+            (ang if jt["type"] == "revolute" else lin).append(np.abs(dq[:, j]).max(initial=0.0))
+        extent = 2.0 / self.k
+        gains = [0.1 * extent / v for v in lin if v > 0] + [0.35 / v for v in ang if v > 0]
+        return min(gains) if gains else 1.0
+
+    def _play_transient(self) -> None:
+        from server.engine import ModelError, PhysicsError
+
+        if self.anim_thread is not None and self.anim_thread.is_alive():
+            return
+        with self.lock:
+            s = self.session
+            kind = self.step_kind.value
+            dw = s.wrench_coordinates(self.step_force.value, self.step_moment.value)
+            try:
+                run = s.transient(horizon=float(self.horizon.value), samples=int(self.samples.value),
+                                  set_points=kind != "wrench Δw", wrench_step=dw if kind != "joint set-points Δq(y)" else None)
+            except (ModelError, PhysicsError) as exc:
+                msg = "; ".join(e["msg"] for e in exc.errors) if isinstance(exc, ModelError) else str(exc)
+                self.tr_md.content = f"**No transient:** {msg}"
+                return
+            self.run = run
+            tr = run.transient
+            still = not np.any(run.dq_ref) and not np.any(run.wrench_step)
+            self._gain = self._amplitude(tr.dq, tr.du) if not still else 1.0
+            self._peak = max(float(np.abs(tr.t).max(initial=0.0)), 1e-12)
+            err = float(np.abs(tr.final["t"] - run.quasi_static_t).max(initial=0.0))
+            end = float(np.abs(tr.t[-1] - run.quasi_static_t).max(initial=0.0))
+            lines = []
+            if still:
+                lines.append("**The step is zero**: move a y slider (Explore tab) or set Δw, then play again.")
+            lines += [f"Δq set-point step = ({_fmt(run.dq_ref)}); Δw = ({_fmt(run.wrench_step)})",
+                      f"{tr.time.size} samples over {tr.time[-1]:.4g} s (exact discretisation, e^(A h)); "
+                      f"displacements drawn ×{self._gain:.3g}",
+                      f"steady state = quasi-static t of eq. (31): max difference {err:.2g}; "
+                      f"at the last sample {end:.2g} {s.system.units['force']}"]
+            self.tr_md.content = "  \n".join(lines)
+            self._build_plots(run)
+            self._playing = True
+            self.time_slider.max = float(tr.time[-1])
+            self.time_slider.step = float(tr.time[-1]) / 1000
+            self.time_slider.disabled = False
+        self.anim_thread = threading.Thread(target=self._animate_transient, args=(run,), daemon=True)
+        self.anim_thread.start()
+
+    def _animate_transient(self, run) -> None:
+        tr = run.transient
+        frames = np.unique(np.linspace(0, tr.time.size - 1, min(TRANSIENT_FRAMES, tr.time.size)).round().astype(int))
+        try:
+            for k in frames:
+                if self.closed or self.run is not run:
+                    return
+                with self.lock, self.client.atomic():
+                    self.time_slider.value = float(tr.time[k])
+                    self._show_sample(run, int(k))
+                time.sleep(FRAME_DT)
+        finally:
+            self._playing = False
+
+    def _time_changed(self) -> None:
+        if self._playing or self.run is None:
+            return
+        with self.lock:
+            tr = self.run.transient
+            k = int(np.clip(np.searchsorted(tr.time, float(self.time_slider.value)), 0, tr.time.size - 1))
+            self._show_sample(self.run, k)
+
+    def _show_sample(self, run, k: int) -> None:
+        tr = run.transient
+        self._displaced = True
+        where = self._draw_mechanism(self._gain * tr.dq[k], self._gain * tr.du[k])
+        self._redraw_forces(t=tr.t[k], where=where, peak=self._peak)
+
+    def _build_plots(self, run) -> None:
+        from viser import uplot
+
+        for handle in self.plots:
+            handle.remove()
+        self.plots = []
+        s, tr = self.session, run.transient
+        f, length = s.system.units["force"], s.system.units["length"]
+        time_series = uplot.Series(label="time (s)")
+        names = s.contact_names()
+        obj_labels = (["Δx", "Δy", "Δθz"] if s.planar else ["Δx", "Δy", "Δz", "Δφx", "Δφy", "Δφz"])
+        charts = [(f"Contact normal forces ({f})", [run.normal_forces[:, i] for i in range(len(names))],
+                   [f"{n} f_n" for n in names]),
+                  (f"Object displacement Δu ({length}, rad)", [tr.du[:, i] for i in range(tr.du.shape[1])],
+                   obj_labels)]
+        if tr.dq.shape[1]:
+            charts.append(("Joint displacement Δq", [tr.dq[:, i] for i in range(tr.dq.shape[1])],
+                           s.joint_names()))
+        with self.plot_folder:
+            for title, columns, labels in charts:
+                series = (time_series,) + tuple(
+                    uplot.Series(label=lab, stroke=PALETTE[i % len(PALETTE)], width=2)
+                    for i, lab in enumerate(labels))
+                self.plots.append(self.client.gui.add_uplot(
+                    (tr.time,) + tuple(np.asarray(c, float) for c in columns), series,
+                    title=title, aspect=1.6, scales={"x": uplot.Scale(time=False)},
+                    axes=(uplot.Axis(label="time (s)"), uplot.Axis())))
 
     # ============================================================ optimisation
     def _optimise(self) -> None:
@@ -685,6 +898,62 @@ class Tab:
             with self.lock, self.client.atomic():
                 self._draw_mechanism(s * dq, s * du)
             time.sleep(FRAME_DT)
+
+
+def _fmt(v) -> str:
+    return ", ".join(f"{x:.3g}" for x in np.asarray(v, float))
+
+
+def _check(ok: bool) -> str:
+    return "✓" if ok else "✗"
+
+
+def dynamics_markdown(s: Session, dyn) -> str:
+    """The Dynamics tab's summary: Γ split (eq. 4), Theorem 1's count and output matrix, stability."""
+    rb, rp, st = dyn.motions, dyn.reproducible, dyn.stability
+    d = s.system.G.shape[0]
+    g, r, c = rb.Gamma.shape[1], rb.Gamma_r.shape[1], rb.Gamma_uc.shape[1]
+    e, q = rp.F_hr.shape[1], s.dims["q"]
+    rank_uc = int(np.linalg.matrix_rank(rb.Gamma_uc)) if rb.Gamma_uc.size else 0
+    count = rp.checks["count"]
+    closed = st["eigenvalues_closed"]
+    slow = float(-closed.real.max()) if closed.size else float("nan")
+    lemma = st["lemma_1"]
+    dm = dyn.model
+    lines = [
+        f"**Rigid-body motions** Γ = ker[J −Gᵀ] (eq. 4): {g} — redundant Γ_r = ker J: {r}; coordinated "
+        f"[Γ_qc; Γ_uc]: {c}, moving the object in {rank_uc} of its {d} freedoms.",
+        f"**Theorem 1**: #Γ_uc + #E + #Γ_r = {c} + {e} + {r} = {c + e + r} {'=' if count['holds'] else '≠'} q = {q} "
+        f"{_check(count['holds'])}; Z_C(0) of full row rank {_check(rp.checks['Z_C0_full_row_rank'])}. "
+        f"C has {rp.C.shape[0]} rows: {c} object motions (Γ_uc⁺ Δu), {e} internal forces (E⁺ Δt), "
+        f"{r} redundant motions (Γ_r⁺ Δq) — the outputs the joints can steer independently.",
+        f"**Stability**: closed loop {'asymptotically stable ' + _check(True) if st['closed_loop_asymptotically_stable'] else 'NOT asymptotically stable ' + _check(False)}"
+        f" (slowest mode Re λ = −{slow:.3g}/s; suggested horizon {dyn.horizon:.3g} s); open loop "
+        f"{'marginal' if st['open_loop_marginal'] else 'unstable'}. Lemma 1: G of full row rank "
+        f"{_check(lemma['G_full_row_rank'])}, R_q ≻ 0 {_check(lemma['Rq_positive_definite'])}, R_q̇ ≻ 0 "
+        f"{_check(lemma['Rqd_positive_definite'])}.",
+        f"F_hr = range Z_t,τ(0) (eq. 2) is the quasi-static E: {_check(_same_span(rp.F_hr, s.decomposition.E))}. "
+        f"Model: M_h {_diag_text(dm.M[:q, :q])}, object mass {dm.M[q, q]:.3g}, contact damping B, servo R_q "
+        f"{_diag_text(dm.Rq)}, R_q̇ {_diag_text(dm.Rqd)} (the model's *dynamics* field, or its defaults).",
+    ]
+    return "  \n".join(lines)
+
+
+def _diag_text(m: np.ndarray) -> str:
+    if m.size == 0:
+        return "(none)"
+    if np.allclose(m, np.diag(np.diag(m))):
+        v = np.diag(m)
+        return f"= {v[0]:.3g} I" if np.allclose(v, v[0]) else f"= diag({_fmt(v)})"
+    return "(full matrix)"
+
+
+def _same_span(a: np.ndarray, b: np.ndarray) -> bool:
+    from server.engine import principal_angles
+
+    if a.shape[1] != b.shape[1]:
+        return False
+    return a.shape[1] == 0 or float(np.max(principal_angles(a, b))) < 1e-6
 
 
 def _wrench(session: Session, vec: np.ndarray, contact: str, normal: np.ndarray):

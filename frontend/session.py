@@ -16,6 +16,8 @@ from typing import Any, Optional
 import numpy as np
 
 from server.engine import Decomposition, ModelError, PhysicsError, Response, command, decompose, load_model
+from server.engine.dynamics import (DynamicModel, Reproducible, RigidBodyMotions, Transient, dynamic_model,
+                                    reproducible, rigid_body_motions, settling_horizon, stability, step_response)
 from server.engine.optimize import contact_operators, friction_margins
 from server.engine.errors import format_loc
 from server.engine.model import CONTACT_MODELS
@@ -50,6 +52,45 @@ class ContactRow:
 
 
 @dataclass
+class Motion:
+    """One basis vector of Γ = ker[J, -G^T] (eq. 4), to animate."""
+
+    label: str
+    kind: str  # "redundant" (a column of Γ_r) or "coordinated" (a column of [Γ_qc; Γ_uc])
+    dq: np.ndarray
+    du: np.ndarray
+
+
+@dataclass
+class DynamicsSummary:
+    """The 1996 analysis of the current system (see :mod:`server.engine.dynamics`)."""
+
+    model: DynamicModel
+    stability: dict
+    motions: RigidBodyMotions
+    reproducible: Reproducible
+    horizon: float  # a horizon over which the slowest closed-loop mode settles
+
+    def basis_motions(self) -> list[Motion]:
+        rb, d = self.motions, self.motions.Gamma_uc.shape[0]
+        out = [Motion(f"Γ_r{k + 1}", "redundant", rb.Gamma_r[:, k], np.zeros(d)) for k in range(rb.Gamma_r.shape[1])]
+        out += [Motion(f"Γ_c{k + 1}", "coordinated", rb.Gamma_qc[:, k], rb.Gamma_uc[:, k])
+                for k in range(rb.Gamma_uc.shape[1])]
+        return out
+
+
+@dataclass
+class TransientRun:
+    """A step response of the closed loop and the quasi-static answer it must settle on."""
+
+    transient: Transient
+    dq_ref: np.ndarray  # the set-point step (the Δq of eq. 26 for the current y)
+    wrench_step: np.ndarray
+    normal_forces: np.ndarray  # (samples, contacts)
+    quasi_static_t: np.ndarray  # command(y, z, w + Δw).t
+
+
+@dataclass
 class Session:
     """The state of one tab (see the module docstring)."""
 
@@ -61,6 +102,7 @@ class Session:
     wrench: Optional[np.ndarray] = None
     error: Optional[str] = None
     history: list[dict] = field(default_factory=list)
+    _dynamics: Optional[tuple] = field(default=None, repr=False)
 
     # ----------------------------------------------------------------- loading
     @classmethod
@@ -141,6 +183,69 @@ class Session:
         """Contact forces and displacements for the current sliders (eq. 26, 31)."""
         return command(self.system, self.decomposition, self.y, self.z, self.wrench)
 
+    @property
+    def planar(self) -> bool:
+        """A planar model (d = 3): wrenches are (fx, fy, mz), object motions (Δx, Δy, Δθ_z)."""
+        return bool(self.model.get("planar"))
+
+    def set_wrench(self, force, moment) -> None:
+        """Set the external wrench from 3-D force and moment (a planar model keeps fx, fy, mz)."""
+        self.wrench = self.wrench_coordinates(force, moment)
+
+    def wrench_coordinates(self, force, moment) -> np.ndarray:
+        """The model's wrench coordinates of a 3-D force and moment (planar: fx, fy, mz)."""
+        w = np.concatenate([np.asarray(force, float), np.asarray(moment, float)])
+        return w[[0, 1, 5]] if self.planar else w
+
+    @staticmethod
+    def spatial(v) -> np.ndarray:
+        """An object motion Δu or wrench w as 6 numbers (linear part, angular part): a planar one,
+        (x, y, about z), gets its zeros back."""
+        v = np.asarray(v, float)
+        if v.size == 3:
+            return np.array([v[0], v[1], 0.0, 0.0, 0.0, v[2]])
+        return v
+
+    # -------------------------------------------------------------- dynamics
+    def dynamics(self) -> DynamicsSummary:
+        """The linearised dynamics of the current system (cached until the system changes).
+
+        Raises the engine's ModelError / PhysicsError (for instance a non-positive-definite
+        inertia in the model's ``dynamics`` field); the explorer shows the message.
+        """
+        if self._dynamics is not None and self._dynamics[0] is self.decomposition:
+            return self._dynamics[1]
+        dm = dynamic_model(self.system)
+        st = stability(dm)
+        summary = DynamicsSummary(model=dm, stability=st, motions=rigid_body_motions(self.system),
+                                  reproducible=reproducible(dm),
+                                  horizon=settling_horizon(st["eigenvalues_closed"]))
+        self._dynamics = (self.decomposition, summary)
+        return summary
+
+    def transient(self, horizon: Optional[float] = None, samples: int = 300, set_points: bool = True,
+                  wrench_step=None) -> TransientRun:
+        """The closed loop's response, from the current equilibrium, to a step of the joint set-points
+        by the Δq that realises the current y (eq. 26; ``set_points``) and/or of the wrench by ``wrench_step``.
+
+        The start is the current picture at y = 0 (load share plus preload P z); the final values
+        equal the quasi-static ``command(y, z, w + Δw)``.
+        """
+        summary = self.dynamics()
+        d = self.system.G.shape[0]
+        dw = np.zeros(d) if wrench_step is None else np.asarray(wrench_step, float)
+        w = self.system.wrench if self.wrench is None else self.wrench
+        dq_ref = self.response().dq if set_points else np.zeros(self.dims["q"])
+        start = command(self.system, self.decomposition, np.zeros(self.dims["e"]), self.z, w).t
+        tr = step_response(summary.model, dq_ref, dw, summary.horizon if horizon is None else float(horizon),
+                           int(samples), initial_forces=start)
+        ops = contact_operators(self.system)
+        normals = np.stack([ops.normals[i] @ ops.force[i] for i in range(len(ops.names))])  # (contacts, t)
+        y = self.y if set_points else np.zeros(self.dims["e"])
+        final = command(self.system, self.decomposition, y, self.z, w + dw).t
+        return TransientRun(transient=tr, dq_ref=dq_ref, wrench_step=dw, normal_forces=tr.t @ normals.T,
+                            quasi_static_t=final)
+
     def link_names(self) -> list[str]:
         names = ["ground"] + [l["name"] for l in self.model.get("links", [])]
         names += [j["child"] for j in self.model.get("joints", [])]
@@ -167,6 +272,12 @@ class Session:
             return False
         existing = set(self.contact_names())
         name = name or next(f"c{k}" for k in range(1, 10_000) if f"c{k}" not in existing)
+        if self.planar:  # a planar contact lies in z = 0 with an in-plane normal
+            position, normal = self.in_plane(position, normal)
+            if normal is None:
+                self.error = ("a planar model's contacts need an in-plane normal: touch the object's rim, "
+                              "not its top or bottom face")
+                return False
 
         def change(m):
             m.setdefault("contacts", []).append({
@@ -175,6 +286,20 @@ class Session:
                 "compliance": dict(DEFAULT_COMPLIANCE), "friction": DEFAULT_FRICTION,
             })
         return self.edit(change)
+
+    @staticmethod
+    def in_plane(position, normal=None):
+        """``position`` with z = 0 and ``normal`` projected on the x-y plane (None if it has no in-plane part)."""
+        p = np.array(position, dtype=float)
+        p[2] = 0.0
+        if normal is None:
+            return p, None
+        n = np.array(normal, dtype=float)
+        n[2] = 0.0
+        size = float(np.linalg.norm(n))
+        if size <= 1e-6 * max(float(np.linalg.norm(normal)), 1e-300):
+            return p, None
+        return p, n / size
 
     def _index(self, kind: str, name: str) -> int:
         for i, item in enumerate(self.model.get(kind, [])):

@@ -281,3 +281,63 @@ def test_optimise_sets_the_sliders_and_compares_with_ker_G(browser, app_server):
     assert tab.compare_t is not None
     shot(page, "10_optimised")
     page.close()
+
+
+def test_dynamics_tab_plays_a_transient_and_plots_it(browser, app_server):
+    """The 1996 case 4: the classification, a redundant-motion animation, then a transient with its plots."""
+    from frontend.session import Session
+
+    app, srv = app_server
+    page = open_tab(browser, srv.url)
+    tab = tab_of(app)
+    pid = "prattichizzo_1996_case_4"
+    choose(page, "Preset", pid)
+    page.get_by_text(dims_text(pid)).first.wait_for(timeout=15_000)
+    box = row_input(page, "y1 (")
+    box.fill("-0.1")
+    box.press("Enter")
+    assert wait_for(lambda: tab.session.y[0] == -0.1, 10)
+    page.get_by_role("tab", name="Dynamics").click()
+    page.get_by_text("#Γ_uc + #E + #Γ_r = 2 + 1 + 1 = 4").first.wait_for(timeout=10_000)
+    page.get_by_text("closed loop asymptotically stable").first.wait_for(timeout=5_000)
+    # The redundant motion folds finger 1 while its fingertip stays on the disk (to first order: the
+    # joints turn by up to 0.35 rad, the tip drifts by the second-order term only).
+    tip = np.array(tab.contact_handles["c1"].position)
+    drift = []
+    page.get_by_role("button", name="Animate Γ_r1 (redundant)").click()
+    assert wait_for(lambda: tab.anim_thread is not None and tab.anim_thread.is_alive(), 10)
+    while tab.anim_thread.is_alive():
+        drift.append(np.linalg.norm(np.array(tab.contact_handles["c1"].position) - tip))
+        time.sleep(0.02)
+    assert max(drift) < 0.05 * 2.0  # the scene is about 2 display units across
+    shot(page, "11_dynamics_redundant_motion")
+
+    page.get_by_role("button", name="Play transient").click()
+    assert wait_for(lambda: tab.run is not None and tab.anim_thread.is_alive(), 10)
+    # The contact on the disk moves during the transient (the object is displaced) ...
+    assert wait_for(lambda: np.linalg.norm(np.subtract(tab.contact_handles["c2"].position,
+                                                       tab.k * np.array([1.0, 0.0, 0.0]))) > 1e-3, 10)
+    assert wait_for(lambda: not tab.anim_thread.is_alive(), 30)
+    # ... the plots are drawn in the panel (uPlot canvases with one legend entry per series) ...
+    page.locator(".uplot").first.wait_for(timeout=10_000)
+    assert page.locator(".uplot").count() == 3
+    page.get_by_text("c1 f_n").first.wait_for(timeout=5_000)
+    page.get_by_text("Contact normal forces").first.wait_for(timeout=5_000)
+    page.get_by_text("steady state = quasi-static t").first.wait_for(timeout=5_000)
+    page.locator(".uplot").first.scroll_into_view_if_needed()
+    shot(page, "12_dynamics_transient")
+    # ... and the final picture is the quasi-static answer: the table shows command(y).
+    ref = Session.from_preset(pid)
+    ref.y = np.array([-0.1])
+    final = ref.contact_rows()[0].normal_force
+    assert tab.run.transient.time[-1] == pytest.approx(float(tab.horizon.value))
+    assert abs(tab.run.normal_forces[-1, 0] - final) < 1e-3 * max(abs(final), 1.0)
+    # The time slider scrubs the transient: at t = 0 the table shows the start (no squeeze yet).
+    start = Session.from_preset(pid).contact_rows()[0].normal_force
+    t_box = row_input(page, "Time (s)")
+    t_box.fill("0")
+    t_box.press("Enter")
+    page.get_by_role("tab", name="Explore").click()
+    assert wait_for(lambda: table_cell(page, "c1", 2).inner_text().strip() == f"{start:.4g}", 10), \
+        table_cell(page, "c1", 2).inner_text()
+    page.close()

@@ -106,7 +106,7 @@ def test_response_matches_engine_for_nonzero_sliders(preset_case):
     s = copy.copy(s)  # the module-scoped session must stay at zero sliders
     s.y = rng.normal(size=dec.dims["e"])
     s.z = rng.normal(size=dec.dims["p"])
-    s.wrench = rng.normal(size=6)
+    s.wrench = rng.normal(size=dec.system.G.shape[0])
     expected = command(dec.system, dec, s.y, s.z, s.wrench).t
     np.testing.assert_allclose(s.response().t, expected, rtol=1e-10, atol=1e-10)
     # and the wrench matters (the test above would not notice it being ignored otherwise)

@@ -165,6 +165,18 @@ def dynamic_model(system: System, **overrides) -> DynamicModel:
     return DynamicModel(system=system, M=M, K=K, B=0.5 * (B + B.T), S=S, Rq=Rq, Rqd=_spd(Rqd, "servo_damping"))
 
 
+def settling_horizon(eigenvalues: np.ndarray, decays: float = 8.0) -> float:
+    """A horizon over which the slowest mode of a stable closed loop decays by ``e^-decays``.
+
+    ``decays / min |Re λ|``, clipped to [1e-3, 1e4] (the API's limit); 1e4 when a mode does not decay.
+    """
+    re = -np.asarray(eigenvalues).real
+    slowest = float(re.min()) if re.size else 0.0
+    if not slowest > 0:
+        return 1e4
+    return float(np.clip(decays / slowest, 1e-3, 1e4))
+
+
 def stability(dm: DynamicModel) -> dict:
     """Eigenvalues of the open and closed loops, and Lemma 1's condition."""
     A_open, _, _ = dm.matrices(closed_loop=False)
@@ -277,12 +289,13 @@ class Transient:
 
 def step_response(dm: DynamicModel, dq_ref: Optional[Sequence[float]] = None,
                   wrench_step: Optional[Sequence[float]] = None, horizon: float = 5.0,
-                  samples: int = 500) -> Transient:
+                  samples: int = 500, initial_forces: Optional[Sequence[float]] = None) -> Transient:
     """Response of the closed loop, from rest, to a step of the joint set-points and/or of the wrench.
 
     Exact discretisation: ``x_{k+1} = Φ x_k + Γ u`` with ``Φ = e^{A h}`` and
     ``Γ = ∫_0^h e^{A s} ds B`` from one matrix exponential of an augmented
-    matrix.  The returned contact forces are the model load's share plus the
+    matrix.  The returned contact forces are those of the reference equilibrium
+    (``initial_forces``; default the model load's share ``-G_K^R w``) plus the
     change ``K S x_pos + B S ẋ_pos``.
     """
     q, n = dm.q, dm.n
@@ -311,7 +324,10 @@ def step_response(dm: DynamicModel, dq_ref: Optional[Sequence[float]] = None,
         x = Phi @ x + drive
     if not np.all(np.isfinite(xs)):
         raise PhysicsError("dynamics", "the transient is not finite (an unstable closed loop)")
-    t0 = -decompose(dm.system).GKR @ dm.system.wrench
+    if initial_forces is None:
+        t0 = -decompose(dm.system).GKR @ dm.system.wrench
+    else:
+        t0 = _vector(initial_forces, dm.S.shape[0], "initial_forces")
     forces = t0 + xs @ dm.output_forces().T
     # Final (steady) values: A x = -B u.
     x_inf = -np.linalg.solve(A, B @ u)

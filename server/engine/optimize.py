@@ -66,6 +66,9 @@ class ContactOperators:
     torque_n: np.ndarray  # (n, t): m_n,i = torque_n[i] @ t (zero rows where there is none)
     mu: list[Optional[float]]
     mu_t: list[Optional[float]]
+    #: A planar model (d = 3): forces in the x-y plane, tangents[i, 0] the in-plane tangent, the
+    #: friction cone the exact 2-D wedge |f . u| <= mu f_n (whatever cone and facets are asked for).
+    planar: bool = False
 
 
 def contact_operators(system: System) -> ContactOperators:
@@ -103,7 +106,11 @@ def _contact_operators(system: System) -> ContactOperators:
     obj = system.model.object
     centre = np.asarray(obj.center, float) if obj is not None else geo.contact_positions.mean(0)
     tangents = np.zeros((n, 2, 3))
+    planar = bool(system.model.planar)
     for i, normal in enumerate(geo.contact_normals):
+        if planar:  # u = z x n in the plane, v = z (carries no force)
+            tangents[i] = [np.cross([0.0, 0.0, 1.0], normal), [0.0, 0.0, 1.0]]
+            continue
         a = None
         for cand in [geo.contact_positions[i] - centre, *(geo.contact_positions - centre)]:
             proj = cand - (cand @ normal) * normal
@@ -118,7 +125,8 @@ def _contact_operators(system: System) -> ContactOperators:
         names=[c.name for c in contacts], models=[c.model for c in contacts], normals=geo.contact_normals,
         tangents=tangents, force=force, torque_n=torque_n,
         mu=[c.friction if c.model != "frictionless" else None for c in contacts],
-        mu_t=[c.torsional_friction if c.model in ("soft_finger", "complete") else None for c in contacts])
+        mu_t=[c.torsional_friction if c.model in ("soft_finger", "complete") else None for c in contacts],
+        planar=planar)
 
 
 def friction_margins(ops: ContactOperators, t: np.ndarray) -> list[dict[str, Any]]:
@@ -178,7 +186,13 @@ def _constraints(ops: ContactOperators, cone: str, facets: int, f_min: float,
         mu = ops.mu[i]
         if mu is not None:
             U = ops.tangents[i] @ ops.force[i]  # (2, t): tangential components
-            if cone == "exact":
+            if ops.planar:  # the planar cone is the wedge |f . u| <= mu f_n: two exact rows
+                for sign, side in ((1.0, "+u"), (-1.0, "-u")):
+                    rows.append(sign * U[0] - mu * nF)
+                    rhs.append(0.0)
+                    labels.append((name, f"friction edge {side}"))
+                    weight.append(1.0)
+            elif cone == "exact":
                 cones.append((i, nF, U, mu))
             else:
                 for k in range(facets):
@@ -322,6 +336,9 @@ def optimize(
         if q_joints and np.linalg.eigvalsh(0.5 * (Wm + Wm.T))[0] <= 0:
             raise ModelError.single(("W",), "must be positive definite")
     warnings: list[str] = []
+    if ops.planar:
+        warnings.append("planar model: each friction cone is the exact wedge |f_t| <= mu f_n in the plane "
+                        "(the cone and facets settings do not change it)")
     for i, name in enumerate(ops.names):
         if ops.mu[i] is None and ops.models[i] != "frictionless":
             warnings.append(f"no friction coefficient: contact {name} is only constrained to push (f_n >= f_min)")
@@ -508,7 +525,9 @@ def _ferrari_canny(system: System, ops: ContactOperators, facets: int = 8) -> tu
     wrenches ``(f, (c - o) x f / L)`` use the object centre ``o`` and the largest
     contact distance ``L`` (so moments are in force units); epsilon is the radius
     of the largest origin-centred ball inside their convex hull (scipy's qhull),
-    0 when the origin is not inside (no force closure).  Returns ``(epsilon, note)``.
+    0 when the origin is not inside (no force closure).  A planar model's cones are
+    the two edges ``n ± mu u`` of each wedge and its wrenches ``(f_x, f_y, m_z / L)``
+    (force closure in the plane, a 3-D hull).  Returns ``(epsilon, note)``.
     """
     from scipy.spatial import ConvexHull, QhullError
 
@@ -518,20 +537,25 @@ def _ferrari_canny(system: System, ops: ContactOperators, facets: int = 8) -> tu
     rel = geo.contact_positions - centre
     L = float(np.linalg.norm(rel, axis=1).max()) or 1.0
     points = []
+    dim = 3 if ops.planar else 6
     for i, mu in enumerate(ops.mu):
         if mu is None:
             continue
         n, (u, v) = ops.normals[i], ops.tangents[i]
+        if ops.planar:  # the two edges of the wedge; wrenches (fx, fy, mz / L)
+            for f in (n + mu * u, n - mu * u):
+                points.append(np.array([f[0], f[1], np.cross(rel[i], f)[2] / L]))
+            continue
         for k in range(facets):
             ang = 2 * math.pi * k / facets
             f = n + mu * (math.cos(ang) * u + math.sin(ang) * v)
             points.append(np.concatenate([f, np.cross(rel[i], f) / L]))
-    if len(points) < 7:
-        return 0.0, "fewer than 7 cone edges: no force closure possible"
+    if len(points) < dim + 1:
+        return 0.0, f"fewer than {dim + 1} cone edges: no force closure possible"
     pts = np.array(points)
     sv = np.linalg.svd(pts, compute_uv=False)
-    if sv.size < 6 or sv[5] <= 1e-9 * sv[0]:
-        return 0.0, "the contact wrenches span less than 6 dimensions: no force closure"
+    if sv.size < dim or sv[dim - 1] <= 1e-9 * sv[0]:
+        return 0.0, f"the contact wrenches span less than {dim} dimensions: no force closure"
     try:
         hull = ConvexHull(pts)
     except QhullError:  # a precision problem (the points are full-dimensional): joggle them
@@ -540,7 +564,8 @@ def _ferrari_canny(system: System, ops: ContactOperators, facets: int = 8) -> tu
     eps = float(offsets.min())
     if eps <= 0:
         return 0.0, "the origin is not inside the grasp wrench space: no force closure"
-    return eps, f"moments scaled by L = {L:.4g} {system.units['length']}"
+    plane = "planar wrenches (fx, fy, mz / L), " if ops.planar else ""
+    return eps, f"{plane}moments scaled by L = {L:.4g} {system.units['length']}"
 
 
 def grasp_quality(system: System, dec: Decomposition, ops: ContactOperators,
