@@ -98,8 +98,11 @@ def breakdown(system, t):
 def tangent_pair(system, i):
     """The tangent frame contact i's pyramid is oriented by (a convention, pinned by a test): u along the
     contact's offset from the object centre projected on the tangent plane (tied to the grasp, so it turns
-    with the base frame), falling back to another contact's offset, then to a base axis."""
+    with the base frame), falling back to another contact's offset, then to a base axis. A planar model's
+    u is z x n (in the plane) and v = z."""
     n = system.geometry.contact_normals[i]
+    if system.model.planar:
+        return np.cross([0.0, 0.0, 1.0], n), np.array([0.0, 0.0, 1.0])
     obj = system.model.object
     P = system.geometry.contact_positions
     centre = np.asarray(obj.center, float) if obj is not None else P.mean(0)
@@ -122,7 +125,11 @@ def margins(system, t, f_min=0.0, cone="pyramid", facets=8, f_max=None):
         if f_max is not None:
             out.append((name, f_max - fn[i]))
         if mu is not None:
-            if cone == "exact":
+            if system.model.planar:  # the exact wedge, two linear rows, whatever the cone setting
+                u, _v = tangent_pair(system, i)
+                out.append((name, mu * fn[i] - u @ ft[i]))
+                out.append((name, mu * fn[i] + u @ ft[i]))
+            elif cone == "exact":
                 out.append((name, mu * fn[i] - np.linalg.norm(ft[i])))
             else:
                 u, v = tangent_pair(system, i)
@@ -178,7 +185,7 @@ def check_constraints(system, t, cone, facets=8, f_min=0.0, tol=None):
         assert fn[i] >= f_min - tol, f"{name}: normal force {fn[i]} < f_min {f_min}"
         if mu is not None:
             assert np.linalg.norm(ft[i]) <= mu * fn[i] + tol, f"{name}: outside the friction cone"
-            if cone == "pyramid":
+            if cone == "pyramid" and not system.model.planar:
                 u, v = tangent_pair(system, i)
                 for k in range(facets):
                     ang = 2 * math.pi * (k + 0.5) / facets

@@ -763,3 +763,78 @@ def test_friction_cone_apex_and_half_angle(normal, mu):
     assert faces.shape == (2 * sections, 3)
     assert faces.max() == sections
     assert np.all((faces == 0).sum(axis=1) == 1)  # every face is a side triangle through the apex
+
+
+# ---------------------------------------------------------------- dynamics and planar sessions
+@pytest.mark.parametrize("pid", preset_ids())
+def test_transient_from_the_session_settles_on_the_quasi_static_picture(pid):
+    """Set-point step (the Δq of the current y), wrench step, and both: the steady state is command(y, z, w + Δw)."""
+    s = Session.from_preset(pid)
+    rng = np.random.default_rng(7)
+    s.y = rng.normal(size=s.dims["e"])
+    s.z = rng.normal(size=s.dims["p"])
+    d = s.system.G.shape[0]
+    dw = 0.1 * rng.normal(size=d)
+    w = s.system.wrench
+    for set_points, step in ((True, None), (False, dw), (True, dw)):
+        run = s.transient(samples=50, set_points=set_points, wrench_step=step)
+        y = s.y if set_points else np.zeros(s.dims["e"])
+        expect = command(s.system, s.decomposition, y, s.z, w + (0 if step is None else step)).t
+        scale = max(np.abs(expect).max(), 1.0)
+        np.testing.assert_allclose(run.transient.final["t"], expect, atol=1e-8 * scale)
+        np.testing.assert_allclose(run.quasi_static_t, expect, atol=1e-12 * scale)
+        # It starts from the current picture at y = 0 (load share and preload), from rest.
+        start = command(s.system, s.decomposition, np.zeros(s.dims["e"]), s.z, w).t
+        np.testing.assert_allclose(run.transient.t[0], start, atol=1e-12 * scale)
+        assert run.normal_forces.shape == (50, len(s.contact_names()))
+    # The summary is cached until the system changes.
+    assert s.dynamics() is s.dynamics()
+
+
+def test_dynamics_summary_motions_are_rigid():
+    s = Session.from_preset("prattichizzo_1996_case_4")
+    motions = s.dynamics().basis_motions()
+    assert [m.kind for m in motions] == ["redundant", "coordinated", "coordinated"]
+    S = np.hstack([s.system.J, -s.system.G.T])
+    for m in motions:
+        np.testing.assert_allclose(S @ np.concatenate([m.dq, m.du]), 0, atol=1e-12)
+    assert Session.from_preset("prattichizzo_1996_case_1").dynamics().basis_motions() == []
+
+
+def test_a_bad_dynamics_field_is_reported_not_raised_later():
+    from server.engine import ModelError
+
+    m = _preset_dict("prattichizzo_1996_case_2")
+    m["dynamics"]["joint_inertia"] = [1.0, -1.0]
+    s = Session()
+    assert s.load_model_dict(m)  # the quasi-static model is fine ...
+    with pytest.raises(ModelError) as info:  # ... the dynamics say what is wrong
+        s.dynamics()
+    assert ("dynamics", "joint_inertia") in [tuple(e["loc"]) for e in info.value.errors]
+
+
+def test_planar_session_wrench_and_motion_coordinates():
+    s = Session.from_preset("prattichizzo_1996_case_3")
+    assert s.planar
+    s.set_wrench((0.1, -0.2, 0.5), (0.3, 0.4, 0.05))  # fz, mx, my do not exist in the plane
+    np.testing.assert_array_equal(s.wrench, [0.1, -0.2, 0.05])
+    np.testing.assert_array_equal(s.spatial([1.0, 2.0, 3.0]), [1.0, 2.0, 0, 0, 0, 3.0])
+    assert s.response().t.shape == (4,)
+    s3 = Session.from_preset("bicchi_7_1_simple_gripper")
+    s3.set_wrench((1, 2, 3), (4, 5, 6))
+    np.testing.assert_array_equal(s3.wrench, [1, 2, 3, 4, 5, 6])
+
+
+def test_planar_contacts_added_on_the_rim_are_put_in_the_plane():
+    s = Session.from_preset("prattichizzo_1996_case_2")
+    c, n = 1 / np.sqrt(2), 1 / np.sqrt(2)
+    assert s.add_contact([c, c, 0.07], [-n, -n, 0.01], "f2"), s.error
+    added = s.model["contacts"][-1]
+    assert added["position"][2] == 0.0 and added["normal"][2] == 0.0
+    assert np.linalg.norm(added["normal"]) == pytest.approx(1.0)
+    assert s.dims["t"] == 6
+    # A click on the top face (normal along z) has no in-plane normal: refused with a message.
+    snap = _snapshot(s)
+    assert not s.add_contact([0.2, 0.1, 0.1], [0.0, 0.0, -1.0], "f2")
+    assert "in-plane normal" in s.error
+    _assert_unchanged(s, snap)
