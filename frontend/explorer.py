@@ -11,9 +11,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import logging
+import math
+import os
 import socket
 import threading
 import time
+from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
@@ -30,13 +34,34 @@ COLORS = {
     "torque": (150, 40, 190), "link": (70, 110, 200), "fixed": (120, 120, 120), "joint": (240, 140, 20),
     "object": (180, 200, 220), "A": (0, 190, 210), "inside": (40, 190, 70), "outside": (225, 50, 50), "normal": (90, 90, 90),
 }
+LOG = logging.getLogger("grasp_explorer.explorer")
 FAMILIES = (("t_p", "load share t_p"), ("t", "total force t"), ("E", "active basis E"), ("P", "preload basis P"))
 FRAMES = 48
 FRAME_DT = 1 / 30
 #: Frames of a transient's playback (about three seconds) and of a rigid-body motion's.
 TRANSIENT_FRAMES = 90
+#: Animation frames drawn at once across all tabs (the machine's cores): a frame that cannot get a
+#: slot in time is skipped, so many animating tabs slow each other's frame rate, never the edits.
+FRAME_SLOTS = threading.BoundedSemaphore(max(2, os.cpu_count() or 2))
+#: Largest magnitude accepted from a panel number (the model schema's bound).
+MAX_MAGNITUDE = 1e12
 PALETTE = ("#dc2828", "#285adc", "#14a03c", "#c87800", "#9628be", "#00a0b4", "#787878", "#e6409b", "#6e8c00",
            "#8c5a28", "#3c3cb4", "#b4b400")
+
+
+@dataclass(frozen=True)
+class ExplorerSettings:
+    """What a deployment may configure about the explorer (``grasp-explorer serve`` flags)."""
+
+    #: Where Viser itself listens. The default, a free port on loopback, is only reached through the
+    #: main HTTP port's websocket relay (:mod:`frontend.web`); a fixed ``port`` on ``host`` also
+    #: serves Viser's own page and websocket directly.
+    host: str = "127.0.0.1"
+    port: Optional[int] = None
+    #: Open tabs beyond this get a "server full" page instead of a session.
+    max_sessions: int = 64
+    #: Model uploads larger than this are refused before their bytes are buffered.
+    max_upload_bytes: int = 1 << 20
 
 
 def free_port() -> int:
@@ -46,13 +71,19 @@ def free_port() -> int:
 
 
 class Explorer:
-    """The Viser server and its tabs."""
+    """The Viser server and its tabs (at most ``settings.max_sessions`` at a time)."""
 
-    def __init__(self, port: Optional[int] = None) -> None:
-        self.server = viser.ViserServer(host="127.0.0.1", port=port or free_port(), verbose=False)
+    def __init__(self, settings: ExplorerSettings = ExplorerSettings()) -> None:
+        self.settings = settings
+        self.server = viser.ViserServer(host=settings.host, port=settings.port or free_port(), verbose=False)
         self.server.gui.configure_theme(control_width="large", show_logo=False)
         self.tabs: dict[int, Tab] = {}
+        self.refused = 0  # tabs turned away because the server was full
+        self._pending: set[int] = set()  # connected, Tab still being built
+        self._gone: set[int] = set()  # disconnected while their Tab was being built
         self._lock = threading.Lock()
+        self.uploads = UploadGuard(settings.max_upload_bytes, self._upload_refused)
+        self.uploads.install(self.server._websock_server, self.server.gui)
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
 
@@ -60,19 +91,139 @@ class Explorer:
     def port(self) -> int:
         return self.server.get_port()
 
-    def _connect(self, client: viser.ClientHandle) -> None:
-        tab = Tab(client)
+    @property
+    def sessions(self) -> int:
+        """Open sessions (tabs with a Tab, and tabs whose Tab is being built)."""
         with self._lock:
-            self.tabs[client.client_id] = tab
+            return len(self.tabs) + len(self._pending)
+
+    def _connect(self, client: viser.ClientHandle) -> None:
+        cid = client.client_id
+        with self._lock:
+            full = len(self.tabs) + len(self._pending) >= self.settings.max_sessions
+            if full:
+                self.refused += 1
+            else:
+                self._pending.add(cid)
+        if full:
+            client.gui.add_markdown(
+                f"## Grasp Explorer\n**This server is full**: {self.settings.max_sessions} sessions are open, "
+                "the most it serves at once. Close another tab, or try again in a minute (reload this page).")
+            return
+        self.uploads.install(client._websock_connection, client.gui, client_id=cid)
+        tab = None
+        try:
+            tab = Tab(client)
+        except Exception as exc:  # noqa: BLE001 - this tab shows the error; the server keeps serving
+            client.gui.add_markdown(f"**The explorer could not start this session** ({type(exc).__name__}: {exc}). "
+                                    "Reload the page.")
+        with self._lock:
+            self._pending.discard(cid)
+            if tab is not None and cid not in self._gone:
+                self.tabs[cid] = tab
+                tab = None
+            self._gone.discard(cid)
+        if tab is not None:  # the tab closed while it was being built
+            tab.close()
 
     def _disconnect(self, client: viser.ClientHandle) -> None:
+        cid = client.client_id
         with self._lock:
-            tab = self.tabs.pop(client.client_id, None)
+            tab = self.tabs.pop(cid, None)
+            if tab is None and cid in self._pending:
+                self._gone.add(cid)
         if tab is not None:
             tab.close()
 
+    def _upload_refused(self, client_id: Optional[int], message: str) -> None:
+        with self._lock:
+            tab = self.tabs.get(client_id) if client_id is not None else None
+        if tab is not None:
+            tab.show_error(message, edit=False)
+
     def stop(self) -> None:
         self.server.stop()
+
+
+class UploadGuard:
+    """Refuse model uploads larger than ``max_bytes`` before their bytes are buffered.
+
+    Viser assembles an upload from a ``FileTransferStartUpload`` message (declaring
+    its size) and ``FileTransferPart`` messages, with no size limit of its own.
+    The guard wraps Viser's handlers for both on a websocket interface (the
+    server's and each client's): a start declaring more than ``max_bytes`` (or
+    beyond ``MAX_TRANSFERS`` unfinished ones per tab) is dropped, and a transfer
+    whose parts exceed what it declared is discarded.  It uses Viser's
+    message-handler registry (``_incoming_handlers``), checked at install time so
+    that a Viser version that changed it fails loudly instead of silently unguarded.
+    """
+
+    MAX_TRANSFERS = 4
+
+    def __init__(self, max_bytes: int, on_refuse) -> None:
+        self.max_bytes = int(max_bytes)
+        self.on_refuse = on_refuse
+
+    def install(self, interface, gui, client_id: Optional[int] = None) -> None:
+        """Guard ``interface`` (a client's connection with its ``gui``; ``client_id=None``: the server's)."""
+        import inspect
+
+        from viser import _messages
+
+        handlers = getattr(interface, "_incoming_handlers", None)
+        kinds = (_messages.FileTransferStartUpload, _messages.FileTransferPart)
+        if not isinstance(handlers, dict) or any(k not in handlers for k in kinds):
+            raise RuntimeError("viser's upload handlers are not where this version of the explorer expects them")
+        start_cbs, part_cbs = list(handlers[kinds[0]]), list(handlers[kinds[1]])
+        if any(inspect.iscoroutinefunction(cb) for cb in start_cbs + part_cbs):
+            raise RuntimeError("viser's upload handlers became coroutines: update UploadGuard")
+        states = getattr(gui, "_current_file_upload_states", None)
+        if not isinstance(states, dict):
+            raise RuntimeError("viser's upload state is not where this version of the explorer expects it")
+        transfers: dict[str, list[int]] = {}  # this client's unfinished uploads: uuid -> [bytes so far, declared]
+        lock = threading.Lock()
+
+        def start(cid, message) -> None:
+            size = int(message.size_bytes)
+            with lock:
+                busy = len(transfers) >= self.MAX_TRANSFERS
+            if size > self.max_bytes or size < 0 or int(message.part_count) > max(size, 1) or busy:
+                if client_id is not None:  # the server's own interface sees every start too: tell once
+                    self.on_refuse(cid, f"upload {message.filename!r} refused: {size} bytes, more than the "
+                                        f"{self.max_bytes} bytes a model file may have" if not busy else
+                                   "upload refused: too many unfinished uploads from this tab")
+                return
+            if client_id is not None:
+                with lock:
+                    transfers[message.transfer_uuid] = [0, size]
+            for cb in start_cbs:
+                cb(cid, message)
+
+        def part(cid, message) -> None:
+            if client_id is None:  # the server's GUI owns no upload button: viser ignores these
+                for cb in part_cbs:
+                    cb(cid, message)
+                return
+            with lock:
+                entry = transfers.get(message.transfer_uuid)
+                if entry is None:
+                    return  # refused or finished
+                entry[0] += len(message.content)
+                over = entry[0] > entry[1]
+                if over:
+                    transfers.pop(message.transfer_uuid, None)
+            if over:
+                states.pop(message.transfer_uuid, None)
+                self.on_refuse(cid, "upload refused: the file sent more bytes than it declared")
+                return
+            for cb in part_cbs:
+                cb(cid, message)
+            if message.transfer_uuid not in states:  # complete (or dropped by viser)
+                with lock:
+                    transfers.pop(message.transfer_uuid, None)
+
+        handlers[kinds[0]] = [start]
+        handlers[kinds[1]] = [part]
 
 
 class Tab:
@@ -98,12 +249,45 @@ class Tab:
         self.run = None  # the last TransientRun
         self._playing = False
         self._displaced = False  # the mechanism is drawn at a transient's sample, not at rest
+        self._error_kind: Optional[str] = None  # what the message shown is about: "edit" or "callback"
         self._building_panel = False
         self._build_panel()
         self.redraw(full=True, camera=True, rebuild_sliders=True)
 
     def close(self) -> None:
+        """The tab is gone: stop its animation; the Explorer drops the Tab (and with it the session)."""
         self.closed = True
+
+    # ------------------------------------------------------------- robustness
+    def _guarded(self, fn):
+        """``fn`` as a GUI callback that cannot take the tab (or the server) down: any error is shown
+        in this tab's panel and logged; the session keeps its last valid state."""
+        def callback(*args):
+            if self.closed:
+                return
+            try:
+                fn(*args)
+                if self._error_kind == "callback":  # the last callback's problem is behind us
+                    self.show_error(None)
+            except InputError as exc:
+                self.show_error(str(exc), edit=False)
+            except Exception as exc:  # noqa: BLE001 - shown to the user, the tab keeps working
+                LOG.exception("explorer callback failed")
+                self.show_error(f"internal error ({type(exc).__name__}): {exc}", edit=False)
+        return callback
+
+    def show_error(self, text: Optional[str], edit: bool = True) -> None:
+        """Show (or with None hide) a message at the top of the panel."""
+        self._error_kind = None if not text else ("edit" if edit else "callback")
+        if not text:
+            self.error_md.visible = False
+            return
+        if edit:
+            self.error_md.content = (f"**⚠ Invalid edit — nothing was changed.**\n\n{text}\n\n"
+                                     "The picture shows the last valid system; use *Undo* to step back.")
+        else:
+            self.error_md.content = f"**⚠ {text}**"
+        self.error_md.visible = True
 
     # ================================================================= panel
     def _build_panel(self) -> None:
@@ -111,7 +295,7 @@ class Tab:
         gui.add_markdown("## Grasp Explorer\nForce decomposition in whole-limb manipulation: "
                          "**t = −G_K^R w + E y + P z**")
         self.preset = gui.add_dropdown("Preset", preset_ids(), initial_value=DEFAULT_MODEL)
-        self.preset.on_update(lambda _: self._do(lambda: self.session.load_preset(self.preset.value), camera=True))
+        self.preset.on_update(self._guarded(lambda _: self._load_preset(self.preset.value)))
         self.error_md = gui.add_markdown("", visible=False)
         self.analysis_md = gui.add_markdown("")
         tabs = gui.add_tab_group()
@@ -124,22 +308,22 @@ class Tab:
             with gui.add_folder("External wrench w", expand_by_default=False):
                 self.force_in = gui.add_vector3("Force (fx, fy, fz)", (0.0, 0.0, 0.0), step=0.001)
                 self.moment_in = gui.add_vector3("Moment (mx, my, mz)", (0.0, 0.0, 0.0), step=0.001)
-                self.force_in.on_update(lambda _: self._wrench_changed())
-                self.moment_in.on_update(lambda _: self._wrench_changed())
+                self.force_in.on_update(self._guarded(lambda _: self._wrench_changed()))
+                self.moment_in.on_update(self._guarded(lambda _: self._wrench_changed()))
             with gui.add_folder("Arrows"):
                 self.show = {}
                 for key, label in FAMILIES:
                     self.show[key] = gui.add_checkbox(f"Show {label}", initial_value=key in ("t",))
-                    self.show[key].on_update(lambda _: self._redraw_forces())
+                    self.show[key].on_update(self._guarded(lambda _: self._redraw_forces()))
                 self.basis_pick = gui.add_dropdown("Basis vector", ["all"], initial_value="all")
-                self.basis_pick.on_update(lambda _: self._redraw_forces())
+                self.basis_pick.on_update(self._guarded(lambda _: self._redraw_forces()))
                 self.gain = gui.add_slider("Arrow scale", min=0.1, max=5.0, step=0.1, initial_value=1.0)
-                self.gain.on_update(lambda _: self._redraw_forces())
+                self.gain.on_update(self._guarded(lambda _: self._redraw_forces()))
                 self.legend_md = gui.add_markdown("")
             self.table_md = gui.add_markdown("")
         with tabs.add_tab("Animate"):
             self.play = gui.add_button("Play Δq/Δu")
-            self.play.on_click(lambda _: self._play())
+            self.play.on_click(self._guarded(lambda _: self._play()))
             self.magnify = gui.add_slider("Magnification", min=1.0, max=500.0, step=1.0, initial_value=5.0)
             self.motion_kind = gui.add_dropdown("Joint motion", ["set-point Δq", "actual Δq − C_q Jᵀ E y"],
                                                 initial_value="set-point Δq")
@@ -155,10 +339,10 @@ class Tab:
                 self.horizon = gui.add_number("Horizon (s)", 10.0, min=1e-3, max=1e4, step=0.01)
                 self.samples = gui.add_slider("Samples", min=20, max=2000, step=10, initial_value=300)
                 self.play_tr = gui.add_button("Play transient")
-                self.play_tr.on_click(lambda _: self._play_transient())
+                self.play_tr.on_click(self._guarded(lambda _: self._play_transient()))
                 self.time_slider = gui.add_slider("Time (s)", min=0.0, max=1.0, step=0.001, initial_value=0.0,
                                                   disabled=True)
-                self.time_slider.on_update(lambda _: self._time_changed())
+                self.time_slider.on_update(self._guarded(lambda _: self._time_changed()))
                 self.tr_md = gui.add_markdown("")
             self.plot_folder = gui.add_folder("Plots")
         with tabs.add_tab("Optimise"):
@@ -169,14 +353,14 @@ class Tab:
             self.opt_fmin = gui.add_number("Minimum normal force", 0.0, min=0.0, step=0.01)
             self.opt_compare = gui.add_checkbox("Compare with the optimum over ker G (A)", initial_value=False)
             self.opt_btn = gui.add_button("Optimise y")
-            self.opt_btn.on_click(lambda _: self._optimise())
+            self.opt_btn.on_click(self._guarded(lambda _: self._optimise()))
             self.opt_md = gui.add_markdown("Sets the y sliders to the active internal force that keeps every "
                                            "contact compressive and inside its friction cone at least cost "
                                            "(§6). *torque*: V = τᵀτ; *min_squeeze*: least normal forces; "
                                            "*max_margin*: the largest common margin.")
         with tabs.add_tab("Build"):
             self.undo_btn = gui.add_button("Undo last edit")
-            self.undo_btn.on_click(lambda _: self._do(self.session.undo))
+            self.undo_btn.on_click(self._guarded(lambda _: self._do(self.session.undo)))
             with gui.add_folder("Contacts"):
                 self.click_add = gui.add_checkbox("Add contact on click", initial_value=False)
                 self.new_model = gui.add_dropdown("New contact model",
@@ -184,43 +368,43 @@ class Tab:
                                                   initial_value="hard_finger")
                 self.new_link = gui.add_dropdown("New contact link", ["ground"], initial_value="ground")
                 self.contact_pick = gui.add_dropdown("Selected contact", ["(none)"], initial_value="(none)")
-                self.contact_pick.on_update(lambda _: self._select_contact())
+                self.contact_pick.on_update(self._guarded(lambda _: self._select_contact()))
                 self.contact_model = gui.add_dropdown("Contact model",
                                                       ["hard_finger", "soft_finger", "frictionless", "complete"])
-                self.contact_model.on_update(lambda _: self._contact_field("model", self.contact_model.value))
+                self.contact_model.on_update(self._guarded(lambda _: self._contact_field("model", self.contact_model.value)))
                 self.contact_link = gui.add_dropdown("Contact link", ["ground"])
-                self.contact_link.on_update(lambda _: self._contact_field("link", self.contact_link.value))
+                self.contact_link.on_update(self._guarded(lambda _: self._contact_field("link", self.contact_link.value)))
                 self.contact_pos = gui.add_vector3("Contact position", (0.0, 0.0, 0.0), step=0.001)
-                self.contact_pos.on_update(lambda _: self._contact_field("position", list(self.contact_pos.value)))
+                self.contact_pos.on_update(self._guarded(lambda _: self._contact_field("position", list(self.contact_pos.value))))
                 self.contact_normal = gui.add_vector3("Contact normal", (0.0, 0.0, 1.0), step=0.0001)
-                self.contact_normal.on_update(lambda _: self._contact_field("normal", list(self.contact_normal.value)))
+                self.contact_normal.on_update(self._guarded(lambda _: self._contact_field("normal", list(self.contact_normal.value))))
                 self.del_contact = gui.add_button("Delete contact")
-                self.del_contact.on_click(lambda _: self._selected_contact_do(self.session.delete_contact))
+                self.del_contact.on_click(self._guarded(lambda _: self._selected_contact_do(self.session.delete_contact)))
             with gui.add_folder("Joints", expand_by_default=False):
                 self.joint_pick = gui.add_dropdown("Selected joint", ["(none)"], initial_value="(none)")
-                self.joint_pick.on_update(lambda _: self._select_joint())
+                self.joint_pick.on_update(self._guarded(lambda _: self._select_joint()))
                 self.joint_parent = gui.add_dropdown("Joint parent", ["ground"])
-                self.joint_parent.on_update(lambda _: self._joint_field("parent", self.joint_parent.value))
+                self.joint_parent.on_update(self._guarded(lambda _: self._joint_field("parent", self.joint_parent.value)))
                 self.joint_origin = gui.add_vector3("Joint origin", (0.0, 0.0, 0.0), step=0.001)
-                self.joint_origin.on_update(lambda _: self._joint_field("origin", list(self.joint_origin.value)))
+                self.joint_origin.on_update(self._guarded(lambda _: self._joint_field("origin", list(self.joint_origin.value))))
                 self.joint_axis = gui.add_vector3("Joint axis", (1.0, 0.0, 0.0), step=0.0001)
-                self.joint_axis.on_update(lambda _: self._joint_field("axis", list(self.joint_axis.value)))
+                self.joint_axis.on_update(self._guarded(lambda _: self._joint_field("axis", list(self.joint_axis.value))))
                 self.del_joint = gui.add_button("Delete joint")
-                self.del_joint.on_click(lambda _: self._selected_joint_do(self.session.delete_joint))
+                self.del_joint.on_click(self._guarded(lambda _: self._selected_joint_do(self.session.delete_joint)))
                 self.add_joint_btn = gui.add_button("Add joint (child of the joint parent)")
-                self.add_joint_btn.on_click(lambda _: self._add_joint())
+                self.add_joint_btn.on_click(self._guarded(lambda _: self._add_joint()))
             with gui.add_folder("Links", expand_by_default=False):
                 self.link_name = gui.add_text("New fixed link", "palm2")
                 self.add_link_btn = gui.add_button("Add fixed link")
-                self.add_link_btn.on_click(lambda _: self._do(lambda: self.session.add_link(self.link_name.value)))
+                self.add_link_btn.on_click(self._guarded(lambda _: self._do(lambda: self.session.add_link(self.link_name.value))))
                 self.link_pick = gui.add_dropdown("Fixed link to delete", ["(none)"], initial_value="(none)")
                 self.del_link = gui.add_button("Delete link")
-                self.del_link.on_click(lambda _: self._do(lambda: self.session.delete_link(self.link_pick.value)))
+                self.del_link.on_click(self._guarded(lambda _: self._do(lambda: self.session.delete_link(self.link_pick.value))))
             with gui.add_folder("Files", expand_by_default=False):
                 self.upload = gui.add_upload_button("Upload model JSON", mime_type="application/json")
-                self.upload.on_upload(lambda _: self._upload())
+                self.upload.on_upload(self._guarded(lambda _: self._upload()))
                 self.download = gui.add_button("Download model JSON")
-                self.download.on_click(lambda _: self._download())
+                self.download.on_click(self._guarded(lambda _: self._download()))
 
     # ------------------------------------------------------------- handlers
     def _do(self, action, camera: bool = False) -> None:
@@ -242,24 +426,27 @@ class Tab:
                 self._show_error(f"internal error ({type(exc).__name__}): {exc}")
 
     def _show_error(self, text: Optional[str]) -> None:
-        if text:
-            self.error_md.content = (f"**⚠ Invalid edit — nothing was changed.**\n\n{text}\n\n"
-                                     "The picture shows the last valid system; use *Undo* to step back.")
-            self.error_md.visible = True
-        else:
-            self.error_md.visible = False
+        self.show_error(text, edit=True)
 
     def _wrench_changed(self) -> None:
+        if self._building_panel:
+            return
         with self.lock:
-            self.session.set_wrench(self.force_in.value, self.moment_in.value)
+            self.session.set_wrench(number(self.force_in.value, "Force"), number(self.moment_in.value, "Moment"))
             self._redraw_forces()
 
-    def _slider_changed(self, kind: str, k: int, value: float) -> None:
+    def _slider_changed(self, kind: str, k: int, value) -> None:
+        value = float(number(value, f"{kind}{k + 1}"))
         with self.lock:
             vec = self.session.y if kind == "y" else self.session.z
             if k < vec.size:
                 vec[k] = value
             self._redraw_forces()
+
+    def _load_preset(self, pid: str) -> None:
+        if pid not in preset_ids():
+            raise InputError(f"Preset: no preset named {pid!r}")
+        self._do(lambda: self.session.load_preset(pid), camera=True)
 
     def _upload(self) -> None:
         f = self.upload.value
@@ -385,6 +572,7 @@ class Tab:
             axis0 = np.asarray(next(j for j in self.session.model["joints"] if j["name"] == name)["axis"], float)
 
         @self.gizmo.on_update
+        @self._guarded
         def _(event) -> None:
             if event.phase != "end":  # re-decompose when the user lets go, not on every pose
                 return
@@ -478,7 +666,7 @@ class Tab:
                 for k in range(vec.size):
                     sl = self.client.gui.add_slider(f"{kind}{k + 1} ({labels[k]})", min=-span, max=span,
                                                     step=span / 500, initial_value=float(vec[k]))
-                    sl.on_update(lambda ev, kind=kind, k=k: self._slider_changed(kind, k, float(ev.target.value)))
+                    sl.on_update(self._guarded(lambda ev, kind=kind, k=k: self._slider_changed(kind, k, ev.target.value)))
                     self.sliders.append(sl)
 
     def _draw_static(self, camera: bool) -> None:
@@ -497,7 +685,7 @@ class Tab:
         k = self.k
         obj = scene.add_mesh_simple("/world/object", (k * self.mesh.vertices).astype(np.float32),
                                     self.mesh.faces.astype(np.uint32), color=COLORS["object"], opacity=0.55)
-        obj.on_click(self._scene_click)
+        obj.on_click(self._guarded(self._scene_click))
         self.obj_handle = obj
         r = 0.12 * self.scale
         self.contact_handles = {}
@@ -622,12 +810,13 @@ class Tab:
 
             def at(i: int, name: str) -> np.ndarray:
                 return where[name] if where is not None and name in where else self.k * geo.contact_positions[i]
-            unit = 2.0 * self.scale / peak * float(self.gain.value)
+            arrow_gain = number(self.gain.value, "Arrow scale", 0.1, 5.0)
+            unit = 2.0 * self.scale / peak * arrow_gain
             for key, _label in FAMILIES:
                 force_pts, torque_pts = [], []
                 if self.show[key].value:
                     for vec in families[key]:
-                        gain = unit if key in ("t", "t_p") else 2.0 * self.scale * float(self.gain.value)
+                        gain = unit if key in ("t", "t_p") else 2.0 * self.scale * arrow_gain
                         for i, c in enumerate(s.model["contacts"]):
                             f, m = _wrench(s, vec, c["name"], geo.contact_normals[i])
                             p = at(i, c["name"])
@@ -705,7 +894,7 @@ class Tab:
                 what = ("links move, the contacts and the object stay" if m.kind == "redundant"
                         else "links and object move together, no contact deforms")
                 b = self.client.gui.add_button(f"Animate {m.label} ({m.kind})")
-                b.on_click(lambda _, m=m: self._play_motion(m))
+                b.on_click(self._guarded(lambda _, m=m: self._play_motion(m)))
                 self.motion_buttons.append(b)
                 self.motion_buttons.append(self.client.gui.add_markdown(
                     f"{m.label}: {what}. Δq = ({_fmt(m.dq)}), Δu = ({_fmt(m.du)})"
@@ -717,16 +906,43 @@ class Tab:
             return
         amp = self._amplitude(motion.dq[None, :], motion.du[None, :])
 
+        def frame(phase: float) -> None:
+            a = amp * np.sin(4 * np.pi * phase)
+            where = self._draw_mechanism(a * motion.dq, a * motion.du)
+            self._redraw_forces(where=where)
+        self._start_animation(2 * FRAMES * FRAME_DT, frame)
+
+    def _start_animation(self, duration: float, frame, done=None) -> None:
+        """Run ``frame(phase)``, phase from 0 to 1 over ``duration`` seconds of wall time, in a thread.
+
+        Frames follow the clock (a late frame is skipped, the last one is always drawn), and each
+        takes one of the server-wide FRAME_SLOTS, so many animating tabs lower each other's frame
+        rate instead of stalling the server; the animation stops when the tab closes.
+        """
         def run() -> None:
-            for k in range(2 * FRAMES + 1):
-                if self.closed:
-                    return
-                a = amp * np.sin(2 * np.pi * k / FRAMES)
-                with self.lock, self.client.atomic():
-                    where = self._draw_mechanism(a * motion.dq, a * motion.du)
-                    self._redraw_forces(where=where)
-                time.sleep(FRAME_DT)
-        self.anim_thread = threading.Thread(target=run, daemon=True)
+            start = time.monotonic()
+            try:
+                while not self.closed:
+                    phase = min((time.monotonic() - start) / duration, 1.0)
+                    last = phase >= 1.0
+                    if FRAME_SLOTS.acquire(timeout=None if last else FRAME_DT):
+                        try:
+                            with self.lock, self.client.atomic():
+                                if not self.closed:
+                                    frame(phase)
+                        finally:
+                            FRAME_SLOTS.release()
+                    if last:
+                        return
+                    time.sleep(FRAME_DT)
+            except Exception as exc:  # noqa: BLE001 - a client gone mid-frame, or a bug: the tab says so
+                if not self.closed:
+                    LOG.exception("explorer animation failed")
+                    self.show_error(f"the animation stopped ({type(exc).__name__}: {exc})", edit=False)
+            finally:
+                if done is not None:
+                    done()
+        self.anim_thread = threading.Thread(target=run, daemon=True, name=f"animation-{self.client.client_id}")
         self.anim_thread.start()
 
     def _amplitude(self, dq: np.ndarray, du: np.ndarray) -> float:
@@ -751,9 +967,12 @@ class Tab:
         with self.lock:
             s = self.session
             kind = self.step_kind.value
-            dw = s.wrench_coordinates(self.step_force.value, self.step_moment.value)
+            dw = s.wrench_coordinates(number(self.step_force.value, "Δw force"),
+                                      number(self.step_moment.value, "Δw moment"))
+            horizon = number(self.horizon.value, "Horizon (s)", 1e-3, 1e4)
+            samples = int(number(self.samples.value, "Samples", 20, 2000))
             try:
-                run = s.transient(horizon=float(self.horizon.value), samples=int(self.samples.value),
+                run = s.transient(horizon=horizon, samples=samples,
                                   set_points=kind != "wrench Δw", wrench_step=dw if kind != "joint set-points Δq(y)" else None)
             except (ModelError, PhysicsError) as exc:
                 msg = "; ".join(e["msg"] for e in exc.errors) if isinstance(exc, ModelError) else str(exc)
@@ -780,29 +999,26 @@ class Tab:
             self.time_slider.max = float(tr.time[-1])
             self.time_slider.step = float(tr.time[-1]) / 1000
             self.time_slider.disabled = False
-        self.anim_thread = threading.Thread(target=self._animate_transient, args=(run,), daemon=True)
-        self.anim_thread.start()
-
-    def _animate_transient(self, run) -> None:
         tr = run.transient
-        frames = np.unique(np.linspace(0, tr.time.size - 1, min(TRANSIENT_FRAMES, tr.time.size)).round().astype(int))
-        try:
-            for k in frames:
-                if self.closed or self.run is not run:
-                    return
-                with self.lock, self.client.atomic():
-                    self.time_slider.value = float(tr.time[k])
-                    self._show_sample(run, int(k))
-                time.sleep(FRAME_DT)
-        finally:
+
+        def frame(phase: float) -> None:
+            if self.run is not run:
+                return
+            k = int(round(phase * (tr.time.size - 1)))
+            self.time_slider.value = float(tr.time[k])
+            self._show_sample(run, k)
+
+        def done() -> None:
             self._playing = False
+        self._start_animation(TRANSIENT_FRAMES * FRAME_DT, frame, done)
 
     def _time_changed(self) -> None:
         if self._playing or self.run is None:
             return
         with self.lock:
             tr = self.run.transient
-            k = int(np.clip(np.searchsorted(tr.time, float(self.time_slider.value)), 0, tr.time.size - 1))
+            at = number(self.time_slider.value, "Time (s)")
+            k = int(np.clip(np.searchsorted(tr.time, at), 0, tr.time.size - 1))
             self._show_sample(self.run, k)
 
     def _show_sample(self, run, k: int) -> None:
@@ -847,7 +1063,8 @@ class Tab:
         with self.lock:
             s = self.session
             kwargs = dict(objective=self.opt_objective.value, cone=self.opt_cone.value,
-                          facets=int(self.opt_facets.value), f_min=float(self.opt_fmin.value),
+                          facets=int(number(self.opt_facets.value, "Pyramid facets", 3, 64)),
+                          f_min=number(self.opt_fmin.value, "Minimum normal force", 0.0),
                           z=s.z, wrench=s.wrench)
             try:
                 res = optimize(s.system, s.decomposition, **kwargs)
@@ -880,24 +1097,42 @@ class Tab:
 
     # ============================================================= animation
     def _play(self) -> None:
+        """Play Δq/Δu: out to the magnified displacement and back to rest."""
         if self.anim_thread is not None and self.anim_thread.is_alive():
             return
-        self.anim_thread = threading.Thread(target=self._animate, daemon=True)
-        self.anim_thread.start()
-
-    def _animate(self) -> None:
         with self.lock:
             resp = self.session.response()
             dq = resp.dq if self.motion_kind.value.startswith("set-point") or resp.dq_actual is None else resp.dq_actual
             du = resp.du
-            gain = float(self.magnify.value)
-        for k in range(FRAMES + 1):
-            if self.closed:
-                return
-            s = gain * np.sin(np.pi * k / FRAMES)
-            with self.lock, self.client.atomic():
-                self._draw_mechanism(s * dq, s * du)
-            time.sleep(FRAME_DT)
+            gain = number(self.magnify.value, "Magnification", 1.0, 500.0)
+
+        def frame(phase: float) -> None:
+            a = gain * np.sin(np.pi * phase)
+            self._draw_mechanism(a * dq, a * du)
+        self._start_animation(FRAMES * FRAME_DT, frame)
+
+
+class InputError(ValueError):
+    """A value from the panel that the explorer does not accept (its message names the field)."""
+
+
+def number(value, label: str, lo: float = -MAX_MAGNITUDE, hi: float = MAX_MAGNITUDE):
+    """``value`` (a number or a tuple of numbers from the panel) checked finite and within [lo, hi].
+
+    Viser casts what a client sends to the widget's type but checks no range, so
+    every number is checked here; the error names the panel field.
+    """
+    values = value if isinstance(value, (tuple, list)) else (value,)
+    out = []
+    for v in values:
+        try:
+            x = float(v)
+        except (TypeError, ValueError):
+            raise InputError(f"{label}: not a number ({v!r})") from None
+        if not math.isfinite(x) or not lo <= x <= hi:
+            raise InputError(f"{label}: must be a finite number between {lo:g} and {hi:g}, got {v!r}")
+        out.append(x)
+    return tuple(out) if isinstance(value, (tuple, list)) else out[0]
 
 
 def _fmt(v) -> str:

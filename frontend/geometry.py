@@ -9,6 +9,7 @@ ray with the object and returns the point and the *inward* face normal.
 
 from __future__ import annotations
 
+import functools
 import re
 from pathlib import Path
 from typing import Optional
@@ -45,6 +46,18 @@ def quaternion_matrix(q) -> np.ndarray:
     return trimesh.transformations.quaternion_matrix(np.asarray(q, dtype=float))[:3, :3]
 
 
+@functools.lru_cache(maxsize=8)
+def mesh_files(folder: Path) -> dict[str, Path]:
+    """The mesh files (.stl .obj .ply .glb) directly in ``folder``, by name, listed once.
+
+    A model names its mesh; the name is looked up here, so no name a client sends
+    is ever turned into a path.
+    """
+    if not folder.is_dir():
+        return {}
+    return {p.name: p for p in sorted(folder.iterdir()) if p.is_file() and MESH_NAME.match(p.name)}
+
+
 def shape_mesh(obj: Optional[dict], fallback_points: np.ndarray, root: Optional[Path] = None) -> trimesh.Trimesh:
     """The object's mesh in the base frame (a convex hull of the contacts when no shape is given)."""
     shape = (obj or {}).get("shape")
@@ -74,9 +87,8 @@ def shape_mesh(obj: Optional[dict], fallback_points: np.ndarray, root: Optional[
         name = shape["file"]
         if not MESH_NAME.match(name):
             raise ValueError(f"object.shape.file: not a mesh file name: {name!r}")
-        folder = root or models_dir()
-        path = folder / name
-        if path.parent != folder or not path.is_file():
+        path = mesh_files(root or models_dir()).get(name)
+        if path is None:  # only files listed from the folder are ever opened
             raise ValueError(f"object.shape.file: no mesh {name!r} in models/")
         mesh = trimesh.load(path, force="mesh")
         mesh.apply_scale(float(shape.get("scale", 1.0)))

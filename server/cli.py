@@ -63,7 +63,23 @@ def _parser() -> argparse.ArgumentParser:
     v.add_argument("--max-body-bytes", type=int, default=1 << 20, help="larger request bodies get 413")
     v.add_argument("--max-contacts", type=int, default=200, help="larger models get 422")
     v.add_argument("--max-joints", type=int, default=200, help="larger models get 422")
+    v.add_argument("--max-sessions", type=_positive, default=64,
+                   help="explorer tabs served at once; more get a 'server full' page (default 64)")
+    v.add_argument("--max-upload-bytes", type=_positive, default=1 << 20,
+                   help="larger model uploads in the explorer are refused (default 1 MiB)")
+    v.add_argument("--viser-port", type=int, default=None,
+                   help="also serve Viser's own page and websocket on this port of --host (default: a "
+                        "private loopback port reached only through --port)")
+    v.add_argument("--cors-origin", action="append", default=[], metavar="ORIGIN",
+                   help="allow cross-origin API requests from ORIGIN (repeatable; default: none, CORS off)")
     return p
+
+
+def _positive(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError("must be a positive integer")
+    return value
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
@@ -74,9 +90,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             from .engine import Limits
             from .main import serve
 
+            from frontend.explorer import ExplorerSettings
+
             settings = ApiSettings(max_body_bytes=args.max_body_bytes,
-                                   limits=Limits(max_contacts=args.max_contacts, max_joints=args.max_joints))
-            serve(args.host, args.port, settings)
+                                   limits=Limits(max_contacts=args.max_contacts, max_joints=args.max_joints),
+                                   cors_origins=tuple(args.cors_origin))
+            explorer = ExplorerSettings(host=args.host if args.viser_port is not None else "127.0.0.1",
+                                        port=args.viser_port, max_sessions=args.max_sessions,
+                                        max_upload_bytes=args.max_upload_bytes)
+            serve(args.host, args.port, settings, explorer)
             return 0
         if args.cmd == "models":
             for pid in preset_ids():

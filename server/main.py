@@ -2,28 +2,52 @@
 
 The API (:mod:`server.api`) and the explorer (:mod:`frontend`) never import each
 other; this module creates both and puts them behind one HTTP port: the
-explorer page and its websocket at ``/``, the API under ``/api``.
+explorer page and its websocket at ``/``, the API under ``/api`` (plus
+``GET /api/sessions``, the explorer's session count, added here because only
+this module knows both).
 """
 
 from __future__ import annotations
 
+from typing import Optional
+
 from fastapi import FastAPI
 from fastapi.responses import RedirectResponse
+from pydantic import BaseModel
 
 from .api import ApiSettings, create_app
 
+#: Largest websocket frame a browser may send through the relay (uploads arrive in parts smaller
+#: than this; a model file is limited by the explorer's max_upload_bytes).
+MAX_WS_FRAME = 4 << 20
 
-def build_app(settings: ApiSettings = ApiSettings(), explorer: bool = True) -> FastAPI:
+
+class Sessions(BaseModel):
+    """The explorer's sessions: one per open browser tab."""
+
+    open: int
+    max: int
+    refused: int
+
+
+def build_app(settings: ApiSettings = ApiSettings(), explorer: bool = True,
+              explorer_settings: Optional["ExplorerSettings"] = None) -> FastAPI:  # noqa: F821
     """The ASGI application ``grasp-explorer serve`` runs (``explorer=False``: the API alone)."""
     app = create_app(settings)
     if explorer:
-        from frontend.explorer import Explorer
+        from frontend.explorer import Explorer, ExplorerSettings
         from frontend.web import mount_explorer
 
-        exp = Explorer()
+        exp = Explorer(explorer_settings or ExplorerSettings())
         mount_explorer(app, exp.port)
         app.state.explorer = exp
         app.router.on_shutdown.append(exp.stop)
+
+        @app.get("/api/sessions", response_model=Sessions, tags=["service"])
+        def sessions() -> Sessions:
+            """How many explorer sessions (browser tabs) are open, the most served at once, and how many
+            tabs were turned away because the server was full."""
+            return Sessions(open=exp.sessions, max=exp.settings.max_sessions, refused=exp.refused)
     else:
         @app.get("/", include_in_schema=False)
         def index() -> RedirectResponse:
@@ -31,17 +55,23 @@ def build_app(settings: ApiSettings = ApiSettings(), explorer: bool = True) -> F
     return app
 
 
-def serve(host: str = "127.0.0.1", port: int = 8000, settings: ApiSettings = ApiSettings()) -> None:
+def serve(host: str = "127.0.0.1", port: int = 8000, settings: ApiSettings = ApiSettings(),
+          explorer_settings: Optional["ExplorerSettings"] = None) -> None:  # noqa: F821
     """Run the server until interrupted (uvicorn, one process)."""
     import uvicorn
 
-    app = build_app(settings)
+    app = build_app(settings, explorer_settings=explorer_settings)
     default = next((p for p in app.state.presets.summaries if p.default), None)
     shown = "all interfaces (0.0.0.0)" if host == "0.0.0.0" else host
     local = "127.0.0.1" if host == "0.0.0.0" else host
     print(f"Grasp Explorer: open http://{local}:{port}/  (listening on {shown}; API under /api, docs at /docs)",
           flush=True)
+    if host == "0.0.0.0":
+        print("  reachable from the network: anyone who can reach this machine can open the explorer", flush=True)
+    exp = app.state.explorer
+    if exp.settings.port is not None:
+        print(f"  Viser's own server: http://{local}:{exp.port}/ (the same explorer, directly)", flush=True)
     if default is not None:
         d = default.dims
         print(f"default model: {default.id} — {default.name} (t={d.t} q={d.q} h={d.h} e={d.e} p={d.p})", flush=True)
-    uvicorn.run(app, host=host, port=port, log_level="info")
+    uvicorn.run(app, host=host, port=port, log_level="info", ws_max_size=MAX_WS_FRAME)

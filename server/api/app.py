@@ -48,6 +48,9 @@ class ApiSettings:
     limits: Limits = field(default_factory=lambda: Limits(max_contacts=200, max_joints=200))
     #: Where the presets are read from (once, at start-up).
     models_dir: Path = field(default_factory=models_dir)
+    #: Origins allowed to call the API from another site's pages (CORS). Empty: CORS is off, so
+    #: browsers only let pages served by this server itself use it.
+    cors_origins: tuple[str, ...] = ()
 
 
 ERROR_RESPONSES: dict[int | str, dict[str, Any]] = {
@@ -157,6 +160,11 @@ def create_app(settings: ApiSettings = ApiSettings()) -> FastAPI:
         ),
     )
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    if settings.cors_origins:
+        from fastapi.middleware.cors import CORSMiddleware
+
+        app.add_middleware(CORSMiddleware, allow_origins=list(settings.cors_origins), allow_methods=["GET", "POST"],
+                           allow_headers=["content-type"])
     app.state.settings = settings
     app.state.presets = presets
 
