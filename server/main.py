@@ -9,13 +9,16 @@ this module knows both).
 
 from __future__ import annotations
 
-from typing import Optional
+from typing import TYPE_CHECKING, Optional
 
 from fastapi import FastAPI
 from fastapi.responses import RedirectResponse
 from pydantic import BaseModel
 
 from .api import ApiSettings, create_app
+
+if TYPE_CHECKING:  # the explorer (and viser) are imported only when the explorer is served
+    from frontend.explorer import ExplorerSettings
 
 #: Largest websocket frame a browser may send through the relay (uploads arrive in parts smaller
 #: than this; a model file is limited by the explorer's max_upload_bytes).
@@ -31,7 +34,7 @@ class Sessions(BaseModel):
 
 
 def build_app(settings: ApiSettings = ApiSettings(), explorer: bool = True,
-              explorer_settings: Optional["ExplorerSettings"] = None) -> FastAPI:  # noqa: F821
+              explorer_settings: Optional["ExplorerSettings"] = None) -> FastAPI:
     """The ASGI application ``grasp-explorer serve`` runs (``explorer=False``: the API alone)."""
     app = create_app(settings)
     if explorer:
@@ -56,7 +59,7 @@ def build_app(settings: ApiSettings = ApiSettings(), explorer: bool = True,
 
 
 def serve(host: str = "127.0.0.1", port: int = 8000, settings: ApiSettings = ApiSettings(),
-          explorer_settings: Optional["ExplorerSettings"] = None) -> None:  # noqa: F821
+          explorer_settings: Optional["ExplorerSettings"] = None) -> None:
     """Run the server until interrupted (uvicorn, one process)."""
     import uvicorn
 

@@ -41,6 +41,13 @@ def newest_tab(app, before: set):
     return app.state.explorer.tabs[ids.pop()]
 
 
+def open_session(browser, app, srv):
+    """A new browser tab on ``srv`` and its server-side Tab."""
+    before = set(app.state.explorer.tabs)
+    page = open_tab(browser, srv.url)
+    return page, newest_tab(app, before)
+
+
 def test_a_full_server_turns_a_tab_away_and_takes_it_after_one_closes(browser, small_server):
     app, srv = small_server
     exp = app.state.explorer
@@ -71,10 +78,7 @@ def test_a_full_server_turns_a_tab_away_and_takes_it_after_one_closes(browser, s
 
 def test_a_huge_upload_is_refused_and_changes_nothing(browser, small_server, tmp_path):
     app, srv = small_server
-    exp = app.state.explorer
-    before = set(exp.tabs)
-    page = open_tab(browser, srv.url)
-    tab = newest_tab(app, before)
+    page, tab = open_session(browser, app, srv)
     model_before = json.dumps(tab.session.model, sort_keys=True)
     page.get_by_role("tab", name="Build").click()
     page.get_by_text("Files", exact=True).first.click()
@@ -100,12 +104,8 @@ def test_a_huge_upload_is_refused_and_changes_nothing(browser, small_server, tmp
 
 def test_an_engine_error_inside_a_callback_is_shown_and_the_tab_recovers(browser, small_server):
     app, srv = small_server
-    exp = app.state.explorer
-    before = set(exp.tabs)
-    page = open_tab(browser, srv.url)
-    tab = newest_tab(app, before)
-    other_page = open_tab(browser, srv.url)
-    other = newest_tab(app, before | {tab.client.client_id})
+    page, tab = open_session(browser, app, srv)
+    other_page, other = open_session(browser, app, srv)
     real = type(tab.session).response
 
     def broken(self):
@@ -138,10 +138,7 @@ def test_bad_numbers_from_a_client_are_refused_with_a_message(browser, small_ser
     """Viser casts what a client sends but checks no range: NaN, infinity and out-of-range values
     reaching a callback are refused by the explorer, naming the field."""
     app, srv = small_server
-    exp = app.state.explorer
-    before = set(exp.tabs)
-    page = open_tab(browser, srv.url)
-    tab = newest_tab(app, before)
+    page, tab = open_session(browser, app, srv)
     y = tab.session.y.copy()
     for bad in (float("nan"), float("inf"), 1e300, "abc"):
         tab._guarded(lambda: tab._slider_changed("y", 0, bad))()
@@ -160,11 +157,8 @@ def test_closing_a_tab_mid_animation_frees_it_and_disturbs_no_one(browser, small
 
     app, srv = small_server
     exp = app.state.explorer
-    before = set(exp.tabs)
-    page = open_tab(browser, srv.url)
-    tab = newest_tab(app, before)
-    stay_page = open_tab(browser, srv.url)
-    stay = newest_tab(app, before | {tab.client.client_id})
+    page, tab = open_session(browser, app, srv)
+    stay_page, stay = open_session(browser, app, srv)
     box = row_input(page, "y1 (")
     box.fill("0.5")
     box.press("Enter")

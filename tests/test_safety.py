@@ -133,7 +133,6 @@ def test_the_explorer_viser_server_listens_on_loopback_only():
 
     exp = Explorer()
     try:
-        sockets = exp.server._websock_server  # noqa: F841 - the port is what matters
         import socket
 
         # Reachable on loopback ...

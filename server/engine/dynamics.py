@@ -31,7 +31,7 @@ from typing import Optional, Sequence
 import numpy as np
 import scipy.linalg as sla
 
-from .decomposition import Decomposition, active_internal_forces_direct, decompose, grasp_matrix_right_inverse
+from .decomposition import active_internal_forces_direct, decompose, grasp_matrix_right_inverse
 from .errors import ModelError, PhysicsError
 from .linalg import DEFAULT_RTOL, canonical_basis, matrix_norm, null_space, range_space
 from .response import _vector
