@@ -56,6 +56,15 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--dq", help="joint set-point change (forward map, eq. 22-23) instead of --y")
     c.add_argument("--json", action="store_true", help="print the Response JSON")
     sub.add_parser("models", help="list the presets")
+    w = sub.add_parser("sweep", help="run a parameter sweep (a sweep JSON file) on Dask and write its table")
+    w.add_argument("sweep", help="the sweep file (JSON; see the README)")
+    w.add_argument("--out", required=True, help="results table: .parquet (pyarrow) or .csv")
+    w.add_argument("--scheduler", default=None, help="an existing Dask scheduler, e.g. tcp://HOST:8786 "
+                                                      "(default: a local cluster)")
+    w.add_argument("--workers", type=_positive, default=2, help="local cluster worker processes (default 2)")
+    w.add_argument("--chunk-size", type=_positive, default=None, help="points per task (default: automatic)")
+    w.add_argument("--serial", action="store_true", help="no cluster: evaluate the points in this process")
+    w.add_argument("--no-progress", action="store_true", help="no progress bar")
     v = sub.add_parser("serve", help="serve the REST API (under /api, docs at /docs)")
     v.add_argument("--host", default="127.0.0.1",
                    help="interface to listen on (default 127.0.0.1; 0.0.0.0 opens it to the network)")
@@ -82,9 +91,32 @@ def _positive(text: str) -> int:
     return value
 
 
+def _sweep(args) -> int:
+    from .sweeps import run_sweep
+
+    path = Path(args.sweep)
+    try:
+        spec = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ModelError.single(("sweep",), f"cannot read sweep file {str(path)!r}: {exc.strerror or exc}") from None
+    except json.JSONDecodeError as exc:
+        raise ModelError.single(("sweep",), f"not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
+    if not isinstance(spec, dict):
+        raise ModelError.single(("sweep",), "a sweep must be a JSON object")
+    table = run_sweep(spec, scheduler=args.scheduler, workers=args.workers, chunk_size=args.chunk_size,
+                      serial=args.serial, progress=not args.no_progress)
+    out = table.write(args.out)
+    errors = sum(1 for r in table.rows if r.get("error"))
+    print(f"{len(table.rows)} points, {len(table.columns)} columns -> {out}"
+          + (f" ({errors} points could not be decomposed: see the error column)" if errors else ""))
+    return 0
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     args = _parser().parse_args(argv)
     try:
+        if args.cmd == "sweep":
+            return _sweep(args)
         if args.cmd == "serve":
             from .api import ApiSettings
             from .engine import Limits

@@ -1,0 +1,224 @@
+"""Many systems of the same shape at once: vectorised G, J, K and the dimensions of the decomposition.
+
+A parameter sweep moves a contact, changes a joint's stiffness or the load, and
+asks for the same few numbers at every point (``h``, ``e``, ``p``, the
+properties of Definition 1, ``t_p``, the singular values of G).  Building a
+:class:`~server.engine.system.System` and calling :func:`decompose` per point
+spends most of its time on validation and on dozens of tiny LAPACK calls; here
+the geometry of one validated base system is re-evaluated for a whole batch
+(``B`` points) and every factorisation is one stacked call:
+
+- :func:`batch_matrices`: ``G`` (eq. 4, 9), ``J`` (eq. 6, 9) and the compliance
+  ``C = C_s + J C_q J^T`` (eq. 11) for ``B`` contact placements, joint
+  stiffnesses and loads, in the base system's layout;
+- :func:`decompose_batch`: ``rank G``, ``h = dim ker G``, ``rank J``,
+  ``e = rank A^T J`` (eq. 25: ``E = A H^-1 R(A^T J)``), ``p = h - e`` (eq. 27),
+  ``t_p = -G_K^R w`` (Proposition 1) and the singular values of G, with the
+  same rank decisions as :func:`~server.engine.decomposition.decompose`
+  (relative ``rtol``, Frobenius norms of the producing matrices, ``J``
+  column-equilibrated).
+
+Systems whose ranks differ are grouped by rank, so a batch may mix them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+from .errors import PhysicsError
+from .linalg import DEFAULT_RTOL
+from .system import SINGULAR_COMPLIANCE_RTOL, System
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    """Stacked cross-product matrices: ``(..., 3) -> (..., 3, 3)``."""
+    out = np.zeros(v.shape[:-1] + (3, 3))
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    out[..., 0, 1], out[..., 0, 2] = -z, y
+    out[..., 1, 0], out[..., 1, 2] = z, -x
+    out[..., 2, 0], out[..., 2, 1] = -y, x
+    return out
+
+
+def _planar_keep(system: System) -> Optional[list[int]]:
+    """Rows of the 3-D layout a planar system keeps (None: a 3-D system)."""
+    if system.model is None or not system.model.planar:
+        return None
+    full = []
+    for kind in ("force", "torque"):
+        for c in system.model.contacts:
+            if kind == "force":
+                full += ["fn"] if c.model == "frictionless" else ["fx", "fy", "fz"]
+            else:
+                full += {"soft_finger": ["mn"], "complete": ["mx", "my", "mz"]}.get(c.model, [])
+    return [i for i, comp in enumerate(full) if comp in ("fx", "fy", "fn", "mz")]
+
+
+@dataclass
+class BatchMatrices:
+    """``G`` (B, d, t), ``J`` (B, t, q), compliance ``C`` (B, t, t), wrench ``w`` (B, d)."""
+
+    G: np.ndarray
+    J: np.ndarray
+    C: np.ndarray
+    w: np.ndarray
+
+
+def batch_matrices(system: System, positions: Optional[np.ndarray] = None, normals: Optional[np.ndarray] = None,
+                   stiffness: Optional[np.ndarray] = None, wrench: Optional[np.ndarray] = None,
+                   batch: Optional[int] = None) -> BatchMatrices:
+    """G, J and C of ``B`` variants of a geometric ``system``.
+
+    ``positions`` and ``normals`` (B, n_contacts, 3; unit inward normals) replace
+    the contacts' placements, ``stiffness`` (B, q) the joints' k_p and ``wrench``
+    (B, d) the load; any of them may be None (the base system's).  The contacts'
+    models, links and compliances, and the joints' axes and origins, are the base
+    system's.  Entries are in the base system's layout (``system.layout``).
+    """
+    geo = system.geometry
+    if geo is None or system.model is None:
+        raise ValueError("batch_matrices needs a model with geometry (contacts and joints), not raw matrices")
+    sizes = [a.shape[0] for a in (positions, normals, stiffness, wrench) if a is not None]
+    B = batch if batch is not None else (sizes[0] if sizes else 1)
+    if any(s != B for s in sizes):
+        raise ValueError(f"batch sizes differ: {sizes}")
+    n = len(geo.contact_models)
+    q = len(geo.joint_types)
+    P = np.broadcast_to(geo.contact_positions, (B, n, 3)) if positions is None else np.asarray(positions, float)
+    N = np.broadcast_to(geo.contact_normals, (B, n, 3)) if normals is None else np.asarray(normals, float)
+    Z, O = geo.joint_axes, geo.joint_origins
+    force_cols, torque_cols, force_rows, torque_rows = [], [], [], []
+    eye = np.broadcast_to(np.eye(3), (B, 3, 3))
+    for i, model in enumerate(geo.contact_models):
+        p, nrm = P[:, i], N[:, i]
+        # Contact displacement (lin) and link rotation (ang) per joint on the contact's path (eq. 6).
+        lin = np.zeros((B, 3, q))
+        ang = np.zeros((B, 3, q))
+        for j in geo.contact_joints[i]:
+            if geo.joint_types[j] == "revolute":
+                lin[:, :, j] = np.cross(Z[j], p - O[j])
+                ang[:, :, j] = Z[j]
+            else:
+                lin[:, :, j] = Z[j]
+        if model == "frictionless":
+            fd = nrm[:, None, :]  # (B, 1, 3): the normal only
+        else:
+            fd = eye
+        # Columns (d, c x d) of G for each force direction d (rows of fd), eq. (4).
+        top = np.swapaxes(fd, 1, 2)
+        bottom = _skew(p) @ top
+        force_cols.append(np.concatenate([top, bottom], axis=1))
+        force_rows.append(fd @ lin)
+        if model in ("soft_finger", "complete"):
+            td = nrm[:, None, :] if model == "soft_finger" else eye
+            torque_cols.append(np.concatenate([np.zeros((B, 3, td.shape[1])), np.swapaxes(td, 1, 2)], axis=1))
+            torque_rows.append(td @ ang)
+    G = np.concatenate(force_cols + torque_cols, axis=2)
+    J = np.concatenate(force_rows + torque_rows, axis=1)
+    keep = _planar_keep(system)
+    if keep is not None:
+        G = G[:, [0, 1, 5]][:, :, keep]
+        J = J[:, keep]
+    if G.shape[1:] != system.G.shape or J.shape[1:] != system.J.shape:  # pragma: no cover - a layout bug
+        raise AssertionError("batch layout differs from the base system's")
+    if stiffness is None:
+        Cq = np.broadcast_to(system.Cq, (B, q, q))
+    else:
+        k = np.asarray(stiffness, float)
+        if k.shape != (B, q) or not np.all(np.isfinite(k)) or np.any(k <= 0):
+            raise ValueError("joint stiffnesses must be positive finite numbers, one per joint")
+        Cq = np.zeros((B, q, q))
+        Cq[:, np.arange(q), np.arange(q)] = 1.0 / k
+    C = system.Cs[None] + J @ Cq @ np.swapaxes(J, 1, 2)
+    C = 0.5 * (C + np.swapaxes(C, 1, 2))
+    w = np.broadcast_to(system.wrench, (B, system.G.shape[0])) if wrench is None else np.asarray(wrench, float)
+    return BatchMatrices(G=G, J=J, C=C, w=np.array(w, dtype=float))
+
+
+@dataclass
+class BatchDecomposition:
+    """The dimensions and load share of ``B`` decompositions (see the module docstring)."""
+
+    rank_G: np.ndarray  # (B,)
+    rank_J: np.ndarray
+    h: np.ndarray
+    e: np.ndarray
+    p: np.ndarray
+    t_p: np.ndarray  # (B, t)
+    sigma_G: np.ndarray  # (B, min(d, t)) singular values of G, descending
+    d: int
+    t: int
+    q: int
+
+    def properties(self) -> dict[str, np.ndarray]:
+        """Definition 1 (Prattichizzo & Bicchi 1996), as boolean arrays."""
+        return {
+            "defective": self.rank_J < self.t,
+            "indeterminate": self.rank_G < self.d,
+            "redundant": self.rank_J < self.q,
+            "graspable": self.h > 0,
+            "hyperstatic": self.p > 0,
+        }
+
+
+def _stacked_rank(m: np.ndarray, scale: np.ndarray, rtol: float) -> np.ndarray:
+    """Numerical rank of each matrix in ``m`` (B, r, c) against ``rtol * scale`` (B,)."""
+    if m.shape[1] == 0 or m.shape[2] == 0:
+        return np.zeros(m.shape[0], dtype=int)
+    s = np.linalg.svd(m, compute_uv=False)
+    return np.count_nonzero(s > (rtol * scale)[:, None], axis=1)
+
+
+def decompose_batch(mats: BatchMatrices, rtol: float = DEFAULT_RTOL) -> BatchDecomposition:
+    """``rank G``, ``h``, ``rank J``, ``e``, ``p``, ``t_p`` and the singular values of G for each system.
+
+    Raises :class:`PhysicsError` (field ``"batch[i]"``) when the compliance of system ``i`` is singular
+    or not positive definite, as :func:`~server.engine.system.stiffness_matrix` would.
+    """
+    G, J, C, w = mats.G, mats.J, mats.C, mats.w
+    B, d, t = G.shape
+    q = J.shape[2]
+    # K = C^-1 with the same positive-definiteness test as the one-at-a-time path.
+    lam = np.linalg.eigvalsh(C) if t else np.zeros((B, 0))
+    if t:
+        top = np.maximum(np.abs(lam[:, 0]), np.abs(lam[:, -1]))
+        bad = np.flatnonzero((top == 0) | (lam[:, 0] <= SINGULAR_COMPLIANCE_RTOL * top))
+        if bad.size:
+            raise PhysicsError(f"batch[{int(bad[0])}]", "the compliance C_s + J C_q J^T is singular or not "
+                               "positive definite, so the stiffness K does not exist")
+    K = np.linalg.inv(C) if t else np.zeros((B, 0, 0))
+    K = 0.5 * (K + np.swapaxes(K, 1, 2))
+    # G = U S V^T: rank against rtol ||G||_F (the scale of grasp_matrix_right_inverse).
+    u, s, vt = np.linalg.svd(G, full_matrices=True)
+    normG = np.sqrt((G * G).sum(axis=(1, 2)))
+    rank_G = np.count_nonzero(s > (rtol * normG)[:, None], axis=1)
+    # J column-equilibrated (columns at or below rtol ||J||_F are zero), as decompose does.
+    if q:
+        col2 = (J * J).sum(axis=1)
+        zero = col2 <= (rtol * rtol) * col2.sum(axis=1)[:, None]
+        Js = J / np.sqrt(np.where(zero, 1.0, col2))[:, None, :]
+        Js = np.where(zero[:, None, :], 0.0, Js)
+        normJ = np.sqrt(q - zero.sum(axis=1))
+        rank_J = _stacked_rank(Js, normJ.astype(float), rtol)
+    else:
+        Js, normJ, rank_J = J, np.zeros(B), np.zeros(B, dtype=int)
+    h = t - rank_G
+    e = np.zeros(B, dtype=int)
+    t_p = np.zeros((B, t))
+    for r in np.unique(rank_G):
+        idx = np.flatnonzero(rank_G == r)
+        vr = np.swapaxes(vt[idx, :r, :], 1, 2)  # (b, t, r)
+        # G_K^R = K V_r (V_r^T K V_r)^-1 S_r^-1 U_r^T (Proposition 1, on range G).
+        kv = K[idx] @ vr
+        rhs = np.swapaxes(u[idx, :, :r] / s[idx, None, :r], 1, 2) @ w[idx][:, :, None]  # (b, r, 1)
+        if r:
+            t_p[idx] = -(kv @ np.linalg.solve(np.swapaxes(vr, 1, 2) @ kv, rhs))[:, :, 0]
+        # A: the rows of V^T beyond the rank, an orthonormal basis of ker G; e = rank A^T J (eq. 25).
+        if t - r and q:
+            L = vt[idx, r:, :] @ Js[idx]  # (b, h, q)
+            e[idx] = _stacked_rank(L, normJ[idx].astype(float), rtol)
+    return BatchDecomposition(rank_G=rank_G, rank_J=rank_J, h=h, e=e, p=h - e, t_p=t_p, sigma_G=s,
+                              d=d, t=t, q=q)

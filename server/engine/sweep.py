@@ -1,0 +1,594 @@
+"""Parameter sweeps: how the decomposition changes across a family of grasps.
+
+A sweep (JSON, see :class:`Sweep` and the README) names a base model and up to
+six parameters to vary — a contact's position along a path or over the
+object's surface, joints' stiffness, friction coefficients, a load component —
+sampled on a grid (every combination) or at random, and the outputs to record
+at every point: the dimensions ``t q h e p``, the properties of Definition 1,
+the load share ``t_p``, quality indices (σ_min(G), isotropy, Ferrari–Canny ε)
+and the §6 optimum (feasibility, cost, least friction margin).
+
+This module is pure numpy (+ pydantic): :func:`plan` validates a sweep against
+its base model and lists its points; :func:`evaluate` computes the rows of a
+range of points, building the matrices of the whole range at once and
+decomposing them with the batched path of :mod:`server.engine.batch` (the
+§6 optimum and Ferrari–Canny need one system per point and take the
+one-at-a-time path); :func:`apply_point` turns a row back into a model (to
+load that grasp).  Running the points on a Dask cluster is
+:mod:`server.sweeps`' job.
+"""
+
+from __future__ import annotations
+
+import copy
+import itertools
+import math
+from dataclasses import dataclass
+from typing import Annotated, Any, Literal, Optional, Sequence, Union
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from .batch import batch_matrices, decompose_batch
+from .decomposition import decompose
+from .errors import ModelError, PhysicsError
+from .model import Finite, Name, Vec3, _Strict
+from .system import System, load_model
+
+#: Most points one sweep may have (rows of its table).
+MAX_POINTS = 1_000_000
+OUTPUTS = ("dims", "properties", "t_p", "quality", "optimal")
+WRENCH_COMPONENTS = ("fx", "fy", "fz", "mx", "my", "mz")
+PLANAR_COMPONENTS = ("fx", "fy", "mz")
+
+
+class Range(_Strict):
+    """Evenly spaced (grid) or uniformly drawn (random) values in [min, max]; ``log``: in log space."""
+
+    min: Finite
+    max: Finite
+    scale: Literal["linear", "log"] = "linear"
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        if self.max < self.min:
+            raise ValueError("max must be >= min")
+        if self.scale == "log" and self.min <= 0:
+            raise ValueError("a log range needs min > 0")
+        return self
+
+
+class _Valued(_Strict):
+    """A scalar parameter: either explicit ``values`` or a ``range``."""
+
+    values: Optional[Annotated[list[Finite], Field(min_length=1, max_length=10_000)]] = None
+    range: Optional[Range] = None
+
+    @model_validator(mode="after")
+    def _one_of(self):
+        if (self.values is None) == (self.range is None):
+            raise ValueError("give exactly one of 'values' and 'range'")
+        return self
+
+
+class ContactPath(_Strict):
+    """Contact ``contact`` moved along the polyline ``points`` (by arc length); its normal stays,
+    or is ``normal`` if given."""
+
+    kind: Literal["contact_path"]
+    contact: Name
+    points: Annotated[list[Vec3], Field(min_length=2, max_length=1000)]
+    normal: Optional[Vec3] = None
+
+
+class ContactSurface(_Strict):
+    """Contact ``contact`` placed over the object's surface (box, sphere, cylinder or convex hull),
+    with the inward surface normal."""
+
+    kind: Literal["contact_surface"]
+    contact: Name
+
+
+class JointStiffness(_Valued):
+    """The stiffness k_p of ``joints`` (all set to the same value)."""
+
+    kind: Literal["joint_stiffness"]
+    joints: Annotated[list[Name], Field(min_length=1, max_length=200)]
+
+
+class Friction(_Valued):
+    """The friction coefficient of ``contacts`` (default: every contact with friction)."""
+
+    kind: Literal["friction"]
+    contacts: Optional[Annotated[list[Name], Field(min_length=1, max_length=1000)]] = None
+
+
+class LoadComponent(_Valued):
+    """One component of the external wrench (planar models: fx, fy, mz)."""
+
+    kind: Literal["load"]
+    component: Literal["fx", "fy", "fz", "mx", "my", "mz"]
+
+
+Parameter = Annotated[Union[ContactPath, ContactSurface, JointStiffness, Friction, LoadComponent],
+                      Field(discriminator="kind")]
+
+
+class Sampling(_Strict):
+    """``grid``: ``points`` settings per parameter and every combination; ``random``: ``samples``
+    points, each parameter drawn independently (seeded)."""
+
+    method: Literal["grid", "random"] = "grid"
+    points: Annotated[int, Field(ge=1, le=100_000)] = 10
+    samples: Annotated[int, Field(ge=1, le=MAX_POINTS)] = 100
+    seed: Annotated[int, Field(ge=0, le=2**32 - 1)] = 0
+
+
+class OptimizeSettings(_Strict):
+    """How the "optimal" output is computed (see :func:`server.engine.optimize.optimize`)."""
+
+    objective: Literal["torque", "min_squeeze", "max_margin"] = "torque"
+    cone: Literal["pyramid", "exact"] = "pyramid"
+    facets: Annotated[int, Field(ge=3, le=64)] = 8
+    f_min: Annotated[float, Field(ge=0, le=1e12, allow_inf_nan=False)] = 0.0
+
+
+class Base(_Strict):
+    """The base model: a preset id or a model (version 1)."""
+
+    preset: Optional[Name] = None
+    model: Optional[dict[str, Any]] = None
+
+    @model_validator(mode="after")
+    def _one_of(self):
+        if (self.preset is None) == (self.model is None):
+            raise ValueError("give exactly one of 'preset' and 'model'")
+        return self
+
+
+class Sweep(_Strict):
+    version: Literal[1] = 1
+    name: Name = "sweep"
+    base: Base
+    parameters: Annotated[list[Parameter], Field(min_length=1, max_length=6)]
+    sampling: Sampling = Field(default_factory=Sampling)
+    outputs: Annotated[list[Literal["dims", "properties", "t_p", "quality", "optimal"]],
+                       Field(min_length=1)] = Field(default_factory=lambda: ["dims", "properties", "t_p"])
+    optimize: OptimizeSettings = Field(default_factory=OptimizeSettings)
+
+
+def parse_sweep(source: Union[dict, Sweep]) -> Sweep:
+    """Validate a sweep file's content; :class:`ModelError` lists every problem with its field."""
+    if isinstance(source, Sweep):
+        return source
+    from pydantic import ValidationError
+
+    try:
+        return Sweep.model_validate(source)
+    except ValidationError as exc:
+        raise ModelError([{"loc": tuple(e["loc"]), "msg": e["msg"], "type": e["type"]} for e in exc.errors()]) from None
+
+
+# ------------------------------------------------------------------------------------ surfaces
+def _fibonacci_sphere(n: int) -> np.ndarray:
+    k = np.arange(n) + 0.5
+    z = 1 - 2 * k / n
+    phi = math.pi * (1 + math.sqrt(5)) * k
+    r = np.sqrt(1 - z * z)
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], 1)
+
+
+def _split(n: int, weights: np.ndarray) -> np.ndarray:
+    """``n`` points shared out in proportion to ``weights`` (largest remainders)."""
+    raw = n * weights / weights.sum()
+    out = np.floor(raw).astype(int)
+    out[np.argsort(raw - out)[::-1][: n - out.sum()]] += 1
+    return out
+
+
+def _grid01(m: int) -> np.ndarray:
+    """``m`` points spread over the unit square (a near-square grid, cell centres)."""
+    cols = max(1, int(math.ceil(math.sqrt(m))))
+    rows = int(math.ceil(m / cols))
+    u, v = np.meshgrid((np.arange(cols) + 0.5) / cols, (np.arange(rows) + 0.5) / rows)
+    return np.stack([u.ravel(), v.ravel()], 1)[:m]
+
+
+def surface_samples(obj: dict, n: int, planar: bool, rng: Optional[np.random.Generator]):
+    """``n`` points on the object's surface and the inward normals there: evenly spread
+    (``rng`` None) or drawn uniformly by area.  A planar model's object is cut by z = 0
+    (its outline in the plane)."""
+    shape = (obj or {}).get("shape")
+    if not shape:
+        raise ModelError.single(("object", "shape"), "a surface sweep needs the object's shape")
+    c = np.asarray(obj.get("center", [0.0, 0.0, 0.0]), float)
+    kind = shape["type"]
+    if planar:
+        if kind in ("sphere", "cylinder"):
+            if kind == "cylinder" and np.linalg.norm(np.cross(shape.get("axis", [0, 0, 1]), [0, 0, 1])) > 1e-9:
+                raise ModelError.single(("object", "shape", "axis"), "a planar model's cylinder stands along z")
+            ang = rng.uniform(0, 2 * math.pi, n) if rng is not None else 2 * math.pi * (np.arange(n) + 0.5) / n
+            out = np.stack([np.cos(ang), np.sin(ang), np.zeros(n)], 1)
+            return c + shape["radius"] * out, -out
+        if kind == "box":
+            a, b = 0.5 * shape["size"][0], 0.5 * shape["size"][1]
+            s = rng.uniform(0, 1, n) if rng is not None else (np.arange(n) + 0.5) / n
+            per = 4 * (a + b)
+            pts, nrm = [], []
+            for x in s * per:  # walk the perimeter counter-clockwise from (a, -b)
+                if x < 2 * b:
+                    pts.append([a, -b + x]), nrm.append([-1, 0])
+                elif x < 2 * b + 2 * a:
+                    pts.append([a - (x - 2 * b), b]), nrm.append([0, -1])
+                elif x < 4 * b + 2 * a:
+                    pts.append([-a, b - (x - 2 * b - 2 * a)]), nrm.append([1, 0])
+                else:
+                    pts.append([-a + (x - 4 * b - 2 * a), -b]), nrm.append([0, 1])
+            pts, nrm = np.array(pts, float), np.array(nrm, float)
+            return c + np.hstack([pts, np.zeros((n, 1))]), np.hstack([nrm, np.zeros((n, 1))])
+        raise ModelError.single(("object", "shape", "type"), f"surface sweeps of planar models support sphere, "
+                                                             f"cylinder and box objects, not {kind}")
+    if kind == "sphere":
+        d = rng.normal(size=(n, 3)) if rng is not None else _fibonacci_sphere(n)
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        return c + shape["radius"] * d, -d
+    if kind == "box":
+        half = 0.5 * np.asarray(shape["size"], float)
+        faces = [(ax, sgn) for ax in range(3) for sgn in (1.0, -1.0)]
+        areas = np.array([4 * half[(ax + 1) % 3] * half[(ax + 2) % 3] for ax, _ in faces])
+        counts = rng.multinomial(n, areas / areas.sum()) if rng is not None else _split(n, areas)
+        pts, nrm = [], []
+        for (ax, sgn), m in zip(faces, counts):
+            if m == 0:
+                continue
+            uv = rng.uniform(0, 1, (m, 2)) if rng is not None else _grid01(m)
+            p = np.zeros((m, 3))
+            p[:, ax] = sgn * half[ax]
+            p[:, (ax + 1) % 3] = (2 * uv[:, 0] - 1) * half[(ax + 1) % 3]
+            p[:, (ax + 2) % 3] = (2 * uv[:, 1] - 1) * half[(ax + 2) % 3]
+            nn = np.zeros((m, 3))
+            nn[:, ax] = -sgn
+            pts.append(p), nrm.append(nn)
+        return c + np.vstack(pts), np.vstack(nrm)
+    if kind == "cylinder":
+        r, hgt = float(shape["radius"]), float(shape["height"])
+        axis = np.asarray(shape.get("axis", [0, 0, 1]), float)
+        axis /= np.linalg.norm(axis)
+        e1 = np.cross(axis, [1.0, 0, 0] if abs(axis[0]) < 0.9 else [0, 1.0, 0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(axis, e1)
+        areas = np.array([2 * math.pi * r * hgt, math.pi * r * r, math.pi * r * r])
+        counts = rng.multinomial(n, areas / areas.sum()) if rng is not None else _split(n, areas)
+        pts, nrm = [], []
+        if counts[0]:
+            uv = rng.uniform(0, 1, (counts[0], 2)) if rng is not None else _grid01(counts[0])
+            ang, z = 2 * math.pi * uv[:, 0], (uv[:, 1] - 0.5) * hgt
+            radial = np.outer(np.cos(ang), e1) + np.outer(np.sin(ang), e2)
+            pts.append(r * radial + np.outer(z, axis)), nrm.append(-radial)
+        for cap, sgn in ((1, 1.0), (2, -1.0)):
+            m = counts[cap]
+            if not m:
+                continue
+            if rng is not None:
+                rad, ang = r * np.sqrt(rng.uniform(0, 1, m)), rng.uniform(0, 2 * math.pi, m)
+            else:  # a sunflower: even over the disk
+                k = np.arange(m) + 0.5
+                rad, ang = r * np.sqrt(k / m), math.pi * (1 + math.sqrt(5)) * k
+            p = np.outer(rad * np.cos(ang), e1) + np.outer(rad * np.sin(ang), e2) + sgn * 0.5 * hgt * axis
+            pts.append(p), nrm.append(np.tile(-sgn * axis, (m, 1)))
+        return c + np.vstack(pts), np.vstack(nrm)
+    if kind == "convex_hull":
+        from scipy.spatial import ConvexHull
+
+        hull = ConvexHull(np.asarray(shape["points"], float))
+        tri = hull.points[hull.simplices]
+        areas = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+        gen = rng if rng is not None else np.random.default_rng(0)  # stratified by area, seeded
+        counts = _split(n, areas) if rng is None else gen.multinomial(n, areas / areas.sum())
+        face = np.repeat(np.arange(len(tri)), counts)
+        a, b = gen.uniform(0, 1, (2, n))
+        flip = a + b > 1
+        a[flip], b[flip] = 1 - a[flip], 1 - b[flip]
+        t = tri[face]
+        pts = t[:, 0] + a[:, None] * (t[:, 1] - t[:, 0]) + b[:, None] * (t[:, 2] - t[:, 0])
+        return pts, -hull.equations[face, :3]  # qhull's outward unit normals
+    raise ModelError.single(("object", "shape", "type"), f"surface sweeps support box, sphere, cylinder and "
+                                                         f"convex_hull objects, not {kind}")
+
+
+# ------------------------------------------------------------------------------------ planning
+@dataclass
+class Plan:
+    """A validated sweep and its points: ``columns`` (name -> array over points) of the settings."""
+
+    sweep: Sweep
+    base_model: dict
+    system: System
+    columns: dict[str, np.ndarray]
+    n_points: int
+
+    def settings(self, start: int = 0, stop: Optional[int] = None) -> dict[str, np.ndarray]:
+        return {k: v[start:stop] for k, v in self.columns.items()}
+
+
+def _values(p: _Valued, n: int, rng: Optional[np.random.Generator]) -> np.ndarray:
+    if p.values is not None:
+        v = np.asarray(p.values, float)
+        return v if rng is None else rng.choice(v, size=n)
+    lo, hi = p.range.min, p.range.max
+    if p.range.scale == "log":
+        lo, hi = math.log(lo), math.log(hi)
+    x = rng.uniform(lo, hi, n) if rng is not None else np.linspace(lo, hi, n)
+    return np.exp(x) if p.range.scale == "log" else x
+
+
+def _path_points(points: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Points at arc-length fractions ``s`` along a polyline."""
+    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    if cum[-1] == 0:
+        return np.repeat(points[:1], len(s), axis=0)
+    return np.stack([np.interp(s * cum[-1], cum, points[:, k]) for k in range(3)], 1)
+
+
+def _parameter_columns(k: int, p, model: dict, system: System, n: int, rng) -> dict[str, np.ndarray]:
+    """The settings of parameter ``k`` (``n`` of them) as named columns."""
+    names = {c["name"] for c in model.get("contacts") or []}
+    loc = ("parameters", k)
+    if p.kind in ("contact_path", "contact_surface"):
+        if p.contact not in names:
+            raise ModelError.single(loc + ("contact",), f"no contact named {p.contact!r}")
+        c = next(c for c in model["contacts"] if c["name"] == p.contact)
+        if p.kind == "contact_path":
+            pts = np.asarray(p.points, float)
+            s = rng.uniform(0, 1, n) if rng is not None else (np.linspace(0, 1, n) if n > 1 else np.zeros(1))
+            pos = _path_points(pts, s)
+            nrm = np.asarray(p.normal if p.normal is not None else c["normal"], float)
+            if not np.linalg.norm(nrm) > 0:
+                raise ModelError.single(loc + ("normal",), "must not be zero")
+            nrm = np.tile(nrm / np.linalg.norm(nrm), (n, 1))
+            cols = {f"{p.contact}.s": s}
+        else:
+            pos, nrm = surface_samples(model.get("object"), n, bool(model.get("planar")), rng)
+            cols = {}
+        if model.get("planar") and (np.any(np.abs(pos[:, 2]) > 0) or np.any(np.abs(nrm[:, 2]) > 1e-12)):
+            raise ModelError.single(loc, "a planar model's contacts stay in z = 0 with in-plane normals")
+        for axis, j in zip("xyz", range(3)):
+            cols[f"{p.contact}.{axis}"] = pos[:, j]
+        for axis, j in zip("xyz", range(3)):
+            cols[f"{p.contact}.n{axis}"] = nrm[:, j]
+        return cols
+    if p.kind == "joint_stiffness":
+        known = [j["name"] for j in model.get("joints", [])]
+        for name in p.joints:
+            if name not in known:
+                raise ModelError.single(loc + ("joints",), f"no joint named {name!r}")
+        v = _values(p, n, rng)
+        if np.any(v <= 0):
+            raise ModelError.single(loc, "joint stiffnesses must be positive")
+        return {f"stiffness.{'+'.join(p.joints)}": v}
+    if p.kind == "friction":
+        for name in p.contacts or []:
+            if name not in names:
+                raise ModelError.single(loc + ("contacts",), f"no contact named {name!r}")
+        v = _values(p, n, rng)
+        if np.any(v < 0):
+            raise ModelError.single(loc, "friction coefficients must be >= 0")
+        return {f"friction.{'+'.join(p.contacts) if p.contacts else 'all'}": v}
+    comps = PLANAR_COMPONENTS if model.get("planar") else WRENCH_COMPONENTS
+    if p.component not in comps:
+        raise ModelError.single(loc + ("component",), f"a {'planar ' if model.get('planar') else ''}model's "
+                                                      f"load has components {', '.join(comps)}")
+    return {f"load.{p.component}": _values(p, n, rng)}
+
+
+def plan(sweep: Union[dict, Sweep], base_model: dict) -> Plan:
+    """Validate ``sweep`` against its (resolved) ``base_model`` and list its points."""
+    sweep = parse_sweep(sweep)
+    system = load_model(base_model)
+    if system.geometry is None:
+        raise ModelError.single(("base",), "a sweep varies the geometry: its base must be a model with contacts")
+    decompose(system)  # the base itself must decompose
+    samp = sweep.sampling
+    touched = [p.contact for p in sweep.parameters if p.kind in ("contact_path", "contact_surface")]
+    if len(set(touched)) != len(touched):
+        raise ModelError.single(("parameters",), "a contact can be placed by one parameter only")
+    if samp.method == "grid":
+        per = []
+        for k, p in enumerate(sweep.parameters):
+            n = len(p.values) if getattr(p, "values", None) is not None else samp.points
+            per.append(_parameter_columns(k, p, base_model, system, n, None))
+        sizes = [len(next(iter(c.values()))) for c in per]
+        total = math.prod(sizes)
+        if total > MAX_POINTS:
+            raise ModelError.single(("sampling",), f"{total} grid points, more than the {MAX_POINTS} a sweep may have")
+        idx = np.array(list(itertools.product(*[range(s) for s in sizes])), dtype=int).reshape(total, len(sizes))
+        columns = {name: col[idx[:, k]] for k, cols in enumerate(per) for name, col in cols.items()}
+    else:
+        rng = np.random.default_rng(samp.seed)
+        total = samp.samples
+        columns = {}
+        for k, p in enumerate(sweep.parameters):
+            columns.update(_parameter_columns(k, p, base_model, system, total, rng))
+    return Plan(sweep=sweep, base_model=base_model, system=system, columns=columns, n_points=total)
+
+
+# ---------------------------------------------------------------------------------- evaluation
+def apply_point(base_model: dict, sweep: Union[dict, Sweep], row: dict) -> dict:
+    """The model at one point: ``base_model`` with the parameter columns of ``row`` applied."""
+    sweep = parse_sweep(sweep)
+    m = copy.deepcopy(base_model)
+    by_name = {c["name"]: c for c in m.get("contacts") or []}
+    for p in sweep.parameters:
+        if p.kind in ("contact_path", "contact_surface"):
+            c = by_name[p.contact]
+            c["position"] = [float(row[f"{p.contact}.{a}"]) for a in "xyz"]
+            c["normal"] = [float(row[f"{p.contact}.n{a}"]) for a in "xyz"]
+        elif p.kind == "joint_stiffness":
+            v = float(row[f"stiffness.{'+'.join(p.joints)}"])
+            for j in m["joints"]:
+                if j["name"] in p.joints:
+                    j["stiffness"] = v
+        elif p.kind == "friction":
+            v = float(row[f"friction.{'+'.join(p.contacts) if p.contacts else 'all'}"])
+            for c in m["contacts"]:
+                if (p.contacts is None and c.get("model") != "frictionless") or (p.contacts and c["name"] in p.contacts):
+                    c["friction"] = v
+        else:
+            comps = PLANAR_COMPONENTS if m.get("planar") else WRENCH_COMPONENTS
+            d = len(comps)
+            w = list((m.get("load") or {}).get("wrench") or [0.0] * d)
+            w[comps.index(p.component)] = float(row[f"load.{p.component}"])
+            m["load"] = {"wrench": w}
+    return m
+
+
+def output_columns(plan_: Plan) -> list[str]:
+    """The names of a sweep's output columns, in table order (after ``point`` and the settings)."""
+    outs = plan_.sweep.outputs
+    cols: list[str] = []
+    if "dims" in outs:
+        cols += ["t", "q", "h", "e", "p"]
+    if "properties" in outs:
+        cols += ["defective", "indeterminate", "redundant", "graspable", "hyperstatic"]
+    if "t_p" in outs:
+        cols += [f"t_p.{e['contact']}.{e['component']}" for e in plan_.system.layout]
+    if "quality" in outs:
+        cols += ["sigma_min_G", "isotropy_G", "ferrari_canny_epsilon"]
+    if "optimal" in outs:
+        cols += ["feasible", "cost", "friction_margin"]
+    return cols + ["error"]
+
+
+def _batch_inputs(plan_: Plan, settings: dict[str, np.ndarray], B: int):
+    """Positions, normals, joint stiffnesses and wrenches of ``B`` points for batch_matrices."""
+    sys_, geo = plan_.system, plan_.system.geometry
+    names = sys_.contact_names
+    positions = normals = stiffness = wrench = None
+    for p in plan_.sweep.parameters:
+        if p.kind in ("contact_path", "contact_surface"):
+            if positions is None:
+                positions = np.repeat(geo.contact_positions[None], B, axis=0)
+                normals = np.repeat(geo.contact_normals[None], B, axis=0)
+            i = names.index(p.contact)
+            positions[:, i] = np.stack([settings[f"{p.contact}.{a}"] for a in "xyz"], 1)
+            nrm = np.stack([settings[f"{p.contact}.n{a}"] for a in "xyz"], 1)
+            normals[:, i] = nrm / np.linalg.norm(nrm, axis=1, keepdims=True)
+        elif p.kind == "joint_stiffness":
+            if stiffness is None:
+                stiffness = np.repeat(np.array([j.stiffness for j in sys_.model.joints], float)[None], B, axis=0)
+            for name in p.joints:
+                stiffness[:, sys_.joint_names.index(name)] = settings[f"stiffness.{'+'.join(p.joints)}"]
+        elif p.kind == "load":
+            if wrench is None:
+                wrench = np.repeat(sys_.wrench[None], B, axis=0)
+            comps = PLANAR_COMPONENTS if sys_.model.planar else WRENCH_COMPONENTS
+            wrench[:, comps.index(p.component)] = settings[f"load.{p.component}"]
+    return positions, normals, stiffness, wrench
+
+
+def _batch_rows(plan_: Plan, settings: dict[str, np.ndarray], B: int, out: list[dict]) -> None:
+    outs = plan_.sweep.outputs
+    positions, normals, stiffness, wrench = _batch_inputs(plan_, settings, B)
+    mats = batch_matrices(plan_.system, positions, normals, stiffness, wrench, batch=B)
+    bd = decompose_batch(mats)
+    props = bd.properties()
+    layout = plan_.system.layout
+    for i in range(B):
+        row = out[i]
+        if "dims" in outs:
+            row.update(t=bd.t, q=bd.q, h=int(bd.h[i]), e=int(bd.e[i]), p=int(bd.p[i]))
+        if "properties" in outs:
+            row.update({k: bool(v[i]) for k, v in props.items()})
+        if "t_p" in outs:
+            row.update({f"t_p.{e['contact']}.{e['component']}": float(bd.t_p[i, j]) for j, e in enumerate(layout)})
+        if "quality" in outs:
+            s = bd.sigma_G[i]
+            row.update(sigma_min_G=float(s[-1]) if s.size else 0.0,
+                       isotropy_G=float(s[-1] / s[0]) if s.size and s[0] > 0 else 0.0)
+
+
+def _one_at_a_time(plan_: Plan, row: dict, settings_row: dict) -> None:
+    """The outputs that need a whole system per point: Ferrari–Canny ε and the §6 optimum."""
+    from .optimize import contact_operators, ferrari_canny, optimize
+
+    outs = plan_.sweep.outputs
+    if "quality" not in outs and "optimal" not in outs:
+        return
+    system = load_model(apply_point(plan_.base_model, plan_.sweep, settings_row))
+    dec = decompose(system)
+    if "quality" in outs:
+        row["ferrari_canny_epsilon"] = float(ferrari_canny(system, contact_operators(system))[0])
+    if "optimal" in outs:
+        o = plan_.sweep.optimize
+        res = optimize(system, dec, objective=o.objective, cone=o.cone, facets=o.facets, f_min=o.f_min)
+        margin = res.quality.get("friction_margin")
+        row.update(feasible=bool(res.feasible), cost=float(res.cost),
+                   friction_margin=float("nan") if margin is None else float(margin))
+
+
+def evaluate(plan_: Plan, start: int = 0, stop: Optional[int] = None, batched: bool = True) -> list[dict]:
+    """The table rows of points ``start`` to ``stop``: ``point``, the settings, the outputs, ``error``.
+
+    ``batched`` builds and decomposes the whole range at once (:mod:`server.engine.batch`);
+    otherwise every point is loaded and decomposed on its own (the reference path, and the
+    fallback for a range that contains a failing point).  A point whose system cannot be
+    decomposed gets empty outputs and its message in ``error``.
+    """
+    stop = plan_.n_points if stop is None else min(stop, plan_.n_points)
+    settings = plan_.settings(start, stop)
+    B = max(stop - start, 0)
+    names = output_columns(plan_)
+    rows = []
+    for i in range(B):
+        row: dict[str, Any] = {"point": start + i}
+        row.update({k: float(v[i]) for k, v in settings.items()})
+        row.update({k: None for k in names})
+        row["error"] = ""
+        rows.append(row)
+    if B == 0:
+        return rows
+    if batched:
+        try:
+            _batch_rows(plan_, settings, B, rows)
+        except (PhysicsError, ModelError, np.linalg.LinAlgError):
+            return [evaluate(plan_, start + i, start + i + 1, batched=False)[0] for i in range(B)]
+    for i, row in enumerate(rows):
+        srow = {k: v[i] for k, v in settings.items()}
+        try:
+            if not batched:
+                _scalar_rows(plan_, row, srow)
+            _one_at_a_time(plan_, row, srow)
+        except (PhysicsError, ModelError) as exc:
+            for k in names:
+                row[k] = None
+            row["error"] = str(exc) if isinstance(exc, PhysicsError) else "; ".join(
+                f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors)
+    return rows
+
+
+def _scalar_rows(plan_: Plan, row: dict, settings_row: dict) -> None:
+    """The batched outputs, computed one point at a time (load_model + decompose)."""
+    outs = plan_.sweep.outputs
+    system = load_model(apply_point(plan_.base_model, plan_.sweep, settings_row))
+    dec = decompose(system)
+    if "dims" in outs:
+        row.update(dec.dims)
+    if "properties" in outs:
+        row.update(dec.properties)
+    if "t_p" in outs:
+        row.update({f"t_p.{e['contact']}.{e['component']}": float(v) for e, v in zip(system.layout, dec.t_p)})
+    if "quality" in outs:
+        s = np.linalg.svd(dec.G, compute_uv=False)
+        row.update(sigma_min_G=float(s[-1]) if s.size else 0.0,
+                   isotropy_G=float(s[-1] / s[0]) if s.size and s[0] > 0 else 0.0)
+
+
+def chunks(n_points: int, size: int) -> list[tuple[int, int]]:
+    """``(start, stop)`` ranges of at most ``size`` points covering ``0 .. n_points``."""
+    size = max(int(size), 1)
+    return [(a, min(a + size, n_points)) for a in range(0, n_points, size)]
+
+
+__all__: Sequence[str] = ("Sweep", "parse_sweep", "plan", "Plan", "evaluate", "apply_point", "output_columns",
+                          "surface_samples", "chunks", "MAX_POINTS", "OUTPUTS")
