@@ -71,6 +71,22 @@ class SweepTable:
     def column(self, name: str) -> list:
         return [r.get(name) for r in self.rows]
 
+    @property
+    def base_model(self) -> dict:
+        return self.sweep["base"]["model"]
+
+    @property
+    def spec(self):
+        """The sweep as a validated :class:`~server.engine.sweep.Sweep` (its base the resolved model)."""
+        return parse_sweep(dict(self.sweep, base={"model": self.base_model}))
+
+    def model_of(self, row: Union[int, dict]) -> dict:
+        """The model of one point (a row, or its index in ``rows``): the grasp to load."""
+        from .engine.sweep import apply_point
+
+        r = self.rows[row] if isinstance(row, int) else row
+        return apply_point(self.base_model, self.spec, r)
+
     # ------------------------------------------------------------------ files
     def write(self, path: Union[str, Path]) -> Path:
         """Parquet for ``.parquet`` (CSV next to it, ``.csv``, when pyarrow is missing), else CSV."""
