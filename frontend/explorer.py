@@ -28,6 +28,7 @@ from server.presets import DEFAULT_MODEL, preset_ids
 from .geometry import (friction_cone, link_frames, pick_surface, quaternion_matrix, rotation_vector, shape_mesh,
                        wxyz)
 from .session import Session, contact_wrench
+from .sweep_view import SweepView
 
 COLORS = {
     "t": (220, 40, 40), "t_p": (40, 90, 220), "E": (20, 160, 60), "P": (200, 120, 0),
@@ -146,7 +147,7 @@ class Explorer:
 
 
 class UploadGuard:
-    """Refuse model uploads larger than ``max_bytes`` before their bytes are buffered.
+    """Refuse uploads (model JSON, sweep tables) larger than ``max_bytes`` before their bytes are buffered.
 
     Viser assembles an upload from a ``FileTransferStartUpload`` message (declaring
     its size) and ``FileTransferPart`` messages, with no size limit of its own.
@@ -190,7 +191,7 @@ class UploadGuard:
             if size > self.max_bytes or size < 0 or int(message.part_count) > max(size, 1) or busy:
                 if client_id is not None:  # the server's own interface sees every start too: tell once
                     self.on_refuse(cid, f"upload {message.filename!r} refused: {size} bytes, more than the "
-                                        f"{self.max_bytes} bytes a model file may have" if not busy else
+                                        f"{self.max_bytes} bytes an uploaded file may have" if not busy else
                                    "upload refused: too many unfinished uploads from this tab")
                 return
             if client_id is not None:
@@ -251,6 +252,7 @@ class Tab:
         self._displaced = False  # the mechanism is drawn at a transient's sample, not at rest
         self._error_kind: Optional[str] = None  # what the message shown is about: "edit" or "callback"
         self._building_panel = False
+        self.sweep_view: Optional[SweepView] = None
         self._build_panel()
         self.redraw(full=True, camera=True, rebuild_sliders=True)
 
@@ -405,6 +407,8 @@ class Tab:
                 self.upload.on_upload(self._guarded(lambda _: self._upload()))
                 self.download = gui.add_button("Download model JSON")
                 self.download.on_click(self._guarded(lambda _: self._download()))
+        with tabs.add_tab("Sweep"):
+            self.sweep_view = SweepView(self)
 
     # ------------------------------------------------------------- handlers
     def _do(self, action, camera: bool = False) -> None:
@@ -444,9 +448,11 @@ class Tab:
             self._redraw_forces()
 
     def _load_preset(self, pid: str) -> None:
+        if self._building_panel:  # the panel showing the session's preset (after an undo, a sweep's base)
+            return
         if pid not in preset_ids():
             raise InputError(f"Preset: no preset named {pid!r}")
-        self._do(lambda: self.session.load_preset(pid), camera=True)
+        self._load_new_model(lambda: self.session.load_preset(pid))
 
     def _upload(self) -> None:
         f = self.upload.value
@@ -458,7 +464,16 @@ class Tab:
         if not isinstance(model, dict):
             self._show_error(f"{f.name}: a model must be a JSON object")
             return
-        self._do(lambda: self.session.load_model_dict(model), camera=True)
+        self._load_new_model(lambda: self.session.load_model_dict(model))
+
+    def _load_new_model(self, action) -> None:
+        """A preset or an uploaded model: loaded like an edit; if it loads, the sweep (Sweep tab),
+        whose points belong to the sweep's model, is unloaded."""
+        with self.lock:
+            before = self.session.model
+            self._do(action, camera=True)
+            if self.session.model is not before:
+                self.sweep_view.clear()
 
     def _download(self) -> None:
         name = (self.session.preset or self.session.model.get("name") or "model").replace(" ", "_")
@@ -592,6 +607,8 @@ class Tab:
             if full:
                 self._refresh_panel(rebuild_sliders)
                 self._draw_static(camera)
+                if self.sweep_view is not None:  # the scene was reset: the sweep's points again
+                    self.sweep_view.draw_scene()
             self._redraw_forces()
 
     def _refresh_panel(self, rebuild_sliders: bool) -> None:
