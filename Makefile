@@ -32,6 +32,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_explorer.py
 	$(BIN)/python bench/bench_optimize.py
 	$(BIN)/python bench/bench_dynamics.py
+	$(BIN)/python bench/bench_sweep.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache

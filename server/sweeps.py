@@ -194,7 +194,7 @@ def run_sweep(sweep: dict, *, scheduler: Optional[str] = None, workers: int = 2,
             cluster = None
             if scheduler is None:
                 cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                                       dashboard_address=None, silence_logs=40)
+                                       dashboard_address=":0", silence_logs=40)
                 client = Client(cluster)
             else:
                 client = Client(scheduler)

@@ -32,7 +32,7 @@ from pydantic import Field, model_validator
 from .batch import batch_matrices, decompose_batch
 from .decomposition import decompose
 from .errors import ModelError, PhysicsError
-from .model import Finite, Name, Vec3, _Strict
+from .model import MAX_MAGNITUDE, MIN_POSITIVE, Finite, Name, Vec3, _Strict
 from .system import System, load_model
 
 #: Most points one sweep may have (rows of its table).
@@ -278,9 +278,16 @@ def surface_samples(obj: dict, n: int, planar: bool, rng: Optional[np.random.Gen
             pts.append(p), nrm.append(np.tile(-sgn * axis, (m, 1)))
         return c + np.vstack(pts), np.vstack(nrm)
     if kind == "convex_hull":
-        from scipy.spatial import ConvexHull
+        from scipy.spatial import ConvexHull, QhullError
 
-        hull = ConvexHull(np.asarray(shape["points"], float))
+        pts = np.asarray(shape["points"], float)
+        if np.linalg.matrix_rank(pts - pts.mean(0), tol=1e-9 * max(float(np.abs(pts).max()), 1e-300)) < 3:
+            raise ModelError.single(("object", "shape", "points"), "the convex hull is flat (its points are "
+                                                                    "coplanar): it has no surface to sweep over")
+        try:
+            hull = ConvexHull(pts)
+        except QhullError as exc:
+            raise ModelError.single(("object", "shape", "points"), f"no convex hull: {str(exc).splitlines()[0]}") from None
         tri = hull.points[hull.simplices]
         areas = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
         gen = rng if rng is not None else np.random.default_rng(0)  # stratified by area, seeded
@@ -364,22 +371,34 @@ def _parameter_columns(k: int, p, model: dict, system: System, n: int, rng) -> d
             if name not in known:
                 raise ModelError.single(loc + ("joints",), f"no joint named {name!r}")
         v = _values(p, n, rng)
-        if np.any(v <= 0):
-            raise ModelError.single(loc, "joint stiffnesses must be positive")
+        if np.any(v < MIN_POSITIVE) or np.any(v > MAX_MAGNITUDE):
+            raise ModelError.single(loc, f"joint stiffnesses must be positive, between {MIN_POSITIVE:g} and {MAX_MAGNITUDE:g} "
+                                         "(as in a model)")
         return {f"stiffness.{'+'.join(p.joints)}": v}
     if p.kind == "friction":
         for name in p.contacts or []:
             if name not in names:
                 raise ModelError.single(loc + ("contacts",), f"no contact named {name!r}")
         v = _values(p, n, rng)
-        if np.any(v < 0):
-            raise ModelError.single(loc, "friction coefficients must be >= 0")
+        if np.any(v < 0) or np.any(v > MAX_MAGNITUDE):
+            raise ModelError.single(loc, f"friction coefficients must be >= 0 (and at most {MAX_MAGNITUDE:g})")
         return {f"friction.{'+'.join(p.contacts) if p.contacts else 'all'}": v}
     comps = PLANAR_COMPONENTS if model.get("planar") else WRENCH_COMPONENTS
     if p.component not in comps:
         raise ModelError.single(loc + ("component",), f"a {'planar ' if model.get('planar') else ''}model's "
                                                       f"load has components {', '.join(comps)}")
     return {f"load.{p.component}": _values(p, n, rng)}
+
+
+def _distinct_columns(per: list[dict]) -> None:
+    """Two parameters must not set the same thing (the second would silently override the first)."""
+    seen: dict[str, int] = {}
+    for k, cols in enumerate(per):
+        for name in cols:
+            if name in seen:
+                raise ModelError.single(("parameters", k), f"sets {name!r}, as parameter {seen[name]} does: "
+                                                           "give each quantity one parameter")
+            seen[name] = k
 
 
 def plan(sweep: Union[dict, Sweep], base_model: dict) -> Plan:
@@ -393,11 +412,26 @@ def plan(sweep: Union[dict, Sweep], base_model: dict) -> Plan:
     touched = [p.contact for p in sweep.parameters if p.kind in ("contact_path", "contact_surface")]
     if len(set(touched)) != len(touched):
         raise ModelError.single(("parameters",), "a contact can be placed by one parameter only")
+    joints_seen: set[str] = set()
+    friction_seen: set[str] = set()
+    all_friction = {c["name"] for c in base_model.get("contacts") or [] if c.get("model") != "frictionless"}
+    for k, p in enumerate(sweep.parameters):
+        if p.kind == "joint_stiffness":
+            if joints_seen & set(p.joints):
+                raise ModelError.single(("parameters", k, "joints"), "a joint's stiffness can be set by one parameter only")
+            joints_seen |= set(p.joints)
+        elif p.kind == "friction":
+            mine = set(p.contacts) if p.contacts else all_friction
+            if friction_seen & mine:
+                raise ModelError.single(("parameters", k, "contacts"), "a contact's friction can be set by one "
+                                                                        "parameter only")
+            friction_seen |= mine
     if samp.method == "grid":
         per = []
         for k, p in enumerate(sweep.parameters):
             n = len(p.values) if getattr(p, "values", None) is not None else samp.points
             per.append(_parameter_columns(k, p, base_model, system, n, None))
+        _distinct_columns(per)
         sizes = [len(next(iter(c.values()))) for c in per]
         total = math.prod(sizes)
         if total > MAX_POINTS:
@@ -407,9 +441,9 @@ def plan(sweep: Union[dict, Sweep], base_model: dict) -> Plan:
     else:
         rng = np.random.default_rng(samp.seed)
         total = samp.samples
-        columns = {}
-        for k, p in enumerate(sweep.parameters):
-            columns.update(_parameter_columns(k, p, base_model, system, total, rng))
+        per = [_parameter_columns(k, p, base_model, system, total, rng) for k, p in enumerate(sweep.parameters)]
+        _distinct_columns(per)
+        columns = {name: col for cols in per for name, col in cols.items()}
     return Plan(sweep=sweep, base_model=base_model, system=system, columns=columns, n_points=total)
 
 
@@ -508,15 +542,19 @@ def _batch_rows(plan_: Plan, settings: dict[str, np.ndarray], B: int, out: list[
                        isotropy_G=float(s[-1] / s[0]) if s.size and s[0] > 0 else 0.0)
 
 
-def _one_at_a_time(plan_: Plan, row: dict, settings_row: dict) -> None:
-    """The outputs that need a whole system per point: Ferrari–Canny ε and the §6 optimum."""
+def _one_at_a_time(plan_: Plan, row: dict, settings_row: dict, built=None) -> None:
+    """The outputs that need a whole system per point: Ferrari–Canny ε and the §6 optimum
+    (``built``: the point's (system, decomposition) if already made)."""
     from .optimize import contact_operators, ferrari_canny, optimize
 
     outs = plan_.sweep.outputs
     if "quality" not in outs and "optimal" not in outs:
         return
-    system = load_model(apply_point(plan_.base_model, plan_.sweep, settings_row))
-    dec = decompose(system)
+    if built is None:
+        system = load_model(apply_point(plan_.base_model, plan_.sweep, settings_row))
+        dec = decompose(system)
+    else:
+        system, dec = built
     if "quality" in outs:
         row["ferrari_canny_epsilon"] = float(ferrari_canny(system, contact_operators(system))[0])
     if "optimal" in outs:
@@ -531,8 +569,10 @@ def evaluate(plan_: Plan, start: int = 0, stop: Optional[int] = None, batched: b
     """The table rows of points ``start`` to ``stop``: ``point``, the settings, the outputs, ``error``.
 
     ``batched`` builds and decomposes the whole range at once (:mod:`server.engine.batch`);
-    otherwise every point is loaded and decomposed on its own (the reference path, and the
-    fallback for a range that contains a failing point).  A point whose system cannot be
+    otherwise every point is loaded and decomposed on its own (the reference path).  When a
+    batch fails, each of its points is retried on its own through the batched path (so a
+    table does not depend on how the points were chunked) and a point that still fails goes
+    to the reference path, which names the problem.  A point whose system cannot be
     decomposed gets empty outputs and its message in ``error``.
     """
     stop = plan_.n_points if stop is None else min(stop, plan_.n_points)
@@ -552,13 +592,12 @@ def evaluate(plan_: Plan, start: int = 0, stop: Optional[int] = None, batched: b
         try:
             _batch_rows(plan_, settings, B, rows)
         except (PhysicsError, ModelError, np.linalg.LinAlgError):
-            return [evaluate(plan_, start + i, start + i + 1, batched=False)[0] for i in range(B)]
+            return [evaluate(plan_, start + i, start + i + 1, batched=B > 1)[0] for i in range(B)]
     for i, row in enumerate(rows):
         srow = {k: v[i] for k, v in settings.items()}
         try:
-            if not batched:
-                _scalar_rows(plan_, row, srow)
-            _one_at_a_time(plan_, row, srow)
+            built = _scalar_rows(plan_, row, srow) if not batched else None
+            _one_at_a_time(plan_, row, srow, built)
         except (PhysicsError, ModelError) as exc:
             for k in names:
                 row[k] = None
@@ -567,8 +606,9 @@ def evaluate(plan_: Plan, start: int = 0, stop: Optional[int] = None, batched: b
     return rows
 
 
-def _scalar_rows(plan_: Plan, row: dict, settings_row: dict) -> None:
-    """The batched outputs, computed one point at a time (load_model + decompose)."""
+def _scalar_rows(plan_: Plan, row: dict, settings_row: dict):
+    """The batched outputs, computed one point at a time (load_model + decompose); returns
+    the point's (system, decomposition)."""
     outs = plan_.sweep.outputs
     system = load_model(apply_point(plan_.base_model, plan_.sweep, settings_row))
     dec = decompose(system)
@@ -582,6 +622,7 @@ def _scalar_rows(plan_: Plan, row: dict, settings_row: dict) -> None:
         s = np.linalg.svd(dec.G, compute_uv=False)
         row.update(sigma_min_G=float(s[-1]) if s.size else 0.0,
                    isotropy_G=float(s[-1] / s[0]) if s.size and s[0] > 0 else 0.0)
+    return system, dec
 
 
 def chunks(n_points: int, size: int) -> list[tuple[int, int]]:
