@@ -33,6 +33,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_optimize.py
 	$(BIN)/python bench/bench_dynamics.py
 	$(BIN)/python bench/bench_sweep.py
+	$(BIN)/python bench/bench_classroom.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache

@@ -44,6 +44,37 @@ TRANSIENT_FRAMES = 90
 #: Animation frames drawn at once across all tabs (the machine's cores): a frame that cannot get a
 #: slot in time is skipped, so many animating tabs slow each other's frame rate, never the edits.
 FRAME_SLOTS = threading.BoundedSemaphore(max(2, os.cpu_count() or 2))
+
+
+class FrameBudget:
+    """A token bucket shared by every animation: at most ``rate`` frames a second are drawn in all.
+
+    One animating tab gets its full frame rate; thirty share the budget (a couple of frames a
+    second each), so animations never take more than a bounded part of the process — the rest
+    stays for edits and the REST API.
+    """
+
+    def __init__(self, rate: float, burst: float) -> None:
+        self.rate, self.burst = float(rate), float(burst)
+        self.tokens, self.last = float(burst), time.monotonic()
+        self.lock = threading.Lock()
+        self.drawn = self.skipped = 0
+
+    def take(self) -> bool:
+        with self.lock:
+            now = time.monotonic()
+            self.tokens = min(self.burst, self.tokens + (now - self.last) * self.rate)
+            self.last = now
+            if self.tokens >= 1.0:
+                self.tokens -= 1.0
+                self.drawn += 1
+                return True
+            self.skipped += 1
+            return False
+
+
+#: Frames per second drawn across all tabs (a frame costs 5-10 ms of one core: about 40 % of one).
+FRAME_BUDGET = FrameBudget(rate=48.0, burst=6.0)
 #: Largest magnitude accepted from a panel number (the model schema's bound).
 MAX_MAGNITUDE = 1e12
 PALETTE = ("#dc2828", "#285adc", "#14a03c", "#c87800", "#9628be", "#00a0b4", "#787878", "#e6409b", "#6e8c00",
@@ -932,9 +963,10 @@ class Tab:
     def _start_animation(self, duration: float, frame, done=None) -> None:
         """Run ``frame(phase)``, phase from 0 to 1 over ``duration`` seconds of wall time, in a thread.
 
-        Frames follow the clock (a late frame is skipped, the last one is always drawn), and each
-        takes one of the server-wide FRAME_SLOTS, so many animating tabs lower each other's frame
-        rate instead of stalling the server; the animation stops when the tab closes.
+        Frames follow the clock (a late frame is skipped, the last one is always drawn); each takes
+        a token of the server-wide FRAME_BUDGET (frames per second in all) and one of the
+        FRAME_SLOTS (frames drawn at once), so many animating tabs lower each other's frame rate
+        instead of stalling the server; the animation stops when the tab closes.
         """
         def run() -> None:
             start = time.monotonic()
@@ -942,7 +974,7 @@ class Tab:
                 while not self.closed:
                     phase = min((time.monotonic() - start) / duration, 1.0)
                     last = phase >= 1.0
-                    if FRAME_SLOTS.acquire(timeout=None if last else FRAME_DT):
+                    if (last or FRAME_BUDGET.take()) and FRAME_SLOTS.acquire(timeout=None if last else FRAME_DT):
                         try:
                             with self.lock, self.client.atomic():
                                 if not self.closed:

@@ -31,6 +31,9 @@ class Sessions(BaseModel):
     open: int
     max: int
     refused: int
+    #: Animation frames drawn and skipped (over the frame budget) since the server started.
+    frames_drawn: int
+    frames_skipped: int
 
 
 def build_app(settings: ApiSettings = ApiSettings(), explorer: bool = True,
@@ -50,7 +53,10 @@ def build_app(settings: ApiSettings = ApiSettings(), explorer: bool = True,
         def sessions() -> Sessions:
             """How many explorer sessions (browser tabs) are open, the most served at once, and how many
             tabs were turned away because the server was full."""
-            return Sessions(open=exp.sessions, max=exp.settings.max_sessions, refused=exp.refused)
+            from frontend.explorer import FRAME_BUDGET
+
+            return Sessions(open=exp.sessions, max=exp.settings.max_sessions, refused=exp.refused,
+                            frames_drawn=FRAME_BUDGET.drawn, frames_skipped=FRAME_BUDGET.skipped)
     else:
         @app.get("/", include_in_schema=False)
         def index() -> RedirectResponse:

@@ -53,7 +53,8 @@ def test_a_full_server_turns_a_tab_away_and_takes_it_after_one_closes(browser, s
     exp = app.state.explorer
     assert wait_for(lambda: exp.sessions == 0, 10)
     pages = [open_tab(browser, srv.url) for _ in range(MAX_SESSIONS)]
-    assert sessions(srv) == {"open": MAX_SESSIONS, "max": MAX_SESSIONS, "refused": exp.refused}
+    info = sessions(srv)
+    assert (info["open"], info["max"], info["refused"]) == (MAX_SESSIONS, MAX_SESSIONS, exp.refused)
     refused = exp.refused
     extra = browser.new_page(viewport={"width": 1400, "height": 900})
     extra.goto(srv.url)
