@@ -84,6 +84,15 @@ def wait_for(predicate, timeout=15.0):
     return False
 
 
+def open_on_preset(browser, app, srv, pid: str):
+    """A new tab showing preset ``pid``: (page, its server-side Tab)."""
+    page = open_tab(browser, srv.url)
+    tab = tab_of(app)
+    choose(page, "Preset", pid)
+    page.get_by_text(dims_text(pid)).first.wait_for(timeout=15_000)
+    return page, tab
+
+
 def test_every_preset_shows_its_dims(browser, app_server):
     app, srv = app_server
     page = open_tab(browser, srv.url)
@@ -259,11 +268,8 @@ def test_optimise_sets_the_sliders_and_compares_with_ker_G(browser, app_server):
     from server.engine.optimize import optimize
 
     app, srv = app_server
-    page = open_tab(browser, srv.url)
-    tab = tab_of(app)
     pid = "kerr_roth_7_5"
-    choose(page, "Preset", pid)
-    page.get_by_text(dims_text(pid)).first.wait_for(timeout=15_000)
+    page, tab = open_on_preset(browser, app, srv, pid)
     page.get_by_role("tab", name="Optimise").click()
     choose(page, "Objective", "max_margin")
     page.get_by_label("Compare with the optimum over ker G (A)").check()
@@ -288,11 +294,8 @@ def test_dynamics_tab_plays_a_transient_and_plots_it(browser, app_server):
     from frontend.session import Session
 
     app, srv = app_server
-    page = open_tab(browser, srv.url)
-    tab = tab_of(app)
     pid = "prattichizzo_1996_case_4"
-    choose(page, "Preset", pid)
-    page.get_by_text(dims_text(pid)).first.wait_for(timeout=15_000)
+    page, tab = open_on_preset(browser, app, srv, pid)
     box = row_input(page, "y1 (")
     box.fill("-0.1")
     box.press("Enter")
