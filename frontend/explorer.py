@@ -23,11 +23,12 @@ from typing import Optional
 import numpy as np
 import viser
 
+from server.engine.linalg import matrix_norm, numerical_rank, same_span
 from server.presets import DEFAULT_MODEL, preset_ids
 
 from .geometry import (friction_cone, link_frames, pick_surface, quaternion_matrix, rotation_vector, shape_mesh,
                        wxyz)
-from .session import Session, contact_wrench
+from .session import Session, contact_wrench, error_text
 from .sweep_view import SweepView
 
 COLORS = {
@@ -927,7 +928,7 @@ class Tab:
         try:
             dyn = s.dynamics()
         except (ModelError, PhysicsError) as exc:
-            msg = "; ".join(e["msg"] for e in exc.errors) if isinstance(exc, ModelError) else str(exc)
+            msg = error_text(exc)
             self.dyn_md.content = f"**The dynamics cannot be built:** {msg}"
             return
         self.dyn_md.content = dynamics_markdown(s, dyn)
@@ -1024,7 +1025,7 @@ class Tab:
                 run = s.transient(horizon=horizon, samples=samples,
                                   set_points=kind != "wrench Δw", wrench_step=dw if kind != "joint set-points Δq(y)" else None)
             except (ModelError, PhysicsError) as exc:
-                msg = "; ".join(e["msg"] for e in exc.errors) if isinstance(exc, ModelError) else str(exc)
+                msg = error_text(exc)
                 self.tr_md.content = f"**No transient:** {msg}"
                 return
             self.run = run
@@ -1198,7 +1199,8 @@ def dynamics_markdown(s: Session, dyn) -> str:
     d = s.system.G.shape[0]
     g, r, c = rb.Gamma.shape[1], rb.Gamma_r.shape[1], rb.Gamma_uc.shape[1]
     e, q = rp.F_hr.shape[1], s.dims["q"]
-    rank_uc = int(np.linalg.matrix_rank(rb.Gamma_uc)) if rb.Gamma_uc.size else 0
+    # [Γ_qc; Γ_uc] is orthonormal: Γ_uc's rank is decided against that basis's norm.
+    rank_uc = numerical_rank(rb.Gamma_uc, matrix_norm(np.vstack([rb.Gamma_qc, rb.Gamma_uc])))
     count = rp.checks["count"]
     closed = st["eigenvalues_closed"]
     slow = float(-closed.real.max()) if closed.size else float("nan")
@@ -1216,7 +1218,7 @@ def dynamics_markdown(s: Session, dyn) -> str:
         f"{'marginal' if st['open_loop_marginal'] else 'unstable'}. Lemma 1: G of full row rank "
         f"{_check(lemma['G_full_row_rank'])}, R_q ≻ 0 {_check(lemma['Rq_positive_definite'])}, R_q̇ ≻ 0 "
         f"{_check(lemma['Rqd_positive_definite'])}.",
-        f"F_hr = range Z_t,τ(0) (eq. 2) is the quasi-static E: {_check(_same_span(rp.F_hr, s.decomposition.E))}. "
+        f"F_hr = range Z_t,τ(0) (eq. 2) is the quasi-static E: {_check(same_span(rp.F_hr, s.decomposition.E))}. "
         f"Model: M_h {_diag_text(dm.M[:q, :q])}, object mass {dm.M[q, q]:.3g}, contact damping B, servo R_q "
         f"{_diag_text(dm.Rq)}, R_q̇ {_diag_text(dm.Rqd)} (the model's *dynamics* field, or its defaults).",
     ]
@@ -1230,14 +1232,6 @@ def _diag_text(m: np.ndarray) -> str:
         v = np.diag(m)
         return f"= {v[0]:.3g} I" if np.allclose(v, v[0]) else f"= diag({_fmt(v)})"
     return "(full matrix)"
-
-
-def _same_span(a: np.ndarray, b: np.ndarray) -> bool:
-    from server.engine import principal_angles
-
-    if a.shape[1] != b.shape[1]:
-        return False
-    return a.shape[1] == 0 or float(np.max(principal_angles(a, b))) < 1e-6
 
 
 def _wrench(session: Session, vec: np.ndarray, contact: str, normal: np.ndarray):

@@ -20,6 +20,7 @@ from server.engine.dynamics import (DynamicModel, Reproducible, RigidBodyMotions
                                     reproducible, rigid_body_motions, settling_horizon, stability, step_response)
 from server.engine.optimize import contact_operators, friction_margins
 from server.engine.errors import format_loc
+from server.engine.system import PLANAR_ROWS
 from server.engine.model import CONTACT_MODELS
 from server.presets import DEFAULT_MODEL, preset_ids, preset_path
 
@@ -30,7 +31,8 @@ DEFAULT_COMPLIANCE = {"force": 0.05, "torque": 0.01}
 DEFAULT_FRICTION = 0.5
 
 
-def _error_text(exc: Exception) -> str:
+def error_text(exc: Exception) -> str:
+    """An engine error as one line for the panel: each problem with its field."""
     if isinstance(exc, ModelError):
         return "; ".join(f"{format_loc(e['loc'])}: {e['msg']}" for e in exc.errors)
     return str(exc)
@@ -131,7 +133,7 @@ class Session:
         try:
             dec = decompose(load_model(model))
         except (ModelError, PhysicsError) as exc:
-            self.error = _error_text(exc)
+            self.error = error_text(exc)
             return False
         if dec.system.geometry is None:
             self.error = ("the explorer draws models with geometry (contacts, joints); this one gives raw "
@@ -195,7 +197,7 @@ class Session:
     def wrench_coordinates(self, force, moment) -> np.ndarray:
         """The model's wrench coordinates of a 3-D force and moment (planar: fx, fy, mz)."""
         w = np.concatenate([np.asarray(force, float), np.asarray(moment, float)])
-        return w[[0, 1, 5]] if self.planar else w
+        return w[PLANAR_ROWS] if self.planar else w
 
     @staticmethod
     def spatial(v) -> np.ndarray:

@@ -41,7 +41,7 @@ def build_app(settings: ApiSettings = ApiSettings(), explorer: bool = True,
     """The ASGI application ``grasp-explorer serve`` runs (``explorer=False``: the API alone)."""
     app = create_app(settings)
     if explorer:
-        from frontend.explorer import Explorer, ExplorerSettings
+        from frontend.explorer import FRAME_BUDGET, Explorer, ExplorerSettings
         from frontend.web import mount_explorer
 
         exp = Explorer(explorer_settings or ExplorerSettings())
@@ -53,8 +53,6 @@ def build_app(settings: ApiSettings = ApiSettings(), explorer: bool = True,
         def sessions() -> Sessions:
             """How many explorer sessions (browser tabs) are open, the most served at once, and how many
             tabs were turned away because the server was full."""
-            from frontend.explorer import FRAME_BUDGET
-
             return Sessions(open=exp.sessions, max=exp.settings.max_sessions, refused=exp.refused,
                             frames_drawn=FRAME_BUDGET.drawn, frames_skipped=FRAME_BUDGET.skipped)
     else:

@@ -133,18 +133,17 @@ def test_the_explorer_viser_server_listens_on_loopback_only():
 
     exp = Explorer()
     try:
-        import socket
-
-        # Reachable on loopback ...
-        with socket.create_connection(("127.0.0.1", exp.port), timeout=5):
-            pass
-        # ... and bound to it (not to every interface): another local address of this machine is refused.
-        others = {info[4][0] for info in socket.getaddrinfo(socket.gethostname(), None, socket.AF_INET)}
-        others.discard("127.0.0.1")
-        others = {a for a in others if not a.startswith("127.")}
-        for addr in others:
-            with pytest.raises(OSError):
-                socket.create_connection((addr, exp.port), timeout=2).close()
+        # The kernel's table of listening TCP sockets: the explorer's port is bound to 127.0.0.1 only.
+        port = f"{exp.port:04X}"
+        bound = set()
+        for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+            with open(table, encoding="ascii") as f:
+                for line in f.readlines()[1:]:
+                    local, state = line.split()[1], line.split()[3]
+                    addr, p = local.rsplit(":", 1)
+                    if p == port and state == "0A":  # LISTEN
+                        bound.add(addr)
+        assert bound == {"0100007F"}, bound  # 127.0.0.1, little-endian hex; not 0.0.0.0 nor ::
     finally:
         exp.stop()
 

@@ -30,7 +30,7 @@ import numpy as np
 
 from .errors import PhysicsError
 from .linalg import DEFAULT_RTOL
-from .system import SINGULAR_COMPLIANCE_RTOL, System
+from .system import PLANAR_ROWS, SINGULAR_COMPLIANCE_RTOL, System, planar_keep
 
 
 def _skew(v: np.ndarray) -> np.ndarray:
@@ -41,20 +41,6 @@ def _skew(v: np.ndarray) -> np.ndarray:
     out[..., 1, 0], out[..., 1, 2] = z, -x
     out[..., 2, 0], out[..., 2, 1] = -y, x
     return out
-
-
-def _planar_keep(system: System) -> Optional[list[int]]:
-    """Rows of the 3-D layout a planar system keeps (None: a 3-D system)."""
-    if system.model is None or not system.model.planar:
-        return None
-    full = []
-    for kind in ("force", "torque"):
-        for c in system.model.contacts:
-            if kind == "force":
-                full += ["fn"] if c.model == "frictionless" else ["fx", "fy", "fz"]
-            else:
-                full += {"soft_finger": ["mn"], "complete": ["mx", "my", "mz"]}.get(c.model, [])
-    return [i for i, comp in enumerate(full) if comp in ("fx", "fy", "fn", "mz")]
 
 
 @dataclass
@@ -118,9 +104,9 @@ def batch_matrices(system: System, positions: Optional[np.ndarray] = None, norma
             torque_rows.append(td @ ang)
     G = np.concatenate(force_cols + torque_cols, axis=2)
     J = np.concatenate(force_rows + torque_rows, axis=1)
-    keep = _planar_keep(system)
-    if keep is not None:
-        G = G[:, [0, 1, 5]][:, :, keep]
+    if system.model.planar:
+        keep = planar_keep(geo.contact_models)
+        G = G[:, PLANAR_ROWS][:, :, keep]
         J = J[:, keep]
     if G.shape[1:] != system.G.shape or J.shape[1:] != system.J.shape:  # pragma: no cover - a layout bug
         raise AssertionError("batch layout differs from the base system's")

@@ -33,9 +33,9 @@ import scipy.linalg as sla
 
 from .decomposition import active_internal_forces_direct, decompose, grasp_matrix_right_inverse
 from .errors import ModelError, PhysicsError
-from .linalg import DEFAULT_RTOL, canonical_basis, matrix_norm, null_space, range_space
+from .linalg import DEFAULT_RTOL, canonical_basis, matrix_norm, null_space, numerical_rank, range_space
 from .response import _vector
-from .system import System, skew
+from .system import PLANAR_ROWS, System, skew
 
 #: Limits on what a transient may ask for.
 MAX_SAMPLES = 20_000
@@ -138,7 +138,7 @@ def dynamic_model(system: System, **overrides) -> DynamicModel:
     center = np.asarray(obj.center, float) if obj is not None else np.zeros(3)
     Mo = object_mass_matrix(float(mass), np.asarray(inertia, float), center)
     if d == 3:  # planar: (x, y, rotation about z)
-        Mo = Mo[np.ix_([0, 1, 5], [0, 1, 5])]
+        Mo = Mo[np.ix_(PLANAR_ROWS, PLANAR_ROWS)]
     M = sla.block_diag(_spd(Mh, "joint_inertia"), _spd(Mo, "object_inertia"))
     if system.Cs is not None:
         K = np.linalg.inv(system.Cs)  # the structural (contact) part of the quasi-static stiffness
@@ -186,7 +186,7 @@ def stability(dm: DynamicModel) -> dict:
     # eigenvalues of the open loop's Jordan blocks (rigid-body motions: ẍ = 0).
     eps = np.finfo(float).eps
     scale = max(float(np.linalg.norm(A_closed, 1)), float(np.linalg.norm(A_open, 1)), 1e-300)
-    g_rank = np.linalg.matrix_rank(dm.system.G)
+    g_rank = numerical_rank(dm.system.G, matrix_norm(dm.system.G))
     lemma = {
         "G_full_row_rank": bool(g_rank == dm.system.G.shape[0]),
         "Rq_positive_definite": bool(dm.q == 0 or np.linalg.eigvalsh(dm.Rq)[0] > 0),
@@ -264,14 +264,15 @@ def reproducible(dm: DynamicModel, rtol: float = DEFAULT_RTOL) -> Reproducible:
         blocks.append(rb.Gamma_r.T @ Cq)
     C = np.vstack(blocks) if blocks else np.zeros((0, 2 * n))
     A, B_in, _ = dm.matrices(closed_loop=True)
-    ZC0 = -C @ np.linalg.solve(A, B_in) if C.shape[0] and q else np.zeros((C.shape[0], q))
+    gain = np.linalg.solve(A, B_in) if C.shape[0] and q else np.zeros((A.shape[0], q))
+    ZC0 = -C @ gain
     count = rb.Gamma_uc.shape[1] + F_hr.shape[1] + rb.Gamma_r.shape[1]
-    rank = int(np.linalg.matrix_rank(ZC0)) if ZC0.size else 0
+    rank = numerical_rank(ZC0, matrix_norm(C) * matrix_norm(gain), rtol)  # scale: the factors of Z_C(0)
     checks = {
         "count": {"Gamma_uc": rb.Gamma_uc.shape[1], "E": F_hr.shape[1], "Gamma_r": rb.Gamma_r.shape[1],
                   "q": q, "holds": count == q},
         "Z_C0_full_row_rank": bool(rank == C.shape[0] and count == q),
-        "ker_GT_zero": bool(np.linalg.matrix_rank(G) == d),
+        "ker_GT_zero": bool(numerical_rank(G, matrix_norm(G), rtol) == d),
     }
     return Reproducible(K_bar=Kbar, F_hr=F_hr, U_r=U_r, C=C, checks=checks)
 

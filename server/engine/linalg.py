@@ -152,10 +152,19 @@ def principal_angles(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.sort(sla.subspace_angles(a, b))
 
 
+def numerical_rank(m: np.ndarray, scale: float, rtol: float = DEFAULT_RTOL) -> int:
+    """Number of singular values of ``m`` above ``rtol * scale`` (``scale``: the norm of what produced ``m``)."""
+    if m.size == 0 or scale == 0.0:
+        return 0
+    return int(np.count_nonzero(np.linalg.svd(m, compute_uv=False) > rtol * scale))
+
+
 def same_span(a: np.ndarray, b: np.ndarray, atol: float = 1e-6) -> bool:
-    """True when ``a`` and ``b`` span the same subspace (all principal angles below ``atol``)."""
-    ra = np.linalg.matrix_rank(a) if a.size else 0
-    rb = np.linalg.matrix_rank(b) if b.size else 0
+    """True when ``a`` and ``b`` span the same subspace (all principal angles below ``atol``).
+
+    Ranks are decided against each basis's own norm (the bases are the inputs, not products)."""
+    ra = numerical_rank(a, matrix_norm(a))
+    rb = numerical_rank(b, matrix_norm(b))
     if ra != rb:
         return False
     if ra == 0:

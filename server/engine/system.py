@@ -117,6 +117,27 @@ _FORCE_LABELS = {1: ["fn"], 3: ["fx", "fy", "fz"]}
 _TORQUE_LABELS = {0: [], 1: ["mn"], 3: ["mx", "my", "mz"]}
 
 
+#: The components a planar model keeps of the 3-D layout, and the object rows (fx, fy, mz) of G.
+PLANAR_COMPONENTS = ("fx", "fy", "fn", "mz")
+PLANAR_ROWS = [0, 1, 5]
+
+
+def component_labels(models: list[str]) -> list[str]:
+    """The component of every entry of t, in the paper's order (forces of all contacts, then torques)."""
+    z = np.array([0.0, 0.0, 1.0])  # the labels do not depend on the normal
+    out: list[str] = []
+    for kind in ("force", "torque"):
+        for m in models:
+            fdirs, tdirs = _contact_directions(m, z)
+            out += _FORCE_LABELS[len(fdirs)] if kind == "force" else _TORQUE_LABELS[len(tdirs)]
+    return out
+
+
+def planar_keep(models: list[str]) -> list[int]:
+    """Entries of the 3-D t that a planar model keeps (in-plane forces, torques about z)."""
+    return [i for i, c in enumerate(component_labels(models)) if c in PLANAR_COMPONENTS]
+
+
 def grasp_matrix(positions: np.ndarray, normals: np.ndarray, models: list[str]) -> np.ndarray:
     """Grasp matrix ``G = G~ H^T`` (eq. 4, 9): ``w = -G t``, moments about the base origin.
 
@@ -408,8 +429,8 @@ def _from_geometry(model: Model, limits: Limits) -> System:
     if model.planar:
         # The plane's part of the 3-D model: object rows (fx, fy, mz), in-plane force components,
         # torques about z.
-        keep = [i for i, e in enumerate(layout) if e["component"] in ("fx", "fy", "fn", "mz")]
-        G = G[[0, 1, 5]][:, keep]
+        keep = planar_keep(models)
+        G = G[PLANAR_ROWS][:, keep]
         J = J[keep]
         layout = [layout[i] for i in keep]
         cs_diag = [cs_diag[i] for i in keep]
