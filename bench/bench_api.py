@@ -35,8 +35,8 @@ import httpx  # noqa: E402
 import numpy as np  # noqa: E402
 import orjson  # noqa: E402
 
-from server.api.schemas import DecomposeRequest  # noqa: E402
-from server.engine import decompose, load_model  # noqa: E402
+from grasp_explorer.api.schemas import DecomposeRequest  # noqa: E402
+from grasp_explorer.engine import decompose, load_model  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 MODELS = sorted((ROOT / "models").glob("*.json"))
@@ -53,7 +53,7 @@ def free_port() -> int:
 
 def start_server(port: int) -> subprocess.Popen:
     proc = subprocess.Popen(
-        [sys.executable, "-m", "server.cli", "serve", "--port", str(port)], cwd=ROOT,
+        [sys.executable, "-m", "grasp_explorer.cli", "serve", "--port", str(port)], cwd=ROOT,
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env={**os.environ, "OPENBLAS_NUM_THREADS": "1"},
     )
     deadline = time.monotonic() + 30

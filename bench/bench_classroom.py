@@ -60,8 +60,8 @@ import numpy as np  # noqa: E402
 
 from bench_api import free_port, start_server  # noqa: E402
 from bench_decompose import environment  # noqa: E402
-from server.engine import decompose, load_model  # noqa: E402
-from server.presets import DEFAULT_MODEL, preset_path  # noqa: E402
+from grasp_explorer.engine import decompose, load_model  # noqa: E402
+from grasp_explorer.presets import DEFAULT_MODEL, preset_path  # noqa: E402
 from viser_wire import WireClient, close_all, rss_kib  # noqa: E402
 
 REST_CLIENTS = 32
@@ -199,7 +199,7 @@ class Animators:
     odd ones Play Δq/Δu, even ones Play transient, each clicked again once its duration has passed."""
 
     def __init__(self, clients: list[WireClient]) -> None:
-        from frontend.explorer import FRAME_DT, FRAMES, TRANSIENT_FRAMES
+        from grasp_explorer.frontend.explorer import FRAME_DT, FRAMES, TRANSIENT_FRAMES
 
         self.clients = clients
         self.stop = threading.Event()

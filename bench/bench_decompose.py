@@ -3,10 +3,10 @@
 Run as ``python bench/bench_decompose.py [--quick]``.  Everything is measured in
 one run, on one machine, and printed as one table:
 
-1. the wall time of :func:`server.engine.decompose` on every preset in
+1. the wall time of :func:`grasp_explorer.engine.decompose` on every preset in
    ``models/*.json`` (each model is loaded once; only ``decompose`` is timed);
 2. the same on seeded random systems of growing size
-   (:func:`server.engine.random_systems.random_model`, a few seeds per size);
+   (:func:`grasp_explorer.engine.random_systems.random_model`, a few seeds per size);
 3. the same systems solved by :func:`naive_decompose`, a direct transcription
    of Bicchi's formulas with generic numpy/scipy calls (``inv``,
    ``scipy.linalg.null_space``, ``scipy.linalg.orth``), the time ratio
@@ -53,9 +53,9 @@ import numpy as np  # noqa: E402
 import scipy  # noqa: E402
 import scipy.linalg as sla  # noqa: E402
 
-from server.engine import decompose, load_model  # noqa: E402
-from server.engine.random_systems import random_model  # noqa: E402
-from server.engine.system import System  # noqa: E402
+from grasp_explorer.engine import decompose, load_model  # noqa: E402
+from grasp_explorer.engine.random_systems import random_model  # noqa: E402
+from grasp_explorer.engine.system import System  # noqa: E402
 
 #: Preset models (every ``*.json`` there is benchmarked).
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"

@@ -22,8 +22,8 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_decompose import FULL, QUICK, environment, fmt_time, measure  # noqa: E402
 
-from server.engine import decompose, load_model  # noqa: E402
-from server.engine.dynamics import (  # noqa: E402
+from grasp_explorer.engine import decompose, load_model  # noqa: E402
+from grasp_explorer.engine.dynamics import (  # noqa: E402
     dynamic_model, reproducible, rigid_body_motions, stability, step_response,
 )
 

@@ -1,14 +1,14 @@
 """Server-side latency of the Viser explorer: from a user action to the updated scene.
 
 Run as ``python bench/bench_explorer.py [--quick] [--profile]``.  No browser is
-involved: a :class:`frontend.explorer.Tab` is built on a ``FakeClient`` whose
+involved: a :class:`grasp_explorer.frontend.explorer.Tab` is built on a ``FakeClient`` whose
 ``scene`` and ``gui`` are those of a real :class:`viser.ViserServer` with no
 client connected, so every handle, message and buffer push is the real one.
 What is timed is the Python callback a user action triggers, until all its
 messages are queued to viser (msgpack serialisation and the websocket send
 happen later, in viser's event-loop thread, and are *not* included).
 
-For every preset in ``models/*.json`` (via :func:`server.presets.preset_ids`):
+For every preset in ``models/*.json`` (via :func:`grasp_explorer.presets.preset_ids`):
 
 (a) ``slider``: a y-slider move, ``tab._slider_changed("y", 0, value)`` with
     varying values (skipped when ``e = 0``: the preset has no y-slider);
@@ -62,9 +62,9 @@ if str(ROOT) not in sys.path:
 import numpy as np  # noqa: E402
 import viser  # noqa: E402
 
-from frontend import explorer as X  # noqa: E402
-from server.engine import decompose, load_model  # noqa: E402
-from server.presets import DEFAULT_MODEL, preset_ids  # noqa: E402
+from grasp_explorer.frontend import explorer as X  # noqa: E402
+from grasp_explorer.engine import decompose, load_model  # noqa: E402
+from grasp_explorer.presets import DEFAULT_MODEL, preset_ids  # noqa: E402
 
 TARGET_MS = 30.0
 FULL_RUNS = {"slider": 200, "edit": 50, "load": 50, "decompose": 200}
@@ -75,7 +75,7 @@ TWO_TABS = "two tabs keep their own sessions"
 
 
 class FakeClient:
-    """What :class:`~frontend.explorer.Tab` uses of a ``viser.ClientHandle``, on the server's scene and gui."""
+    """What :class:`~grasp_explorer.frontend.explorer.Tab` uses of a ``viser.ClientHandle``, on the server's scene and gui."""
 
     def __init__(self, server: viser.ViserServer, client_id: int) -> None:
         self._server = server

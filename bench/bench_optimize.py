@@ -4,7 +4,7 @@ Run as ``python bench/bench_optimize.py [--quick] [--profile]``.  Everything is
 measured in one run, on one machine, and printed as one table:
 
 1. for every preset in ``models/*.json`` and for seeded random systems with
-   3, 5, 10, 20 and 30 contacts (:func:`server.engine.random_systems.random_model`
+   3, 5, 10, 20 and 30 contacts (:func:`grasp_explorer.engine.random_systems.random_model`
    with hard and soft fingers only, so that every contact has a friction cone,
    and ``n_joints = round(1.2 n_contacts)``; a few seeds per size), the wall time
    of the whole call ``optimize(system, dec, objective="torque", ...)`` and,
@@ -73,9 +73,9 @@ for _path in (ROOT, ROOT / "bench"):
 import numpy as np  # noqa: E402
 
 from bench_decompose import Budget, Stats, environment, fmt_time  # noqa: E402
-from server.engine import command, decompose, load_model  # noqa: E402
-from server.engine.decomposition import Decomposition  # noqa: E402
-from server.engine.optimize import (  # noqa: E402
+from grasp_explorer.engine import command, decompose, load_model  # noqa: E402
+from grasp_explorer.engine.decomposition import Decomposition  # noqa: E402
+from grasp_explorer.engine.optimize import (  # noqa: E402
     DEFAULT_SOLVER,
     OptimizationResult,
     _constraints,
@@ -85,8 +85,8 @@ from server.engine.optimize import (  # noqa: E402
     friction_margins,
     optimize,
 )
-from server.engine.random_systems import random_model  # noqa: E402
-from server.engine.system import System  # noqa: E402
+from grasp_explorer.engine.random_systems import random_model  # noqa: E402
+from grasp_explorer.engine.system import System  # noqa: E402
 
 MODELS_DIR = ROOT / "models"
 #: ``(n_contacts, n_joints)`` of the random systems (n_joints ≈ 1.2 n_contacts).

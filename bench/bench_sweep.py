@@ -58,8 +58,8 @@ for _path in (ROOT, ROOT / "bench"):
 
 
 from bench_decompose import Budget, Stats, environment, fmt_time, measure  # noqa: E402
-from server.engine.sweep import evaluate  # noqa: E402
-from server.sweeps import _plan_of, resolve_base, run_sweep  # noqa: E402
+from grasp_explorer.engine.sweep import evaluate  # noqa: E402
+from grasp_explorer.sweeps import _plan_of, resolve_base, run_sweep  # noqa: E402
 
 DIMS = ["dims", "properties", "t_p"]
 

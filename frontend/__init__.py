@@ -1,1 +1,1 @@
-"""The Viser explorer (the 3-D scene and its panel); it calls :mod:`server.engine` in-process."""
+"""The Viser explorer (the 3-D scene and its panel); it calls :mod:`grasp_explorer.engine` in-process."""

@@ -1,8 +1,8 @@
 """The Viser explorer: every browser tab gets its own session, scene and panel.
 
 :class:`Explorer` owns the Viser server (on an internal loopback port; the web
-process relays it, see :mod:`frontend.web`).  Each connecting tab gets a
-:class:`Tab`: a :class:`~frontend.session.Session` (its model, sliders and
+process relays it, see :mod:`grasp_explorer.frontend.web`).  Each connecting tab gets a
+:class:`Tab`: a :class:`~grasp_explorer.frontend.session.Session` (its model, sliders and
 undo history), the 3-D scene drawn in ``client.scene`` and the panel in
 ``client.gui``.  Closing the tab drops all of it.
 """
@@ -23,8 +23,8 @@ from typing import Optional
 import numpy as np
 import viser
 
-from server.engine.linalg import matrix_norm, numerical_rank, same_span
-from server.presets import DEFAULT_MODEL, preset_ids
+from grasp_explorer.engine.linalg import matrix_norm, numerical_rank, same_span
+from grasp_explorer.presets import DEFAULT_MODEL, preset_ids
 
 from .geometry import (friction_cone, link_frames, pick_surface, quaternion_matrix, rotation_vector, shape_mesh,
                        wxyz)
@@ -87,7 +87,7 @@ class ExplorerSettings:
     """What a deployment may configure about the explorer (``grasp-explorer serve`` flags)."""
 
     #: Where Viser itself listens. The default, a free port on loopback, is only reached through the
-    #: main HTTP port's websocket relay (:mod:`frontend.web`); a fixed ``port`` on ``host`` also
+    #: main HTTP port's websocket relay (:mod:`grasp_explorer.frontend.web`); a fixed ``port`` on ``host`` also
     #: serves Viser's own page and websocket directly.
     host: str = "127.0.0.1"
     port: Optional[int] = None
@@ -917,7 +917,7 @@ class Tab:
     # ============================================================== dynamics
     def _refresh_dynamics(self) -> None:
         """The Dynamics tab for a new system: classification, stability, motion buttons; no transient."""
-        from server.engine import ModelError, PhysicsError
+        from grasp_explorer.engine import ModelError, PhysicsError
 
         for handle in self.motion_buttons + self.plots:
             handle.remove()
@@ -1010,7 +1010,7 @@ class Tab:
         return min(gains) if gains else 1.0
 
     def _play_transient(self) -> None:
-        from server.engine import ModelError, PhysicsError
+        from grasp_explorer.engine import ModelError, PhysicsError
 
         if self.anim_thread is not None and self.anim_thread.is_alive():
             return
@@ -1107,8 +1107,8 @@ class Tab:
 
     # ============================================================ optimisation
     def _optimise(self) -> None:
-        from server.engine import ModelError
-        from server.engine.optimize import optimize
+        from grasp_explorer.engine import ModelError
+        from grasp_explorer.engine.optimize import optimize
 
         with self.lock:
             s = self.session
@@ -1202,9 +1202,9 @@ def dynamics_markdown(s: Session, dyn) -> str:
     # [Γ_qc; Γ_uc] is orthonormal: Γ_uc's rank is decided against that basis's norm.
     rank_uc = numerical_rank(rb.Gamma_uc, matrix_norm(np.vstack([rb.Gamma_qc, rb.Gamma_uc])))
     count = rp.checks["count"]
-    closed = st["eigenvalues_closed"]
+    closed = st.eigenvalues_closed
     slow = float(-closed.real.max()) if closed.size else float("nan")
-    lemma = st["lemma_1"]
+    lemma = st.lemma_1
     dm = dyn.model
     lines = [
         f"**Rigid-body motions** Γ = ker[J −Gᵀ] (eq. 4): {g} — redundant Γ_r = ker J: {r}; coordinated "
@@ -1213,11 +1213,11 @@ def dynamics_markdown(s: Session, dyn) -> str:
         f"{_check(count['holds'])}; Z_C(0) of full row rank {_check(rp.checks['Z_C0_full_row_rank'])}. "
         f"C has {rp.C.shape[0]} rows: {c} object motions (Γ_uc⁺ Δu), {e} internal forces (E⁺ Δt), "
         f"{r} redundant motions (Γ_r⁺ Δq) — the outputs the joints can steer independently.",
-        f"**Stability**: closed loop {'asymptotically stable ' + _check(True) if st['closed_loop_asymptotically_stable'] else 'NOT asymptotically stable ' + _check(False)}"
+        f"**Stability**: closed loop {'asymptotically stable ' + _check(True) if st.closed_loop_asymptotically_stable else 'NOT asymptotically stable ' + _check(False)}"
         f" (slowest mode Re λ = −{slow:.3g}/s; suggested horizon {dyn.horizon:.3g} s); open loop "
-        f"{'marginal' if st['open_loop_marginal'] else 'unstable'}. Lemma 1: G of full row rank "
-        f"{_check(lemma['G_full_row_rank'])}, R_q ≻ 0 {_check(lemma['Rq_positive_definite'])}, R_q̇ ≻ 0 "
-        f"{_check(lemma['Rqd_positive_definite'])}.",
+        f"{'marginal' if st.open_loop_marginal else 'unstable'}. Lemma 1: G of full row rank "
+        f"{_check(lemma.G_full_row_rank)}, R_q ≻ 0 {_check(lemma.Rq_positive_definite)}, R_q̇ ≻ 0 "
+        f"{_check(lemma.Rqd_positive_definite)}.",
         f"F_hr = range Z_t,τ(0) (eq. 2) is the quasi-static E: {_check(same_span(rp.F_hr, s.decomposition.E))}. "
         f"Model: M_h {_diag_text(dm.M[:q, :q])}, object mass {dm.M[q, q]:.3g}, contact damping B, servo R_q "
         f"{_diag_text(dm.Rq)}, R_q̇ {_diag_text(dm.Rqd)} (the model's *dynamics* field, or its defaults).",

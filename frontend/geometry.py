@@ -17,7 +17,7 @@ from typing import Optional
 import numpy as np
 import trimesh
 
-from server.presets import models_dir
+from grasp_explorer.presets import models_dir
 
 MESH_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}\.(stl|obj|ply|glb)$")
 

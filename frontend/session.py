@@ -1,6 +1,6 @@
 """One browser tab's state: its model, its decomposition, its sliders, its undo history.
 
-Pure Python on top of :mod:`server.engine` (no viser here), so every edit a user
+Pure Python on top of :mod:`grasp_explorer.engine` (no viser here), so every edit a user
 can make in the explorer is a method that can be tested on its own.  An edit
 that makes the model invalid leaves the last valid state in place and reports
 the engine's message; :meth:`Session.undo` steps back through valid states.
@@ -15,14 +15,14 @@ from typing import Any, Optional
 
 import numpy as np
 
-from server.engine import Decomposition, ModelError, PhysicsError, Response, command, decompose, load_model
-from server.engine.dynamics import (DynamicModel, Reproducible, RigidBodyMotions, Transient, dynamic_model,
+from grasp_explorer.engine import Decomposition, ModelError, PhysicsError, Response, command, decompose, load_model
+from grasp_explorer.engine.dynamics import (DynamicModel, Reproducible, RigidBodyMotions, Transient, dynamic_model,
                                     reproducible, rigid_body_motions, settling_horizon, stability, step_response)
-from server.engine.optimize import contact_operators, friction_margins
-from server.engine.errors import format_loc
-from server.engine.system import PLANAR_ROWS
-from server.engine.model import CONTACT_MODELS
-from server.presets import DEFAULT_MODEL, preset_ids, preset_path
+from grasp_explorer.engine.optimize import contact_operators, friction_margins
+from grasp_explorer.engine.errors import format_loc
+from grasp_explorer.engine.system import PLANAR_ROWS
+from grasp_explorer.engine.model import CONTACT_MODELS
+from grasp_explorer.presets import DEFAULT_MODEL, preset_ids, preset_path
 
 #: How many valid states ``undo`` can step back through.
 UNDO_DEPTH = 50
@@ -65,7 +65,7 @@ class Motion:
 
 @dataclass
 class DynamicsSummary:
-    """The 1996 analysis of the current system (see :mod:`server.engine.dynamics`)."""
+    """The 1996 analysis of the current system (see :mod:`grasp_explorer.engine.dynamics`)."""
 
     model: DynamicModel
     stability: dict
@@ -221,7 +221,7 @@ class Session:
         st = stability(dm)
         summary = DynamicsSummary(model=dm, stability=st, motions=rigid_body_motions(self.system),
                                   reproducible=reproducible(dm),
-                                  horizon=settling_horizon(st["eigenvalues_closed"]))
+                                  horizon=settling_horizon(st.eigenvalues_closed))
         self._dynamics = (self.decomposition, summary)
         return summary
 

@@ -1,6 +1,6 @@
 """The explorer's *Sweep* tab: a sweep's result table on the object; a click loads that grasp.
 
-A table written by ``grasp-explorer sweep`` (:class:`server.sweeps.SweepTable`,
+A table written by ``grasp-explorer sweep`` (:class:`grasp_explorer.sweeps.SweepTable`,
 Parquet or CSV) is uploaded in the tab.  When the sweep places a contact
 (``contact_path`` / ``contact_surface``), every point is a small sphere where
 that contact sits, coloured by an output column ("Colour by"; integer columns
@@ -12,7 +12,7 @@ in table order.  Clicking a sphere — or entering its number and pressing
 edit of the tab's session (undoable).  A sweep without a contact parameter is
 drawn as a uPlot chart of the chosen column against its first setting.
 
-The overlay is part of the tab's scene: :class:`~frontend.explorer.Tab`
+The overlay is part of the tab's scene: :class:`~grasp_explorer.frontend.explorer.Tab`
 calls :meth:`SweepView.draw_scene` after every full redraw (which resets the
 scene), so it survives edits.  Loading a preset or a model JSON unloads the
 sweep (its points belong to the sweep's model); after an undo back to a model
@@ -30,7 +30,7 @@ from typing import TYPE_CHECKING, Optional
 import numpy as np
 
 if TYPE_CHECKING:  # pragma: no cover
-    from server.sweeps import SweepTable
+    from grasp_explorer.sweeps import SweepTable
 
     from .explorer import Tab
 
@@ -81,7 +81,7 @@ def _fmt(v) -> str:
 
 # --------------------------------------------------------------------------------- the table
 def setting_columns(spec) -> list[str]:
-    """The names of a sweep's setting columns (as :func:`server.engine.sweep.plan` makes them)."""
+    """The names of a sweep's setting columns (as :func:`grasp_explorer.engine.sweep.plan` makes them)."""
     cols = []
     for p in spec.parameters:
         if p.kind in ("contact_path", "contact_surface"):
@@ -138,8 +138,8 @@ def colour_columns(table: "SweepTable", spec) -> list[str]:
 
 def read_table(data: bytes, name: str) -> "SweepTable":
     """The sweep table in an uploaded file, checked; :class:`InputError` says what is wrong."""
-    from server.engine import ModelError
-    from server.sweeps import SweepTable
+    from grasp_explorer.engine import ModelError
+    from grasp_explorer.sweeps import SweepTable
 
     from .explorer import InputError
 
@@ -268,7 +268,7 @@ def sphere_mesh(radius: float):
 
 # ---------------------------------------------------------------------------------- the view
 class SweepView:
-    """The Sweep tab of one :class:`~frontend.explorer.Tab` (build it inside the tab's container)."""
+    """The Sweep tab of one :class:`~grasp_explorer.frontend.explorer.Tab` (build it inside the tab's container)."""
 
     NODE = "/world/sweep/points"
 
@@ -313,7 +313,7 @@ class SweepView:
 
     def load_table(self, table: "SweepTable", name: str) -> None:
         """Show ``table``; first load its base model if the tab's model is another one."""
-        from server.presets import preset_ids, preset_path
+        from grasp_explorer.presets import preset_ids, preset_path
 
         from .explorer import InputError
 

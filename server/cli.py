@@ -5,14 +5,23 @@
 
 from __future__ import annotations
 
-import argparse
-import json
-import sys
-from pathlib import Path
-from typing import Optional, Sequence
+import os
+
+# The engine factorises many small dense matrices, where BLAS threads only add wake-up latency
+# (and stalls when numpy's and scipy's pools oversubscribe the cores): the command runs BLAS
+# single-threaded unless the user chose otherwise.  This must happen before numpy is imported,
+# which is why it is here, at the entry point, and not in the library (see the README).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Optional, Sequence  # noqa: E402
 
 from .engine import ModelError, PhysicsError, command, decompose, load_model, respond
-from .presets import DEFAULT_MODEL, preset_ids, preset_path
+from .engine.errors import error_text  # noqa: E402
+from .presets import DEFAULT_MODEL, preset_ids, preset_path  # noqa: E402
 from .report import decomposition_report, response_report
 
 
@@ -118,19 +127,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         if args.cmd == "sweep":
             return _sweep(args)
         if args.cmd == "serve":
-            from .api import ApiSettings
-            from .engine import Limits
-            from .main import serve
+            from .main import ServeOptions, serve
 
-            from frontend.explorer import ExplorerSettings
-
-            settings = ApiSettings(max_body_bytes=args.max_body_bytes,
-                                   limits=Limits(max_contacts=args.max_contacts, max_joints=args.max_joints),
-                                   cors_origins=tuple(args.cors_origin))
-            explorer = ExplorerSettings(host=args.host if args.viser_port is not None else "127.0.0.1",
-                                        port=args.viser_port, max_sessions=args.max_sessions,
-                                        max_upload_bytes=args.max_upload_bytes)
-            serve(args.host, args.port, settings, explorer)
+            serve(ServeOptions(host=args.host, port=args.port, max_body_bytes=args.max_body_bytes,
+                               max_contacts=args.max_contacts, max_joints=args.max_joints,
+                               cors_origins=tuple(args.cors_origin), viser_port=args.viser_port,
+                               max_sessions=args.max_sessions, max_upload_bytes=args.max_upload_bytes))
             return 0
         if args.cmd == "models":
             for pid in preset_ids():
@@ -159,12 +161,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             print(json.dumps(resp.to_dict(), indent=1) if args.json else response_report(dec, resp))
             return 0
     except ModelError as exc:
-        for e in exc.errors:
-            loc = ".".join(str(x) if not isinstance(x, int) else f"[{x}]" for x in e["loc"]).replace(".[", "[")
-            print(f"error: {loc or 'model'}: {e['msg']}", file=sys.stderr)
+        for line in exc.lines():
+            print(f"error: {line}", file=sys.stderr)
         return 2
     except PhysicsError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {error_text(exc)}", file=sys.stderr)
         return 2
     return 1
 

@@ -1,4 +1,4 @@
-"""Running a sweep (:mod:`server.engine.sweep`) on Dask, and its result table.
+"""Running a sweep (:mod:`grasp_explorer.engine.sweep`) on Dask, and its result table.
 
 ``run_sweep`` splits the points into chunks and evaluates them on a
 ``dask.distributed`` cluster — a local one by default (``workers`` processes,
@@ -7,7 +7,7 @@ need ``grasp-explorer`` installed) — with a progress bar; ``serial=True`` runs
 the same chunks in this process (the reference the tests compare with).  The
 result is a :class:`SweepTable`, written as Parquet (pyarrow) or CSV, with the
 sweep itself (its base model resolved) stored alongside so that any row can be
-turned back into its model (:func:`server.engine.sweep.apply_point`).
+turned back into its model (:func:`grasp_explorer.engine.sweep.apply_point`).
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ from typing import Any, Callable, Optional, Union
 
 from .engine.errors import ModelError
 from .engine.sweep import Plan, chunks, evaluate, output_columns, parse_sweep, plan
-from .presets import preset_path
+from .presets import read_preset
 
 #: Key of the sweep in a Parquet file's metadata, and the first line's prefix of a CSV table.
 META_KEY = "grasp_explorer.sweep"
@@ -37,10 +37,10 @@ def resolve_base(sweep: dict) -> dict:
     out = parsed.model_dump(mode="json", exclude_none=True)
     if parsed.base.preset is not None:
         try:
-            path = preset_path(parsed.base.preset)
+            model = read_preset(parsed.base.preset)
         except KeyError:
             raise ModelError.single(("base", "preset"), f"no preset named {parsed.base.preset!r}") from None
-        out["base"] = {"model": json.loads(path.read_text(encoding="utf-8")), "preset": parsed.base.preset}
+        out["base"] = {"model": model, "preset": parsed.base.preset}
     return out
 
 
@@ -77,7 +77,7 @@ class SweepTable:
 
     @property
     def spec(self):
-        """The sweep as a validated :class:`~server.engine.sweep.Sweep` (its base the resolved model)."""
+        """The sweep as a validated :class:`~grasp_explorer.engine.sweep.Sweep` (its base the resolved model)."""
         return parse_sweep(dict(self.sweep, base={"model": self.base_model}))
 
     def model_of(self, row: Union[int, dict]) -> dict:

@@ -1,4 +1,6 @@
 import sys
+import os
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # the tests run BLAS single-threaded, as the CLI does
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -41,7 +43,7 @@ class LiveServer:
 
 @pytest.fixture(scope="session")
 def live_server():
-    from server.main import build_app
+    from grasp_explorer.main import build_app
 
     with LiveServer(build_app()) as srv:
         yield srv

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 from conftest import LiveServer
-from server.api import ApiSettings
-from server.engine import command, decompose, load_model, respond
-from server.main import build_app
-from server.presets import DEFAULT_MODEL, preset_ids, preset_path
+from grasp_explorer.api import ApiSettings
+from grasp_explorer.engine import command, decompose, load_model, respond
+from grasp_explorer.main import build_app
+from grasp_explorer.presets import DEFAULT_MODEL, preset_ids, preset_path
 
 PRESETS = preset_ids()
 BASE = json.loads(preset_path("bicchi_7_3_three_joint_limb").read_text())
@@ -262,7 +262,7 @@ def test_openapi_has_the_presets_as_examples(client):
 
 @pytest.mark.parametrize("pid", PRESETS)
 def test_every_preset_optimizes_like_the_engine(client, pid):
-    from server.engine.optimize import optimize
+    from grasp_explorer.engine.optimize import optimize
 
     system = load_model(preset_path(pid))
     dec = decompose(system)
@@ -308,7 +308,7 @@ def test_infeasible_grasp_is_a_result(client):
 
 @pytest.mark.parametrize("pid", PRESETS)
 def test_dynamics_and_simulate_like_the_engine(client, pid):
-    from server.engine.dynamics import dynamic_model, reproducible, step_response
+    from grasp_explorer.engine.dynamics import dynamic_model, reproducible, step_response
 
     system = load_model(preset_path(pid))
     r = client.post("/api/dynamics", json={"preset": pid})

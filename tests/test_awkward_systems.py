@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from helpers import assert_same_span
-from server.engine import command, decompose, load_model
+from grasp_explorer.engine import command, decompose, load_model
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
 BASE = json.loads((MODELS / "bicchi_7_3_three_joint_limb.json").read_text())

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from server.engine import Limits, ModelError, PhysicsError, command, decompose, load_model, respond
+from grasp_explorer.engine import Limits, ModelError, PhysicsError, command, decompose, load_model, respond
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
 BASE = json.loads((MODELS / "bicchi_7_3_three_joint_limb.json").read_text())

@@ -4,7 +4,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from server.presets import preset_ids
+from grasp_explorer.presets import preset_ids
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from conftest import LiveServer
-from server.api import ApiSettings
-from server.main import build_app
-from server.presets import preset_path
+from grasp_explorer.api import ApiSettings
+from grasp_explorer.main import build_app
+from grasp_explorer.presets import preset_path
 from test_gui import dims_text, open_tab, row_input, shot, wait_for
 
 MAX_SESSIONS = 3
@@ -21,7 +21,7 @@ MAX_UPLOAD = 64 * 1024
 
 @pytest.fixture(scope="module")
 def small_server():
-    from frontend.explorer import ExplorerSettings
+    from grasp_explorer.frontend.explorer import ExplorerSettings
 
     app = build_app(ApiSettings(), explorer_settings=ExplorerSettings(max_sessions=MAX_SESSIONS,
                                                                        max_upload_bytes=MAX_UPLOAD))
@@ -154,7 +154,7 @@ def test_bad_numbers_from_a_client_are_refused_with_a_message(browser, small_ser
 
 
 def test_closing_a_tab_mid_animation_frees_it_and_disturbs_no_one(browser, small_server):
-    from frontend.explorer import FRAME_SLOTS
+    from grasp_explorer.frontend.explorer import FRAME_SLOTS
 
     app, srv = small_server
     exp = app.state.explorer

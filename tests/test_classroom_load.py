@@ -48,9 +48,9 @@ import numpy as np
 import pytest
 
 from conftest import LiveServer
-from server.engine import decompose, load_model
-from server.main import build_app
-from server.presets import DEFAULT_MODEL, preset_path
+from grasp_explorer.engine import decompose, load_model
+from grasp_explorer.main import build_app
+from grasp_explorer.presets import DEFAULT_MODEL, preset_path
 from viser_wire import WireClient, WireError, camera_message, close_all, rss_kib
 
 #: Sessions open at once: real Chromium pages + scripted clients.  Three pages: with software WebGL
@@ -107,7 +107,7 @@ def _dims_line(pid: str) -> str:
 def _dq_head(pid: str, y1: float) -> str:
     """The start of the Animate tab's "Δq (set-point) = (…)" line for this preset and y1, up to the first
     component's delimiter (as the Tab formats it), so that no session's line starts with another's."""
-    from frontend.session import Session
+    from grasp_explorer.frontend.session import Session
 
     s = Session.from_preset(pid)
     y = np.zeros(s.dims["e"])
@@ -442,7 +442,7 @@ def _assert_all_freed(app, refs: list[weakref.ref], timeout: float = 5.0) -> Non
     """No explorer ``Tab`` and no viser ``ClientHandle`` of ``app``'s explorer survives ``gc.collect()``:
     neither those ``refs`` point to nor any other (found among the collector's objects).  Animation
     threads end within a frame of ``Tab.close``, hence the short retry."""
-    from frontend.explorer import Tab
+    from grasp_explorer.frontend.explorer import Tab
     from viser import ClientHandle
 
     server = app.state.explorer.server

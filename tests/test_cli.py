@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from server.engine import decompose, load_model
-from server.presets import DEFAULT_MODEL, preset_ids, preset_path
+from grasp_explorer.engine import decompose, load_model
+from grasp_explorer.presets import DEFAULT_MODEL, preset_ids, preset_path
 
 ROOT = Path(__file__).resolve().parents[1]
 EXE = shutil.which("grasp-explorer", path=str(Path(sys.executable).parent))
@@ -22,7 +22,7 @@ DECOMPOSITION_KEYS = {"dims", "layout", "G", "J", "K", "GKR", "A", "E", "P", "t_
 
 
 def run(*args: str) -> subprocess.CompletedProcess:
-    cmd = [EXE, *args] if EXE else [sys.executable, "-m", "server.cli", *args]
+    cmd = [EXE, *args] if EXE else [sys.executable, "-m", "grasp_explorer.cli", *args]
     return subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=120)
 
 

@@ -300,7 +300,7 @@ def replay(context: Path, tmp: Path) -> list[str]:
     try:
         # What the image installs must be what runs: its presets from the package data, not a source tree.
         where = subprocess.run(
-            ["python", "-I", "-c", "import server.presets as p; print(p.__file__); print(p.models_dir()); "
+            ["python", "-I", "-c", "import grasp_explorer.presets as p; print(p.__file__); print(p.models_dir()); "
                                    "print(len(p.preset_ids()))"],
             cwd=built.workdir, env=built.env, capture_output=True, text=True, timeout=60)
         assert where.returncode == 0, where.stderr
@@ -424,9 +424,9 @@ def test_every_package_is_installed_with_the_presets_as_package_data():
     tool = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
     found = {p.parent.relative_to(ROOT).as_posix().replace("/", ".")
              for top in ("server", "frontend") for p in (ROOT / top).rglob("__init__.py")}
-    assert set(tool["packages"]) == found | {"grasp_explorer_models"}
-    assert tool["package-dir"] == {"grasp_explorer_models": "models"}
-    assert "*.json" in tool["package-data"]["grasp_explorer_models"]
+    assert set(tool["packages"]) == found | {"grasp_explorer.models"}
+    assert tool["package-dir"] == {"grasp_explorer.models": "models"}
+    assert "*.json" in tool["package-data"]["grasp_explorer.models"]
 
 
 def test_the_images_commands_work(tmp_path):

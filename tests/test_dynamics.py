@@ -7,12 +7,12 @@ import pytest
 from scipy.linalg import null_space
 
 from helpers import assert_same_span
-from server.engine import ModelError, decompose, load_model, respond
-from server.engine.dynamics import (
+from grasp_explorer.engine import ModelError, decompose, load_model, respond
+from grasp_explorer.engine.dynamics import (
     dynamic_model, object_mass_matrix, reproducible, rigid_body_motions, stability, step_response, transfer,
 )
-from server.engine.random_systems import random_model
-from server.presets import preset_ids, preset_path
+from grasp_explorer.engine.random_systems import random_model
+from grasp_explorer.presets import preset_ids, preset_path
 
 PRESETS = preset_ids()
 
@@ -35,9 +35,9 @@ IDS = [name for name, _ in SYSTEMS]
 @pytest.mark.parametrize("name,system", SYSTEMS, ids=IDS)
 def test_lemma_1_and_stability(name, system):
     st = stability(dynamic_model(system))
-    assert st["lemma_1"]["predicts_asymptotic_stability"]
-    assert st["closed_loop_asymptotically_stable"]
-    assert st["open_loop_marginal"]  # P_k, P_b positive semi-definite: no eigenvalue in the right half plane
+    assert st.lemma_1.predicts_asymptotic_stability
+    assert st.closed_loop_asymptotically_stable
+    assert st.open_loop_marginal  # P_k, P_b positive semi-definite: no eigenvalue in the right half plane
 
 
 @pytest.mark.parametrize("name,system", SYSTEMS, ids=IDS)

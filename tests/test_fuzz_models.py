@@ -10,7 +10,7 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from server.engine import ModelError, PhysicsError, command, decompose, load_model
+from grasp_explorer.engine import ModelError, PhysicsError, command, decompose, load_model
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
 BASES = [json.loads(p.read_text()) for p in sorted(MODELS.glob("*.json"))]

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 from conftest import ARTIFACTS, LiveServer
-from server.engine import decompose, load_model
-from server.main import build_app
-from server.presets import DEFAULT_MODEL, preset_ids, preset_path
+from grasp_explorer.engine import decompose, load_model
+from grasp_explorer.main import build_app
+from grasp_explorer.presets import DEFAULT_MODEL, preset_ids, preset_path
 
 
 @pytest.fixture(scope="module")
@@ -113,8 +113,8 @@ def test_slider_changes_the_contact_table_as_the_engine_predicts(browser, app_se
     page.get_by_text(dims_text(pid)).first.wait_for(timeout=15_000)
     system = load_model(preset_path(pid))
     dec = decompose(system)
-    from server.engine import command
-    from frontend.session import Session
+    from grasp_explorer.engine import command
+    from grasp_explorer.frontend.session import Session
 
     s = Session.from_preset(pid)
     before = s.contact_rows()[0].normal_force
@@ -265,7 +265,7 @@ def test_select_and_move_a_contact(browser, app_server):
 
 
 def test_optimise_sets_the_sliders_and_compares_with_ker_G(browser, app_server):
-    from server.engine.optimize import optimize
+    from grasp_explorer.engine.optimize import optimize
 
     app, srv = app_server
     pid = "kerr_roth_7_5"
@@ -291,7 +291,7 @@ def test_optimise_sets_the_sliders_and_compares_with_ker_G(browser, app_server):
 
 def test_dynamics_tab_plays_a_transient_and_plots_it(browser, app_server):
     """The 1996 case 4: the classification, a redundant-motion animation, then a transient with its plots."""
-    from frontend.session import Session
+    from grasp_explorer.frontend.session import Session
 
     app, srv = app_server
     pid = "prattichizzo_1996_case_4"

@@ -27,9 +27,9 @@ import numpy as np
 import pytest
 
 from conftest import LiveServer
-from server.engine import decompose, load_model
-from server.main import build_app
-from server.sweeps import SweepTable, run_sweep
+from grasp_explorer.engine import decompose, load_model
+from grasp_explorer.main import build_app
+from grasp_explorer.sweeps import SweepTable, run_sweep
 from test_gui import choose, open_tab, shot, tab_of, wait_for
 
 NODE = "/world/sweep/points"
@@ -97,7 +97,7 @@ def click_point(app, tab, index: int) -> None:
 
 def on_screen(tab, canvas_box, points: np.ndarray):
     """Pixel coordinates and camera depths of scene ``points`` (display units) for the tab's camera."""
-    from frontend.geometry import quaternion_matrix
+    from grasp_explorer.frontend.geometry import quaternion_matrix
 
     cam = tab.client.camera
     R = quaternion_matrix(np.asarray(cam.wxyz, float))  # camera to world, OpenCV axes: x right, y down, z ahead
@@ -298,8 +298,8 @@ def test_sweep_without_a_contact_parameter_is_a_chart(browser, app_server, sweep
 
 def test_colours_legend_and_refusals_without_a_browser(sweeps):
     """The colouring and the checks of an upload, on their own (frontend/sweep_view.py)."""
-    from frontend.explorer import InputError
-    from frontend.sweep_view import GREY, colour_columns, colouring, read_table, scale_colour
+    from grasp_explorer.frontend.explorer import InputError
+    from grasp_explorer.frontend.sweep_view import GREY, colour_columns, colouring, read_table, scale_colour
 
     tables, files = sweeps
     arm = tables["arm"]

@@ -14,9 +14,11 @@ import pytest
 from scipy.linalg import null_space, orth
 
 from helpers import assert_same_span
-from server.engine import (active_internal_forces_direct, active_internal_forces_nullspace, command, decompose,
-                           load_model, preload_forces_nullspace, respond)
-from server.engine.random_systems import random_model
+from grasp_explorer.engine.decomposition import (active_internal_forces_direct, active_internal_forces_nullspace,
+                                                 preload_forces_nullspace)
+from grasp_explorer.engine import (command, decompose,
+                           load_model, respond)
+from grasp_explorer.engine.random_systems import random_model
 
 SEEDS = range(300)
 

@@ -14,8 +14,8 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from helpers import assert_same_span
-from server.engine import command, decompose, load_model
-from server.engine.random_systems import random_model
+from grasp_explorer.engine import command, decompose, load_model
+from grasp_explorer.engine.random_systems import random_model
 
 
 def _model(seed):

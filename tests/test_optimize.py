@@ -21,10 +21,10 @@ import pytest
 from scipy.optimize import minimize
 from scipy.spatial.transform import Rotation
 
-from server.engine import ModelError, decompose, load_model
-from server.engine.optimize import contact_operators, ferrari_canny, optimize
-from server.engine.random_systems import random_model
-from server.presets import preset_ids, preset_path
+from grasp_explorer.engine import ModelError, decompose, load_model
+from grasp_explorer.engine.optimize import contact_operators, ferrari_canny, optimize
+from grasp_explorer.engine.random_systems import random_model
+from grasp_explorer.presets import preset_ids, preset_path
 
 pytestmark = pytest.mark.filterwarnings("ignore::Warning")
 

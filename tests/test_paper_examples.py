@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from helpers import assert_in_span, assert_same_span
-from server.engine import command, decompose, load_model
+from grasp_explorer.engine import command, decompose, load_model
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
 a = 50.0

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from helpers import assert_same_span
-from server.engine import ModelError, command, decompose, load_model, respond
-from server.engine.dynamics import dynamic_model, reproducible, rigid_body_motions, stability, step_response
+from grasp_explorer.engine import ModelError, command, decompose, load_model, respond
+from grasp_explorer.engine.dynamics import dynamic_model, reproducible, rigid_body_motions, stability, step_response
 
 UNIT = {"force": 1.0, "torque": 1.0}  # K = I
 
@@ -66,7 +66,7 @@ def test_case_2_one_rigid_motion_and_the_squeeze():
     rp = reproducible(dm)
     assert rp.checks["count"] == {"Gamma_uc": 1, "E": 1, "Gamma_r": 0, "q": 2, "holds": True}
     assert rp.checks["Z_C0_full_row_rank"] and rp.C.shape[0] == 2
-    assert stability(dm)["closed_loop_asymptotically_stable"]
+    assert stability(dm).closed_loop_asymptotically_stable
 
 
 def test_case_1_can_only_squeeze():
@@ -110,8 +110,8 @@ def test_planar_bad_input(edit, loc):
 
 # ------------------------------------------------------------------ the 1996 presets (Table 3)
 from helpers import assert_in_span  # noqa: E402
-from server.engine.optimize import contact_operators, ferrari_canny, optimize  # noqa: E402
-from server.presets import preset_path  # noqa: E402
+from grasp_explorer.engine.optimize import contact_operators, ferrari_canny, optimize  # noqa: E402
+from grasp_explorer.presets import preset_path  # noqa: E402
 
 SQUEEZE = np.array([[1.0, 0.0, -1.0, 0.0]]).T
 
@@ -140,7 +140,7 @@ def test_1996_presets_classification(case, gamma, gamma_r, gamma_uc):
     assert rp.C.shape[0] == s.J.shape[1] == gamma_uc + 1 + gamma_r
     assert_same_span(rp.F_hr, SQUEEZE)
     st = stability(dynamic_model(s))
-    assert st["closed_loop_asymptotically_stable"] and st["lemma_1"]["predicts_asymptotic_stability"]
+    assert st.closed_loop_asymptotically_stable and st.lemma_1.predicts_asymptotic_stability
 
 
 def test_1996_printed_output_matrices_of_cases_1_and_2():
@@ -169,9 +169,9 @@ def test_1996_presets_transients_settle_on_the_quasi_static_squeeze(case):
 
 
 def dynamic_settling(dm):
-    from server.engine.dynamics import settling_horizon
+    from grasp_explorer.engine.dynamics import settling_horizon
 
-    return settling_horizon(stability(dm)["eigenvalues_closed"])
+    return settling_horizon(stability(dm).eigenvalues_closed)
 
 
 # ------------------------------------------------------------------ planar friction and quality

@@ -6,7 +6,7 @@ For every preset whose object has a box, sphere, cylinder or convex-hull shape:
 * every contact normal is the *inward* surface normal there (within
   ``ANGLE_TOL``; on an edge or vertex any adjacent face's normal is accepted);
 * no revolute joint origin is strictly inside the object (a prismatic joint's
-  origin is irrelevant, see ``server.engine.model.Joint``).
+  origin is irrelevant, see ``grasp_explorer.engine.model.Joint``).
 
 For every preset: a non-empty ``source`` and ``lesson``, and ``load_model`` +
 ``decompose`` succeed with ``e + p == h`` (E and P split ker G, eq. 31).
@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 from scipy.spatial import ConvexHull
 
-from server.engine import decompose, load_model
+from grasp_explorer.engine import decompose, load_model
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
 PRESETS = sorted(MODELS.glob("*.json"))

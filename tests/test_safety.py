@@ -13,8 +13,8 @@ import httpx
 import pytest
 
 from conftest import LiveServer
-from server.api import ApiSettings, create_app
-from server.presets import preset_path
+from grasp_explorer.api import ApiSettings, create_app
+from grasp_explorer.presets import preset_path
 
 ROOT = Path(__file__).resolve().parents[1]
 SOURCES = sorted((ROOT / "server").rglob("*.py")) + sorted((ROOT / "frontend").rglob("*.py"))
@@ -83,7 +83,7 @@ def test_a_mesh_file_name_cannot_leave_the_models_folder(api):
 def test_only_listed_mesh_files_are_opened(tmp_path):
     import trimesh
 
-    from frontend.geometry import mesh_files, shape_mesh
+    from grasp_explorer.frontend.geometry import mesh_files, shape_mesh
 
     trimesh.creation.box(extents=[1, 2, 3]).export(tmp_path / "block.stl")
     (tmp_path / "notes.txt").write_text("not a mesh")
@@ -116,7 +116,7 @@ def test_cors_allows_exactly_the_configured_origins():
 
 
 def test_serve_binds_loopback_unless_told_otherwise():
-    from server.cli import _parser
+    from grasp_explorer.cli import _parser
 
     args = _parser().parse_args(["serve"])
     assert args.host == "127.0.0.1" and args.viser_port is None and args.cors_origin == []
@@ -129,7 +129,7 @@ def test_serve_binds_loopback_unless_told_otherwise():
 
 
 def test_the_explorer_viser_server_listens_on_loopback_only():
-    from frontend.explorer import Explorer
+    from grasp_explorer.frontend.explorer import Explorer
 
     exp = Explorer()
     try:
@@ -176,7 +176,7 @@ def _part(uuid, index, content):
 
 
 def test_upload_guard_refuses_oversized_and_overflowing_transfers():
-    from frontend.explorer import UploadGuard
+    from grasp_explorer.frontend.explorer import UploadGuard
 
     seen, refused = [], []
     gui = SimpleNamespace(_current_file_upload_states={})
@@ -216,7 +216,7 @@ def test_upload_guard_refuses_oversized_and_overflowing_transfers():
 
 
 def test_upload_guard_fails_loudly_on_an_unexpected_viser():
-    from frontend.explorer import UploadGuard
+    from grasp_explorer.frontend.explorer import UploadGuard
 
     with pytest.raises(RuntimeError, match="viser"):
         UploadGuard(10, print).install(SimpleNamespace(_incoming_handlers={}), SimpleNamespace())

@@ -1,4 +1,4 @@
-"""The explorer's per-tab state (``frontend.session``) and its geometry (``frontend.geometry``).
+"""The explorer's per-tab state (``grasp_explorer.frontend.session``) and its geometry (``grasp_explorer.frontend.geometry``).
 
 No viser: every edit a user can make is a :class:`Session` method, checked here
 against the engine (``load_model`` / ``decompose`` / ``command``) and against
@@ -15,10 +15,10 @@ import math
 import numpy as np
 import pytest
 
-from frontend.geometry import friction_cone, link_frames, pick_surface, rotation, shape_mesh
-from frontend.session import UNDO_DEPTH, Session
-from server.engine import command, decompose, load_model
-from server.presets import preset_ids, preset_path
+from grasp_explorer.frontend.geometry import friction_cone, link_frames, pick_surface, rotation, shape_mesh
+from grasp_explorer.frontend.session import UNDO_DEPTH, Session
+from grasp_explorer.engine import command, decompose, load_model
+from grasp_explorer.presets import preset_ids, preset_path
 
 S71 = "bicchi_7_1_simple_gripper"
 S72 = "bicchi_7_2_two_joint_hand"
@@ -802,7 +802,7 @@ def test_dynamics_summary_motions_are_rigid():
 
 
 def test_a_bad_dynamics_field_is_reported_not_raised_later():
-    from server.engine import ModelError
+    from grasp_explorer.engine import ModelError
 
     m = _preset_dict("prattichizzo_1996_case_2")
     m["dynamics"]["joint_inertia"] = [1.0, -1.0]

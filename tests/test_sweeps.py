@@ -1,6 +1,6 @@
 """Parameter sweeps: the batched engine path, sweep files, surface sampling, the Dask runner, tables, CLI.
 
-* :mod:`server.engine.batch` against the one-at-a-time engine: for every preset,
+* :mod:`grasp_explorer.engine.batch` against the one-at-a-time engine: for every preset,
   ~100 random 3-D systems and ~20 random planar ones, unchanged and with the
   contacts moved, the joint stiffnesses and the load changed, G/J/C and the
   decomposition's numbers (``h e p``, ranks, properties, ``t_p``) are those of
@@ -29,14 +29,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from server.engine import ModelError, PhysicsError, decompose, load_model
-from server.engine.batch import batch_matrices, decompose_batch
-from server.engine.random_systems import random_model
-from server.engine.sweep import (
+from grasp_explorer.engine import ModelError, PhysicsError, decompose, load_model
+from grasp_explorer.engine.batch import batch_matrices, decompose_batch
+from grasp_explorer.engine.random_systems import random_model
+from grasp_explorer.engine.sweep import (
     MAX_POINTS, apply_point, chunks, evaluate, output_columns, parse_sweep, plan, surface_samples,
 )
-from server.presets import preset_ids, preset_path
-from server.sweeps import SweepTable, resolve_base, run_sweep
+from grasp_explorer.presets import preset_ids, preset_path
+from grasp_explorer.sweeps import SweepTable, resolve_base, run_sweep
 
 ROOT = Path(__file__).resolve().parents[1]
 GRIPPER = "bicchi_7_1_simple_gripper"  # 3 soft fingers, 1 joint, convex-hull object
@@ -782,7 +782,7 @@ def test_reading_something_else_fails(tmp_path):
 
 # ------------------------------------------------------------------------------------- CLI
 def _cli(*args, timeout=180):
-    return subprocess.run([sys.executable, "-m", "server.cli", "sweep", *map(str, args)], cwd=ROOT,
+    return subprocess.run([sys.executable, "-m", "grasp_explorer.cli", "sweep", *map(str, args)], cwd=ROOT,
                           capture_output=True, text=True, timeout=timeout)
 
 

@@ -1,4 +1,4 @@
-"""The REST API (FastAPI) over :mod:`server.engine`."""
+"""The REST API (FastAPI) over :mod:`grasp_explorer.engine`."""
 
 from .app import ApiSettings, create_app
 

@@ -1,7 +1,7 @@
 """The engine over HTTP: a FastAPI application under ``/api``.
 
-Layering: this module imports the engine (``server.engine``) and nothing of the
-frontend; the process that serves both composes them (``server.main``).
+Layering: this module imports the engine (``grasp_explorer.engine``) and nothing of the
+frontend; the process that serves both composes them (``grasp_explorer.main``).
 Engine calls are synchronous numpy work, so every route is a plain ``def``:
 FastAPI runs it in its thread pool and the event loop keeps serving others.
 """
@@ -23,7 +23,7 @@ from fastapi.responses import JSONResponse, Response
 
 from ..engine import Limits, Model, ModelError, PhysicsError, command, decompose, load_model, respond
 from ..engine.linalg import DEFAULT_RTOL
-from ..presets import DEFAULT_MODEL, models_dir
+from ..presets import DEFAULT_MODEL, models_dir, preset_ids, read_preset
 from .limits import BodySizeLimit
 from ..engine.dynamics import dynamic_model, reproducible, rigid_body_motions, stability, step_response
 from ..engine.optimize import optimize
@@ -74,15 +74,15 @@ class _Presets:
         self.raw: dict[str, dict] = {}
         self.models: dict[str, Model] = {}
         self.summaries: list[PresetSummary] = []
-        for path in sorted(folder.glob("*.json")) if folder.is_dir() else []:
-            raw = json.loads(path.read_text(encoding="utf-8"))
+        for pid in preset_ids(folder):
+            raw = read_preset(pid, folder)
             model = Model.model_validate(raw)
             dec = decompose(load_model(model, limits))
-            self.raw[path.stem] = raw
-            self.models[path.stem] = model
+            self.raw[pid] = raw
+            self.models[pid] = model
             self.summaries.append(PresetSummary(
-                id=path.stem, name=model.name, source=model.source, summary=_one_line(model.lesson, dec.dims),
-                dims=dec.dims, default=path.stem == DEFAULT_MODEL))
+                id=pid, name=model.name, source=model.source, summary=_one_line(model.lesson, dec.dims),
+                dims=dec.dims, default=pid == DEFAULT_MODEL))
 
 
 def _one_line(lesson: Optional[str], dims: dict) -> str:
@@ -129,7 +129,7 @@ def _json(doc: dict, *arrays: np.ndarray) -> Response:
     """A JSON response (orjson); refuses to send a non-finite number, which is not JSON.
 
     The documents are the engine's ``to_dict()`` output, described in the
-    OpenAPI schema by the models of :mod:`server.api.schemas`.
+    OpenAPI schema by the models of :mod:`grasp_explorer.api.schemas`.
     """
     if arrays and not np.isfinite(sum(float(a.sum()) for a in arrays)):
         raise PhysicsError("model", "the result is not finite: the system is too ill-conditioned")

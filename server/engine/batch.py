@@ -3,7 +3,7 @@
 A parameter sweep moves a contact, changes a joint's stiffness or the load, and
 asks for the same few numbers at every point (``h``, ``e``, ``p``, the
 properties of Definition 1, ``t_p``, the singular values of G).  Building a
-:class:`~server.engine.system.System` and calling :func:`decompose` per point
+:class:`~grasp_explorer.engine.system.System` and calling :func:`decompose` per point
 spends most of its time on validation and on dozens of tiny LAPACK calls; here
 the geometry of one validated base system is re-evaluated for a whole batch
 (``B`` points) and every factorisation is one stacked call:
@@ -14,7 +14,7 @@ the geometry of one validated base system is re-evaluated for a whole batch
 - :func:`decompose_batch`: ``rank G``, ``h = dim ker G``, ``rank J``,
   ``e = rank A^T J`` (eq. 25: ``E = A H^-1 R(A^T J)``), ``p = h - e`` (eq. 27),
   ``t_p = -G_K^R w`` (Proposition 1) and the singular values of G, with the
-  same rank decisions as :func:`~server.engine.decomposition.decompose`
+  same rank decisions as :func:`~grasp_explorer.engine.decomposition.decompose`
   (relative ``rtol``, Frobenius norms of the producing matrices, ``J``
   column-equilibrated).
 
@@ -30,7 +30,7 @@ import numpy as np
 
 from .errors import PhysicsError
 from .linalg import DEFAULT_RTOL
-from .system import PLANAR_ROWS, SINGULAR_COMPLIANCE_RTOL, System, planar_keep
+from .system import PLANAR_ROWS, SINGULAR_COMPLIANCE_RTOL, System, compliance_matrix, planar_keep
 
 
 def _skew(v: np.ndarray) -> np.ndarray:
@@ -118,8 +118,7 @@ def batch_matrices(system: System, positions: Optional[np.ndarray] = None, norma
             raise ValueError("joint stiffnesses must be positive finite numbers, one per joint")
         Cq = np.zeros((B, q, q))
         Cq[:, np.arange(q), np.arange(q)] = 1.0 / k
-    C = system.Cs[None] + J @ Cq @ np.swapaxes(J, 1, 2)
-    C = 0.5 * (C + np.swapaxes(C, 1, 2))
+    C = compliance_matrix(system.Cs[None], J, Cq)
     w = np.broadcast_to(system.wrench, (B, system.G.shape[0])) if wrench is None else np.asarray(wrench, float)
     return BatchMatrices(G=G, J=J, C=C, w=np.array(w, dtype=float))
 
@@ -162,7 +161,7 @@ def decompose_batch(mats: BatchMatrices, rtol: float = DEFAULT_RTOL) -> BatchDec
     """``rank G``, ``h``, ``rank J``, ``e``, ``p``, ``t_p`` and the singular values of G for each system.
 
     Raises :class:`PhysicsError` (field ``"batch[i]"``) when the compliance of system ``i`` is singular
-    or not positive definite, as :func:`~server.engine.system.stiffness_matrix` would.
+    or not positive definite, as :func:`~grasp_explorer.engine.system.stiffness_matrix` would.
     """
     G, J, C, w = mats.G, mats.J, mats.C, mats.w
     B, d, t = G.shape

@@ -1,6 +1,6 @@
 """Force decomposition in whole-limb manipulation (Bicchi 1993, §4-6).
 
-``decompose`` computes, for a :class:`~server.engine.system.System`:
+``decompose`` computes, for a :class:`~grasp_explorer.engine.system.System`:
 
 * ``A``: a basis of the internal forces ``ker G`` (eq. 2);
 * ``G_K^R = K G^T (G K G^T)^-1``, the K-weighted right inverse (Proposition 1,
@@ -33,7 +33,7 @@ computations are kept as :func:`active_internal_forces_nullspace` and
 :func:`active_internal_forces_direct`; the tests check all three agree.
 
 Bases (``A``, ``E``, ``P``) have orthonormal columns in the Euclidean metric
-of ``t`` and are canonical (see :func:`server.engine.linalg.canonical_basis`):
+of ``t`` and are canonical (see :func:`grasp_explorer.engine.linalg.canonical_basis`):
 column ``k`` is anchored to the contact-force component ``pivots[k]`` and has a
 positive entry there, and the same model always gives the same basis.
 
@@ -142,7 +142,7 @@ class Decomposition:
         """``[J, -G^T]^+``: from a contact-spring deformation to the least-norm ``(Δq, Δu)``.
 
         Applied to ``K^-1 E y`` it gives eq. (26) with an orthonormal ``B``
-        (see :func:`server.engine.response.command`).
+        (see :func:`grasp_explorer.engine.response.command`).
         """
         S = np.hstack([self.J, -self.G.T])
         return pinv(S, matrix_norm(S), self.rtol)
@@ -379,7 +379,7 @@ def decompose(system: System, rtol: float = DEFAULT_RTOL) -> Decomposition:
     """Decompose the contact forces of ``system``: ``t = -G_K^R w + E y + P z`` (eq. 31).
 
     ``rtol`` is the relative tolerance of every rank decision (each relative to
-    the norms of the matrices involved; see :mod:`server.engine.linalg`).
+    the norms of the matrices involved; see :mod:`grasp_explorer.engine.linalg`).
     """
     G, J, K = system.G, system.J, system.K
     d, t = G.shape

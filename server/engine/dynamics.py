@@ -118,7 +118,7 @@ def dynamic_model(system: System, **overrides) -> DynamicModel:
     """Build the linearised model from the model file's ``dynamics`` (and ``object``) fields.
 
     ``overrides`` (keyword arguments named like the fields of
-    :class:`~server.engine.model.DynamicsSpec`) take precedence; see its docstring for defaults.
+    :class:`~grasp_explorer.engine.model.DynamicsSpec`) take precedence; see its docstring for defaults.
     """
     model = system.model
     spec = model.dynamics if model is not None else None
@@ -177,8 +177,48 @@ def settling_horizon(eigenvalues: np.ndarray, decays: float = 8.0) -> float:
     return float(np.clip(decays / slowest, 1e-3, 1e4))
 
 
-def stability(dm: DynamicModel) -> dict:
-    """Eigenvalues of the open and closed loops, and Lemma 1's condition."""
+@dataclass(frozen=True)
+class Lemma1:
+    """The conditions of Lemma 1 (1996): G of full row rank and the servo gains positive definite
+    imply an asymptotically stable closed loop."""
+
+    G_full_row_rank: bool
+    Rq_positive_definite: bool
+    Rqd_positive_definite: bool
+
+    @property
+    def predicts_asymptotic_stability(self) -> bool:
+        return self.G_full_row_rank and self.Rq_positive_definite and self.Rqd_positive_definite
+
+    def to_dict(self) -> dict:
+        return {"G_full_row_rank": self.G_full_row_rank, "Rq_positive_definite": self.Rq_positive_definite,
+                "Rqd_positive_definite": self.Rqd_positive_definite,
+                "predicts_asymptotic_stability": self.predicts_asymptotic_stability}
+
+
+@dataclass(frozen=True)
+class Stability:
+    """Eigenvalues of the open and closed loops, their verdicts and Lemma 1's conditions."""
+
+    eigenvalues_open: np.ndarray
+    eigenvalues_closed: np.ndarray
+    #: No open-loop eigenvalue in the right half plane (within the eigenvalue error).
+    open_loop_marginal: bool
+    #: Every closed-loop eigenvalue strictly in the left half plane.
+    closed_loop_asymptotically_stable: bool
+    lemma_1: Lemma1
+
+
+def stability(dm: DynamicModel) -> Stability:
+    """Eigenvalues of the open and closed loops, and Lemma 1's condition (1996, §3).
+
+    Example::
+
+        >>> from grasp_explorer import load_model, dynamic_model, stability
+        >>> st = stability(dynamic_model(load_model("models/bicchi_7_1_simple_gripper.json")))
+        >>> st.closed_loop_asymptotically_stable, st.lemma_1.predicts_asymptotic_stability
+        (True, True)
+    """
     A_open, _, _ = dm.matrices(closed_loop=False)
     A_closed, _, _ = dm.matrices(closed_loop=True)
     eo, ec = np.linalg.eigvals(A_open), np.linalg.eigvals(A_closed)
@@ -187,18 +227,17 @@ def stability(dm: DynamicModel) -> dict:
     eps = np.finfo(float).eps
     scale = max(float(np.linalg.norm(A_closed, 1)), float(np.linalg.norm(A_open, 1)), 1e-300)
     g_rank = numerical_rank(dm.system.G, matrix_norm(dm.system.G))
-    lemma = {
-        "G_full_row_rank": bool(g_rank == dm.system.G.shape[0]),
-        "Rq_positive_definite": bool(dm.q == 0 or np.linalg.eigvalsh(dm.Rq)[0] > 0),
-        "Rqd_positive_definite": bool(dm.q == 0 or np.linalg.eigvalsh(dm.Rqd)[0] > 0),
-    }
-    lemma["predicts_asymptotic_stability"] = all(lemma.values())
-    return {
-        "eigenvalues_open": eo, "eigenvalues_closed": ec,
-        "open_loop_marginal": bool(np.all(eo.real <= 10 * np.sqrt(eps * scale))),
-        "closed_loop_asymptotically_stable": bool(np.all(ec.real < -100 * eps * scale)),
-        "lemma_1": lemma,
-    }
+    lemma = Lemma1(
+        G_full_row_rank=bool(g_rank == dm.system.G.shape[0]),
+        Rq_positive_definite=bool(dm.q == 0 or np.linalg.eigvalsh(dm.Rq)[0] > 0),
+        Rqd_positive_definite=bool(dm.q == 0 or np.linalg.eigvalsh(dm.Rqd)[0] > 0),
+    )
+    return Stability(
+        eigenvalues_open=eo, eigenvalues_closed=ec,
+        open_loop_marginal=bool(np.all(eo.real <= 10 * np.sqrt(eps * scale))),
+        closed_loop_asymptotically_stable=bool(np.all(ec.real < -100 * eps * scale)),
+        lemma_1=lemma,
+    )
 
 
 @dataclass
@@ -344,3 +383,43 @@ def transfer(dm: DynamicModel, s: complex):
     X = np.linalg.solve(s * np.eye(A.shape[0]) - A, B_in)
     Cu = np.hstack([np.zeros((n - q, q)), np.eye(n - q), np.zeros((n - q, n))])
     return Cu @ X, dm.output_forces() @ X
+
+
+@dataclass(frozen=True)
+class DynamicsAnalysis:
+    """The whole 1996 analysis of a system: its dynamic model, stability (Lemma 1), rigid-body
+    motions (eq. 4) and reproducible forces and motions with Theorem 1's output matrix."""
+
+    model: DynamicModel
+    stability: Stability
+    rigid_body_motions: RigidBodyMotions
+    reproducible: Reproducible
+
+    def to_dict(self) -> dict:
+        """The document of ``POST /api/dynamics`` (eigenvalues as ``[re, im]`` pairs)."""
+        st, rb, rp = self.stability, self.rigid_body_motions, self.reproducible
+        return {
+            "eigenvalues_open": [[float(z.real), float(z.imag)] for z in st.eigenvalues_open],
+            "eigenvalues_closed": [[float(z.real), float(z.imag)] for z in st.eigenvalues_closed],
+            "open_loop_marginal": st.open_loop_marginal,
+            "closed_loop_asymptotically_stable": st.closed_loop_asymptotically_stable,
+            "lemma_1": st.lemma_1.to_dict(), "Gamma": rb.Gamma.tolist(), "Gamma_r": rb.Gamma_r.tolist(),
+            "Gamma_qc": rb.Gamma_qc.tolist(), "Gamma_uc": rb.Gamma_uc.tolist(), "F_hr": rp.F_hr.tolist(),
+            "U_r": rp.U_r.tolist(), "C": rp.C.tolist(), "checks": rp.checks,
+        }
+
+
+def dynamics_analysis(system: System, rtol: float = DEFAULT_RTOL, **overrides) -> DynamicsAnalysis:
+    """:func:`dynamic_model`, :func:`stability`, :func:`rigid_body_motions` (eq. 4) and
+    :func:`reproducible` (eq. 2-3, Theorem 1) of ``system`` in one call.
+
+    Example::
+
+        >>> from grasp_explorer import load_model, dynamics_analysis
+        >>> a = dynamics_analysis(load_model("models/prattichizzo_1996_case_2.json"))
+        >>> a.rigid_body_motions.Gamma.shape[1], a.reproducible.checks["count"]["holds"]
+        (1, True)
+    """
+    dm = dynamic_model(system, **overrides)
+    return DynamicsAnalysis(model=dm, stability=stability(dm), rigid_body_motions=rigid_body_motions(system, rtol),
+                            reproducible=reproducible(dm, rtol))

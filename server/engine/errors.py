@@ -1,4 +1,12 @@
-"""Errors raised by the engine: every one names the field it is about."""
+"""Errors raised by the engine: every one names the field it is about.
+
+This module is the one home of error formatting: a field path as text
+(:func:`format_loc`), a :class:`ModelError` as a list of problems (the shape of
+FastAPI's 422 ``detail``: :meth:`ModelError.problems`), under a prefix
+(:meth:`ModelError.prefixed`), from pydantic's errors
+(:meth:`ModelError.from_pydantic`), and any engine error as one line for a
+person (:func:`error_text`: the CLI, the explorer's panel, a sweep's error column).
+"""
 
 from __future__ import annotations
 
@@ -36,7 +44,26 @@ class ModelError(ValueError):
 
     @classmethod
     def single(cls, loc: Sequence[Any], msg: str, type_: str = "value_error") -> "ModelError":
+        """One problem at ``loc``."""
         return cls([{"loc": tuple(loc), "msg": msg, "type": type_}])
+
+    @classmethod
+    def from_pydantic(cls, exc: Any, prefix: Sequence[Any] = ()) -> "ModelError":
+        """The problems of a ``pydantic.ValidationError`` (its ``errors()``), under ``prefix``."""
+        return cls({"loc": tuple(prefix) + tuple(e["loc"]), "msg": e["msg"], "type": e["type"]}
+                   for e in exc.errors())
+
+    def prefixed(self, prefix: Sequence[Any]) -> "ModelError":
+        """The same problems with ``prefix`` before each field path."""
+        return ModelError({**e, "loc": tuple(prefix) + e["loc"]} for e in self.errors)
+
+    def problems(self, prefix: Sequence[Any] = ()) -> list[dict[str, Any]]:
+        """The problems as JSON-ready dicts ``{"loc": list, "msg", "type"}``, under ``prefix``."""
+        return [{"loc": [*prefix, *e["loc"]], "msg": e["msg"], "type": e["type"]} for e in self.errors]
+
+    def lines(self) -> list[str]:
+        """Each problem as ``field: message`` (``model`` where no field is named)."""
+        return [f"{format_loc(e['loc']) if e['loc'] else 'model'}: {e['msg']}" for e in self.errors]
 
 
 class PhysicsError(ValueError):
@@ -47,3 +74,14 @@ class PhysicsError(ValueError):
         self.field = field
         self.msg = msg
         super().__init__(f"{field}: {msg}")
+
+    def problem(self, prefix: Sequence[Any] = ()) -> dict[str, Any]:
+        """The error as a problem dict, its field path split at the dots (type ``physics``)."""
+        return {"loc": [*prefix, *self.field.split(".")], "msg": self.msg, "type": "physics"}
+
+
+def error_text(exc: BaseException) -> str:
+    """An engine error as one line for a person: each problem with its field."""
+    if isinstance(exc, ModelError):
+        return "; ".join(exc.lines())
+    return str(exc)

@@ -3,7 +3,7 @@
 A model file describes a manipulation system either by its geometry (links,
 joints, contacts, an object) or by raw matrices (``G``, ``J`` and ``K`` or
 ``Cs``/``Cq``).  This module checks the *shape* of a model (types, lengths,
-finite numbers, positivity); :mod:`server.engine.system` checks its meaning
+finite numbers, positivity); :mod:`grasp_explorer.engine.system` checks its meaning
 (link names, the joint tree, the stiffness) and builds the matrices.
 
 Conventions (see README "Model files"):

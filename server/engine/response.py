@@ -136,3 +136,42 @@ def respond(system: System, dq: Sequence[float], *, wrench: Optional[Sequence[fl
     kjdq = dec.K @ jdq
     dt = kjdq - dec.GKR @ (dec.G @ kjdq)
     return _response(system, dec, dqv, dec.GKR.T @ jdq, dt, dt, dec.E.T @ dt, np.zeros(dec.P.shape[1]), w)
+
+
+@dataclass(frozen=True)
+class ActiveForceProjection:
+    """An internal-force vector ``f`` split as ``f = E y + r``: ``y`` its coordinates in
+    R(E) (the active internal forces, eq. 25) and ``residual`` the part no joint command
+    can produce."""
+
+    y: np.ndarray
+    residual: np.ndarray
+    #: A warning when the residual is not negligible against ``|f|`` (relative 1e-9), else None.
+    warning: Optional[str]
+
+
+def project_active_force(decomposition: Decomposition, force: Sequence[float],
+                         rtol: float = 1e-9) -> ActiveForceProjection:
+    """The orthogonal projection of a contact-force vector onto R(E) (eq. 25).
+
+    ``E`` is orthonormal, so ``y = Eᵀ f`` and ``residual = f - E y``; pass ``y`` to
+    :func:`command` to realise the active part.
+
+    Example::
+
+        >>> from grasp_explorer import load_model, decompose, project_active_force
+        >>> dec = decompose(load_model("models/bicchi_7_1_simple_gripper.json"))
+        >>> pr = project_active_force(dec, dec.E[:, 0] * 2.0)
+        >>> [round(v, 12) for v in pr.y], pr.warning is None
+        ([2.0], True)
+    """
+    E = decomposition.E
+    f = _vector(force, E.shape[0], "active_force")
+    y = E.T @ f
+    residual = f - E @ y
+    norm, total = float(np.linalg.norm(residual)), float(np.linalg.norm(f))
+    warning = None
+    if norm > rtol * max(total, 1e-300):
+        warning = (f"projected: active_force has a part of norm {norm:.3g} (of {total:.3g}) outside R(E), "
+                   "which no joint command can produce; it is reported as active_force_residual")
+    return ActiveForceProjection(y=y, residual=residual, warning=warning)

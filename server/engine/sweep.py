@@ -11,11 +11,11 @@ and the §6 optimum (feasibility, cost, least friction margin).
 This module is pure numpy (+ pydantic): :func:`plan` validates a sweep against
 its base model and lists its points; :func:`evaluate` computes the rows of a
 range of points, building the matrices of the whole range at once and
-decomposing them with the batched path of :mod:`server.engine.batch` (the
+decomposing them with the batched path of :mod:`grasp_explorer.engine.batch` (the
 §6 optimum and Ferrari–Canny need one system per point and take the
 one-at-a-time path); :func:`apply_point` turns a row back into a model (to
 load that grasp).  Running the points on a Dask cluster is
-:mod:`server.sweeps`' job.
+:mod:`grasp_explorer.sweeps`' job.
 """
 
 from __future__ import annotations
@@ -125,7 +125,7 @@ class Sampling(_Strict):
 
 
 class OptimizeSettings(_Strict):
-    """How the "optimal" output is computed (see :func:`server.engine.optimize.optimize`)."""
+    """How the "optimal" output is computed (see :func:`grasp_explorer.engine.optimize.optimize`)."""
 
     objective: Literal["torque", "min_squeeze", "max_margin"] = "torque"
     cone: Literal["pyramid", "exact"] = "pyramid"
@@ -568,7 +568,7 @@ def _one_at_a_time(plan_: Plan, row: dict, settings_row: dict, built=None) -> No
 def evaluate(plan_: Plan, start: int = 0, stop: Optional[int] = None, batched: bool = True) -> list[dict]:
     """The table rows of points ``start`` to ``stop``: ``point``, the settings, the outputs, ``error``.
 
-    ``batched`` builds and decomposes the whole range at once (:mod:`server.engine.batch`);
+    ``batched`` builds and decomposes the whole range at once (:mod:`grasp_explorer.engine.batch`);
     otherwise every point is loaded and decomposed on its own (the reference path).  When a
     batch fails, each of its points is retried on its own through the batched path (so a
     table does not depend on how the points were chunked) and a point that still fails goes

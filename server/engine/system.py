@@ -189,6 +189,21 @@ def jacobian(
     return np.array(rows).reshape(len(rows), q)
 
 
+def compliance_matrix(Cs: np.ndarray, J: np.ndarray, Cq: np.ndarray) -> np.ndarray:
+    """The compliance of the contacts seen from the object, ``C = C_s + J C_q Jᵀ`` (eq. 11),
+    symmetrised; ``J`` and ``Cq`` may be stacks (``(B, t, q)``, ``(B, q, q)``) for a batch.
+
+    Example::
+
+        >>> import numpy as np
+        >>> compliance_matrix(np.eye(2), np.array([[1.0], [0.0]]), np.array([[0.5]]))
+        array([[1.5, 0. ],
+               [0. , 1. ]])
+    """
+    C = Cs + J @ Cq @ np.swapaxes(J, -1, -2)
+    return 0.5 * (C + np.swapaxes(C, -1, -2))
+
+
 def stiffness_matrix(compliance: np.ndarray, field_name: str) -> np.ndarray:
     """``K = C^-1`` for a symmetric positive-definite compliance ``C`` (eq. 11).
 
@@ -448,8 +463,8 @@ def _from_geometry(model: Model, limits: Limits) -> System:
         cs_field = "contacts[*].compliance"
     kp = np.array([jt.stiffness for jt in model.joints], dtype=float)
     Cq = np.diag(1.0 / kp) if q else np.zeros((0, 0))
-    C = Cs + J @ Cq @ J.T
-    K = stiffness_matrix(0.5 * (C + C.T), cs_field)
+    C = compliance_matrix(Cs, J, Cq)
+    K = stiffness_matrix(C, cs_field)
 
     if q == 0:
         warnings.append("no joints: every contact force is a preload (nothing can be commanded)")
@@ -557,8 +572,7 @@ def _from_matrices(model: Model, limits: Limits) -> System:
             _check_symmetric(Cq, ("matrices", "Cq"))
         if q and np.linalg.eigvalsh(0.5 * (Cq + Cq.T))[0] < 0:
             raise ModelError.single(("matrices", "Cq"), "must be positive semi-definite")
-        C = Cs + J @ Cq @ J.T
-        C = 0.5 * (C + C.T)
+        C = compliance_matrix(Cs, J, Cq)
         K = stiffness_matrix(C, "matrices.Cs")
     if mats.layout is not None:
         if len(mats.layout) != t:
