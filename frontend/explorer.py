@@ -28,7 +28,10 @@ from grasp_explorer.presets import DEFAULT_MODEL, preset_ids
 
 from .geometry import (friction_cone, link_frames, pick_surface, quaternion_matrix, rotation_vector, shape_mesh,
                        wxyz)
-from .session import Session, contact_wrench, error_text
+from grasp_explorer.engine.contacts import contact_wrench
+from grasp_explorer.engine.errors import error_text
+
+from .session import Session
 from .sweep_view import SweepView
 
 COLORS = {

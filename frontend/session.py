@@ -9,7 +9,6 @@ the engine's message; :meth:`Session.undo` steps back through valid states.
 from __future__ import annotations
 
 import copy
-import json
 from dataclasses import dataclass, field
 from typing import Any, Optional
 
@@ -19,23 +18,15 @@ from grasp_explorer.engine import Decomposition, ModelError, PhysicsError, Respo
 from grasp_explorer.engine.dynamics import (DynamicModel, Reproducible, RigidBodyMotions, Transient, dynamic_model,
                                     reproducible, rigid_body_motions, settling_horizon, stability, step_response)
 from grasp_explorer.engine.optimize import contact_operators, friction_margins
-from grasp_explorer.engine.errors import format_loc
-from grasp_explorer.engine.system import PLANAR_ROWS
-from grasp_explorer.engine.model import CONTACT_MODELS
-from grasp_explorer.presets import DEFAULT_MODEL, preset_ids, preset_path
+from grasp_explorer.engine.errors import error_text
+from grasp_explorer.engine.contacts import CONTACT_MODELS, PLANAR_ROWS
+from grasp_explorer.presets import DEFAULT_MODEL, preset_ids, read_preset
 
 #: How many valid states ``undo`` can step back through.
 UNDO_DEPTH = 50
 #: Compliance given to contacts added in the explorer (the paper's §7 values).
 DEFAULT_COMPLIANCE = {"force": 0.05, "torque": 0.01}
 DEFAULT_FRICTION = 0.5
-
-
-def error_text(exc: Exception) -> str:
-    """An engine error as one line for the panel: each problem with its field."""
-    if isinstance(exc, ModelError):
-        return "; ".join(f"{format_loc(e['loc'])}: {e['msg']}" for e in exc.errors)
-    return str(exc)
 
 
 @dataclass
@@ -116,7 +107,7 @@ class Session:
     def load_preset(self, preset_id: str) -> None:
         if preset_id not in preset_ids():
             raise KeyError(preset_id)
-        self.load_model_dict(json.loads(preset_path(preset_id).read_text(encoding="utf-8")), preset=preset_id)
+        self.load_model_dict(read_preset(preset_id), preset=preset_id)
 
     def load_model_dict(self, model: dict, preset: Optional[str] = None) -> bool:
         """Replace the model (an upload or a preset); ``False`` (and ``error``) if it is invalid."""
@@ -363,22 +354,3 @@ class Session:
     def delete_link(self, name: str) -> bool:
         i = self._index("links", name)
         return self.edit(lambda m: m["links"].pop(i))
-
-
-def contact_wrench(layout, t: np.ndarray, contact: str, normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Force and torque (base frame 3-vectors) of one contact, read from ``t`` through the layout."""
-    f, m = np.zeros(3), np.zeros(3)
-    axes = {"x": 0, "y": 1, "z": 2}
-    for value, entry in zip(t, layout):
-        if entry["contact"] != contact:
-            continue
-        comp = entry["component"]
-        if comp == "fn":
-            f += value * normal
-        elif comp == "mn":
-            m += value * normal
-        elif comp[0] == "f":
-            f[axes[comp[1]]] += value
-        elif comp[0] == "m":
-            m[axes[comp[1]]] += value
-    return f, m

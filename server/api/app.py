@@ -8,7 +8,6 @@ FastAPI runs it in its thread pool and the event loop keeps serving others.
 
 from __future__ import annotations
 
-import json
 import re
 from dataclasses import dataclass, field
 from importlib.metadata import PackageNotFoundError, version
@@ -25,7 +24,7 @@ from ..engine import Limits, Model, ModelError, PhysicsError, command, decompose
 from ..engine.linalg import DEFAULT_RTOL
 from ..presets import DEFAULT_MODEL, models_dir, preset_ids, read_preset
 from .limits import BodySizeLimit
-from ..engine.dynamics import dynamic_model, reproducible, rigid_body_motions, stability, step_response
+from ..engine.dynamics import dynamic_model, dynamics_analysis, step_response
 from ..engine.optimize import optimize
 from .schemas import (
     CommandRequest, DecomposeRequest, DecompositionOut, DynamicsOut, DynamicsRequest, Health, OptimizeOut,
@@ -277,21 +276,11 @@ def create_app(settings: ApiSettings = ApiSettings()) -> FastAPI:
         motions Γ, Γ_r, Γ_qc, Γ_uc (eq. 4), F_hr (eq. 2), U_r (eq. 3) and Theorem 1's output matrix C."""
         try:
             system = _resolve(body, presets, limits)
-            dm = dynamic_model(system)
-            st = stability(dm)
-            rb = rigid_body_motions(system)
-            rp = reproducible(dm)
+            analysis = dynamics_analysis(system)
         except ModelError as err:
             raise RequestValidationError(_problems(err, ("body",))) from None
-        doc = {
-            "eigenvalues_open": [[float(z.real), float(z.imag)] for z in st["eigenvalues_open"]],
-            "eigenvalues_closed": [[float(z.real), float(z.imag)] for z in st["eigenvalues_closed"]],
-            "open_loop_marginal": st["open_loop_marginal"],
-            "closed_loop_asymptotically_stable": st["closed_loop_asymptotically_stable"],
-            "lemma_1": st["lemma_1"], "Gamma": rb.Gamma.tolist(), "Gamma_r": rb.Gamma_r.tolist(),
-            "Gamma_qc": rb.Gamma_qc.tolist(), "Gamma_uc": rb.Gamma_uc.tolist(), "F_hr": rp.F_hr.tolist(),
-            "U_r": rp.U_r.tolist(), "C": rp.C.tolist(), "checks": rp.checks,
-        }
+        rp = analysis.reproducible
+        doc = analysis.to_dict()
         return _json(doc, rp.C, rp.F_hr)
 
     @app.post("/api/simulate", response_class=Response, responses=_ok(SimulateOut), tags=["dynamics"])

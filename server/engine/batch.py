@@ -30,7 +30,8 @@ import numpy as np
 
 from .errors import PhysicsError
 from .linalg import DEFAULT_RTOL
-from .system import PLANAR_ROWS, SINGULAR_COMPLIANCE_RTOL, System, compliance_matrix, planar_keep
+from .contacts import PLANAR_ROWS, contact_directions, planar_keep, transmits_torsion
+from .system import SINGULAR_COMPLIANCE_RTOL, System, compliance_matrix
 
 
 def _skew(v: np.ndarray) -> np.ndarray:
@@ -77,7 +78,6 @@ def batch_matrices(system: System, positions: Optional[np.ndarray] = None, norma
     N = np.broadcast_to(geo.contact_normals, (B, n, 3)) if normals is None else np.asarray(normals, float)
     Z, O = geo.joint_axes, geo.joint_origins
     force_cols, torque_cols, force_rows, torque_rows = [], [], [], []
-    eye = np.broadcast_to(np.eye(3), (B, 3, 3))
     for i, model in enumerate(geo.contact_models):
         p, nrm = P[:, i], N[:, i]
         # Contact displacement (lin) and link rotation (ang) per joint on the contact's path (eq. 6).
@@ -89,17 +89,13 @@ def batch_matrices(system: System, positions: Optional[np.ndarray] = None, norma
                 ang[:, :, j] = Z[j]
             else:
                 lin[:, :, j] = Z[j]
-        if model == "frictionless":
-            fd = nrm[:, None, :]  # (B, 1, 3): the normal only
-        else:
-            fd = eye
+        fd, td = contact_directions(model, nrm)  # (B, k, 3): the rows of H (eq. 9)
         # Columns (d, c x d) of G for each force direction d (rows of fd), eq. (4).
         top = np.swapaxes(fd, 1, 2)
         bottom = _skew(p) @ top
         force_cols.append(np.concatenate([top, bottom], axis=1))
         force_rows.append(fd @ lin)
-        if model in ("soft_finger", "complete"):
-            td = nrm[:, None, :] if model == "soft_finger" else eye
+        if transmits_torsion(model):
             torque_cols.append(np.concatenate([np.zeros((B, 3, td.shape[1])), np.swapaxes(td, 1, 2)], axis=1))
             torque_rows.append(td @ ang)
     G = np.concatenate(force_cols + torque_cols, axis=2)

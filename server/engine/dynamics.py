@@ -35,7 +35,8 @@ from .decomposition import active_internal_forces_direct, decompose, grasp_matri
 from .errors import ModelError, PhysicsError
 from .linalg import DEFAULT_RTOL, canonical_basis, matrix_norm, null_space, numerical_rank, range_space
 from .response import _vector
-from .system import PLANAR_ROWS, System, skew
+from .contacts import PLANAR_ROWS
+from .system import System, skew
 
 #: Limits on what a transient may ask for.
 MAX_SAMPLES = 20_000

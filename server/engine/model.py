@@ -22,6 +22,8 @@ from typing import Annotated, Literal, Optional, Union
 
 from pydantic import BaseModel, ConfigDict, Field, StringConstraints
 
+from .contacts import ContactModelName
+
 #: Bounds on every number of a model: beyond them products of coordinates,
 #: stiffnesses and compliances could overflow double precision.
 MAX_MAGNITUDE = 1e12
@@ -35,7 +37,6 @@ Name = Annotated[str, StringConstraints(min_length=1, max_length=64, strip_white
 Row = Annotated[list[Finite], Field(max_length=2000)]
 Matrix = Annotated[list[Row], Field(max_length=2000)]
 
-CONTACT_MODELS = ("frictionless", "hard_finger", "soft_finger", "complete")
 
 
 class _Strict(BaseModel):
@@ -79,7 +80,7 @@ class Contact(_Strict):
     position: Vec3
     #: Unit normal pointing into the object (normalised if not unit; zero is an error).
     normal: Vec3
-    model: Literal["frictionless", "hard_finger", "soft_finger", "complete"] = "hard_finger"
+    model: ContactModelName = "hard_finger"
     compliance: Optional[Compliance] = None
     friction: Optional[NonNegative] = None
     torsional_friction: Optional[NonNegative] = None

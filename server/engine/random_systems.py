@@ -14,7 +14,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from .model import CONTACT_MODELS
+from .contacts import CONTACT_MODELS
 
 
 def _unit(v: np.ndarray) -> np.ndarray:

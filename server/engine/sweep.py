@@ -631,5 +631,38 @@ def chunks(n_points: int, size: int) -> list[tuple[int, int]]:
     return [(a, min(a + size, n_points)) for a in range(0, n_points, size)]
 
 
+
+
+def parameter_columns(p) -> list[str]:
+    """The names of the setting columns one sweep parameter fills (the one home of these names):
+    ``C.s`` (a path's arc length), ``C.x``…``C.z`` and ``C.nx``…``C.nz`` for a contact ``C``;
+    ``stiffness.j1+j2``, ``friction.c1+c2`` (``friction.all``) and ``load.fx``.
+
+    >>> parameter_columns(parse_sweep({"base": {"preset": "x"}, "parameters": [
+    ...     {"kind": "friction", "values": [0.5]}]}).parameters[0])
+    ['friction.all']
+    """
+    if p.kind in ("contact_path", "contact_surface"):
+        return ([f"{p.contact}.s"] if p.kind == "contact_path" else []) + [
+            f"{p.contact}.{a}" for a in ("x", "y", "z", "nx", "ny", "nz")]
+    if p.kind == "joint_stiffness":
+        return [f"stiffness.{'+'.join(p.joints)}"]
+    if p.kind == "friction":
+        return [f"friction.{'+'.join(p.contacts) if p.contacts else 'all'}"]
+    return [f"load.{p.component}"]
+
+
+def setting_columns(sweep: "Sweep") -> list[str]:
+    """The names of a sweep's setting columns, in table order (after ``point``)."""
+    return [name for p in sweep.parameters for name in parameter_columns(p)]
+
+
+def scalar_setting_columns(sweep: "Sweep") -> list[str]:
+    """Setting columns other than a contact's position and normal (a path's ``s`` included)."""
+    return [name for p in sweep.parameters for name in parameter_columns(p)
+            if p.kind not in ("contact_path", "contact_surface") or name.endswith(".s")]
+
+
 __all__: Sequence[str] = ("Sweep", "parse_sweep", "plan", "Plan", "evaluate", "apply_point", "output_columns",
+                          "parameter_columns", "setting_columns", "scalar_setting_columns",
                           "surface_samples", "chunks", "MAX_POINTS", "OUTPUTS")

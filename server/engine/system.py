@@ -23,6 +23,7 @@ from typing import Any, Mapping, Optional, Union
 import numpy as np
 from pydantic import ValidationError
 
+from .contacts import PLANAR_ROWS, contact_directions, contact_layout, planar_keep
 from .errors import ModelError, PhysicsError, format_loc
 from .model import Model
 
@@ -100,44 +101,6 @@ def skew(c: np.ndarray) -> np.ndarray:
     return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
-def _contact_directions(model: str, normal: np.ndarray):
-    """Force and torque directions (rows) selected by the contact model (the rows of ``H``)."""
-    eye = np.eye(3)
-    forces = normal[None, :] if model == "frictionless" else eye
-    if model == "soft_finger":
-        torques = normal[None, :]
-    elif model == "complete":
-        torques = eye
-    else:
-        torques = np.zeros((0, 3))
-    return forces, torques
-
-
-_FORCE_LABELS = {1: ["fn"], 3: ["fx", "fy", "fz"]}
-_TORQUE_LABELS = {0: [], 1: ["mn"], 3: ["mx", "my", "mz"]}
-
-
-#: The components a planar model keeps of the 3-D layout, and the object rows (fx, fy, mz) of G.
-PLANAR_COMPONENTS = ("fx", "fy", "fn", "mz")
-PLANAR_ROWS = [0, 1, 5]
-
-
-def component_labels(models: list[str]) -> list[str]:
-    """The component of every entry of t, in the paper's order (forces of all contacts, then torques)."""
-    z = np.array([0.0, 0.0, 1.0])  # the labels do not depend on the normal
-    out: list[str] = []
-    for kind in ("force", "torque"):
-        for m in models:
-            fdirs, tdirs = _contact_directions(m, z)
-            out += _FORCE_LABELS[len(fdirs)] if kind == "force" else _TORQUE_LABELS[len(tdirs)]
-    return out
-
-
-def planar_keep(models: list[str]) -> list[int]:
-    """Entries of the 3-D t that a planar model keeps (in-plane forces, torques about z)."""
-    return [i for i, c in enumerate(component_labels(models)) if c in PLANAR_COMPONENTS]
-
-
 def grasp_matrix(positions: np.ndarray, normals: np.ndarray, models: list[str]) -> np.ndarray:
     """Grasp matrix ``G = G~ H^T`` (eq. 4, 9): ``w = -G t``, moments about the base origin.
 
@@ -146,7 +109,7 @@ def grasp_matrix(positions: np.ndarray, normals: np.ndarray, models: list[str]) 
     """
     force_blocks, torque_blocks = [], []
     for c, n, m in zip(positions, normals, models):
-        fdirs, tdirs = _contact_directions(m, n)
+        fdirs, tdirs = contact_directions(m, n)
         force_blocks.append(np.vstack([fdirs.T, skew(c) @ fdirs.T]))
         if len(tdirs):
             torque_blocks.append(np.vstack([np.zeros((3, len(tdirs))), tdirs.T]))
@@ -173,7 +136,7 @@ def jacobian(
     q = len(types)
     force_rows, torque_rows = [], []
     for i, (c, n, m) in enumerate(zip(positions, normals, models)):
-        fdirs, tdirs = _contact_directions(m, n)
+        fdirs, tdirs = contact_directions(m, n)
         lin = np.zeros((3, q))  # displacement of the contact point on the link
         ang = np.zeros((3, q))  # rotation of the link at the contact
         for j in contact_joints[i]:
@@ -430,17 +393,10 @@ def _from_geometry(model: Model, limits: Limits) -> System:
     G = grasp_matrix(P, N, models)
     J = jacobian(P, N, models, Z, O, types, contact_joints)
 
-    layout: list[dict[str, str]] = []
-    cs_diag: list[float] = []
-    for kind in ("force", "torque"):
-        for c, n in zip(contacts, N):
-            fdirs, tdirs = _contact_directions(c.model, n)
-            dirs = fdirs if kind == "force" else tdirs
-            labels = (_FORCE_LABELS if kind == "force" else _TORQUE_LABELS)[len(dirs)]
-            for label in labels:
-                layout.append({"contact": c.name, "component": label, "kind": kind})
-                comp = c.compliance
-                cs_diag.append(0.0 if comp is None else comp.force if kind == "force" else (comp.torque or 0.0))
+    layout = contact_layout([c.name for c in contacts], models)
+    by_name = {c.name: c for c in contacts}
+    cs_diag = [0.0 if (comp := by_name[e["contact"]].compliance) is None
+               else comp.force if e["kind"] == "force" else (comp.torque or 0.0) for e in layout]
     if model.planar:
         # The plane's part of the 3-D model: object rows (fx, fy, mz), in-plane force components,
         # torques about z.

@@ -1,0 +1,1 @@
+"""The explorer panel's tabs, one module each."""
