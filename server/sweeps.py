@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import Any, Callable, Optional, Union
 
 from .engine.errors import ModelError
-from .engine.sweep import Plan, chunks, evaluate, output_columns, parse_sweep, plan
+from .engine.sweep import Plan, chunks, evaluate, parse_sweep, plan, table_columns
 from .presets import read_preset
 
 #: Key of the sweep in a Parquet file's metadata, and the first line's prefix of a CSV table.
@@ -211,7 +211,7 @@ def run_sweep(sweep: dict, *, scheduler: Optional[str] = None, workers: int = 2,
     finally:
         bar(None)
     rows = [r for a, _ in ranges for r in results[a]]
-    columns = ["point"] + list(p.columns) + output_columns(p)
+    columns = table_columns(p)
     return SweepTable(sweep=resolved, columns=columns, rows=rows)
 
 

@@ -58,10 +58,10 @@ def test_decomposition_identities(seed):
     for basis in (dec.A, dec.E, dec.P):
         np.testing.assert_allclose(basis.T @ basis, np.eye(basis.shape[1]), atol=1e-10)
     # E by eq. (25) solved blockwise = E by the literal null space of Q (eq. 25) = eq. (23).
-    assert_same_span(dec.E, active_internal_forces_nullspace(dec.A, K, J, G)[0], tol=1e-6)
-    assert_same_span(dec.E, active_internal_forces_direct(dec.GKR, G, K, J)[0], tol=1e-6)
+    assert_same_span(dec.E, active_internal_forces_nullspace(dec.A, K, J, G).basis, tol=1e-6)
+    assert_same_span(dec.E, active_internal_forces_direct(dec.GKR, G, K, J).basis, tol=1e-6)
     # P by eq. (27) solved blockwise = literal eq. (27) = ker G ∩ ker J^T computed in one go.
-    assert_same_span(dec.P, preload_forces_nullspace(dec.A, J)[0], tol=1e-6)
+    assert_same_span(dec.P, preload_forces_nullspace(dec.A, J).basis, tol=1e-6)
     assert_same_span(dec.P, null_space(np.vstack([G, J.T])), tol=1e-6)
     # Eq. (29)-(30): R(P) ⊕ R(E) = ker G and R(P) ⊕ R(E) ⊕ R(G_K^R) = R^t.
     if dims["h"]:

@@ -705,7 +705,7 @@ def rotate_model(model: dict, R: np.ndarray) -> dict:
 
 
 def fc(system, facets=8):
-    return ferrari_canny(system, contact_operators(system), facets)[0]
+    return ferrari_canny(system, contact_operators(system), facets).epsilon
 
 
 @pytest.mark.parametrize("pid", PRESETS)

@@ -18,11 +18,12 @@ their layout), :mod:`.system` (G, J, C, K), :mod:`.decomposition` (eq. 18-31),
 from :mod:`grasp_explorer` itself.
 """
 
-from .decomposition import (Decomposition, active_internal_forces, decompose, grasp_matrix_right_inverse,
-                            internal_forces, preload_forces)
+from .decomposition import (Decomposition, RightInverse, active_internal_forces, decompose,
+                            grasp_matrix_right_inverse, internal_forces, preload_forces)
 from .dynamics import (DynamicModel, DynamicsAnalysis, Reproducible, RigidBodyMotions, Stability, Transient,
                        dynamic_model, dynamics_analysis, reproducible, rigid_body_motions, stability, step_response)
 from .errors import ModelError, PhysicsError
+from .linalg import CanonicalBasis
 from .model import Model
 from .optimize import OptimizationResult, optimize
 from .response import ActiveForceProjection, Response, command, project_active_force, respond
@@ -32,8 +33,8 @@ __all__ = [
     # the model and the system (Bicchi §2-3)
     "Model", "Limits", "System", "load_model", "grasp_matrix", "jacobian", "compliance_matrix", "stiffness_matrix",
     # the decomposition (eq. 18-31)
-    "Decomposition", "decompose", "grasp_matrix_right_inverse", "internal_forces", "active_internal_forces",
-    "preload_forces",
+    "Decomposition", "decompose", "RightInverse", "grasp_matrix_right_inverse", "CanonicalBasis",
+    "internal_forces", "active_internal_forces", "preload_forces",
     # commands and their response (eq. 22-26, 31)
     "Response", "command", "respond", "ActiveForceProjection", "project_active_force",
     # the optimal active internal force (§6)

@@ -29,7 +29,7 @@ from typing import Optional
 import numpy as np
 
 from .errors import PhysicsError
-from .linalg import DEFAULT_RTOL
+from .linalg import DEFAULT_RTOL, equilibrate_columns
 from .contacts import PLANAR_ROWS, contact_directions, planar_keep, transmits_torsion
 from .system import SINGULAR_COMPLIANCE_RTOL, System, compliance_matrix
 
@@ -63,7 +63,14 @@ def batch_matrices(system: System, positions: Optional[np.ndarray] = None, norma
     the contacts' placements, ``stiffness`` (B, q) the joints' k_p and ``wrench``
     (B, d) the load; any of them may be None (the base system's).  The contacts'
     models, links and compliances, and the joints' axes and origins, are the base
-    system's.  Entries are in the base system's layout (``system.layout``).
+    system's.  Entries are in the base system's layout (``system.layout``).  The
+    matrices are Bicchi's ``G`` (eq. 4, 9), ``J`` (eq. 6, 9) and ``C = C_s + J C_q J^T`` (eq. 11).
+
+    >>> from grasp_explorer import load_model
+    >>> s = load_model("models/bicchi_7_1_simple_gripper.json")
+    >>> mats = batch_matrices(s, stiffness=np.array([[100.0], [200.0]]))
+    >>> mats.G.shape, mats.J.shape, mats.C.shape, bool(np.allclose(mats.G[0], s.G))
+    ((2, 6, 12), (2, 12, 1), (2, 12, 12), True)
     """
     geo = system.geometry
     if geo is None or system.model is None:
@@ -157,7 +164,14 @@ def decompose_batch(mats: BatchMatrices, rtol: float = DEFAULT_RTOL) -> BatchDec
     """``rank G``, ``h``, ``rank J``, ``e``, ``p``, ``t_p`` and the singular values of G for each system.
 
     Raises :class:`PhysicsError` (field ``"batch[i]"``) when the compliance of system ``i`` is singular
-    or not positive definite, as :func:`~grasp_explorer.engine.system.stiffness_matrix` would.
+    or not positive definite, as :func:`~grasp_explorer.engine.system.stiffness_matrix` would.  The
+    dimensions are those of Bicchi eq. (2) (``h``), (25) (``e``) and (27) (``p``), ``t_p`` that of
+    Proposition 1.
+
+    >>> from grasp_explorer import load_model
+    >>> bd = decompose_batch(batch_matrices(load_model("models/bicchi_7_1_simple_gripper.json"), batch=2))
+    >>> bd.h.tolist(), bd.e.tolist(), bd.p.tolist(), bd.t_p.shape
+    ([6, 6], [1, 1], [5, 5], (2, 12))
     """
     G, J, C, w = mats.G, mats.J, mats.C, mats.w
     B, d, t = G.shape
@@ -178,12 +192,8 @@ def decompose_batch(mats: BatchMatrices, rtol: float = DEFAULT_RTOL) -> BatchDec
     rank_G = np.count_nonzero(s > (rtol * normG)[:, None], axis=1)
     # J column-equilibrated (columns at or below rtol ||J||_F are zero), as decompose does.
     if q:
-        col2 = (J * J).sum(axis=1)
-        zero = col2 <= (rtol * rtol) * col2.sum(axis=1)[:, None]
-        Js = J / np.sqrt(np.where(zero, 1.0, col2))[:, None, :]
-        Js = np.where(zero[:, None, :], 0.0, Js)
-        normJ = np.sqrt(q - zero.sum(axis=1))
-        rank_J = _stacked_rank(Js, normJ.astype(float), rtol)
+        Js, normJ, _ = equilibrate_columns(J, rtol)
+        rank_J = _stacked_rank(Js, normJ, rtol)
     else:
         Js, normJ, rank_J = J, np.zeros(B), np.zeros(B, dtype=int)
     h = t - rank_G
@@ -200,6 +210,6 @@ def decompose_batch(mats: BatchMatrices, rtol: float = DEFAULT_RTOL) -> BatchDec
         # A: the rows of V^T beyond the rank, an orthonormal basis of ker G; e = rank A^T J (eq. 25).
         if t - r and q:
             L = vt[idx, r:, :] @ Js[idx]  # (b, h, q)
-            e[idx] = _stacked_rank(L, normJ[idx].astype(float), rtol)
+            e[idx] = _stacked_rank(L, normJ[idx], rtol)
     return BatchDecomposition(rank_G=rank_G, rank_J=rank_J, h=h, e=e, p=h - e, t_p=t_p, sigma_G=s,
                               d=d, t=t, q=q)

@@ -25,7 +25,7 @@ them, :func:`component_direction` reads one back.
 
 from __future__ import annotations
 
-from typing import Literal, Sequence, get_args
+from typing import Literal, NamedTuple, Sequence, get_args
 
 import numpy as np
 
@@ -43,18 +43,60 @@ PLANAR_ROWS = [0, 1, 5]
 _AXES = {"x": 0, "y": 1, "z": 2}
 
 
+class ContactDirections(NamedTuple):
+    """The unit directions of the force and torque components a contact transmits (rows of ``H``)."""
+
+    forces: np.ndarray  # (..., k_f, 3)
+    torques: np.ndarray  # (..., k_m, 3)
+
+
+class Component(NamedTuple):
+    """What one entry of ``t`` is: a ``"force"`` or a ``"torque"`` along the unit ``direction``."""
+
+    kind: str
+    direction: np.ndarray
+
+
+class Wrench(NamedTuple):
+    """The force and torque (base-frame 3-vectors) one contact transmits."""
+
+    force: np.ndarray
+    torque: np.ndarray
+
+
 def transmits_torsion(model: str) -> bool:
-    """Whether the contact transmits a torque about its normal (soft finger, complete)."""
+    """Whether the contact transmits a torque about its normal (soft finger, complete): a torque row
+    in its block of ``H`` (Bicchi eq. 9), which then needs a torsional compliance and may have a
+    torsional friction coefficient.
+
+    >>> [transmits_torsion(m) for m in CONTACT_MODELS]
+    [False, False, True, True]
+    """
     return model in ("soft_finger", "complete")
 
 
 def has_friction(model: str) -> bool:
-    """Whether the contact transmits tangential forces (every model but frictionless)."""
+    """Whether the contact transmits tangential forces (every model but frictionless): its force rows
+    in ``H`` (Bicchi eq. 9) are the three base axes, not the normal alone, and it has a friction cone.
+
+    >>> [has_friction(m) for m in CONTACT_MODELS]
+    [False, True, True, True]
+    """
     return model != "frictionless"
 
 
-def contact_directions(model: str, normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The force and torque directions a contact transmits (the rows of its block of ``H``, eq. 9).
+def fits_plane(model: str) -> bool:
+    """Whether a planar model may use the contact model: not a soft finger, whose torsion (about an
+    in-plane normal) is out of the plane (the planar rows of Bicchi eq. 4, 9 are fx, fy and mz).
+
+    >>> [fits_plane(m) for m in CONTACT_MODELS]
+    [True, True, False, True]
+    """
+    return model != "soft_finger"
+
+
+def contact_directions(model: str, normal: np.ndarray) -> ContactDirections:
+    """The force and torque directions a contact transmits (the rows of its block of ``H``, Bicchi eq. 9).
 
     ``normal`` is a unit 3-vector or a stack ``(B, 3)``; the result is a pair of
     arrays ``(..., k_f, 3)`` and ``(..., k_m, 3)``.
@@ -73,11 +115,16 @@ def contact_directions(model: str, normal: np.ndarray) -> tuple[np.ndarray, np.n
         torques = eye
     else:
         torques = np.zeros((*lead, 0, 3))
-    return forces, torques
+    return ContactDirections(forces, torques)
 
 
 def component_labels(models: Sequence[str]) -> list[str]:
-    """The layout label of every entry of ``t``, in the paper's order (forces of all contacts, then torques)."""
+    """The layout label of every entry of ``t``, in the paper's order (forces of all contacts, then torques:
+    ``t = H t~``, Bicchi eq. 9).
+
+    >>> component_labels(["frictionless", "complete"])
+    ['fn', 'fx', 'fy', 'fz', 'mx', 'my', 'mz']
+    """
     z = np.array([0.0, 0.0, 1.0])  # the labels do not depend on the normal
     out: list[str] = []
     for kind in ("force", "torque"):
@@ -88,7 +135,11 @@ def component_labels(models: Sequence[str]) -> list[str]:
 
 
 def contact_layout(names: Sequence[str], models: Sequence[str]) -> list[dict[str, str]]:
-    """The layout of ``t``: per entry its contact, component label and kind (``force``/``torque``)."""
+    """The layout of ``t`` (Bicchi eq. 9): per entry its contact, component label and kind (``force``/``torque``).
+
+    >>> contact_layout(["c1"], ["soft_finger"])[-1]
+    {'contact': 'c1', 'component': 'mn', 'kind': 'torque'}
+    """
     z = np.array([0.0, 0.0, 1.0])
     out: list[dict[str, str]] = []
     for kind in ("force", "torque"):
@@ -100,30 +151,49 @@ def contact_layout(names: Sequence[str], models: Sequence[str]) -> list[dict[str
 
 
 def planar_keep(models: Sequence[str]) -> list[int]:
-    """Entries of the 3-D ``t`` that a planar model keeps (in-plane forces, torques about z)."""
+    """Entries of the 3-D ``t`` that a planar model keeps (in-plane forces, torques about z; with the
+    object rows :data:`PLANAR_ROWS` of ``G``, Bicchi eq. 4).
+
+    >>> planar_keep(["hard_finger", "complete"])
+    [0, 1, 3, 4, 8]
+    """
     return [i for i, c in enumerate(component_labels(models)) if c in PLANAR_COMPONENTS]
 
 
-def component_direction(label: str, normal: np.ndarray) -> tuple[str, np.ndarray]:
-    """What one entry of ``t`` is, from its layout label: ``("force" | "torque", unit direction)``.
+def component_direction(label: str, normal: np.ndarray) -> Component:
+    """What one entry of ``t`` is, from its layout label: ``("force" | "torque", unit direction)``,
+    the entry's row of ``H`` (Bicchi eq. 9).
 
-    >>> component_direction("mn", np.array([0.0, 1.0, 0.0]))
-    ('torque', array([0., 1., 0.]))
-    >>> component_direction("fx", np.array([0.0, 1.0, 0.0]))
-    ('force', array([1., 0., 0.]))
+    >>> c = component_direction("mn", np.array([0.0, 1.0, 0.0]))
+    >>> c.kind, c.direction.tolist()
+    ('torque', [0.0, 1.0, 0.0])
+    >>> component_direction("fx", np.array([0.0, 1.0, 0.0])).direction.tolist()
+    [1.0, 0.0, 0.0]
     """
     kind = "force" if label[0] == "f" else "torque"
     if label[1:] == "n":
-        return kind, np.asarray(normal, dtype=float)
+        return Component(kind, np.asarray(normal, dtype=float))
     d = np.zeros(3)
     d[_AXES[label[1]]] = 1.0
-    return kind, d
+    return Component(kind, d)
 
 
-def contact_wrench(layout: Sequence[dict], t: np.ndarray, contact: str,
-                   normal: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def normal_component(label: str, normal: np.ndarray) -> float:
+    """``n . d``: the part along the contact normal ``n`` of a unit entry of ``t`` with layout label
+    ``label`` (direction ``d``, Bicchi eq. 9): 1 for ``fn``/``mn``, ``n_x`` for ``fx``/``mx`` …
+    (the normal force, or the torsion, of that entry).
+
+    >>> normal_component("mn", np.array([0.0, 0.6, 0.8])), normal_component("my", np.array([0.0, 0.6, 0.8]))
+    (1.0, 0.6)
+    """
+    if label[1:] == "n":
+        return 1.0
+    return float(normal[_AXES[label[1]]])
+
+
+def contact_wrench(layout: Sequence[dict], t: np.ndarray, contact: str, normal: np.ndarray) -> Wrench:
     """Force and torque (base-frame 3-vectors) that contact ``contact`` transmits, read from ``t``
-    through the layout.
+    through the layout (``t~ = H^T t`` for that contact, Bicchi eq. 9).
 
     >>> lay = contact_layout(["c"], ["soft_finger"])
     >>> f, m = contact_wrench(lay, np.array([1.0, 2.0, 3.0, 0.5]), "c", np.array([0.0, 0.0, 1.0]))
@@ -139,4 +209,4 @@ def contact_wrench(layout: Sequence[dict], t: np.ndarray, contact: str,
             f += value * d
         else:
             m += value * d
-    return f, m
+    return Wrench(f, m)

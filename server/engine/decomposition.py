@@ -47,30 +47,68 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any
+from typing import Any, ClassVar, NamedTuple, Optional, TypedDict
 
 import numpy as np
 
 from scipy.linalg import lapack
 
+from .documents import Matrix, Vector, to_document
 from .errors import PhysicsError
-from .linalg import DEFAULT_RTOL, canonical_basis, matrix_norm, pinv, svd_rank
+from .linalg import (DEFAULT_RTOL, CanonicalBasis, Equilibrated, canonical_basis, equilibrate_columns, matrix_norm,
+                     pinv, svd_rank, zero_columns)
 from .system import System
+
+
+class Dims(TypedDict):
+    """The dimensions: t force components, q joints, h = dim ker G, e = dim E, p = dim P."""
+
+    t: int
+    q: int
+    h: int
+    e: int
+    p: int
+
+
+class Properties(TypedDict):
+    """The properties of Definition 1 (Prattichizzo & Bicchi 1996)."""
+
+    defective: bool
+    indeterminate: bool
+    redundant: bool
+    graspable: bool
+    hyperstatic: bool
+
+
+class LayoutEntry(TypedDict):
+    """What one component of t is: its contact, its component and its kind."""
+
+    contact: str
+    component: str
+    kind: str
 
 
 @dataclass
 class Decomposition:
     """The three-term decomposition of the contact forces of one system (eq. 31)."""
 
+    #: The Decomposition JSON (:meth:`to_dict`): these members in this order, each typed where it
+    #: is defined; the ``extras`` section only with ``to_dict(extras=True)``.
+    DOCUMENT: ClassVar[tuple] = (
+        "dims", "layout", "G", "J", "K", "GKR", "A", "E", "P", "t_p", "properties", "warnings",
+        ("extras", ("d", "rank_G", "rank_J", "rtol", "ker_GT", "ker_JT", "ker_J", "residual", "E_anchors",
+                    "P_anchors")),
+    )
+
     system: System
-    G: np.ndarray
-    J: np.ndarray
-    K: np.ndarray
-    GKR: np.ndarray
-    E: np.ndarray
-    P: np.ndarray
-    t_p: np.ndarray
-    residual: np.ndarray
+    G: Matrix
+    J: Matrix
+    K: Matrix
+    GKR: Matrix
+    E: Matrix
+    P: Matrix
+    t_p: Vector
+    residual: Vector
     rank_G: int
     rank_J: int
     E_pivots: np.ndarray
@@ -82,13 +120,13 @@ class Decomposition:
     _u_G: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
 
     @property
-    def dims(self) -> dict[str, int]:
+    def dims(self) -> Dims:
         """``t`` force components, ``q`` joints, ``h = dim ker G``, ``e = dim E``, ``p = dim P``."""
         return {"t": self.G.shape[1], "q": self.J.shape[1], "h": self._ker_G.shape[1],
                 "e": self.E.shape[1], "p": self.P.shape[1]}
 
     @property
-    def properties(self) -> dict[str, bool]:
+    def properties(self) -> Properties:
         """Definition 1 (Prattichizzo & Bicchi 1996)."""
         d, t = self.G.shape
         q = self.J.shape[1]
@@ -101,35 +139,40 @@ class Decomposition:
         }
 
     @property
-    def layout(self) -> list[dict[str, str]]:
+    def layout(self) -> list[LayoutEntry]:
         return self.system.layout
 
+    @property
+    def d(self) -> int:
+        """Object freedoms: the rows of ``G``."""
+        return int(self.G.shape[0])
+
     @cached_property
-    def A(self) -> np.ndarray:
+    def A(self) -> Matrix:
         """Canonical basis of the internal forces ``ker G`` (eq. 2), ``t x h`` (= :func:`internal_forces`)."""
         return canonical_basis(self._ker_G)[0]
 
     @cached_property
-    def ker_GT(self) -> np.ndarray:
+    def ker_GT(self) -> Matrix:
         """Orthonormal basis of ``ker G^T`` (object motions no contact resists), ``d x (d - rank G)``."""
         return self._u_G[:, self.rank_G:].copy()
 
     @cached_property
     def _svd_J(self):
         """SVD of the column-equilibrated ``J`` (the factor of the rank decision on ``J``)."""
-        js, col = _scale_columns(self.J, _zero_columns(self.J, self.rtol))
+        js, _, col = equilibrate_columns(self.J, self.rtol)
         u, _, vt, info = svd_rank(js, matrix_norm(js), self.rtol)
         assert info.rank == self.rank_J
         return u, vt, col
 
     @cached_property
-    def ker_JT(self) -> np.ndarray:
+    def ker_JT(self) -> Matrix:
         """``C``: canonical basis of ``ker J^T`` (contact forces that load no joint), eq. (27)."""
         u, _, _ = self._svd_J
         return canonical_basis(u[:, self.rank_J:].copy())[0]
 
     @cached_property
-    def ker_J(self) -> np.ndarray:
+    def ker_J(self) -> Matrix:
         """``Γ_r``: canonical basis of ``ker J`` (redundant joint motions)."""
         _, vt, col = self._svd_J
         k = vt[self.rank_J:].T / col[:, None]
@@ -152,88 +195,65 @@ class Decomposition:
         piv = self.E_pivots if which == "E" else self.P_pivots
         return [f"{self.layout[i]['contact']}.{self.layout[i]['component']}" for i in piv]
 
+    @property
+    def E_anchors(self) -> list[str]:
+        """The ``"contact.component"`` each column of ``E`` is anchored to."""
+        return self.basis_labels("E")
+
+    @property
+    def P_anchors(self) -> list[str]:
+        """The ``"contact.component"`` each column of ``P`` is anchored to."""
+        return self.basis_labels("P")
+
     def to_dict(self, extras: bool = False) -> dict[str, Any]:
-        """The Decomposition JSON (basis vectors as columns, matrices as lists of rows).
+        """The Decomposition JSON (basis vectors as columns, matrices as lists of rows; see ``DOCUMENT``).
 
         With ``extras=True`` an ``"extras"`` entry adds the rank decisions,
         ``ker G^T``, ``ker J^T``, ``ker J``, the residual and the anchors of the bases.
         """
-        out: dict[str, Any] = {
-            "dims": self.dims,
-            "layout": [dict(e) for e in self.layout],
-            "G": self.G.tolist(),
-            "J": self.J.tolist(),
-            "K": self.K.tolist(),
-            "GKR": self.GKR.tolist(),
-            "A": self.A.tolist(),
-            "E": self.E.tolist(),
-            "P": self.P.tolist(),
-            "t_p": self.t_p.tolist(),
-            "properties": self.properties,
-            "warnings": list(self.warnings),
-        }
-        if extras:
-            out["extras"] = {
-                "d": int(self.G.shape[0]),
-                "rank_G": self.rank_G,
-                "rank_J": self.rank_J,
-                "rtol": self.rtol,
-                "ker_GT": self.ker_GT.tolist(),
-                "ker_JT": self.ker_JT.tolist(),
-                "ker_J": self.ker_J.tolist(),
-                "residual": self.residual.tolist(),
-                "E_anchors": self.basis_labels("E"),
-                "P_anchors": self.basis_labels("P"),
-            }
-        return out
+        return to_document(self, ("extras",) if extras else ())
 
 
-def _scale_columns(m: np.ndarray, zero: np.ndarray):
-    """Columns of ``m`` scaled to unit norm, except those flagged ``zero``, which become 0.
+class RightInverse(NamedTuple):
+    """The K-weighted right inverse ``G_K^R`` and the SVD ``G = U S V^T`` it was built from."""
 
-    Column scaling changes neither a null space (``ker(M D) = D^-1 ker M``) nor
-    a range, but makes rank decisions independent of the units of each column.
-    Returns ``(scaled, norms)`` with ``norms`` 1 for the zeroed columns.
-    """
-    norms = np.sqrt((m * m).sum(axis=0))
-    if zero.any():
-        norms[zero] = 1.0
-        scaled = m / norms
-        scaled[:, zero] = 0.0
-        return scaled, norms
-    return m / norms, norms
+    GKR: np.ndarray
+    U: np.ndarray
+    s: np.ndarray
+    Vt: np.ndarray
+    #: The numerical rank of ``G`` (``rank`` columns of ``V`` span ``range G^T``).
+    rank: int
 
 
-def _zero_columns(m: np.ndarray, rtol: float) -> np.ndarray:
-    """Columns of an input matrix at or below ``rtol ||m||`` (they are zero up to rounding)."""
-    return np.sqrt((m * m).sum(axis=0)) <= rtol * matrix_norm(m)
+class CouplingSplit(NamedTuple):
+    """The SVD basis ``U`` of ``L = A^T J``: ``U[:, :e]`` spans ``R(L)``, ``U[:, e:]`` spans ``ker L^T``."""
+
+    U: np.ndarray
+    e: int
 
 
-def _equilibrate(m: np.ndarray, rtol: float):
-    """``m`` with unit columns, its columns at or below ``rtol ||m||_F`` set to 0.
-
-    Returns ``(scaled, norm)``; ``norm = sqrt(#non-zero columns)`` is the
-    Frobenius norm of ``scaled``, the scale of rank decisions on it.
-    """
-    col2 = (m * m).sum(axis=0)
-    threshold = (rtol * rtol) * col2.sum()
-    if col2.min() > threshold:  # the usual case: no zero column
-        return m / np.sqrt(col2), float(np.sqrt(m.shape[1]))
-    zero = col2 <= threshold
-    n_zero = int(np.count_nonzero(zero))
-    norms = np.sqrt(np.where(zero, 1.0, col2))
-    scaled = m / norms
-    scaled[:, zero] = 0.0
-    return scaled, float(np.sqrt(m.shape[1] - n_zero))
+_EMPTY_PIVOTS = np.zeros(0, dtype=int)
 
 
-def grasp_matrix_right_inverse(G: np.ndarray, K: np.ndarray, rtol: float = DEFAULT_RTOL):
-    """``G_K^R = K G^T (G K G^T)^-1`` (Proposition 1), on ``range G`` when ``G`` is rank deficient.
+def _no_basis(t: int) -> CanonicalBasis:
+    """The empty basis of a subspace of R^t."""
+    return CanonicalBasis(np.zeros((t, 0)), _EMPTY_PIVOTS.copy())
+
+
+def grasp_matrix_right_inverse(G: np.ndarray, K: np.ndarray, rtol: float = DEFAULT_RTOL) -> RightInverse:
+    """``G_K^R = K G^T (G K G^T)^-1`` (Bicchi Proposition 1, eq. 15-18), on ``range G`` when ``G`` is
+    rank deficient; the load share is ``t_p = -G_K^R w``.
 
     With the SVD ``G = U S V^T`` truncated to rank ``r`` (singular values above
     ``rtol ||G||``): ``G_K^R = K V_r (V_r^T K V_r)^-1 S_r^-1 U_r^T``, which
     equals the formula above for full-row-rank ``G`` and is
-    ``K G^T (G K G^T)^+`` otherwise.  Returns ``(GKR, U, s, Vt, r)``.
+    ``K G^T (G K G^T)^+`` otherwise.
+
+    >>> from grasp_explorer import load_model
+    >>> s = load_model("models/bicchi_7_1_simple_gripper.json")
+    >>> ri = grasp_matrix_right_inverse(s.G, s.K)
+    >>> ri.GKR.shape, ri.rank, round(float(abs(s.G @ ri.GKR - np.eye(6)).max()), 9)
+    ((12, 6), 6, 0.0)
     """
     u, s, vt, info = svd_rank(G, matrix_norm(G), rtol)
     r = info.rank
@@ -242,17 +262,24 @@ def grasp_matrix_right_inverse(G: np.ndarray, K: np.ndarray, rtol: float = DEFAU
     x, info_p = lapack.dposv(vr.T @ kv, (u[:, :r] / s[:r]).T)[1:]
     if info_p != 0:
         raise PhysicsError("K", "V_r^T K V_r is not positive definite: K is not a stiffness matrix")
-    return kv @ x, u, s, vt, r
+    return RightInverse(kv @ x, u, s, vt, r)
 
 
-def internal_forces(G: np.ndarray, rtol: float = DEFAULT_RTOL):
-    """``A``: canonical basis of the internal forces ``ker G`` (eq. 2). Returns ``(A, pivots)``."""
+def internal_forces(G: np.ndarray, rtol: float = DEFAULT_RTOL) -> CanonicalBasis:
+    """``A``: canonical basis of the internal forces ``ker G`` (Bicchi eq. 2): ``G A = 0``.
+
+    >>> from grasp_explorer import load_model
+    >>> A = internal_forces(load_model("models/bicchi_7_1_simple_gripper.json").G)
+    >>> A.basis.shape, len(A.pivots)
+    ((12, 6), 6)
+    """
     _, _, vt, info = svd_rank(G, matrix_norm(G), rtol)
     return canonical_basis(vt[info.rank:].T)
 
 
 def _rank(ms: np.ndarray, norm: float, rtol: float) -> int:
-    """Numerical rank of ``ms`` (from :func:`_equilibrate`) against ``rtol * norm``."""
+    """Numerical rank of ``ms`` (from :func:`~grasp_explorer.engine.linalg.equilibrate_columns`) against
+    ``rtol * norm``."""
     if ms.size == 0 or norm == 0.0:
         return 0
     s, info = lapack.dgesdd(ms, compute_uv=0)[1::2]
@@ -261,34 +288,47 @@ def _rank(ms: np.ndarray, norm: float, rtol: float) -> int:
     return int(np.count_nonzero(s > rtol * norm))
 
 
-def coupling_split(A: np.ndarray, J: np.ndarray, rtol: float = DEFAULT_RTOL, _equilibrated=None):
-    """SVD of ``L = A^T J`` (internal forces x joints), the matrix both (25) and (27) reduce to.
+def coupling_split(A: np.ndarray, J: np.ndarray, rtol: float = DEFAULT_RTOL,
+                   equilibrated: Optional[Equilibrated] = None) -> CouplingSplit:
+    """SVD of ``L = A^T J`` (internal forces x joints), the matrix both Bicchi eq. (25) and (27) reduce to.
 
-    ``J`` is column-equilibrated first (columns below ``rtol ||J||`` are zero),
+    ``J`` is column-equilibrated first (columns below ``rtol ||J||`` are zero;
+    ``equilibrated`` may pass :func:`~grasp_explorer.engine.linalg.equilibrate_columns` of ``J``),
     which changes neither ``R(L)`` nor ``ker L^T``; ``A`` is orthonormal, so the
-    rank decision has the scale of the equilibrated ``J``.  Returns ``(U, e)``:
-    ``U[:, :e]`` spans ``R(L)`` and ``U[:, e:]`` spans ``ker L^T``.
+    rank decision has the scale of the equilibrated ``J``.
+
+    >>> from grasp_explorer import load_model
+    >>> s = load_model("models/bicchi_7_1_simple_gripper.json")
+    >>> split = coupling_split(internal_forces(s.G).basis, s.J)
+    >>> split.U.shape, split.e
+    ((6, 6), 1)
     """
     h = A.shape[1]
     if h == 0 or J.shape[1] == 0:
-        return np.eye(h), 0
-    js, norm = _equilibrated if _equilibrated is not None else _equilibrate(J, rtol)
-    u, _, _, info = svd_rank(A.T @ js, norm, rtol)
-    return u, info.rank
+        return CouplingSplit(np.eye(h), 0)
+    eq = equilibrated if equilibrated is not None else equilibrate_columns(J, rtol)
+    u, _, _, info = svd_rank(A.T @ eq.scaled, eq.norm, rtol)
+    return CouplingSplit(u, info.rank)
 
 
 def active_internal_forces(A: np.ndarray, compliance: np.ndarray, J: np.ndarray,
-                           rtol: float = DEFAULT_RTOL, split=None):
-    """``E``: basis of the active internal forces, eq. (25) solved blockwise.
+                           rtol: float = DEFAULT_RTOL, split: Optional[CouplingSplit] = None) -> CanonicalBasis:
+    """``E``: canonical basis of the active internal forces, Bicchi eq. (25) solved blockwise.
 
     ``F_hr = R(A B_1) = A H^-1 R(A^T J)`` with ``H = A^T K^-1 A`` (see the module
     docstring for the derivation).  ``compliance`` is ``K^-1 = C_s + J C_q J^T``;
-    ``split`` may pass a precomputed :func:`coupling_split`.  Returns ``(E, pivots)``.
+    ``split`` may pass a precomputed :func:`coupling_split`.
+
+    >>> from grasp_explorer import load_model
+    >>> s = load_model("models/bicchi_7_1_simple_gripper.json")
+    >>> E = active_internal_forces(internal_forces(s.G).basis, s.compliance, s.J)
+    >>> E.basis.shape, [round(float(x / E.basis[1, 0]), 6) for x in E.basis[[1, 4, 7], 0]]
+    ((12, 1), [1.0, -0.5, -0.5])
     """
     t, h = A.shape
     u, e = split if split is not None else coupling_split(A, J, rtol)
     if e == 0:
-        return np.zeros((t, 0)), np.zeros(0, dtype=int)
+        return _no_basis(t)
     H = A.T @ compliance @ A
     _, x, info = lapack.dposv(H, u[:, :e])
     if info != 0:
@@ -298,36 +338,49 @@ def active_internal_forces(A: np.ndarray, compliance: np.ndarray, J: np.ndarray,
     return canonical_basis(A @ q)
 
 
-def preload_forces(A: np.ndarray, J: np.ndarray, rtol: float = DEFAULT_RTOL, split=None):
-    """``P``: basis of the preload internal forces ``R(A) ∩ ker J^T``, eq. (27) solved blockwise.
+def preload_forces(A: np.ndarray, J: np.ndarray, rtol: float = DEFAULT_RTOL,
+                   split: Optional[CouplingSplit] = None) -> CanonicalBasis:
+    """``P``: canonical basis of the preload internal forces ``R(A) ∩ ker J^T``, Bicchi eq. (27) solved
+    blockwise.
 
     ``A z_1 = C z_2`` with ``R(C) = ker J^T`` means ``J^T A z_1 = 0``, so
     ``R(B_o1) = ker (A^T J)^T`` and ``F_ho = A ker (A^T J)^T``; ``split`` may pass
-    a precomputed :func:`coupling_split`.  Returns ``(P, pivots)``.
+    a precomputed :func:`coupling_split`.
+
+    >>> from grasp_explorer import load_model
+    >>> s = load_model("models/bicchi_7_1_simple_gripper.json")
+    >>> P = preload_forces(internal_forces(s.G).basis, s.J)
+    >>> P.basis.shape, round(float(abs(s.J.T @ P.basis).max()), 9)
+    ((12, 5), 0.0)
     """
     t, h = A.shape
     u, e = split if split is not None else coupling_split(A, J, rtol)
     if e == h:
-        return np.zeros((t, 0)), np.zeros(0, dtype=int)
+        return _no_basis(t)
     return canonical_basis(A @ u[:, e:])
 
 
 def active_internal_forces_nullspace(A: np.ndarray, K: np.ndarray, J: np.ndarray, G: np.ndarray,
-                                     rtol: float = DEFAULT_RTOL):
-    """``E`` by the literal null-space method of eq. (25) (a check of :func:`active_internal_forces`).
+                                     rtol: float = DEFAULT_RTOL) -> CanonicalBasis:
+    """``E`` by the literal null-space method of Bicchi eq. (25) (a check of :func:`active_internal_forces`).
 
     ``Q = [A, -KJ, KG^T]``; ``B = ker Q = [B_1; B_2; B_3]``; ``F_hr = R(A B_1)``.
     The blocks ``KJ`` and ``KG^T`` are column-equilibrated first; a column
     counts as zero where the column of ``J`` (row of ``G``) is below
     ``rtol ||J||`` (``rtol ||G||``), since ``K`` is invertible.  ``B`` is
     orthonormal, so ``R(A B_1) = A R(B_1)`` and the rank decision on ``B_1``
-    has scale ``||B|| = 1``.  Returns ``(E, pivots)``.
+    has scale ``||B|| = 1``.
+
+    >>> from grasp_explorer import load_model
+    >>> s = load_model("models/bicchi_7_1_simple_gripper.json")
+    >>> active_internal_forces_nullspace(internal_forces(s.G).basis, s.K, s.J, s.G).basis.shape
+    (12, 1)
     """
     t, h = A.shape
     if h == 0 or J.shape[1] == 0:
-        return np.zeros((t, 0)), np.zeros(0, dtype=int)
-    kj, _ = _scale_columns(K @ J, _zero_columns(J, rtol))
-    kg, _ = _scale_columns(K @ G.T, _zero_columns(G.T, rtol))
+        return _no_basis(t)
+    kj = equilibrate_columns(K @ J, zero=zero_columns(J, rtol)).scaled
+    kg = equilibrate_columns(K @ G.T, zero=zero_columns(G.T, rtol)).scaled
     Q = np.hstack([A, -kj, kg])
     _, _, vt, info = svd_rank(Q, matrix_norm(Q), rtol)
     B1 = vt[info.rank:, :h].T
@@ -335,21 +388,26 @@ def active_internal_forces_nullspace(A: np.ndarray, K: np.ndarray, J: np.ndarray
     return canonical_basis(A @ u[:, : info_b.rank])
 
 
-def preload_forces_nullspace(A: np.ndarray, J: np.ndarray, rtol: float = DEFAULT_RTOL):
-    """``P`` by the literal eq. (27) (a check of :func:`preload_forces`).
+def preload_forces_nullspace(A: np.ndarray, J: np.ndarray, rtol: float = DEFAULT_RTOL) -> CanonicalBasis:
+    """``P`` by the literal Bicchi eq. (27) (a check of :func:`preload_forces`).
 
     ``C`` = orthonormal basis of ``ker J^T``; ``B_o = ker [A, -C]``;
     ``F_ho = R(A B_o1)``.  Both blocks are orthonormal: the rank decisions have scale 1.
+
+    >>> from grasp_explorer import load_model
+    >>> s = load_model("models/bicchi_7_1_simple_gripper.json")
+    >>> preload_forces_nullspace(internal_forces(s.G).basis, s.J).basis.shape
+    (12, 5)
     """
     t, h = A.shape
     if J.shape[1]:
-        js, _ = _scale_columns(J, _zero_columns(J, rtol))
+        js = equilibrate_columns(J, rtol).scaled
         u, _, _, info = svd_rank(js, matrix_norm(js), rtol)
         C = u[:, info.rank:]
     else:
         C = np.eye(t)
     if h == 0 or C.shape[1] == 0:
-        return np.zeros((t, 0)), np.zeros(0, dtype=int)
+        return _no_basis(t)
     Qo = np.hstack([A, -C])
     _, _, vt, info_o = svd_rank(Qo, matrix_norm(Qo), rtol)
     Bo1 = vt[info_o.rank:, :h].T
@@ -358,17 +416,23 @@ def preload_forces_nullspace(A: np.ndarray, J: np.ndarray, rtol: float = DEFAULT
 
 
 def active_internal_forces_direct(GKR: np.ndarray, G: np.ndarray, K: np.ndarray, J: np.ndarray,
-                                  rtol: float = DEFAULT_RTOL):
-    """``E`` by the direct formula of eq. (23): ``R((I - G_K^R G) K J)`` (an independent check).
+                                  rtol: float = DEFAULT_RTOL) -> CanonicalBasis:
+    """``E`` by the direct formula of Bicchi eq. (23): ``R((I - G_K^R G) K J)`` (an independent check;
+    with ``K̄`` for ``K``, the reproducible forces ``F_hr`` of Prattichizzo & Bicchi eq. 2).
 
     The columns of ``KJ`` are equilibrated first (this changes no range); the
     rank decision's scale is ``||I|| + ||G_K^R|| ||G||`` times the norm of the
     equilibrated ``KJ``, the norms of the factors that produce the product.
+
+    >>> from grasp_explorer import load_model
+    >>> s = load_model("models/bicchi_7_1_simple_gripper.json")
+    >>> active_internal_forces_direct(grasp_matrix_right_inverse(s.G, s.K).GKR, s.G, s.K, s.J).basis.shape
+    (12, 1)
     """
     t = G.shape[1]
     if J.shape[1] == 0:
-        return np.zeros((t, 0)), np.zeros(0, dtype=int)
-    kj, _ = _scale_columns(K @ J, _zero_columns(J, rtol))
+        return _no_basis(t)
+    kj = equilibrate_columns(K @ J, zero=zero_columns(J, rtol)).scaled
     m = kj - GKR @ (G @ kj)
     scale = (np.sqrt(t) + matrix_norm(GKR) * matrix_norm(G)) * matrix_norm(kj)
     u, _, _, info = svd_rank(m, scale, rtol)
@@ -376,10 +440,15 @@ def active_internal_forces_direct(GKR: np.ndarray, G: np.ndarray, K: np.ndarray,
 
 
 def decompose(system: System, rtol: float = DEFAULT_RTOL) -> Decomposition:
-    """Decompose the contact forces of ``system``: ``t = -G_K^R w + E y + P z`` (eq. 31).
+    """Decompose the contact forces of ``system``: ``t = -G_K^R w + E y + P z`` (Bicchi eq. 31).
 
     ``rtol`` is the relative tolerance of every rank decision (each relative to
     the norms of the matrices involved; see :mod:`grasp_explorer.engine.linalg`).
+
+    >>> from grasp_explorer import load_model
+    >>> dec = decompose(load_model("models/bicchi_7_1_simple_gripper.json"))
+    >>> dec.dims, [round(float(x), 4) for x in dec.t_p[[1, 4, 7]]]
+    ({'t': 12, 'q': 1, 'h': 6, 'e': 1, 'p': 5}, [-0.0002, -0.4999, -0.4999])
     """
     G, J, K = system.G, system.J, system.K
     d, t = G.shape
@@ -388,8 +457,8 @@ def decompose(system: System, rtol: float = DEFAULT_RTOL) -> Decomposition:
 
     GKR, u, s, vt, rG = grasp_matrix_right_inverse(G, K, rtol)
     A = vt[rG:].T  # an orthonormal basis of ker G; its canonical form is Decomposition.A
-    equilibrated = _equilibrate(J, rtol) if q else (J, 0.0)
-    rJ = _rank(*equilibrated, rtol)
+    equilibrated = equilibrate_columns(J, rtol)
+    rJ = _rank(equilibrated.scaled, equilibrated.norm, rtol)
 
     split = coupling_split(A, J, rtol, equilibrated)
     E, E_piv = active_internal_forces(A, system.compliance, J, rtol, split)

@@ -26,12 +26,13 @@ and the output matrix C of Theorem 1 stacks ``Γ_uc^+ C_u``, ``E^+ C_t`` and
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional, Sequence
+from typing import NamedTuple, Optional, Sequence, TypedDict
 
 import numpy as np
 import scipy.linalg as sla
 
 from .decomposition import active_internal_forces_direct, decompose, grasp_matrix_right_inverse
+from .documents import Matrix, Vector, flattened, internal, to_document
 from .errors import ModelError, PhysicsError
 from .linalg import DEFAULT_RTOL, canonical_basis, matrix_norm, null_space, numerical_rank, range_space
 from .response import _vector
@@ -61,13 +62,26 @@ def _diag_or_matrix(value, n: int, field: str) -> np.ndarray:
 
 
 def object_mass_matrix(mass: float, inertia: np.ndarray, center: np.ndarray) -> np.ndarray:
-    """``M_o`` in the coordinates ``(Δr at the base origin, Δφ)`` of Δu.
+    """``M_o`` in the coordinates ``(Δr at the base origin, Δφ)`` of Δu (the object block of
+    ``M = diag(M_h, M_o)``, Prattichizzo & Bicchi eq. 1).
 
     Kinetic energy ``m |v_o + ω x c|^2 / 2 + ω^T I_c ω / 2`` gives
     ``M_o = [[m I, -m S(c)], [m S(c), I_c - m S(c)^2]]``.
+
+    >>> object_mass_matrix(2.0, np.eye(3), np.zeros(3)).diagonal().tolist()
+    [2.0, 2.0, 2.0, 1.0, 1.0, 1.0]
     """
     Sc = skew(center)
     return np.block([[mass * np.eye(3), -mass * Sc], [mass * Sc, inertia - mass * Sc @ Sc]])
+
+
+class StateSpace(NamedTuple):
+    """``ẋ = A x + B_in u + B_w w`` (Prattichizzo & Bicchi eq. 1): ``u`` is the set-point ``q_ref``
+    (closed loop) or the joint torque ``τ`` (open loop)."""
+
+    A: np.ndarray
+    B_in: np.ndarray
+    B_w: np.ndarray
 
 
 @dataclass
@@ -90,8 +104,9 @@ class DynamicModel:
     def n(self) -> int:
         return self.S.shape[1]
 
-    def matrices(self, closed_loop: bool = True):
-        """``(A, B_ref, B_w)``: closed loop (servo on, input the set-point q_ref) or open loop (input τ)."""
+    def matrices(self, closed_loop: bool = True) -> StateSpace:
+        """``(A, B_in, B_w)`` of eq. (1): closed loop (servo on, input the set-point q_ref) or open loop
+        (input τ)."""
         n, q = self.n, self.q
         Minv = np.linalg.inv(self.M)
         Pk = self.S.T @ self.K @ self.S
@@ -108,7 +123,7 @@ class DynamicModel:
         inj_w = np.zeros((n, n - q))
         inj_w[q:] = np.eye(n - q)
         B_w = np.vstack([np.zeros((n, n - q)), Minv @ inj_w])
-        return A, B_in, B_w
+        return StateSpace(A, B_in, B_w)
 
     def output_forces(self) -> np.ndarray:
         """``C_t``: contact-force change from the state, ``t = K S x_pos + B S ẋ_pos``."""
@@ -116,10 +131,16 @@ class DynamicModel:
 
 
 def dynamic_model(system: System, **overrides) -> DynamicModel:
-    """Build the linearised model from the model file's ``dynamics`` (and ``object``) fields.
+    """Build the linearised model (Prattichizzo & Bicchi eq. 1: ``M``, ``P_k = S^T K S``,
+    ``P_b = S^T B S``, ``S = [J, -G^T]``) from the model file's ``dynamics`` (and ``object``) fields.
 
     ``overrides`` (keyword arguments named like the fields of
     :class:`~grasp_explorer.engine.model.DynamicsSpec`) take precedence; see its docstring for defaults.
+
+    >>> from grasp_explorer import load_model
+    >>> dm = dynamic_model(load_model("models/bicchi_7_1_simple_gripper.json"))
+    >>> dm.M.shape, dm.S.shape, dm.matrices().A.shape
+    ((7, 7), (12, 7), (14, 14))
     """
     model = system.model
     spec = model.dynamics if model is not None else None
@@ -170,6 +191,10 @@ def settling_horizon(eigenvalues: np.ndarray, decays: float = 8.0) -> float:
     """A horizon over which the slowest mode of a stable closed loop decays by ``e^-decays``.
 
     ``decays / min |Re λ|``, clipped to [1e-3, 1e4] (the API's limit); 1e4 when a mode does not decay.
+    A horizon for the step response of the closed loop of Lemma 1 (Prattichizzo & Bicchi 1996, §3).
+
+    >>> settling_horizon(np.array([-2.0, -4.0 + 1.0j]))
+    4.0
     """
     re = -np.asarray(eigenvalues).real
     slowest = float(re.min()) if re.size else 0.0
@@ -191,11 +216,6 @@ class Lemma1:
     def predicts_asymptotic_stability(self) -> bool:
         return self.G_full_row_rank and self.Rq_positive_definite and self.Rqd_positive_definite
 
-    def to_dict(self) -> dict:
-        return {"G_full_row_rank": self.G_full_row_rank, "Rq_positive_definite": self.Rq_positive_definite,
-                "Rqd_positive_definite": self.Rqd_positive_definite,
-                "predicts_asymptotic_stability": self.predicts_asymptotic_stability}
-
 
 @dataclass(frozen=True)
 class Stability:
@@ -211,7 +231,8 @@ class Stability:
 
 
 def stability(dm: DynamicModel) -> Stability:
-    """Eigenvalues of the open and closed loops, and Lemma 1's condition (1996, §3).
+    """Eigenvalues of the open and closed loops of eq. (1), and Lemma 1's condition (Prattichizzo &
+    Bicchi 1996, §3).
 
     Example::
 
@@ -220,8 +241,8 @@ def stability(dm: DynamicModel) -> Stability:
         >>> st.closed_loop_asymptotically_stable, st.lemma_1.predicts_asymptotic_stability
         (True, True)
     """
-    A_open, _, _ = dm.matrices(closed_loop=False)
-    A_closed, _, _ = dm.matrices(closed_loop=True)
+    A_open = dm.matrices(closed_loop=False).A
+    A_closed = dm.matrices(closed_loop=True).A
     eo, ec = np.linalg.eigvals(A_open), np.linalg.eigvals(A_closed)
     # Eigenvalue errors: about eps ||A|| for simple eigenvalues, sqrt(eps ||A||) for the zero
     # eigenvalues of the open loop's Jordan blocks (rigid-body motions: ẍ = 0).
@@ -252,17 +273,24 @@ class RigidBodyMotions:
 
 
 def rigid_body_motions(system: System, rtol: float = DEFAULT_RTOL) -> RigidBodyMotions:
-    """Eq. (4): ``Γ_r`` a basis of ker J; ``[Γ_qc; Γ_uc]`` a basis of the complement in Γ."""
+    """Prattichizzo & Bicchi eq. (4): ``Γ = ker [J, -G^T]``; ``Γ_r`` a basis of ker J; ``[Γ_qc; Γ_uc]`` a
+    basis of the complement in Γ.
+
+    >>> from grasp_explorer import load_model
+    >>> rb = rigid_body_motions(load_model("models/prattichizzo_1996_case_2.json"))
+    >>> rb.Gamma.shape[1], rb.Gamma_r.shape[1] + rb.Gamma_uc.shape[1]
+    (1, 1)
+    """
     J, G = system.J, system.G
     q = J.shape[1]
     S = np.hstack([J, -G.T])
-    N, _ = null_space(S, matrix_norm(S), rtol)
-    Gr, _ = null_space(J, matrix_norm(J), rtol) if q else (np.zeros((0, 0)), None)
+    N = null_space(S, matrix_norm(S), rtol).basis
+    Gr = null_space(J, matrix_norm(J), rtol).basis if q else np.zeros((0, 0))
     Gr = canonical_basis(Gr)[0] if Gr.shape[1] else np.zeros((q, 0))
     # The complement of (ker J x {0}) within Γ, orthogonal to it.
     embed = np.vstack([Gr, np.zeros((G.shape[0], Gr.shape[1]))])
     rest = N - embed @ (embed.T @ N)
-    comp, _ = range_space(rest, 1.0, rtol)
+    comp = range_space(rest, 1.0, rtol).basis
     comp = canonical_basis(comp)[0] if comp.shape[1] else comp
     return RigidBodyMotions(Gamma=N, Gamma_r=Gr, Gamma_qc=comp[:q], Gamma_uc=comp[q:])
 
@@ -279,17 +307,25 @@ class Reproducible:
 
 
 def reproducible(dm: DynamicModel, rtol: float = DEFAULT_RTOL) -> Reproducible:
-    """Eq. (2), (3) and Theorem 1 (with its two checks) for the closed loop."""
+    """Prattichizzo & Bicchi eq. (2) ``F_hr = R((I - G_K̄^+ G) K̄ J)``, eq. (3)
+    ``U_r = R((G K̄ G^T)^-1 G K̄ J)`` and Theorem 1's output matrix ``C`` (eq. 6, with its two checks)
+    for the closed loop.
+
+    >>> from grasp_explorer import load_model
+    >>> rp = reproducible(dynamic_model(load_model("models/bicchi_7_1_simple_gripper.json")))
+    >>> rp.F_hr.shape, rp.U_r.shape, rp.checks["Z_C0_full_row_rank"]
+    ((12, 1), (6, 1), True)
+    """
     system = dm.system
     J, G = system.J, system.G
     q, d = J.shape[1], G.shape[0]
     Kinv = np.linalg.inv(dm.K)
     Kbar = np.linalg.inv(Kinv + J @ np.linalg.inv(dm.Rq) @ J.T) if q else dm.K
     Kbar = 0.5 * (Kbar + Kbar.T)
-    GKR, *_ = grasp_matrix_right_inverse(G, Kbar, rtol)
-    F_hr, _ = active_internal_forces_direct(GKR, G, Kbar, J, rtol)
+    GKR = grasp_matrix_right_inverse(G, Kbar, rtol).GKR
+    F_hr = active_internal_forces_direct(GKR, G, Kbar, J, rtol).basis
     Zu0 = GKR.T @ J  # (G K̄ G^T)^-1 G K̄ J
-    U_r, _ = range_space(Zu0, matrix_norm(GKR) * matrix_norm(J), rtol) if q else (np.zeros((d, 0)), None)
+    U_r = range_space(Zu0, matrix_norm(GKR) * matrix_norm(J), rtol).basis if q else np.zeros((d, 0))
     rb = rigid_body_motions(system, rtol)
     n = q + d
     Cu = np.hstack([np.zeros((d, q)), np.eye(d), np.zeros((d, n))])
@@ -317,27 +353,49 @@ def reproducible(dm: DynamicModel, rtol: float = DEFAULT_RTOL) -> Reproducible:
     return Reproducible(K_bar=Kbar, F_hr=F_hr, U_r=U_r, C=C, checks=checks)
 
 
+class SteadyState(TypedDict):
+    """The final (steady) values of a step response."""
+
+    dq: Vector
+    du: Vector
+    t: Vector
+
+
 @dataclass
 class Transient:
-    """Sampled step response: time, state, contact forces (t_o + Δt) and object displacement."""
+    """Sampled step response: time, state, contact forces (t_o + Δt) and object displacement.
 
-    time: np.ndarray
-    dq: np.ndarray  # (k, q) actual joint displacement
-    du: np.ndarray  # (k, d)
-    t: np.ndarray  # (k, t) total contact forces (the quasi-static load share plus the change)
-    final: dict
+    Its document (:meth:`to_dict`) is that of ``POST /api/simulate``.
+    """
+
+    time: Vector
+    dq: Matrix  # (k, q) actual joint displacement
+    du: Matrix  # (k, d)
+    t: Matrix  # (k, t) total contact forces (the quasi-static load share plus the change)
+    final: SteadyState
+    dq_ref: Vector  # (q,) the set-point step (zeros without one)
+
+    def to_dict(self) -> dict:
+        return to_document(self)
 
 
 def step_response(dm: DynamicModel, dq_ref: Optional[Sequence[float]] = None,
                   wrench_step: Optional[Sequence[float]] = None, horizon: float = 5.0,
                   samples: int = 500, initial_forces: Optional[Sequence[float]] = None) -> Transient:
-    """Response of the closed loop, from rest, to a step of the joint set-points and/or of the wrench.
+    """Response of the closed loop of eq. (1) (Prattichizzo & Bicchi 1996), from rest, to a step of the
+    joint set-points and/or of the wrench.
 
     Exact discretisation: ``x_{k+1} = Φ x_k + Γ u`` with ``Φ = e^{A h}`` and
     ``Γ = ∫_0^h e^{A s} ds B`` from one matrix exponential of an augmented
     matrix.  The returned contact forces are those of the reference equilibrium
     (``initial_forces``; default the model load's share ``-G_K^R w``) plus the
     change ``K S x_pos + B S ẋ_pos``.
+
+    >>> from grasp_explorer import load_model
+    >>> dm = dynamic_model(load_model("models/bicchi_7_1_simple_gripper.json"))
+    >>> tr = step_response(dm, dq_ref=[0.01], horizon=1.0, samples=11)
+    >>> tr.time.shape, tr.t.shape
+    ((11,), (11, 12))
     """
     q, n = dm.q, dm.n
     d = n - q
@@ -374,45 +432,53 @@ def step_response(dm: DynamicModel, dq_ref: Optional[Sequence[float]] = None,
     x_inf = -np.linalg.solve(A, B @ u)
     final = {"dq": x_inf[:q], "du": x_inf[q:n], "t": t0 + dm.output_forces() @ x_inf}
     return Transient(time=np.linspace(0.0, horizon, samples), dq=xs[:, :q], du=xs[:, q:n], t=forces,
-                     final=final)
+                     final=final, dq_ref=r)
 
 
-def transfer(dm: DynamicModel, s: complex):
-    """``Z_u,τ(s)`` and ``Z_t,τ(s)`` of the closed loop (set-point input), at one complex frequency."""
+class Transfer(NamedTuple):
+    """The closed loop's transfer matrices from the set-points at one frequency ``s``."""
+
+    Z_u: np.ndarray  # (d, q): object motion
+    Z_t: np.ndarray  # (t, q): contact forces
+
+
+def transfer(dm: DynamicModel, s: complex) -> Transfer:
+    """``Z_u,τ(s) = C_u (sI - Â)^-1 B_τ`` and ``Z_t,τ(s) = C_t (sI - Â)^-1 B_τ`` of the closed loop
+    (set-point input), at one complex frequency (Prattichizzo & Bicchi §4; at ``s = 0``, eq. 2-3).
+
+    >>> from grasp_explorer import load_model
+    >>> tf = transfer(dynamic_model(load_model("models/bicchi_7_1_simple_gripper.json")), 0.0)
+    >>> tf.Z_u.shape, tf.Z_t.shape
+    ((6, 1), (12, 1))
+    """
     A, B_in, _ = dm.matrices(closed_loop=True)
     n, q = dm.n, dm.q
     X = np.linalg.solve(s * np.eye(A.shape[0]) - A, B_in)
     Cu = np.hstack([np.zeros((n - q, q)), np.eye(n - q), np.zeros((n - q, n))])
-    return Cu @ X, dm.output_forces() @ X
+    return Transfer(Cu @ X, dm.output_forces() @ X)
 
 
 @dataclass(frozen=True)
 class DynamicsAnalysis:
     """The whole 1996 analysis of a system: its dynamic model, stability (Lemma 1), rigid-body
-    motions (eq. 4) and reproducible forces and motions with Theorem 1's output matrix."""
+    motions (eq. 4) and reproducible forces and motions with Theorem 1's output matrix.
 
-    model: DynamicModel
-    stability: Stability
-    rigid_body_motions: RigidBodyMotions
-    reproducible: Reproducible
+    Its document (:meth:`to_dict`) is the members of the three analyses in order (but ``K_bar``).
+    """
+
+    model: DynamicModel = internal()
+    stability: Stability = flattened()
+    rigid_body_motions: RigidBodyMotions = flattened()
+    reproducible: Reproducible = flattened(exclude=("K_bar",))
 
     def to_dict(self) -> dict:
         """The document of ``POST /api/dynamics`` (eigenvalues as ``[re, im]`` pairs)."""
-        st, rb, rp = self.stability, self.rigid_body_motions, self.reproducible
-        return {
-            "eigenvalues_open": [[float(z.real), float(z.imag)] for z in st.eigenvalues_open],
-            "eigenvalues_closed": [[float(z.real), float(z.imag)] for z in st.eigenvalues_closed],
-            "open_loop_marginal": st.open_loop_marginal,
-            "closed_loop_asymptotically_stable": st.closed_loop_asymptotically_stable,
-            "lemma_1": st.lemma_1.to_dict(), "Gamma": rb.Gamma.tolist(), "Gamma_r": rb.Gamma_r.tolist(),
-            "Gamma_qc": rb.Gamma_qc.tolist(), "Gamma_uc": rb.Gamma_uc.tolist(), "F_hr": rp.F_hr.tolist(),
-            "U_r": rp.U_r.tolist(), "C": rp.C.tolist(), "checks": rp.checks,
-        }
+        return to_document(self)
 
 
 def dynamics_analysis(system: System, rtol: float = DEFAULT_RTOL, **overrides) -> DynamicsAnalysis:
-    """:func:`dynamic_model`, :func:`stability`, :func:`rigid_body_motions` (eq. 4) and
-    :func:`reproducible` (eq. 2-3, Theorem 1) of ``system`` in one call.
+    """:func:`dynamic_model` (eq. 1), :func:`stability` (Lemma 1), :func:`rigid_body_motions` (eq. 4) and
+    :func:`reproducible` (eq. 2-3, Theorem 1) of ``system`` in one call (Prattichizzo & Bicchi 1996).
 
     Example::
 

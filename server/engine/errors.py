@@ -12,8 +12,6 @@ from __future__ import annotations
 
 from typing import Any, Iterable, Sequence
 
-Loc = tuple[Any, ...]
-
 
 def format_loc(loc: Sequence[Any]) -> str:
     """``("contacts", 2, "normal")`` -> ``"contacts[2].normal"``."""

@@ -15,11 +15,21 @@ largest remaining projection (pivoted QR of the orthogonal projector), with the
 sign that makes that coordinate positive.  So the same model always gives the
 same basis, and each basis vector is "anchored" to one entry of the vector it
 lives in (reported as ``pivots``).
+
+Column equilibration (:func:`equilibrate_columns`) is the other rule here: a
+matrix's columns scaled to unit norm (those zero up to rounding set to 0)
+before a rank decision, so that the decision does not depend on each column's
+units; the decomposition (Bicchi eq. 25, 27), its checks and the batched path
+all use it.
+
+>>> m = np.array([[1.0, 0.0], [0.0, 1e-20]])
+>>> svd_rank(m, matrix_norm(m)).info.rank, null_space(m, matrix_norm(m)).basis.shape
+(1, (2, 1))
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import NamedTuple, Optional, Union
 
 import numpy as np
 import scipy.linalg as sla
@@ -32,8 +42,12 @@ DEFAULT_RTOL = 1e-9
 def matrix_norm(m: np.ndarray) -> float:
     """Frobenius norm of ``m`` (0 for an empty matrix): the scale of rank decisions.
 
-    It bounds the spectral norm from above (within a factor ``sqrt(rank)``) and
-    costs no factorisation.
+    ``||m||_F = sqrt(sum m_ij^2)`` bounds the spectral norm from above (within a
+    factor ``sqrt(rank)``) and costs no factorisation.  E.g. ``||G||`` is the scale of the rank
+    decision on ``G`` behind ``ker G`` (Bicchi eq. 2).
+
+    >>> matrix_norm(np.array([[3.0, 0.0], [0.0, 4.0]]))
+    5.0
     """
     if m.size == 0:
         return 0.0
@@ -48,67 +62,143 @@ class RankInfo(NamedTuple):
     tol: float
     singular_values: np.ndarray
 
-    @property
-    def gap(self) -> float:
-        """Ratio of the smallest kept to the largest dropped singular value (inf if none dropped)."""
-        s = self.singular_values
-        if self.rank == 0 or self.rank >= s.size:
-            return float("inf")
-        return float(s[self.rank - 1] / max(s[self.rank], np.finfo(float).tiny))
+
+class SVD(NamedTuple):
+    """A singular value decomposition ``m = U diag(s) Vt`` and the rank decision made on it."""
+
+    U: np.ndarray
+    s: np.ndarray
+    Vt: np.ndarray
+    info: RankInfo
 
 
-def svd_rank(m: np.ndarray, scale: float, rtol: float = DEFAULT_RTOL, full: bool = True):
+class Subspace(NamedTuple):
+    """An orthonormal basis (columns) of a subspace and the rank decision that sized it."""
+
+    basis: np.ndarray
+    info: RankInfo
+
+
+class CanonicalBasis(NamedTuple):
+    """A canonical orthonormal basis (columns) and, per column, the coordinate it is anchored to."""
+
+    basis: np.ndarray
+    pivots: np.ndarray
+
+
+class Equilibrated(NamedTuple):
+    """A matrix with unit columns (see :func:`equilibrate_columns`)."""
+
+    #: The columns scaled to unit norm, those zero up to rounding set to 0.
+    scaled: np.ndarray
+    #: ``sqrt(number of non-zero columns)``: the Frobenius norm of ``scaled``, the scale of rank decisions on it.
+    norm: Union[float, np.ndarray]
+    #: The norm of each column of the input (1 for the zeroed ones): ``scaled = m / norms``.
+    norms: np.ndarray
+
+
+def svd_rank(m: np.ndarray, scale: float, rtol: float = DEFAULT_RTOL, full: bool = True) -> SVD:
     """SVD of ``m`` (``full``: square ``U`` and ``Vt``) and its numerical rank against ``rtol * scale``.
 
-    Returns ``(U, s, Vt, RankInfo)``.  ``scale`` must be the norm of what
-    produced ``m`` (see the module docstring).
+    ``rank m = #{sigma_i > rtol * scale}``; ``scale`` must be the norm of what
+    produced ``m`` (see the module docstring).  The rank decision behind every
+    basis of the papers (Bicchi eq. 2, 25, 27; Prattichizzo & Bicchi eq. 4).
+
+    >>> svd = svd_rank(np.diag([2.0, 1e-12]), 2.0)
+    >>> svd.info.rank, svd.U.shape
+    (1, (2, 2))
     """
     rows, cols = m.shape
     if rows == 0 or cols == 0:
         k = rows if full else 0
-        return (np.eye(rows, k if not full else rows), np.zeros(0),
-                np.eye(cols if full else 0, cols), RankInfo(0, 0.0, np.zeros(0)))
+        return SVD(np.eye(rows, k if not full else rows), np.zeros(0),
+                   np.eye(cols if full else 0, cols), RankInfo(0, 0.0, np.zeros(0)))
     u, s, vt, info = lapack.dgesdd(m, compute_uv=1, full_matrices=int(full))
     if info != 0:  # pragma: no cover - LAPACK failed to converge; fall back to the robust driver
         u, s, vt = np.linalg.svd(m, full_matrices=full)
     tol = rtol * scale
     rank = int(np.count_nonzero(s > tol))
-    return u, s, vt, RankInfo(rank, tol, s)
+    return SVD(u, s, vt, RankInfo(rank, tol, s))
 
 
-def pivoted_range(m: np.ndarray, scale: float, rtol: float = DEFAULT_RTOL):
-    """Orthonormal basis of ``range(m)`` by QR with column pivoting (rank-revealing).
+def null_space(m: np.ndarray, scale: float, rtol: float = DEFAULT_RTOL) -> Subspace:
+    """Orthonormal basis (columns) of ``ker m = {x : m x = 0}`` and the rank decision made.
 
-    A column counts when its ``|R_kk|`` exceeds ``rtol * scale``.  Cheaper than
-    an SVD and rank-revealing in practice; used for the x-block of an
-    orthonormal null-space basis, whose singular values are O(1) or rounding.
+    The kernels of the papers: internal forces ``ker G`` (Bicchi eq. 2), rigid-body
+    motions ``ker [J, -G^T]`` (Prattichizzo & Bicchi eq. 4).
+
+    >>> null_space(np.array([[1.0, 1.0]]), 1.0).basis.shape
+    (2, 1)
     """
-    rows, cols = m.shape
-    if rows == 0 or cols == 0:
-        return np.zeros((rows, 0))
-    qr_, jpvt, tau, _, info = lapack.dgeqp3(m)
-    diag = np.abs(np.diag(qr_))
-    rank = int(np.count_nonzero(diag > rtol * scale))
-    if rank == 0:
-        return np.zeros((rows, 0))
-    k = min(rows, cols)
-    q = lapack.dorgqr(qr_[:, :k], tau[:k])[0]
-    return q[:, :rank].copy()
-
-
-def null_space(m: np.ndarray, scale: float, rtol: float = DEFAULT_RTOL):
-    """Orthonormal basis (columns) of ker ``m`` and the rank decision made."""
     _, _, vt, info = svd_rank(m, scale, rtol)
-    return vt[info.rank:].T.copy(), info
+    return Subspace(vt[info.rank:].T.copy(), info)
 
 
-def range_space(m: np.ndarray, scale: float, rtol: float = DEFAULT_RTOL):
-    """Orthonormal basis (columns) of range ``m`` and the rank decision made."""
+def range_space(m: np.ndarray, scale: float, rtol: float = DEFAULT_RTOL) -> Subspace:
+    """Orthonormal basis (columns) of ``R(m) = {m x}`` and the rank decision made.
+
+    The ranges of the papers: e.g. the reproducible object motions ``U_r``
+    (Prattichizzo & Bicchi eq. 3).
+
+    >>> sub = range_space(np.array([[1.0, 2.0], [2.0, 4.0]]), 5.0)
+    >>> sub.basis.shape, sub.info.rank
+    ((2, 1), 1)
+    """
     u, _, _, info = svd_rank(m, scale, rtol)
-    return u[:, : info.rank].copy(), info
+    return Subspace(u[:, : info.rank].copy(), info)
 
 
-def canonical_basis(v: np.ndarray):
+def zero_columns(m: np.ndarray, rtol: float = DEFAULT_RTOL) -> np.ndarray:
+    """Which columns of ``m`` (or of each matrix of a stack ``(..., r, c)``) are zero up to rounding:
+    ``||m_j||^2 <= rtol^2 ||m||_F^2`` (a joint that moves no contact: a zero column of ``J``, Bicchi eq. 6).
+
+    >>> zero_columns(np.array([[1.0, 1e-12, 0.0]])).tolist()
+    [False, True, True]
+    """
+    col2 = (m * m).sum(axis=-2)
+    return col2 <= _zero_threshold(col2, rtol)
+
+
+def _zero_threshold(col2: np.ndarray, rtol: float):
+    """``rtol^2 ||m||_F^2`` from the squared column norms ``col2`` (``(c,)`` or a stack ``(B, c)``)."""
+    return (rtol * rtol) * (col2.sum() if col2.ndim == 1 else col2.sum(axis=-1, keepdims=True))
+
+
+def equilibrate_columns(m: np.ndarray, rtol: float = DEFAULT_RTOL,
+                        zero: Optional[np.ndarray] = None) -> Equilibrated:
+    """``m`` with unit columns, those flagged ``zero`` (default: :func:`zero_columns` of ``m``) set to 0.
+
+    ``M D`` with ``D = diag(1 / ||m_j||)`` has the range of ``M`` and the null
+    space ``ker(M D) = D^-1 ker M``, but its rank decisions do not depend on the
+    units of each column: the equilibration of ``J`` (and ``K J``, ``K G^T``)
+    before the rank decisions of Bicchi eq. (23), (25) and (27).  ``m`` may be a
+    stack ``(B, r, c)`` (then ``norm`` is ``(B,)``); pass ``zero`` to flag the
+    columns after another matrix (``K J``'s after ``J``'s: ``K`` is invertible).
+
+    >>> eq = equilibrate_columns(np.array([[3.0, 0.0], [4.0, 1e-20]]))
+    >>> eq.scaled.tolist(), float(eq.norm), eq.norms.tolist()
+    ([[0.6, 0.0], [0.8, 0.0]], 1.0, [5.0, 1.0])
+    """
+    col2 = (m * m).sum(axis=-2)
+    cols = m.shape[-1]
+    if zero is None:
+        threshold = _zero_threshold(col2, rtol)
+        if m.ndim == 2 and cols and col2.min() > threshold:  # the usual case: no zero column
+            norms = np.sqrt(col2)
+            return Equilibrated(m / norms, float(np.sqrt(cols)), norms)
+        zero = col2 <= threshold
+    if not zero.any():
+        norms = np.sqrt(col2)
+        return Equilibrated(m / norms[..., None, :], float(np.sqrt(cols)) if m.ndim == 2
+                            else np.full(m.shape[:-2], np.sqrt(cols)), norms)
+    norms = np.sqrt(np.where(zero, 1.0, col2))
+    scaled = np.where(zero[..., None, :], 0.0, m / norms[..., None, :])
+    n_zero = zero.sum(axis=-1)
+    norm = np.sqrt(cols - n_zero)
+    return Equilibrated(scaled, float(norm) if m.ndim == 2 else norm.astype(float), norms)
+
+
+def canonical_basis(v: np.ndarray) -> CanonicalBasis:
     """Canonical orthonormal basis of ``range(v)`` for ``v`` with orthonormal columns.
 
     Pivoted QR of ``v.T`` picks, one after another, the coordinate axes whose
@@ -118,11 +208,15 @@ def canonical_basis(v: np.ndarray):
     entry is positive.  The result depends only on the subspace (and, for
     exactly tied pivots, on the order of the coordinates).  Computed as
     ``v (L^-1 v[piv])^T`` with ``L L^T = v[piv] v[piv]^T = W^T W``.
-    Returns ``(basis, pivots)``.
+    The form in which the engine reports the bases of Bicchi eq. (2), (25), (27).
+
+    >>> cb = canonical_basis(np.array([[0.0], [-1.0]]))
+    >>> cb.basis.tolist(), cb.pivots.tolist()
+    ([[0.0], [1.0]], [1])
     """
     n, r = v.shape
     if r == 0:
-        return np.zeros((n, 0)), np.zeros(0, dtype=int)
+        return CanonicalBasis(np.zeros((n, 0)), np.zeros(0, dtype=int))
     _, jpvt, _, _, _ = lapack.dgeqp3(v.T)
     piv = jpvt[:r] - 1
     m = v[piv]
@@ -131,12 +225,17 @@ def canonical_basis(v: np.ndarray):
         x, info = lapack.dtrtrs(chol, m, lower=1)
     if info != 0:  # pragma: no cover - only for a v without orthonormal columns
         q, rr = np.linalg.qr(v @ m.T)
-        return q * np.where(np.diag(rr) < 0, -1.0, 1.0), piv
-    return v @ x.T, piv
+        return CanonicalBasis(q * np.where(np.diag(rr) < 0, -1.0, 1.0), piv)
+    return CanonicalBasis(v @ x.T, piv)
 
 
 def pinv(m: np.ndarray, scale: float, rtol: float = DEFAULT_RTOL) -> np.ndarray:
-    """Moore-Penrose pseudo-inverse truncated at ``rtol * scale``."""
+    """Moore-Penrose pseudo-inverse ``m^+ = V_r S_r^-1 U_r^T`` truncated at ``rtol * scale``
+    (the least-norm motion map ``[J, -G^T]^+`` of Bicchi eq. 26).
+
+    >>> pinv(np.diag([2.0, 0.0]), 2.0).tolist()
+    [[0.5, 0.0], [0.0, 0.0]]
+    """
     rows, cols = m.shape
     if rows == 0 or cols == 0:
         return np.zeros((cols, rows))
@@ -146,14 +245,24 @@ def pinv(m: np.ndarray, scale: float, rtol: float = DEFAULT_RTOL) -> np.ndarray:
 
 
 def principal_angles(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Principal angles (radians, ascending) between ``range(a)`` and ``range(b)``."""
+    """Principal angles (radians, ascending) between ``range(a)`` and ``range(b)``:
+    ``cos theta_k = sigma_k(Q_a^T Q_b)``; all zero when two bases of Bicchi eq. (25) or (27) span the same space.
+
+    >>> [round(float(x), 6) for x in principal_angles(np.array([[1.0], [0.0]]), np.array([[1.0], [1.0]]))]
+    [0.785398]
+    """
     if a.shape[1] == 0 or b.shape[1] == 0:
         return np.zeros(0)
     return np.sort(sla.subspace_angles(a, b))
 
 
 def numerical_rank(m: np.ndarray, scale: float, rtol: float = DEFAULT_RTOL) -> int:
-    """Number of singular values of ``m`` above ``rtol * scale`` (``scale``: the norm of what produced ``m``)."""
+    """Number of singular values of ``m`` above ``rtol * scale`` (``scale``: the norm of what produced ``m``):
+    ``rank G = d`` is the condition of Lemma 1 (Prattichizzo & Bicchi 1996).
+
+    >>> numerical_rank(np.diag([1.0, 1e-12]), 1.0)
+    1
+    """
     if m.size == 0 or scale == 0.0:
         return 0
     return int(np.count_nonzero(np.linalg.svd(m, compute_uv=False) > rtol * scale))
@@ -162,7 +271,12 @@ def numerical_rank(m: np.ndarray, scale: float, rtol: float = DEFAULT_RTOL) -> i
 def same_span(a: np.ndarray, b: np.ndarray, atol: float = 1e-6) -> bool:
     """True when ``a`` and ``b`` span the same subspace (all principal angles below ``atol``).
 
-    Ranks are decided against each basis's own norm (the bases are the inputs, not products)."""
+    Ranks are decided against each basis's own norm (the bases are the inputs, not products).  How the
+    tests compare the bases of Bicchi eq. (25) and (27) found by different methods.
+
+    >>> same_span(np.array([[1.0], [1.0]]), np.array([[-2.0], [-2.0]]))
+    True
+    """
     ra = numerical_rank(a, matrix_norm(a))
     rb = numerical_rank(b, matrix_norm(b))
     if ra != rb:

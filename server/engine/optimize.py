@@ -34,12 +34,14 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Optional, Sequence
+from typing import Any, NamedTuple, NotRequired, Optional, Sequence, TypedDict
 
 import numpy as np
 import scipy.sparse as sp
 
+from .contacts import component_direction, has_friction, normal_component, transmits_torsion
 from .decomposition import Decomposition
+from .documents import Vector, optional, to_document
 from .errors import ModelError
 from .response import _vector, command
 from .system import System
@@ -72,7 +74,14 @@ class ContactOperators:
 
 
 def contact_operators(system: System) -> ContactOperators:
-    """The per-contact selectors of ``t`` (from the layout and the contact normals); cached on the system."""
+    """The per-contact selectors of ``t`` (from the layout and the contact normals, the rows of ``H`` of
+    Bicchi eq. 9), with the tangent frames and friction coefficients of §6; cached on the system.
+
+    >>> from grasp_explorer import load_model
+    >>> ops = contact_operators(load_model("models/bicchi_7_1_simple_gripper.json"))
+    >>> ops.names, ops.force.shape, ops.mu
+    (['c1', 'c2', 'c3'], (3, 3, 12), [0.8, 0.8, 0.8])
+    """
     cached = system.cache.get("contact_operators")
     if cached is None:
         cached = system.cache["contact_operators"] = _contact_operators(system)
@@ -89,18 +98,14 @@ def _contact_operators(system: System) -> ContactOperators:
     n, t = len(contacts), len(system.layout)
     force = np.zeros((n, 3, t))
     torque_n = np.zeros((n, t))
-    axes = {"x": 0, "y": 1, "z": 2}
     for j, entry in enumerate(system.layout):
         i = index[entry["contact"]]
         comp, normal = entry["component"], geo.contact_normals[i]
-        if comp == "fn":
-            force[i, :, j] = normal
-        elif comp == "mn":
-            torque_n[i, j] = 1.0
-        elif comp[0] == "f":
-            force[i, axes[comp[1]], j] = 1.0
-        else:  # complete constraint: mx, my, mz -> the component about the normal
-            torque_n[i, j] = normal[axes[comp[1]]]
+        kind, direction = component_direction(comp, normal)
+        if kind == "force":
+            force[i, :, j] = direction
+        else:  # a torque: its component about the normal (mn, or mx, my, mz of a complete constraint)
+            torque_n[i, j] = normal_component(comp, normal)
     # Tangent frames tied to the grasp, not to the base axes (so the pyramid turns with the system):
     # u along the contact's offset from the object centre, projected on the tangent plane.
     obj = system.model.object
@@ -124,8 +129,8 @@ def _contact_operators(system: System) -> ContactOperators:
     return ContactOperators(
         names=[c.name for c in contacts], models=[c.model for c in contacts], normals=geo.contact_normals,
         tangents=tangents, force=force, torque_n=torque_n,
-        mu=[c.friction if c.model != "frictionless" else None for c in contacts],
-        mu_t=[c.torsional_friction if c.model in ("soft_finger", "complete") else None for c in contacts],
+        mu=[c.friction if has_friction(c.model) else None for c in contacts],
+        mu_t=[c.torsional_friction if transmits_torsion(c.model) else None for c in contacts],
         planar=planar)
 
 
@@ -134,7 +139,13 @@ def friction_margins(ops: ContactOperators, t: np.ndarray) -> list[dict[str, Any
 
     The margin is the angle (rad) from the force to the cone surface,
     ``atan(mu) - atan2(|f_t|, f_n)``: positive inside; for a frictionless contact,
-    or one without a coefficient, the normal force itself.
+    or one without a coefficient, the normal force itself (the constraints of Bicchi §6).
+
+    >>> from grasp_explorer import load_model, decompose
+    >>> s = load_model("models/bicchi_7_1_simple_gripper.json")
+    >>> margins = friction_margins(contact_operators(s), decompose(s).t_p)
+    >>> [m["inside"] for m in margins], round(margins[1]["normal_force"], 4)
+    ([False, True, True], 0.4329)
     """
     out = []
     tiny = 1e-9 * max(float(np.abs(t).max(initial=0.0)), 1e-300)
@@ -217,15 +228,54 @@ def _constraints(ops: ContactOperators, cone: str, facets: int, f_min: float,
     return _Constraints(np.array(rows), np.array(rhs), labels, np.array(weight), cones)
 
 
+class Constraint(TypedDict):
+    """One constraint of a contact: active (with its slack) or violated (with its violation)."""
+
+    contact: str
+    constraint: str
+    slack: NotRequired[float]
+    violation: NotRequired[float]
+
+
+class ContactMargin(TypedDict):
+    """One contact's normal and tangential force, torsion and friction margin."""
+
+    contact: str
+    model: str
+    normal_force: float
+    tangential_force: float
+    torsion: float
+    margin: float
+    inside: bool
+
+
+class Quality(TypedDict):
+    """Grasp quality indices: sigma_min(G), its isotropy, the Ferrari–Canny epsilon, the least friction margin."""
+
+    sigma_min_G: float
+    isotropy_G: float
+    ferrari_canny_epsilon: float
+    ferrari_canny_note: str
+    friction_margin: NotRequired[Optional[float]]
+
+
+def _over_A(result: "OptimizationResult") -> bool:
+    return result.space == "A"
+
+
 @dataclass
 class OptimizationResult:
-    """The optimal (or least-violating) active internal force and what it does."""
+    """The optimal (or least-violating) active internal force and what it does.
 
-    y: np.ndarray
-    t: np.ndarray
-    tau: np.ndarray
-    dq: np.ndarray
-    du: np.ndarray
+    Its document (:meth:`to_dict`) has ``x``, ``realisable`` and ``outside_E`` only when
+    ``space == "A"``, and ``over_A`` (the optimum over all of ker G, for comparison) when set.
+    """
+
+    y: Vector
+    t: Vector
+    tau: Vector
+    dq: Vector
+    du: Vector
     feasible: bool
     cost: float
     objective: str
@@ -234,28 +284,19 @@ class OptimizationResult:
     space: str
     solver: str
     solve_time: float
-    active: list[dict[str, Any]]
-    violated: list[dict[str, Any]]
-    contacts: list[dict[str, Any]]
-    quality: dict[str, Any]
-    x: Optional[np.ndarray] = None  # coordinates in A when space == "A"
-    realisable: Optional[bool] = None
-    outside_E: Optional[np.ndarray] = None
+    active: list[Constraint]
+    violated: list[Constraint]
+    contacts: list[ContactMargin]
+    quality: Quality
     warnings: list[str] = field(default_factory=list)
+    x: Optional[Vector] = optional(when=_over_A)  # coordinates in A
+    realisable: Optional[bool] = optional(when=_over_A)
+    outside_E: Optional[Vector] = optional(when=_over_A)
+    over_A: Optional[OptimizationResult] = optional()
 
     def to_dict(self) -> dict[str, Any]:
-        out = {
-            "y": self.y.tolist(), "t": self.t.tolist(), "tau": self.tau.tolist(), "dq": self.dq.tolist(),
-            "du": self.du.tolist(), "feasible": self.feasible, "cost": self.cost, "objective": self.objective,
-            "cone": self.cone, "facets": self.facets, "space": self.space, "solver": self.solver,
-            "solve_time": self.solve_time, "active": self.active, "violated": self.violated,
-            "contacts": self.contacts, "quality": self.quality, "warnings": list(self.warnings),
-        }
-        if self.space == "A":
-            out["x"] = None if self.x is None else self.x.tolist()
-            out["realisable"] = self.realisable
-            out["outside_E"] = None if self.outside_E is None else self.outside_E.tolist()
-        return out
+        """The optimisation's JSON document (see the class docstring)."""
+        return to_document(self)
 
 
 def _solve_qp(P, q, G, h, solver: str):
@@ -304,7 +345,16 @@ def optimize(
     solver: Optional[str] = None,
     space: str = "E",
 ) -> OptimizationResult:
-    """The §6 optimisation of the active internal force (see the module docstring)."""
+    """The §6 optimisation (Bicchi 1993) of the active internal force: ``t(y) = -G_K^R w + P z + E y``
+    (eq. 31) inside the friction cones, minimising ``V = tau^T W tau`` or another objective (see the
+    module docstring).
+
+    >>> from grasp_explorer import load_model, decompose
+    >>> s = load_model("models/bicchi_7_1_simple_gripper.json")
+    >>> res = optimize(s, decompose(s))
+    >>> res.feasible, res.y.shape, all(c["inside"] for c in res.contacts)
+    (True, (1,), True)
+    """
     dec = decomposition
     if objective not in OBJECTIVES:
         raise ModelError.single(("objective",), f"must be one of {', '.join(OBJECTIVES)}")
@@ -340,7 +390,7 @@ def optimize(
         warnings.append("planar model: each friction cone is the exact wedge |f_t| <= mu f_n in the plane "
                         "(the cone and facets settings do not change it)")
     for i, name in enumerate(ops.names):
-        if ops.mu[i] is None and ops.models[i] != "frictionless":
+        if ops.mu[i] is None and has_friction(ops.models[i]):
             warnings.append(f"no friction coefficient: contact {name} is only constrained to push (f_n >= f_min)")
 
     if space == "E":
@@ -509,15 +559,31 @@ def optimize(
     return result
 
 
-def ferrari_canny(system: System, ops: ContactOperators, facets: int = 8) -> tuple[float, str]:
-    """See :func:`_ferrari_canny`; it depends on the geometry and friction only, so it is cached on the system."""
+class FerrariCanny(NamedTuple):
+    """The Ferrari–Canny epsilon of a grasp and a note on how it was computed (or why it is 0)."""
+
+    epsilon: float
+    note: str
+
+
+def ferrari_canny(system: System, ops: ContactOperators, facets: int = 8) -> FerrariCanny:
+    """The Ferrari–Canny epsilon (the radius of the largest wrench ball inside the grasp wrench space of
+    unit normal forces; a quality index beside Bicchi §6).  See :func:`_ferrari_canny`; it depends on the
+    geometry and friction only, so it is cached on the system.
+
+    >>> from grasp_explorer import load_model
+    >>> s = load_model("models/bicchi_7_1_simple_gripper.json")
+    >>> fc = ferrari_canny(s, contact_operators(s))
+    >>> round(fc.epsilon, 6), fc.note
+    (0.270686, 'moments scaled by L = 75.86 mm')
+    """
     key = ("ferrari_canny", facets)
     if key not in system.cache:
         system.cache[key] = _ferrari_canny(system, ops, facets)
     return system.cache[key]
 
 
-def _ferrari_canny(system: System, ops: ContactOperators, facets: int = 8) -> tuple[float, str]:
+def _ferrari_canny(system: System, ops: ContactOperators, facets: int = 8) -> FerrariCanny:
     """Ferrari–Canny epsilon for point contacts with friction (unit normal forces, L1 hull).
 
     Every contact with a friction coefficient is taken as a point contact with
@@ -527,7 +593,7 @@ def _ferrari_canny(system: System, ops: ContactOperators, facets: int = 8) -> tu
     of the largest origin-centred ball inside their convex hull (scipy's qhull),
     0 when the origin is not inside (no force closure).  A planar model's cones are
     the two edges ``n ± mu u`` of each wedge and its wrenches ``(f_x, f_y, m_z / L)``
-    (force closure in the plane, a 3-D hull).  Returns ``(epsilon, note)``.
+    (force closure in the plane, a 3-D hull).
     """
     from scipy.spatial import ConvexHull, QhullError
 
@@ -551,11 +617,11 @@ def _ferrari_canny(system: System, ops: ContactOperators, facets: int = 8) -> tu
             f = n + mu * (math.cos(ang) * u + math.sin(ang) * v)
             points.append(np.concatenate([f, np.cross(rel[i], f) / L]))
     if len(points) < dim + 1:
-        return 0.0, f"fewer than {dim + 1} cone edges: no force closure possible"
+        return FerrariCanny(0.0, f"fewer than {dim + 1} cone edges: no force closure possible")
     pts = np.array(points)
     sv = np.linalg.svd(pts, compute_uv=False)
     if sv.size < dim or sv[dim - 1] <= 1e-9 * sv[0]:
-        return 0.0, f"the contact wrenches span less than {dim} dimensions: no force closure"
+        return FerrariCanny(0.0, f"the contact wrenches span less than {dim} dimensions: no force closure")
     try:
         hull = ConvexHull(pts)
     except QhullError:  # a precision problem (the points are full-dimensional): joggle them
@@ -563,15 +629,22 @@ def _ferrari_canny(system: System, ops: ContactOperators, facets: int = 8) -> tu
     offsets = -hull.equations[:, -1]  # n.x <= offset inside, |n| = 1
     eps = float(offsets.min())
     if eps <= 0:
-        return 0.0, "the origin is not inside the grasp wrench space: no force closure"
+        return FerrariCanny(0.0, "the origin is not inside the grasp wrench space: no force closure")
     plane = "planar wrenches (fx, fy, mz / L), " if ops.planar else ""
-    return eps, f"{plane}moments scaled by L = {L:.4g} {system.units['length']}"
+    return FerrariCanny(eps, f"{plane}moments scaled by L = {L:.4g} {system.units['length']}")
 
 
 def grasp_quality(system: System, dec: Decomposition, ops: ContactOperators,
                   margins: Optional[list[dict[str, Any]]] = None) -> dict[str, Any]:
-    """Quality indices: sigma_min(G), isotropy sigma_min/sigma_max, the optimum's least friction margin,
-    and the Ferrari–Canny epsilon."""
+    """Quality indices: sigma_min(G) and the isotropy sigma_min/sigma_max of the grasp matrix (Bicchi
+    eq. 4), the optimum's least friction margin (§6), and the Ferrari–Canny epsilon.
+
+    >>> from grasp_explorer import load_model, decompose
+    >>> s = load_model("models/bicchi_7_1_simple_gripper.json")
+    >>> q = grasp_quality(s, decompose(s), contact_operators(s))
+    >>> round(q["sigma_min_G"], 6), round(q["ferrari_canny_epsilon"], 6)
+    (0.577435, 0.270686)
+    """
     s = np.linalg.svd(dec.G, compute_uv=False)
     eps, note = ferrari_canny(system, ops)
     out = {

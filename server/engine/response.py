@@ -23,7 +23,8 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 
-from .decomposition import Decomposition, decompose
+from .decomposition import Decomposition, LayoutEntry, decompose
+from .documents import Vector, optional, to_document
 from .errors import ModelError
 from .system import System
 
@@ -32,35 +33,26 @@ from .system import System
 class Response:
     """Contact forces, joint and object displacements for one command."""
 
-    t: np.ndarray
-    dq: np.ndarray
-    du: np.ndarray
-    tau: np.ndarray
-    dq_actual: Optional[np.ndarray]
-    dt: np.ndarray
-    y: np.ndarray
-    z: np.ndarray
-    wrench: np.ndarray
-    layout: list[dict[str, str]]
+    t: Vector
+    dq: Vector
+    du: Vector
+    tau: Vector
+    dq_actual: Optional[Vector]
+    dt: Vector
+    y: Vector
+    z: Vector
+    wrench: Vector
+    layout: list[LayoutEntry]
     warnings: list[str] = field(default_factory=list)
+    active_force_residual: Optional[Vector] = optional(
+        description="With 'active_force': its part outside R(E), which no joint command produces.")
 
     def to_dict(self) -> dict[str, Any]:
         """``t`` (eq. 31), ``dq`` (eq. 26), ``du``, ``tau = J^T t``,
         ``dq_actual = Δq - C_q J^T E y``, ``dt`` (internal forces ``E y + P z``),
-        and the ``y``, ``z``, ``wrench`` used."""
-        return {
-            "t": self.t.tolist(),
-            "dq": self.dq.tolist(),
-            "du": self.du.tolist(),
-            "tau": self.tau.tolist(),
-            "dq_actual": None if self.dq_actual is None else self.dq_actual.tolist(),
-            "dt": self.dt.tolist(),
-            "y": self.y.tolist(),
-            "z": self.z.tolist(),
-            "wrench": self.wrench.tolist(),
-            "layout": [dict(e) for e in self.layout],
-            "warnings": list(self.warnings),
-        }
+        the ``y``, ``z``, ``wrench`` used, and ``active_force_residual`` when set
+        (:func:`project_active_force`)."""
+        return to_document(self)
 
 
 def _vector(value, n: int, name: str) -> np.ndarray:
@@ -103,10 +95,20 @@ def command(
     z: Optional[Sequence[float]] = None,
     wrench: Optional[Sequence[float]] = None,
 ) -> Response:
-    """Realise the active internal force ``E y`` (with preload ``P z`` and load ``w``).
+    """Realise the active internal force ``E y`` (with preload ``P z`` and load ``w``): the joint
+    command ``Δq`` and object motion ``Δu`` of Bicchi eq. (26), and ``t = -G_K^R w + E y + P z`` (eq. 31).
 
     ``y`` has ``e`` entries (coordinates in ``decomposition.E``), ``z`` has ``p``
     (default 0), ``wrench`` has ``d`` (default: the model's load).
+
+    §7.1's command, ``y = 0.01`` in the paper's basis ``(0 2 0 | 0 -1 0 | 0 -1 0 | 0 0 0)``
+    (``E`` here has unit columns)::
+
+        >>> from grasp_explorer import load_model, decompose
+        >>> s = load_model("models/bicchi_7_1_simple_gripper.json")
+        >>> r = command(s, decompose(s), [0.01 * 6 ** 0.5])
+        >>> round(float(r.dq[0]), 4), [round(float(x), 2) for x in r.t[[1, 4, 7]]]
+        (-0.02, [0.02, -0.51, -0.51])
     """
     dec = decomposition
     e, p = dec.E.shape[1], dec.P.shape[1]
@@ -128,6 +130,11 @@ def respond(system: System, dq: Sequence[float], *, wrench: Optional[Sequence[fl
     ``Δt = (I - G_K^R G) K J Δq``; ``t = -G_K^R w + Δt`` and ``y = E^T Δt``
     (the coordinates of ``Δt``, an active internal force, in ``E``).
     Pass ``decomposition`` (from :func:`decompose`) to avoid recomputing it.
+
+    >>> from grasp_explorer import load_model
+    >>> r = respond(load_model("models/bicchi_7_1_simple_gripper.json"), [-0.02])
+    >>> [round(float(x), 4) for x in r.dt[[1, 4, 7]]], round(float(r.du[1]), 4)
+    ([0.02, -0.01, -0.01], 0.0005)
     """
     dec = decomposition if decomposition is not None else decompose(system)
     dqv = _vector(dq, dec.J.shape[1], "dq")
@@ -162,7 +169,7 @@ def project_active_force(decomposition: Decomposition, force: Sequence[float],
         >>> from grasp_explorer import load_model, decompose, project_active_force
         >>> dec = decompose(load_model("models/bicchi_7_1_simple_gripper.json"))
         >>> pr = project_active_force(dec, dec.E[:, 0] * 2.0)
-        >>> [round(v, 12) for v in pr.y], pr.warning is None
+        >>> [round(float(v), 12) for v in pr.y], pr.warning is None
         ([2.0], True)
     """
     E = decomposition.E

@@ -24,22 +24,36 @@ import copy
 import itertools
 import math
 from dataclasses import dataclass
-from typing import Annotated, Any, Literal, Optional, Sequence, Union
+from typing import Annotated, Any, Literal, NamedTuple, Optional, Sequence, Union, get_args
 
 import numpy as np
 from pydantic import Field, model_validator
 
 from .batch import batch_matrices, decompose_batch
+from .contacts import has_friction
 from .decomposition import decompose
-from .errors import ModelError, PhysicsError
+from .errors import ModelError, PhysicsError, error_text
 from .model import MAX_MAGNITUDE, MIN_POSITIVE, Finite, Name, Vec3, _Strict
 from .system import System, load_model
 
 #: Most points one sweep may have (rows of its table).
 MAX_POINTS = 1_000_000
-OUTPUTS = ("dims", "properties", "t_p", "quality", "optimal")
-WRENCH_COMPONENTS = ("fx", "fy", "fz", "mx", "my", "mz")
+OutputName = Literal["dims", "properties", "t_p", "quality", "optimal"]
+#: The outputs a sweep may record, in table order.
+OUTPUTS: tuple[str, ...] = get_args(OutputName)
+WrenchComponent = Literal["fx", "fy", "fz", "mx", "my", "mz"]
+#: The components of a load (a planar model's: :data:`PLANAR_COMPONENTS`).
+WRENCH_COMPONENTS: tuple[str, ...] = get_args(WrenchComponent)
 PLANAR_COMPONENTS = ("fx", "fy", "mz")
+#: The parameter kinds that place a contact (its position and normal columns).
+CONTACT_KINDS = ("contact_path", "contact_surface")
+
+
+def _exactly_one(obj, first: str, second: str):
+    """A validator's check: exactly one of the fields ``first`` and ``second`` of ``obj`` is given."""
+    if (getattr(obj, first) is None) == (getattr(obj, second) is None):
+        raise ValueError(f"give exactly one of '{first}' and '{second}'")
+    return obj
 
 
 class Range(_Strict):
@@ -66,9 +80,7 @@ class _Valued(_Strict):
 
     @model_validator(mode="after")
     def _one_of(self):
-        if (self.values is None) == (self.range is None):
-            raise ValueError("give exactly one of 'values' and 'range'")
-        return self
+        return _exactly_one(self, "values", "range")
 
 
 class ContactPath(_Strict):
@@ -107,7 +119,7 @@ class LoadComponent(_Valued):
     """One component of the external wrench (planar models: fx, fy, mz)."""
 
     kind: Literal["load"]
-    component: Literal["fx", "fy", "fz", "mx", "my", "mz"]
+    component: WrenchComponent
 
 
 Parameter = Annotated[Union[ContactPath, ContactSurface, JointStiffness, Friction, LoadComponent],
@@ -141,9 +153,7 @@ class Base(_Strict):
 
     @model_validator(mode="after")
     def _one_of(self):
-        if (self.preset is None) == (self.model is None):
-            raise ValueError("give exactly one of 'preset' and 'model'")
-        return self
+        return _exactly_one(self, "preset", "model")
 
 
 class Sweep(_Strict):
@@ -152,13 +162,20 @@ class Sweep(_Strict):
     base: Base
     parameters: Annotated[list[Parameter], Field(min_length=1, max_length=6)]
     sampling: Sampling = Field(default_factory=Sampling)
-    outputs: Annotated[list[Literal["dims", "properties", "t_p", "quality", "optimal"]],
-                       Field(min_length=1)] = Field(default_factory=lambda: ["dims", "properties", "t_p"])
+    outputs: Annotated[list[OutputName], Field(min_length=1)] = Field(
+        default_factory=lambda: ["dims", "properties", "t_p"])
     optimize: OptimizeSettings = Field(default_factory=OptimizeSettings)
 
 
 def parse_sweep(source: Union[dict, Sweep]) -> Sweep:
-    """Validate a sweep file's content; :class:`ModelError` lists every problem with its field."""
+    """Validate a sweep file's content; :class:`ModelError` lists every problem with its field.
+
+    A sweep is a family of Bicchi systems (§3) that differ in a few parameters.
+
+    >>> parse_sweep({"base": {"preset": "bicchi_7_1_simple_gripper"},
+    ...              "parameters": [{"kind": "load", "component": "fy", "values": [0.0, 1.0]}]}).outputs
+    ['dims', 'properties', 't_p']
+    """
     if isinstance(source, Sweep):
         return source
     from pydantic import ValidationError
@@ -166,7 +183,7 @@ def parse_sweep(source: Union[dict, Sweep]) -> Sweep:
     try:
         return Sweep.model_validate(source)
     except ValidationError as exc:
-        raise ModelError([{"loc": tuple(e["loc"]), "msg": e["msg"], "type": e["type"]} for e in exc.errors()]) from None
+        raise ModelError.from_pydantic(exc) from None
 
 
 # ------------------------------------------------------------------------------------ surfaces
@@ -194,10 +211,26 @@ def _grid01(m: int) -> np.ndarray:
     return np.stack([u.ravel(), v.ravel()], 1)[:m]
 
 
-def surface_samples(obj: dict, n: int, planar: bool, rng: Optional[np.random.Generator]):
-    """``n`` points on the object's surface and the inward normals there: evenly spread
-    (``rng`` None) or drawn uniformly by area.  A planar model's object is cut by z = 0
-    (its outline in the plane)."""
+class SurfaceSamples(NamedTuple):
+    """Points on an object's surface (``(n, 3)``) and the unit inward normals there."""
+
+    points: np.ndarray
+    normals: np.ndarray
+
+
+def surface_samples(obj: dict, n: int, planar: bool, rng: Optional[np.random.Generator]) -> SurfaceSamples:
+    """``n`` points on the object's surface and the inward normals there (the contact normals
+    ``n_i`` of Bicchi eq. 4, 9): evenly spread (``rng`` None) or drawn uniformly by area.  A
+    planar model's object is cut by z = 0 (its outline in the plane).
+
+    >>> pts, nrm = surface_samples({"shape": {"type": "sphere", "radius": 2.0}}, 4, False, None)
+    >>> pts.shape, [round(float(np.linalg.norm(p)), 6) for p in pts], [round(float(x @ y), 6) for x, y in zip(pts, nrm)]
+    ((4, 3), [2.0, 2.0, 2.0, 2.0], [-2.0, -2.0, -2.0, -2.0])
+    """
+    return SurfaceSamples(*_surface_samples(obj, n, planar, rng))
+
+
+def _surface_samples(obj: dict, n: int, planar: bool, rng: Optional[np.random.Generator]):
     shape = (obj or {}).get("shape")
     if not shape:
         raise ModelError.single(("object", "shape"), "a surface sweep needs the object's shape")
@@ -342,7 +375,7 @@ def _parameter_columns(k: int, p, model: dict, system: System, n: int, rng) -> d
     """The settings of parameter ``k`` (``n`` of them) as named columns."""
     names = {c["name"] for c in model.get("contacts") or []}
     loc = ("parameters", k)
-    if p.kind in ("contact_path", "contact_surface"):
+    if p.kind in CONTACT_KINDS:
         if p.contact not in names:
             raise ModelError.single(loc + ("contact",), f"no contact named {p.contact!r}")
         c = next(c for c in model["contacts"] if c["name"] == p.contact)
@@ -354,16 +387,15 @@ def _parameter_columns(k: int, p, model: dict, system: System, n: int, rng) -> d
             if not np.linalg.norm(nrm) > 0:
                 raise ModelError.single(loc + ("normal",), "must not be zero")
             nrm = np.tile(nrm / np.linalg.norm(nrm), (n, 1))
-            cols = {f"{p.contact}.s": s}
+            cols = {path_column(p.contact): s}
         else:
             pos, nrm = surface_samples(model.get("object"), n, bool(model.get("planar")), rng)
             cols = {}
         if model.get("planar") and (np.any(np.abs(pos[:, 2]) > 0) or np.any(np.abs(nrm[:, 2]) > 1e-12)):
             raise ModelError.single(loc, "a planar model's contacts stay in z = 0 with in-plane normals")
-        for axis, j in zip("xyz", range(3)):
-            cols[f"{p.contact}.{axis}"] = pos[:, j]
-        for axis, j in zip("xyz", range(3)):
-            cols[f"{p.contact}.n{axis}"] = nrm[:, j]
+        names_ = contact_columns(p.contact)
+        cols.update({name: pos[:, j] for j, name in enumerate(names_.position)})
+        cols.update({name: nrm[:, j] for j, name in enumerate(names_.normal)})
         return cols
     if p.kind == "joint_stiffness":
         known = [j["name"] for j in model.get("joints", [])]
@@ -374,7 +406,7 @@ def _parameter_columns(k: int, p, model: dict, system: System, n: int, rng) -> d
         if np.any(v < MIN_POSITIVE) or np.any(v > MAX_MAGNITUDE):
             raise ModelError.single(loc, f"joint stiffnesses must be positive, between {MIN_POSITIVE:g} and {MAX_MAGNITUDE:g} "
                                          "(as in a model)")
-        return {f"stiffness.{'+'.join(p.joints)}": v}
+        return {value_column(p): v}
     if p.kind == "friction":
         for name in p.contacts or []:
             if name not in names:
@@ -382,12 +414,12 @@ def _parameter_columns(k: int, p, model: dict, system: System, n: int, rng) -> d
         v = _values(p, n, rng)
         if np.any(v < 0) or np.any(v > MAX_MAGNITUDE):
             raise ModelError.single(loc, f"friction coefficients must be >= 0 (and at most {MAX_MAGNITUDE:g})")
-        return {f"friction.{'+'.join(p.contacts) if p.contacts else 'all'}": v}
-    comps = PLANAR_COMPONENTS if model.get("planar") else WRENCH_COMPONENTS
+        return {value_column(p): v}
+    comps = load_components(bool(model.get("planar")))
     if p.component not in comps:
         raise ModelError.single(loc + ("component",), f"a {'planar ' if model.get('planar') else ''}model's "
                                                       f"load has components {', '.join(comps)}")
-    return {f"load.{p.component}": _values(p, n, rng)}
+    return {value_column(p): _values(p, n, rng)}
 
 
 def _distinct_columns(per: list[dict]) -> None:
@@ -402,19 +434,28 @@ def _distinct_columns(per: list[dict]) -> None:
 
 
 def plan(sweep: Union[dict, Sweep], base_model: dict) -> Plan:
-    """Validate ``sweep`` against its (resolved) ``base_model`` and list its points."""
+    """Validate ``sweep`` against its (resolved) ``base_model`` and list its points (each a Bicchi system,
+    §3, that must decompose, eq. 31).
+
+    >>> from grasp_explorer.presets import read_preset
+    >>> p = plan({"base": {"preset": "bicchi_7_1_simple_gripper"}, "sampling": {"points": 3},
+    ...           "parameters": [{"kind": "joint_stiffness", "joints": ["j1"], "range": {"min": 1, "max": 3}}]},
+    ...          read_preset("bicchi_7_1_simple_gripper"))
+    >>> p.n_points, p.columns["stiffness.j1"].tolist()
+    (3, [1.0, 2.0, 3.0])
+    """
     sweep = parse_sweep(sweep)
     system = load_model(base_model)
     if system.geometry is None:
         raise ModelError.single(("base",), "a sweep varies the geometry: its base must be a model with contacts")
     decompose(system)  # the base itself must decompose
     samp = sweep.sampling
-    touched = [p.contact for p in sweep.parameters if p.kind in ("contact_path", "contact_surface")]
+    touched = [p.contact for p in sweep.parameters if p.kind in CONTACT_KINDS]
     if len(set(touched)) != len(touched):
         raise ModelError.single(("parameters",), "a contact can be placed by one parameter only")
     joints_seen: set[str] = set()
     friction_seen: set[str] = set()
-    all_friction = {c["name"] for c in base_model.get("contacts") or [] if c.get("model") != "frictionless"}
+    all_friction = {c["name"] for c in base_model.get("contacts") or [] if has_friction(c.get("model"))}
     for k, p in enumerate(sweep.parameters):
         if p.kind == "joint_stiffness":
             if joints_seen & set(p.joints):
@@ -449,36 +490,53 @@ def plan(sweep: Union[dict, Sweep], base_model: dict) -> Plan:
 
 # ---------------------------------------------------------------------------------- evaluation
 def apply_point(base_model: dict, sweep: Union[dict, Sweep], row: dict) -> dict:
-    """The model at one point: ``base_model`` with the parameter columns of ``row`` applied."""
+    """The model at one point: ``base_model`` with the parameter columns of ``row`` applied (the
+    Bicchi system, §3, of that point).
+
+    >>> from grasp_explorer.presets import read_preset
+    >>> sw = {"base": {"preset": "x"}, "parameters": [{"kind": "load", "component": "fy", "values": [2.0]}]}
+    >>> apply_point(read_preset("bicchi_7_1_simple_gripper"), sw, {"load.fy": 2.0})["load"]["wrench"][:2]
+    [0.0, 2.0]
+    """
     sweep = parse_sweep(sweep)
     m = copy.deepcopy(base_model)
     by_name = {c["name"]: c for c in m.get("contacts") or []}
     for p in sweep.parameters:
-        if p.kind in ("contact_path", "contact_surface"):
+        if p.kind in CONTACT_KINDS:
             c = by_name[p.contact]
-            c["position"] = [float(row[f"{p.contact}.{a}"]) for a in "xyz"]
-            c["normal"] = [float(row[f"{p.contact}.n{a}"]) for a in "xyz"]
-        elif p.kind == "joint_stiffness":
-            v = float(row[f"stiffness.{'+'.join(p.joints)}"])
+            names = contact_columns(p.contact)
+            c["position"] = [float(row[name]) for name in names.position]
+            c["normal"] = [float(row[name]) for name in names.normal]
+            continue
+        v = float(row[value_column(p)])
+        if p.kind == "joint_stiffness":
             for j in m["joints"]:
                 if j["name"] in p.joints:
                     j["stiffness"] = v
         elif p.kind == "friction":
-            v = float(row[f"friction.{'+'.join(p.contacts) if p.contacts else 'all'}"])
             for c in m["contacts"]:
-                if (p.contacts is None and c.get("model") != "frictionless") or (p.contacts and c["name"] in p.contacts):
+                if (p.contacts is None and has_friction(c.get("model"))) or (p.contacts and c["name"] in p.contacts):
                     c["friction"] = v
         else:
-            comps = PLANAR_COMPONENTS if m.get("planar") else WRENCH_COMPONENTS
-            d = len(comps)
-            w = list((m.get("load") or {}).get("wrench") or [0.0] * d)
-            w[comps.index(p.component)] = float(row[f"load.{p.component}"])
+            comps = load_components(bool(m.get("planar")))
+            w = list((m.get("load") or {}).get("wrench") or [0.0] * len(comps))
+            w[comps.index(p.component)] = v
             m["load"] = {"wrench": w}
     return m
 
 
 def output_columns(plan_: Plan) -> list[str]:
-    """The names of a sweep's output columns, in table order (after ``point`` and the settings)."""
+    """The names of a sweep's output columns, in table order (after ``point`` and the settings): the
+    dimensions of Bicchi eq. (2), (25), (27), the properties of Definition 1 (Prattichizzo & Bicchi
+    1996), ``t_p`` (Proposition 1), quality indices and the §6 optimum.
+
+    >>> from grasp_explorer.presets import read_preset
+    >>> p = plan({"base": {"preset": "x"}, "outputs": ["dims"],
+    ...           "parameters": [{"kind": "load", "component": "fy", "values": [1.0]}]},
+    ...          read_preset("bicchi_7_1_simple_gripper"))
+    >>> output_columns(p)
+    ['t', 'q', 'h', 'e', 'p', 'error']
+    """
     outs = plan_.sweep.outputs
     cols: list[str] = []
     if "dims" in outs:
@@ -486,7 +544,7 @@ def output_columns(plan_: Plan) -> list[str]:
     if "properties" in outs:
         cols += ["defective", "indeterminate", "redundant", "graspable", "hyperstatic"]
     if "t_p" in outs:
-        cols += [f"t_p.{e['contact']}.{e['component']}" for e in plan_.system.layout]
+        cols += t_p_columns(plan_.system.layout)
     if "quality" in outs:
         cols += ["sigma_min_G", "isotropy_G", "ferrari_canny_epsilon"]
     if "optimal" in outs:
@@ -500,24 +558,25 @@ def _batch_inputs(plan_: Plan, settings: dict[str, np.ndarray], B: int):
     names = sys_.contact_names
     positions = normals = stiffness = wrench = None
     for p in plan_.sweep.parameters:
-        if p.kind in ("contact_path", "contact_surface"):
+        if p.kind in CONTACT_KINDS:
             if positions is None:
                 positions = np.repeat(geo.contact_positions[None], B, axis=0)
                 normals = np.repeat(geo.contact_normals[None], B, axis=0)
             i = names.index(p.contact)
-            positions[:, i] = np.stack([settings[f"{p.contact}.{a}"] for a in "xyz"], 1)
-            nrm = np.stack([settings[f"{p.contact}.n{a}"] for a in "xyz"], 1)
+            cols = contact_columns(p.contact)
+            positions[:, i] = np.stack([settings[name] for name in cols.position], 1)
+            nrm = np.stack([settings[name] for name in cols.normal], 1)
             normals[:, i] = nrm / np.linalg.norm(nrm, axis=1, keepdims=True)
         elif p.kind == "joint_stiffness":
             if stiffness is None:
                 stiffness = np.repeat(np.array([j.stiffness for j in sys_.model.joints], float)[None], B, axis=0)
             for name in p.joints:
-                stiffness[:, sys_.joint_names.index(name)] = settings[f"stiffness.{'+'.join(p.joints)}"]
+                stiffness[:, sys_.joint_names.index(name)] = settings[value_column(p)]
         elif p.kind == "load":
             if wrench is None:
                 wrench = np.repeat(sys_.wrench[None], B, axis=0)
-            comps = PLANAR_COMPONENTS if sys_.model.planar else WRENCH_COMPONENTS
-            wrench[:, comps.index(p.component)] = settings[f"load.{p.component}"]
+            comps = load_components(bool(sys_.model.planar))
+            wrench[:, comps.index(p.component)] = settings[value_column(p)]
     return positions, normals, stiffness, wrench
 
 
@@ -527,7 +586,7 @@ def _batch_rows(plan_: Plan, settings: dict[str, np.ndarray], B: int, out: list[
     mats = batch_matrices(plan_.system, positions, normals, stiffness, wrench, batch=B)
     bd = decompose_batch(mats)
     props = bd.properties()
-    layout = plan_.system.layout
+    tp_names = t_p_columns(plan_.system.layout)
     for i in range(B):
         row = out[i]
         if "dims" in outs:
@@ -535,7 +594,7 @@ def _batch_rows(plan_: Plan, settings: dict[str, np.ndarray], B: int, out: list[
         if "properties" in outs:
             row.update({k: bool(v[i]) for k, v in props.items()})
         if "t_p" in outs:
-            row.update({f"t_p.{e['contact']}.{e['component']}": float(bd.t_p[i, j]) for j, e in enumerate(layout)})
+            row.update({name: float(bd.t_p[i, j]) for j, name in enumerate(tp_names)})
         if "quality" in outs:
             s = bd.sigma_G[i]
             row.update(sigma_min_G=float(s[-1]) if s.size else 0.0,
@@ -556,7 +615,7 @@ def _one_at_a_time(plan_: Plan, row: dict, settings_row: dict, built=None) -> No
     else:
         system, dec = built
     if "quality" in outs:
-        row["ferrari_canny_epsilon"] = float(ferrari_canny(system, contact_operators(system))[0])
+        row["ferrari_canny_epsilon"] = float(ferrari_canny(system, contact_operators(system)).epsilon)
     if "optimal" in outs:
         o = plan_.sweep.optimize
         res = optimize(system, dec, objective=o.objective, cone=o.cone, facets=o.facets, f_min=o.f_min)
@@ -573,7 +632,15 @@ def evaluate(plan_: Plan, start: int = 0, stop: Optional[int] = None, batched: b
     batch fails, each of its points is retried on its own through the batched path (so a
     table does not depend on how the points were chunked) and a point that still fails goes
     to the reference path, which names the problem.  A point whose system cannot be
-    decomposed gets empty outputs and its message in ``error``.
+    decomposed gets empty outputs and its message in ``error``.  The outputs are those of
+    :func:`output_columns` (Bicchi eq. 2, 25, 27, 31; §6).
+
+    >>> from grasp_explorer.presets import read_preset
+    >>> p = plan({"base": {"preset": "x"}, "outputs": ["dims"],
+    ...           "parameters": [{"kind": "load", "component": "fy", "values": [1.0, 2.0]}]},
+    ...          read_preset("bicchi_7_1_simple_gripper"))
+    >>> [(r["load.fy"], r["h"], r["e"], r["p"], r["error"]) for r in evaluate(p)]
+    [(1.0, 6, 1, 5, ''), (2.0, 6, 1, 5, '')]
     """
     stop = plan_.n_points if stop is None else min(stop, plan_.n_points)
     settings = plan_.settings(start, stop)
@@ -601,8 +668,7 @@ def evaluate(plan_: Plan, start: int = 0, stop: Optional[int] = None, batched: b
         except (PhysicsError, ModelError) as exc:
             for k in names:
                 row[k] = None
-            row["error"] = str(exc) if isinstance(exc, PhysicsError) else "; ".join(
-                f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors)
+            row["error"] = error_text(exc)
     return rows
 
 
@@ -617,7 +683,7 @@ def _scalar_rows(plan_: Plan, row: dict, settings_row: dict):
     if "properties" in outs:
         row.update(dec.properties)
     if "t_p" in outs:
-        row.update({f"t_p.{e['contact']}.{e['component']}": float(v) for e, v in zip(system.layout, dec.t_p)})
+        row.update({name: float(v) for name, v in zip(t_p_columns(system.layout), dec.t_p)})
     if "quality" in outs:
         s = np.linalg.svd(dec.G, compute_uv=False)
         row.update(sigma_min_G=float(s[-1]) if s.size else 0.0,
@@ -626,43 +692,135 @@ def _scalar_rows(plan_: Plan, row: dict, settings_row: dict):
 
 
 def chunks(n_points: int, size: int) -> list[tuple[int, int]]:
-    """``(start, stop)`` ranges of at most ``size`` points covering ``0 .. n_points``."""
+    """``(start, stop)`` ranges of at most ``size`` points covering ``0 .. n_points`` (bookkeeping for
+    running a sweep's points in parallel; no equation of the papers).
+
+    >>> chunks(5, 2)
+    [(0, 2), (2, 4), (4, 5)]
+    """
     size = max(int(size), 1)
     return [(a, min(a + size, n_points)) for a in range(0, n_points, size)]
 
 
 
+# ------------------------------------------------------------------------------ column names
+# The one home of the names of a sweep table's columns: the settings (``parameter_columns``
+# and its parts) and ``t_p``'s (``t_p_columns``); plan, apply_point, evaluate, the table
+# (grasp_explorer.sweeps) and the explorer's sweep view all take them from here.
+class ContactColumns(NamedTuple):
+    """The setting columns of a placed contact ``C``: ``C.x C.y C.z`` and ``C.nx C.ny C.nz``."""
+
+    position: list[str]
+    normal: list[str]
+
+
+def contact_columns(contact: str) -> ContactColumns:
+    """The position and normal columns of contact ``contact`` (its ``c_i`` and ``n_i``, Bicchi eq. 4, 9).
+
+    >>> contact_columns("c1")
+    ContactColumns(position=['c1.x', 'c1.y', 'c1.z'], normal=['c1.nx', 'c1.ny', 'c1.nz'])
+    """
+    return ContactColumns([f"{contact}.{a}" for a in "xyz"], [f"{contact}.n{a}" for a in "xyz"])
+
+
+def path_column(contact: str) -> str:
+    """The arc-length column (0 to 1 along the path) of a contact moved along a path (no equation).
+
+    >>> path_column("c1")
+    'c1.s'
+    """
+    return f"{contact}.s"
+
+
+def value_column(p) -> str:
+    """The one setting column of a joint-stiffness (``k_p`` of ``C_q``, Bicchi eq. 11), friction
+    (``mu``, §6) or load (``w``, eq. 31) parameter: ``stiffness.j1+j2``, ``friction.c1+c2`` (``friction.all``)
+    or ``load.fx``.
+
+    >>> value_column(parse_sweep({"base": {"preset": "x"}, "parameters": [
+    ...     {"kind": "joint_stiffness", "joints": ["j1", "j2"], "values": [1.0]}]}).parameters[0])
+    'stiffness.j1+j2'
+    """
+    if p.kind == "load":
+        return f"load.{p.component}"
+    if p.kind not in ("joint_stiffness", "friction"):
+        raise ValueError(f"a {p.kind} parameter sets a contact's columns (see contact_columns)")
+    prefix, names = ("stiffness", p.joints) if p.kind == "joint_stiffness" else ("friction", p.contacts)
+    return f"{prefix}.{'+'.join(names) if names else 'all'}"
+
 
 def parameter_columns(p) -> list[str]:
-    """The names of the setting columns one sweep parameter fills (the one home of these names):
-    ``C.s`` (a path's arc length), ``C.x``…``C.z`` and ``C.nx``…``C.nz`` for a contact ``C``;
-    ``stiffness.j1+j2``, ``friction.c1+c2`` (``friction.all``) and ``load.fx``.
+    """The names of the setting columns one sweep parameter fills, in table order:
+    :func:`path_column` and :func:`contact_columns` for a placed contact, else :func:`value_column`
+    (the quantities of Bicchi eq. 4, 9, 11, 31 and §6 that the parameter varies).
 
     >>> parameter_columns(parse_sweep({"base": {"preset": "x"}, "parameters": [
     ...     {"kind": "friction", "values": [0.5]}]}).parameters[0])
     ['friction.all']
     """
-    if p.kind in ("contact_path", "contact_surface"):
-        return ([f"{p.contact}.s"] if p.kind == "contact_path" else []) + [
-            f"{p.contact}.{a}" for a in ("x", "y", "z", "nx", "ny", "nz")]
-    if p.kind == "joint_stiffness":
-        return [f"stiffness.{'+'.join(p.joints)}"]
-    if p.kind == "friction":
-        return [f"friction.{'+'.join(p.contacts) if p.contacts else 'all'}"]
-    return [f"load.{p.component}"]
+    if p.kind in CONTACT_KINDS:
+        cols = contact_columns(p.contact)
+        return ([path_column(p.contact)] if p.kind == "contact_path" else []) + cols.position + cols.normal
+    return [value_column(p)]
 
 
 def setting_columns(sweep: "Sweep") -> list[str]:
-    """The names of a sweep's setting columns, in table order (after ``point``)."""
+    """The names of a sweep's setting columns, in table order (after ``point``; see :func:`parameter_columns`;
+    no equation).
+
+    >>> setting_columns(parse_sweep({"base": {"preset": "x"}, "parameters": [
+    ...     {"kind": "contact_surface", "contact": "c1"}, {"kind": "load", "component": "fy", "values": [1.0]}]}))
+    ['c1.x', 'c1.y', 'c1.z', 'c1.nx', 'c1.ny', 'c1.nz', 'load.fy']
+    """
     return [name for p in sweep.parameters for name in parameter_columns(p)]
 
 
 def scalar_setting_columns(sweep: "Sweep") -> list[str]:
-    """Setting columns other than a contact's position and normal (a path's ``s`` included)."""
-    return [name for p in sweep.parameters for name in parameter_columns(p)
-            if p.kind not in ("contact_path", "contact_surface") or name.endswith(".s")]
+    """Setting columns other than a contact's position and normal (a path's ``s`` included; no equation).
+
+    >>> scalar_setting_columns(parse_sweep({"base": {"preset": "x"}, "parameters": [
+    ...     {"kind": "contact_path", "contact": "c1", "points": [[0, 0, 0], [1, 0, 0]]},
+    ...     {"kind": "load", "component": "fy", "values": [1.0]}]}))
+    ['c1.s', 'load.fy']
+    """
+    return [path_column(p.contact) if p.kind == "contact_path" else value_column(p)
+            for p in sweep.parameters if p.kind != "contact_surface"]
+
+
+def t_p_columns(layout: Sequence[dict]) -> list[str]:
+    """The ``t_p`` output columns, one per entry of ``t`` (the load share ``t_p = -G_K^R w``, Bicchi
+    Proposition 1): ``t_p.CONTACT.COMPONENT``.
+
+    >>> t_p_columns([{"contact": "c1", "component": "fn"}])
+    ['t_p.c1.fn']
+    """
+    return [f"t_p.{e['contact']}.{e['component']}" for e in layout]
+
+
+def table_columns(plan_: Plan) -> list[str]:
+    """All the columns of a sweep's table, in order: ``point``, :func:`setting_columns`,
+    :func:`output_columns` (which ends with ``error``; no equation).
+
+    >>> from grasp_explorer.presets import read_preset
+    >>> p = plan({"base": {"preset": "x"}, "outputs": ["dims"],
+    ...           "parameters": [{"kind": "load", "component": "fy", "values": [1.0]}]},
+    ...          read_preset("bicchi_7_1_simple_gripper"))
+    >>> table_columns(p)
+    ['point', 'load.fy', 't', 'q', 'h', 'e', 'p', 'error']
+    """
+    return ["point"] + setting_columns(plan_.sweep) + output_columns(plan_)
+
+
+def load_components(planar: bool) -> tuple[str, ...]:
+    """The components of the load ``w`` (Bicchi eq. 31): ``fx fy fz mx my mz``, or a planar model's ``fx fy mz``.
+
+    >>> load_components(True)
+    ('fx', 'fy', 'mz')
+    """
+    return PLANAR_COMPONENTS if planar else WRENCH_COMPONENTS
 
 
 __all__: Sequence[str] = ("Sweep", "parse_sweep", "plan", "Plan", "evaluate", "apply_point", "output_columns",
-                          "parameter_columns", "setting_columns", "scalar_setting_columns",
+                          "parameter_columns", "setting_columns", "scalar_setting_columns", "contact_columns",
+                          "path_column", "value_column", "t_p_columns", "table_columns", "load_components",
                           "surface_samples", "chunks", "MAX_POINTS", "OUTPUTS")

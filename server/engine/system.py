@@ -18,12 +18,13 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Optional, Union
+from typing import Any, Mapping, NamedTuple, Optional, Union
 
 import numpy as np
 from pydantic import ValidationError
 
-from .contacts import PLANAR_ROWS, contact_directions, contact_layout, planar_keep
+from .contacts import (PLANAR_ROWS, contact_directions, contact_layout, fits_plane, has_friction, planar_keep,
+                       transmits_torsion)
 from .errors import ModelError, PhysicsError, format_loc
 from .model import Model
 
@@ -63,6 +64,14 @@ class Geometry:
     contact_joints: list[list[int]]
 
 
+class SystemDims(NamedTuple):
+    """The sizes of a system: ``d`` object freedoms, ``t`` contact-force components, ``q`` joints."""
+
+    d: int
+    t: int
+    q: int
+
+
 @dataclass
 class System:
     """A manipulation system in the form the decomposition works on.
@@ -90,9 +99,9 @@ class System:
     cache: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
-    def dims(self) -> tuple[int, int, int]:
+    def dims(self) -> SystemDims:
         """``(d, t, q)``: object freedoms, contact-force components, joints."""
-        return self.G.shape[0], self.G.shape[1], self.J.shape[1]
+        return SystemDims(self.G.shape[0], self.G.shape[1], self.J.shape[1])
 
 
 def skew(c: np.ndarray) -> np.ndarray:
@@ -102,10 +111,13 @@ def skew(c: np.ndarray) -> np.ndarray:
 
 
 def grasp_matrix(positions: np.ndarray, normals: np.ndarray, models: list[str]) -> np.ndarray:
-    """Grasp matrix ``G = G~ H^T`` (eq. 4, 9): ``w = -G t``, moments about the base origin.
+    """Grasp matrix ``G = G~ H^T`` (Bicchi eq. 4, 9): ``w = -G t``, moments about the base origin.
 
     A force component along unit direction ``d`` applied at ``c`` contributes the
     column ``(d, c x d)``; a torque component along ``d`` the column ``(0, d)``.
+
+    >>> grasp_matrix(np.array([[1.0, 0.0, 0.0]]), np.array([[0.0, 0.0, 1.0]]), ["frictionless"]).ravel().tolist()
+    [0.0, 0.0, 1.0, 0.0, -1.0, 0.0]
     """
     force_blocks, torque_blocks = [], []
     for c, n, m in zip(positions, normals, models):
@@ -132,6 +144,10 @@ def jacobian(
     revolute, a force row along ``d`` gets ``d . (z_j x (c_i - o_j))`` and a
     torque row ``d . z_j``; prismatic, a force row gets ``d . z_j`` and a torque
     row 0.  Joints not on the path contribute 0.
+
+    >>> jacobian(np.array([[0.0, 1.0, 0.0]]), np.array([[0.0, 0.0, 1.0]]), ["frictionless"],
+    ...          np.array([[1.0, 0.0, 0.0]]), np.zeros((1, 3)), ["revolute"], [[0]]).tolist()
+    [[1.0]]
     """
     q = len(types)
     force_rows, torque_rows = [], []
@@ -153,25 +169,27 @@ def jacobian(
 
 
 def compliance_matrix(Cs: np.ndarray, J: np.ndarray, Cq: np.ndarray) -> np.ndarray:
-    """The compliance of the contacts seen from the object, ``C = C_s + J C_q Jᵀ`` (eq. 11),
+    """The compliance of the contacts seen from the object, ``C = C_s + J C_q Jᵀ`` (Bicchi eq. 11),
     symmetrised; ``J`` and ``Cq`` may be stacks (``(B, t, q)``, ``(B, q, q)``) for a batch.
 
     Example::
 
         >>> import numpy as np
-        >>> compliance_matrix(np.eye(2), np.array([[1.0], [0.0]]), np.array([[0.5]]))
-        array([[1.5, 0. ],
-               [0. , 1. ]])
+        >>> compliance_matrix(np.eye(2), np.array([[1.0], [0.0]]), np.array([[0.5]])).tolist()
+        [[1.5, 0.0], [0.0, 1.0]]
     """
     C = Cs + J @ Cq @ np.swapaxes(J, -1, -2)
     return 0.5 * (C + np.swapaxes(C, -1, -2))
 
 
 def stiffness_matrix(compliance: np.ndarray, field_name: str) -> np.ndarray:
-    """``K = C^-1`` for a symmetric positive-definite compliance ``C`` (eq. 11).
+    """``K = C^-1`` for a symmetric positive-definite compliance ``C`` (Bicchi eq. 11).
 
     Raises :class:`PhysicsError` naming ``field_name`` when ``C`` is singular or
     not positive definite (then no stiffness exists and no decomposition either).
+
+    >>> stiffness_matrix(np.diag([0.5, 0.25]), "compliance").tolist()
+    [[2.0, 0.0], [0.0, 4.0]]
     """
     t = compliance.shape[0]
     if t == 0:
@@ -230,9 +248,7 @@ def _parse(source: Union[str, Path, Mapping[str, Any], Model]) -> Model:
     try:
         return Model.model_validate(dict(source))
     except ValidationError as exc:
-        raise ModelError(
-            {"loc": tuple(e["loc"]), "msg": e["msg"], "type": e["type"]} for e in exc.errors()
-        ) from None
+        raise ModelError.from_pydantic(exc) from None
 
 
 def load_model(
@@ -241,7 +257,13 @@ def load_model(
     """Validate a model (a path to a JSON file, a dict, or a :class:`Model`) and build its :class:`System`.
 
     Raises :class:`ModelError` listing every problem found (each with its field
-    path) or :class:`PhysicsError` for a well-formed but impossible system.
+    path) or :class:`PhysicsError` for a well-formed but impossible system.  The
+    system has the matrices of Bicchi §3: ``G`` (eq. 4, 9), ``J`` (eq. 6, 9) and
+    ``K = (C_s + J C_q J^T)^-1`` (eq. 11).
+
+    >>> s = load_model("models/bicchi_7_1_simple_gripper.json")
+    >>> s.dims, s.J.T.tolist()[0][:3]
+    (SystemDims(d=6, t=12, q=1), [0.0, -100.0, 0.0])
     """
     model = _parse(source)
     if model.matrices is not None:
@@ -308,7 +330,7 @@ def _planar_problems(model: Model, normals, axes) -> list[dict]:
             out.append({"loc": ("contacts", i, "position", 2), "msg": "must be 0 in a planar model"})
         if normals[i] is not None and abs(normals[i][2]) > 1e-9:
             out.append({"loc": ("contacts", i, "normal", 2), "msg": "must be 0 in a planar model"})
-        if c.model == "soft_finger":
+        if not fits_plane(c.model):
             out.append({"loc": ("contacts", i, "model"),
                         "msg": "a soft finger's torsion is out of the plane: use hard_finger or complete"})
     for j, jt in enumerate(model.joints):
@@ -365,7 +387,7 @@ def _from_geometry(model: Model, limits: Limits) -> System:
                 guard += 1
             path.reverse()
         contact_joints.append(path)
-        needs_torque = c.model in ("soft_finger", "complete")
+        needs_torque = transmits_torsion(c.model)
         if model.structural_compliance is None:
             if c.compliance is None:
                 errors.append({"loc": ("contacts", i, "compliance"),
@@ -373,7 +395,7 @@ def _from_geometry(model: Model, limits: Limits) -> System:
             elif needs_torque and c.compliance.torque is None:
                 errors.append({"loc": ("contacts", i, "compliance", "torque"),
                                "msg": f"required for a {c.model} contact (or give structural_compliance)"})
-        if c.model == "frictionless" and c.friction:
+        if not has_friction(c.model) and c.friction:
             warnings.append(f"ignored: contacts[{i}].friction on a frictionless contact")
     d = 3 if model.planar else 6
     if model.load is not None and len(model.load.wrench) != d:
