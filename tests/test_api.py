@@ -339,3 +339,26 @@ def test_bad_simulate_arguments(client, body, loc):
     r = client.post("/api/simulate", json=body)
     assert r.status_code == 422, r.text
     assert loc in [e["loc"] for e in r.json()["detail"]], r.json()
+
+
+ZERO_NORMAL = {"loc": ["body", "model", "contacts", 2, "normal"], "msg": "a contact normal must not be zero",
+               "type": "value_error.zero_vector"}
+
+
+@pytest.mark.parametrize("endpoint,inside,loc", [
+    ("/api/decompose", {"preset": "no_such_preset"}, ["body", "preset"]),
+    ("/api/command", {"preset": "bicchi_7_3_three_joint_limb", "y": [1.0]}, ["body", "y"]),
+    ("/api/optimize", {"preset": "kerr_roth_7_5", "z": [1, 2, 3]}, ["body", "z"]),
+    ("/api/dynamics", {"matrices": {"G": [[1, 0], [0, 1]], "K": [[1, 0], [0, 1]]}}, ["body", "matrices", "G"]),
+    ("/api/simulate", {"preset": "kerr_roth_7_5", "dq": [1.0]}, ["body", "dq"]),
+])
+def test_model_errors_in_every_analysis_route_are_422_naming_the_field(client, endpoint, inside, loc):
+    """A ModelError, whether raised resolving the system or by the engine inside the route, is a 422
+    listing problems {loc, msg, type} with the field under "body"."""
+    r = client.post(endpoint, json={"model": edited(contacts__2__normal=[0, 0, 0])})
+    assert r.status_code == 422 and r.json() == {"detail": [ZERO_NORMAL]}, r.text
+    r = client.post(endpoint, json=inside)
+    assert r.status_code == 422, r.text
+    detail = r.json()["detail"]
+    assert all(list(e) == ["loc", "msg", "type"] and isinstance(e["msg"], str) for e in detail), detail
+    assert loc in [e["loc"] for e in detail], detail
