@@ -199,7 +199,7 @@ class Animators:
     odd ones Play Δq/Δu, even ones Play transient, each clicked again once its duration has passed."""
 
     def __init__(self, clients: list[WireClient]) -> None:
-        from grasp_explorer.frontend.explorer import FRAME_DT, FRAMES, TRANSIENT_FRAMES
+        from grasp_explorer.frontend.animation import FRAME_DT, FRAMES, TRANSIENT_FRAMES
 
         self.clients = clients
         self.stop = threading.Event()

@@ -1,7 +1,7 @@
 """Server-side latency of the Viser explorer: from a user action to the updated scene.
 
 Run as ``python bench/bench_explorer.py [--quick] [--profile]``.  No browser is
-involved: a :class:`grasp_explorer.frontend.explorer.Tab` is built on a ``FakeClient`` whose
+involved: a :class:`grasp_explorer.frontend.tab.Tab` is built on a ``FakeClient`` whose
 ``scene`` and ``gui`` are those of a real :class:`viser.ViserServer` with no
 client connected, so every handle, message and buffer push is the real one.
 What is timed is the Python callback a user action triggers, until all its
@@ -10,16 +10,16 @@ happen later, in viser's event-loop thread, and are *not* included).
 
 For every preset in ``models/*.json`` (via :func:`grasp_explorer.presets.preset_ids`):
 
-(a) ``slider``: a y-slider move, ``tab._slider_changed("y", 0, value)`` with
+(a) ``slider``: a y-slider move, ``tab.explore.set_slider("y", 0, value)`` with
     varying values (skipped when ``e = 0``: the preset has no y-slider);
 (b) ``edit``: an edit that re-decomposes and redraws everything,
-    ``tab._do(lambda: tab.session.update_contact(first, position=...))``,
+    ``tab.do(lambda: tab.session.update_contact(first, position=...))``,
     alternating between the contact's position and one moved by 0.1 % of the
     scene size; a breakdown of its median into the session edit (deep copy,
     ``load_model``, ``decompose``), the panel refresh, the static scene
     (``scene.reset`` and the object, contacts, mechanism) and the force
     arrows / cones / table is printed in a second table;
-(c) ``load``: loading the preset, ``tab._do(lambda: tab.session.load_preset(id), camera=True)``;
+(c) ``load``: loading the preset, ``tab.do(lambda: tab.session.load_preset(id), camera=True)``;
 (d) ``decompose``: ``decompose(system)`` alone, for comparison.
 
 Median and p90 of ``time.perf_counter_ns`` over 200 repetitions for sliders
@@ -62,7 +62,8 @@ if str(ROOT) not in sys.path:
 import numpy as np  # noqa: E402
 import viser  # noqa: E402
 
-from grasp_explorer.frontend import explorer as X  # noqa: E402
+from grasp_explorer.frontend.app import free_port  # noqa: E402
+from grasp_explorer.frontend.tab import Tab  # noqa: E402
 from grasp_explorer.engine import decompose, load_model  # noqa: E402
 from grasp_explorer.presets import DEFAULT_MODEL, preset_ids  # noqa: E402
 
@@ -75,7 +76,7 @@ TWO_TABS = "two tabs keep their own sessions"
 
 
 class FakeClient:
-    """What :class:`~grasp_explorer.frontend.explorer.Tab` uses of a ``viser.ClientHandle``, on the server's scene and gui."""
+    """What :class:`~grasp_explorer.frontend.tab.Tab` uses of a ``viser.ClientHandle``, on the server's scene and gui."""
 
     def __init__(self, server: viser.ViserServer, client_id: int) -> None:
         self._server = server
@@ -120,21 +121,21 @@ def measure(fn: Callable[[int], object], runs: int, warmup: int) -> Stats:
 
 
 class Breakdown:
-    """Accumulates time spent in some of a Tab's methods (wrapped on the instance)."""
+    """Accumulates time spent in some of a Tab's (and its scene's) methods (wrapped on the instances)."""
 
     PARTS = ("session", "panel", "static", "forces")
 
-    def __init__(self, tab: X.Tab) -> None:
-        self.tab = tab
+    def __init__(self, tab: Tab) -> None:
         self.current = dict.fromkeys(self.PARTS, 0)
         self.samples: dict[str, list[int]] = {p: [] for p in self.PARTS}
-        self._originals = {}
-        for part, name in (("panel", "_refresh_panel"), ("static", "_draw_static"), ("forces", "_redraw_forces")):
-            self._wrap(part, name)
+        self._wrapped: list[tuple[object, str]] = []
+        for part, owner, name in (("panel", tab, "refresh_panels"), ("static", tab.scene, "draw_static"),
+                                  ("forces", tab, "redraw_forces")):
+            self._wrap(part, owner, name)
 
-    def _wrap(self, part: str, name: str) -> None:
-        original = getattr(self.tab, name)  # bound method
-        self._originals[name] = original
+    def _wrap(self, part: str, owner: object, name: str) -> None:
+        original = getattr(owner, name)  # bound method
+        self._wrapped.append((owner, name))
 
         def timed(*args, **kwargs):
             start = time.perf_counter_ns()
@@ -142,7 +143,7 @@ class Breakdown:
                 return original(*args, **kwargs)
             finally:
                 self.current[part] += time.perf_counter_ns() - start
-        setattr(self.tab, name, timed)
+        setattr(owner, name, timed)
 
     def session(self, action: Callable[[], object]) -> Callable[[], object]:
         def timed():
@@ -162,28 +163,28 @@ class Breakdown:
         return {p: float(np.median(v)) / 1e6 if v else float("nan") for p, v in self.samples.items()}
 
     def unwrap(self) -> None:
-        for name in self._originals:
-            delattr(self.tab, name)  # back to the class's method
+        for owner, name in self._wrapped:
+            delattr(owner, name)  # back to the class's method
 
 
-def bench_preset(tab: X.Tab, preset: str, runs: dict[str, int], warmup: int) -> dict:
+def bench_preset(tab: Tab, preset: str, runs: dict[str, int], warmup: int) -> dict:
     """All measurements of one preset (the tab ends with the preset loaded)."""
     out: dict = {"preset": preset, "refused": 0}
 
     # (c) load: the first call also switches the tab to this preset.
-    out["load"] = measure(lambda i: tab._do(lambda: tab.session.load_preset(preset), camera=True),
+    out["load"] = measure(lambda i: tab.do(lambda: tab.session.load_preset(preset), camera=True),
                           runs["load"], warmup)
     tab.session.history.clear()
     s = tab.session
     out["dims"] = dict(s.dims)
 
-    # (a) y-slider, over the slider's own range (as _rebuild_sliders sets it).
+    # (a) y-slider, over the slider's own range (as ExplorePanel.rebuild_sliders sets it).
     if s.dims["e"] > 0:
         span = max(5.0 * float(np.abs(s.decomposition.t_p).max(initial=0.0)), 1.0)
         values = span * np.sin(np.linspace(0.0, 2 * np.pi, 37))[:-1]
-        out["slider"] = measure(lambda i: tab._slider_changed("y", 0, float(values[i % values.size])),
+        out["slider"] = measure(lambda i: tab.explore.set_slider("y", 0, float(values[i % values.size])),
                                 runs["slider"], warmup)
-        tab._slider_changed("y", 0, 0.0)
+        tab.explore.set_slider("y", 0, 0.0)
     else:
         out["slider"] = None
 
@@ -191,7 +192,7 @@ def bench_preset(tab: X.Tab, preset: str, runs: dict[str, int], warmup: int) -> 
     contact = s.model["contacts"][0]
     name = contact["name"]
     p0 = np.asarray(contact["position"], dtype=float)
-    step = 1e-3 * (2.0 / tab.k)  # tab.k display units per model length unit; the scene is ~2 units across
+    step = 1e-3 * (2.0 / tab.scene.k)  # tab.scene.k display units per model length unit; the scene is ~2 units across
     direction = np.array([1.0, 0.7, 0.0 if s.model.get("planar") else 0.4])  # a planar model stays in z = 0
     positions = [list(p0 + step * direction / np.linalg.norm(direction)), list(p0)]
 
@@ -199,7 +200,7 @@ def bench_preset(tab: X.Tab, preset: str, runs: dict[str, int], warmup: int) -> 
 
     def edit(i: int) -> None:
         before = tab.session.decomposition
-        tab._do(breakdown.session(lambda: tab.session.update_contact(name, position=positions[i % 2])))
+        tab.do(breakdown.session(lambda: tab.session.update_contact(name, position=positions[i % 2])))
         breakdown.commit()
         if tab.session.decomposition is before:
             out["refused"] += 1
@@ -224,24 +225,24 @@ def _breakdown_tail(breakdown: Breakdown, runs: int) -> dict[str, float]:
 
 def two_tab_check(server: viser.ViserServer) -> tuple[bool, str]:
     """Two Tabs on one server: each keeps its own session."""
-    a, b = X.Tab(FakeClient(server, 101)), X.Tab(FakeClient(server, 102))
+    a, b = Tab(FakeClient(server, 101)), Tab(FakeClient(server, 102))
     problems = []
     if a.session is b.session or a.session.y is b.session.y:
         problems.append("the two tabs share a Session / y vector")
     if a.session.dims["e"] == 0:
         return False, f"default preset {DEFAULT_MODEL} has e = 0, cannot move a y-slider"
     b_y = b.session.y.copy()
-    a._slider_changed("y", 0, 1.2345)
+    a.explore.set_slider("y", 0, 1.2345)
     if a.session.y[0] != 1.2345:
         problems.append(f"tab A's y[0] is {a.session.y[0]} after setting 1.2345")
     if not np.array_equal(b.session.y, b_y):
         problems.append(f"tab B's y changed to {b.session.y} when tab A's slider moved")
-    b._slider_changed("y", 0, -0.5)
+    b.explore.set_slider("y", 0, -0.5)
     if a.session.y[0] != 1.2345:
         problems.append(f"tab A's y[0] changed to {a.session.y[0]} when tab B's slider moved")
     other = next(p for p in preset_ids() if p != a.session.preset)
     preset_b = b.session.preset
-    a._do(lambda: a.session.load_preset(other), camera=True)
+    a.do(lambda: a.session.load_preset(other), camera=True)
     if b.session.preset != preset_b or b.session.y[0] != -0.5:
         problems.append(f"tab B changed (preset {b.session.preset}, y {b.session.y}) when tab A loaded {other}")
     a.close()
@@ -249,19 +250,19 @@ def two_tab_check(server: viser.ViserServer) -> tuple[bool, str]:
     return not problems, "; ".join(problems) or f"A y[0]=1.2345, B y[0]=-0.5, A loaded {other}, B kept {preset_b}"
 
 
-def profile_edit(tab: X.Tab, edits: int, top: int = 12) -> None:
+def profile_edit(tab: Tab, edits: int, top: int = 12) -> None:
     import cProfile
     import io
     import pstats
 
-    tab._do(lambda: tab.session.load_preset(DEFAULT_MODEL), camera=True)
+    tab.do(lambda: tab.session.load_preset(DEFAULT_MODEL), camera=True)
     c = tab.session.model["contacts"][0]
     p0 = np.asarray(c["position"], dtype=float)
     positions = [list(p0 + 1e-3), list(p0)]
     prof = cProfile.Profile()
     prof.enable()
     for i in range(edits):
-        tab._do(lambda: tab.session.update_contact(c["name"], position=positions[i % 2]))
+        tab.do(lambda: tab.session.update_contact(c["name"], position=positions[i % 2]))
     prof.disable()
     buf = io.StringIO()
     pstats.Stats(prof, stream=buf).sort_stats("cumulative").print_stats(top)
@@ -292,7 +293,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     warmup = WARMUP["quick" if args.quick else "full"]
     started = time.perf_counter()
 
-    server = viser.ViserServer(host="127.0.0.1", port=X.free_port(), verbose=False)
+    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
     ok_functional = True
     try:
         print("Grasp Explorer — explorer server-side latency (action → scene messages queued to viser)"
@@ -303,7 +304,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
               f"viser {viser.__version__}, numpy {np.__version__}, Python {sys.version.split()[0]}, "
               f"{os.cpu_count()} CPUs, load average {_loadavg()}")
         t0 = time.perf_counter_ns()
-        tab = X.Tab(FakeClient(server, 1))
+        tab = Tab(FakeClient(server, 1))
         print(f"Tab() construction (panel + first draw): {(time.perf_counter_ns() - t0) / 1e6:.1f} ms")
         print()
 
@@ -322,8 +323,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                   f"{fmt(r['edit'])} | {fmt(r['load'])} | {fmt(r['decompose'])}", flush=True)
 
         print()
-        print("edit breakdown, median ms (session = deepcopy + load_model + decompose; panel = _refresh_panel "
-              "incl. slider rebuild; static = _draw_static; forces = _redraw_forces)")
+        print("edit breakdown, median ms (session = deepcopy + load_model + decompose; panel = Tab.refresh_panels "
+              "incl. slider rebuild; static = Scene.draw_static; forces = Tab.redraw_forces)")
         bhead = f"{'preset':<34} " + " ".join(f"{p:>8}" for p in Breakdown.PARTS) + f" {'sum':>8} {'edit':>8}"
         print(bhead)
         print("-" * len(bhead))

@@ -15,8 +15,9 @@ from typing import Any, Optional
 import numpy as np
 
 from grasp_explorer.engine import Decomposition, ModelError, PhysicsError, Response, command, decompose, load_model
-from grasp_explorer.engine.dynamics import (DynamicModel, Reproducible, RigidBodyMotions, Transient, dynamic_model,
-                                    reproducible, rigid_body_motions, settling_horizon, stability, step_response)
+from grasp_explorer.engine.dynamics import (DynamicModel, Reproducible, RigidBodyMotions, Stability, Transient,
+                                            dynamic_model, reproducible, rigid_body_motions, settling_horizon, stability,
+                                            step_response)
 from grasp_explorer.engine.optimize import contact_operators, friction_margins
 from grasp_explorer.engine.errors import error_text
 from grasp_explorer.engine.contacts import CONTACT_MODELS, PLANAR_ROWS
@@ -27,6 +28,8 @@ UNDO_DEPTH = 50
 #: Compliance given to contacts added in the explorer (the paper's §7 values).
 DEFAULT_COMPLIANCE = {"force": 0.05, "torque": 0.01}
 DEFAULT_FRICTION = 0.5
+#: The fields of a contact or joint that are 3-vectors.
+VECTOR_FIELDS = {"contacts": ("position", "normal"), "joints": ("origin", "axis")}
 
 
 @dataclass
@@ -59,7 +62,7 @@ class DynamicsSummary:
     """The 1996 analysis of the current system (see :mod:`grasp_explorer.engine.dynamics`)."""
 
     model: DynamicModel
-    stability: dict
+    stability: Stability
     motions: RigidBodyMotions
     reproducible: Reproducible
     horizon: float  # a horizon over which the slowest closed-loop mode settles
@@ -300,14 +303,23 @@ class Session:
                 return i
         raise KeyError(f"no {kind[:-1]} named {name!r}")
 
-    def update_contact(self, contact: str, /, **fields: Any) -> bool:
-        """Change fields of contact ``contact`` (``position``, ``normal``, ``model``, ``link``, ``name``, …)."""
-        i = self._index("contacts", contact)
+    def item(self, kind: str, name: Optional[str]) -> Optional[dict]:
+        """The contact or joint (``kind`` "contacts" or "joints") of that name in the model, or None."""
+        return next((c for c in self.model.get(kind, []) if c["name"] == name), None)
+
+    def update_item(self, kind: str, name: str, /, **fields: Any) -> bool:
+        """Change fields of the contact or joint (``kind`` "contacts" or "joints") ``name``, as one edit;
+        its vectors (a contact's position and normal, a joint's origin and axis) become lists of floats."""
+        i = self._index(kind, name)
 
         def change(m):
             for k, v in fields.items():
-                m["contacts"][i][k] = [float(x) for x in v] if k in ("position", "normal") else v
+                m[kind][i][k] = [float(x) for x in v] if k in VECTOR_FIELDS[kind] else v
         return self.edit(change)
+
+    def update_contact(self, contact: str, /, **fields: Any) -> bool:
+        """Change fields of contact ``contact`` (``position``, ``normal``, ``model``, ``link``, ``name``, …)."""
+        return self.update_item("contacts", contact, **fields)
 
     def delete_contact(self, name: str) -> bool:
         i = self._index("contacts", name)
@@ -327,12 +339,7 @@ class Session:
 
     def update_joint(self, joint: str, /, **fields: Any) -> bool:
         """Change fields of joint ``joint`` (``origin``, ``axis``, ``parent``, ``name``, …)."""
-        i = self._index("joints", joint)
-
-        def change(m):
-            for k, v in fields.items():
-                m["joints"][i][k] = [float(x) for x in v] if k in ("origin", "axis") else v
-        return self.edit(change)
+        return self.update_item("joints", joint, **fields)
 
     def delete_joint(self, name: str) -> bool:
         """Remove a joint, merging its child link into its parent link (contacts and joints move up)."""

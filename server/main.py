@@ -23,7 +23,7 @@ from .api import ApiSettings, create_app
 from .engine import Limits
 
 if TYPE_CHECKING:  # the explorer (and viser) are imported only when the explorer is served
-    from .frontend.explorer import ExplorerSettings
+    from .frontend.app import ExplorerSettings
 
 #: Largest websocket frame a browser may send through the relay (uploads arrive in parts smaller
 #: than this; a model file is limited by the explorer's max_upload_bytes).
@@ -46,7 +46,8 @@ def build_app(settings: ApiSettings = ApiSettings(), explorer: bool = True,
     """The ASGI application ``grasp-explorer serve`` runs (``explorer=False``: the API alone)."""
     app = create_app(settings)
     if explorer:
-        from .frontend.explorer import FRAME_BUDGET, Explorer, ExplorerSettings
+        from .frontend.animation import FRAME_BUDGET
+        from .frontend.app import Explorer, ExplorerSettings
         from .frontend.web import mount_explorer
 
         exp = Explorer(explorer_settings or ExplorerSettings())
@@ -87,7 +88,7 @@ class ServeOptions:
                            limits=Limits(max_contacts=self.max_contacts, max_joints=self.max_joints))
 
     def explorer_settings(self) -> "ExplorerSettings":
-        from .frontend.explorer import ExplorerSettings
+        from .frontend.app import ExplorerSettings
 
         return ExplorerSettings(host=self.host if self.viser_port is not None else "127.0.0.1",
                                 port=self.viser_port, max_sessions=self.max_sessions,

@@ -66,3 +66,18 @@ def browser():
         b = p.chromium.launch(executable_path=path, args=CHROMIUM_ARGS, headless=True)
         yield b
         b.close()
+
+
+def pytest_sessionfinish(session, exitstatus):
+    """Fail the run if anything imported a second copy of the package through the repository root
+    (``server.engine`` next to ``grasp_explorer.engine``): see tests/test_packaging.py."""
+    folders = [(ROOT / f).resolve() for f in ("server", "frontend", "models")]
+    copies = []
+    for name, module in list(sys.modules.items()):
+        file = getattr(module, "__file__", None)
+        if file and name.split(".")[0] != "grasp_explorer" and any(
+                Path(file).resolve().is_relative_to(f) for f in folders):
+            copies.append(name)
+    if copies:
+        print(f"\nERROR: a second copy of the package was imported: {sorted(copies)}", file=sys.stderr)
+        session.exitstatus = 1

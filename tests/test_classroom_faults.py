@@ -21,7 +21,7 @@ MAX_UPLOAD = 64 * 1024
 
 @pytest.fixture(scope="module")
 def small_server():
-    from grasp_explorer.frontend.explorer import ExplorerSettings
+    from grasp_explorer.frontend.app import ExplorerSettings
 
     app = build_app(ApiSettings(), explorer_settings=ExplorerSettings(max_sessions=MAX_SESSIONS,
                                                                        max_upload_bytes=MAX_UPLOAD))
@@ -142,19 +142,19 @@ def test_bad_numbers_from_a_client_are_refused_with_a_message(browser, small_ser
     page, tab = open_session(browser, app, srv)
     y = tab.session.y.copy()
     for bad in (float("nan"), float("inf"), 1e300, "abc"):
-        tab._guarded(lambda: tab._slider_changed("y", 0, bad))()
+        tab.guarded(lambda: tab.explore.set_slider("y", 0, bad))()
         assert tab.error_md.visible and "y1" in tab.error_md.content
         np.testing.assert_array_equal(tab.session.y, y)
     page.get_by_text("y1: not a number").first.wait_for(timeout=10_000)
-    tab.horizon.value = -5.0
-    tab._guarded(tab._play_transient)()
-    assert "Horizon (s)" in tab.error_md.content and tab.run is None
+    tab.dynamics.horizon.value = -5.0
+    tab.guarded(tab.dynamics.play_transient)()
+    assert "Horizon (s)" in tab.error_md.content and tab.dynamics.run is None
     page.get_by_text("Horizon (s): must be a finite number between 0.001 and 10000").first.wait_for(timeout=10_000)
     page.close()
 
 
 def test_closing_a_tab_mid_animation_frees_it_and_disturbs_no_one(browser, small_server):
-    from grasp_explorer.frontend.explorer import FRAME_SLOTS
+    from grasp_explorer.frontend.animation import FRAME_SLOTS
 
     app, srv = small_server
     exp = app.state.explorer
@@ -166,10 +166,10 @@ def test_closing_a_tab_mid_animation_frees_it_and_disturbs_no_one(browser, small
     assert wait_for(lambda: tab.session.y[0] == 0.5, 10)
     page.get_by_role("tab", name="Dynamics").click()
     page.get_by_role("button", name="Play transient").click()
-    assert wait_for(lambda: tab.anim_thread is not None and tab.anim_thread.is_alive(), 10)
+    assert wait_for(lambda: tab.animator.busy, 10)
     page.close()  # mid-animation
     assert wait_for(lambda: tab.client.client_id not in exp.tabs, 10)
-    assert wait_for(lambda: not tab.anim_thread.is_alive(), 10), "the animation must stop with its tab"
+    assert wait_for(lambda: not tab.animator.busy, 10), "the animation must stop with its tab"
     # Every frame slot is free again, and the other session still answers.
     acquired = [FRAME_SLOTS.acquire(timeout=1) for _ in range(2)]
     assert all(acquired)

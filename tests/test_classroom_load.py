@@ -127,8 +127,7 @@ def _wait_for(predicate, timeout: float, step: float = 0.02) -> bool:
 
 
 def _anim_alive(tab) -> bool:
-    t = tab.anim_thread
-    return t is not None and t.is_alive()
+    return tab.animator.busy
 
 
 def _connect_many(url: str, n: int, prefix: str) -> list[WireClient]:
@@ -442,7 +441,7 @@ def _assert_all_freed(app, refs: list[weakref.ref], timeout: float = 5.0) -> Non
     """No explorer ``Tab`` and no viser ``ClientHandle`` of ``app``'s explorer survives ``gc.collect()``:
     neither those ``refs`` point to nor any other (found among the collector's objects).  Animation
     threads end within a frame of ``Tab.close``, hence the short retry."""
-    from grasp_explorer.frontend.explorer import Tab
+    from grasp_explorer.frontend.tab import Tab
     from viser import ClientHandle
 
     server = app.state.explorer.server
@@ -488,7 +487,7 @@ def test_stalled_then_dropped_client_mid_animation_spares_the_others_and_frees_i
         witness.wait_for_markdown(_dq_head(DEFAULT_MODEL, 0.2))
         victim.click("Play transient")
         witness.click("Play Δq/Δu")
-        assert _wait_for(lambda: _anim_alive(tabs[vid]) and tabs[vid].run is not None, 10)
+        assert _wait_for(lambda: _anim_alive(tabs[vid]) and tabs[vid].dynamics.run is not None, 10)
         # ---- stalled: the victim reads nothing for 3 s while its session keeps animating.
         victim.pause_reading()
         stall = []

@@ -142,17 +142,17 @@ def test_play_animation(browser, app_server):
     assert wait_for(lambda: tab.session.y[0] == 0.5, 10)
     dq = tab.session.response().dq
     assert np.abs(dq).max() > 0
-    rest = tuple(tab.contact_handles["c3"].position)
+    rest = tuple(tab.scene.contact_handles["c3"].position)
     page.get_by_role("tab", name="Animate").click()
     page.get_by_text("Δq (set-point) = (" + ", ".join(f"{v:.3g}" for v in dq) + ")").first.wait_for(timeout=5_000)
     page.get_by_role("button", name="Play Δq/Δu").click()
-    assert wait_for(lambda: tab.anim_thread is not None and tab.anim_thread.is_alive(), 10)
+    assert wait_for(lambda: tab.animator.busy, 10)
     # c3 sits on the last link of the arm: it moves while the animation plays ...
-    assert wait_for(lambda: np.linalg.norm(np.subtract(tab.contact_handles["c3"].position, rest)) > 1e-3, 5)
+    assert wait_for(lambda: np.linalg.norm(np.subtract(tab.scene.contact_handles["c3"].position, rest)) > 1e-3, 5)
     shot(page, "04_animation_midway")
-    assert wait_for(lambda: not tab.anim_thread.is_alive(), 15)
+    assert wait_for(lambda: not tab.animator.busy, 15)
     # ... and comes back to rest at the end.
-    np.testing.assert_allclose(tab.contact_handles["c3"].position, rest, atol=1e-6)
+    np.testing.assert_allclose(tab.scene.contact_handles["c3"].position, rest, atol=1e-6)
     page.close()
 
 
@@ -163,7 +163,7 @@ def test_add_contact_by_clicking_the_object(browser, app_server):
     before = dict(tab.session.dims)
     page.get_by_role("tab", name="Build").click()
     page.get_by_label("Add contact on click").check()
-    assert wait_for(lambda: tab.click_add.value)
+    assert wait_for(lambda: tab.build.click_add.value)
     canvas = page.locator("canvas").first
     bb = canvas.bounding_box()
     # The camera looks at the object's centre, which projects to the middle of the canvas.
@@ -247,7 +247,7 @@ def test_select_and_move_a_contact(browser, app_server):
     tab = tab_of(app)
     page.get_by_role("tab", name="Build").click()
     choose(page, "Selected contact", "c2")
-    assert wait_for(lambda: tab.gizmo is not None and tab.selected_contact == "c2")
+    assert wait_for(lambda: tab.scene.gizmo is not None and tab.build.contacts.selected == "c2")
     shot(page, "09_contact_selected_gizmo")
     # Change the contact's model from the panel: t changes (soft finger 4 -> hard finger 3 components).
     choose(page, "Contact model", "hard_finger")
@@ -264,7 +264,7 @@ def test_select_and_move_a_contact(browser, app_server):
     page.close()
 
 
-def test_optimise_sets_the_sliders_and_compares_with_ker_G(browser, app_server):
+def test_optimize_sets_the_sliders_and_compares_with_ker_G(browser, app_server):
     from grasp_explorer.engine.optimize import optimize
 
     app, srv = app_server
@@ -273,7 +273,7 @@ def test_optimise_sets_the_sliders_and_compares_with_ker_G(browser, app_server):
     page.get_by_role("tab", name="Optimise").click()
     choose(page, "Objective", "max_margin")
     page.get_by_label("Compare with the optimum over ker G (A)").check()
-    assert wait_for(lambda: tab.opt_compare.value and tab.opt_objective.value == "max_margin")
+    assert wait_for(lambda: tab.optimize.compare.value and tab.optimize.objective.value == "max_margin")
     page.get_by_role("button", name="Optimise y").click()
     page.get_by_text("Feasible").first.wait_for(timeout=15_000)
     system = load_model(preset_path(pid))
@@ -284,7 +284,7 @@ def test_optimise_sets_the_sliders_and_compares_with_ker_G(browser, app_server):
     for contact in ("c1", "c2"):
         assert wait_for(lambda: table_cell(page, contact, 6).inner_text().strip() == "✓", 10)
     assert abs(float(row_input(page, "y1 (").input_value()) - ref.y[0]) < 1e-3 * max(1.0, abs(ref.y[0]))
-    assert tab.compare_t is not None
+    assert tab.optimize.compare_t is not None
     shot(page, "10_optimised")
     page.close()
 
@@ -305,22 +305,22 @@ def test_dynamics_tab_plays_a_transient_and_plots_it(browser, app_server):
     page.get_by_text("closed loop asymptotically stable").first.wait_for(timeout=5_000)
     # The redundant motion folds finger 1 while its fingertip stays on the disk (to first order: the
     # joints turn by up to 0.35 rad, the tip drifts by the second-order term only).
-    tip = np.array(tab.contact_handles["c1"].position)
+    tip = np.array(tab.scene.contact_handles["c1"].position)
     drift = []
     page.get_by_role("button", name="Animate Γ_r1 (redundant)").click()
-    assert wait_for(lambda: tab.anim_thread is not None and tab.anim_thread.is_alive(), 10)
-    while tab.anim_thread.is_alive():
-        drift.append(np.linalg.norm(np.array(tab.contact_handles["c1"].position) - tip))
+    assert wait_for(lambda: tab.animator.busy, 10)
+    while tab.animator.busy:
+        drift.append(np.linalg.norm(np.array(tab.scene.contact_handles["c1"].position) - tip))
         time.sleep(0.02)
     assert max(drift) < 0.05 * 2.0  # the scene is about 2 display units across
     shot(page, "11_dynamics_redundant_motion")
 
     page.get_by_role("button", name="Play transient").click()
-    assert wait_for(lambda: tab.run is not None and tab.anim_thread.is_alive(), 10)
+    assert wait_for(lambda: tab.dynamics.run is not None and tab.animator.busy, 10)
     # The contact on the disk moves during the transient (the object is displaced) ...
-    assert wait_for(lambda: np.linalg.norm(np.subtract(tab.contact_handles["c2"].position,
-                                                       tab.k * np.array([1.0, 0.0, 0.0]))) > 1e-3, 10)
-    assert wait_for(lambda: not tab.anim_thread.is_alive(), 30)
+    assert wait_for(lambda: np.linalg.norm(np.subtract(tab.scene.contact_handles["c2"].position,
+                                                       tab.scene.k * np.array([1.0, 0.0, 0.0]))) > 1e-3, 10)
+    assert wait_for(lambda: not tab.animator.busy, 30)
     # ... the plots are drawn in the panel (uPlot canvases with one legend entry per series) ...
     page.locator(".uplot").first.wait_for(timeout=10_000)
     assert page.locator(".uplot").count() == 3
@@ -333,8 +333,8 @@ def test_dynamics_tab_plays_a_transient_and_plots_it(browser, app_server):
     ref = Session.from_preset(pid)
     ref.y = np.array([-0.1])
     final = ref.contact_rows()[0].normal_force
-    assert tab.run.transient.time[-1] == pytest.approx(float(tab.horizon.value))
-    assert abs(tab.run.normal_forces[-1, 0] - final) < 1e-3 * max(abs(final), 1.0)
+    assert tab.dynamics.run.transient.time[-1] == pytest.approx(float(tab.dynamics.horizon.value))
+    assert abs(tab.dynamics.run.normal_forces[-1, 0] - final) < 1e-3 * max(abs(final), 1.0)
     # The time slider scrubs the transient: at t = 0 the table shows the start (no squeeze yet).
     start = Session.from_preset(pid).contact_rows()[0].normal_force
     t_box = row_input(page, "Time (s)")

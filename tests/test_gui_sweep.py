@@ -113,7 +113,7 @@ def clear_point(tab, page) -> tuple[int, float, float]:
     """A sweep point in front, well away (on screen) from the other points and the contacts and their labels."""
     bb = page.locator("canvas").first.bounding_box()
     xy, depth = on_screen(tab, bb, scene_node(tab).batched_positions)
-    others, _ = on_screen(tab, bb, tab.k * tab.session.system.geometry.contact_positions)
+    others, _ = on_screen(tab, bb, tab.scene.k * tab.session.system.geometry.contact_positions)
     best, room = None, -1.0
     for i in np.argsort(depth)[:12]:
         d = np.linalg.norm(np.vstack([np.delete(xy, i, 0), others]) - xy[i], axis=1).min()
@@ -148,7 +148,7 @@ def test_surface_sweep_colour_map_and_click_loads_the_grasp(browser, app_server,
     centres = np.asarray(node.batched_positions)
     assert centres.shape == (48, 3)
     # Each sphere sits at its row's contact position (display units), just outside the surface.
-    surface = tab.k * np.array([[r[f"c3.{a}"] for a in "xyz"] for r in palm.rows])
+    surface = tab.scene.k * np.array([[r[f"c3.{a}"] for a in "xyz"] for r in palm.rows])
     assert np.linalg.norm(centres - surface, axis=1).max() < 0.1
     shot(page, "30_sweep_palm_uploaded")
 
@@ -159,7 +159,7 @@ def test_surface_sweep_colour_map_and_click_loads_the_grasp(browser, app_server,
     assert wait_for(lambda: tab.session.model == arm.base_model, 10)
     page.get_by_text("e = 2 (14 points)").first.wait_for(timeout=10_000)
     page.get_by_text("e = 3 (34 points)").first.wait_for(timeout=5_000)
-    assert tab.sweep_view.colour_by.value == "e"
+    assert tab.sweep.colour_by.value == "e"
     assert wait_for(lambda: scene_node(tab) is not None and len(scene_node(tab).batched_positions) == 48, 10)
     colours = np.asarray(scene_node(tab).batched_colors)
     e = np.array([r["e"] for r in arm.rows])
@@ -178,10 +178,10 @@ def test_surface_sweep_colour_map_and_click_loads_the_grasp(browser, app_server,
 
     # 3. Colour by a continuous column: eight bins between its min and max.
     choose(page, "Colour by", "t_p.c1.fy")
-    assert wait_for(lambda: tab.sweep_view.colour is not None and tab.sweep_view.colour.column == "t_p.c1.fy", 10)
+    assert wait_for(lambda: tab.sweep.colour is not None and tab.sweep.colour.column == "t_p.c1.fy", 10)
     fy = [r["t_p.c1.fy"] for r in arm.rows]
     page.get_by_text("the 8 bins").first.wait_for(timeout=10_000)
-    legend = tab.sweep_view.legend_md.content
+    legend = tab.sweep.legend_md.content
     lo, hi = re.search(r"min \*\*(\S+)\*\*.* \*\*(\S+)\*\* max", legend).groups()
     assert float(lo) == pytest.approx(min(fy), rel=1e-6) and float(hi) == pytest.approx(max(fy), rel=1e-6)
     assert len({tuple(c) for c in np.asarray(scene_node(tab).batched_colors)}) > 2
@@ -191,7 +191,7 @@ def test_surface_sweep_colour_map_and_click_loads_the_grasp(browser, app_server,
 
     # 4. A click on a point where dim E drops to 2 loads that grasp (an edit; the camera stays).
     i = int(np.flatnonzero(e == 2)[0])
-    assert tab.sweep_view.drawn_rows[i] == i
+    assert tab.sweep.drawn_rows[i] == i
     click_point(app, tab, i)
     assert wait_for(lambda: tab.session.model == arm.model_of(i), 10), "the click did not load the point"
     row = arm.rows[i]
@@ -212,7 +212,7 @@ def test_surface_sweep_colour_map_and_click_loads_the_grasp(browser, app_server,
     box = page.get_by_label("Point", exact=True)
     box.fill(str(j))
     box.press("Enter")
-    assert wait_for(lambda: tab.sweep_view.point_in.value == j, 10)
+    assert wait_for(lambda: tab.sweep.point_in.value == j, 10)
     page.get_by_role("button", name="Load point").click()
     assert wait_for(lambda: tab.session.model == arm.model_of(j), 10)
     page.get_by_text(dims_line(arm.rows[j])).first.wait_for(timeout=10_000)
@@ -231,7 +231,7 @@ def test_surface_sweep_colour_map_and_click_loads_the_grasp(browser, app_server,
     assert wait_for(lambda: tab.session.preset == "kerr_roth_7_5", 10)
     page.get_by_role("tab", name="Sweep").click()
     page.get_by_text("No sweep loaded.").first.wait_for(timeout=10_000)
-    assert scene_node(tab) is None and tab.sweep_view.table is None
+    assert scene_node(tab) is None and tab.sweep.table is None
     page.close()
 
 
@@ -266,7 +266,7 @@ def test_csv_table_and_a_file_that_is_not_a_sweep(browser, app_server, sweeps, t
     page.get_by_text("no sweep in its metadata").first.wait_for(timeout=10_000)
     shot(page, "34_sweep_refused")
     # The loaded sweep and grasp stay.
-    assert tab.sweep_view.table is not None and tab.session.model == arm.model_of(k)
+    assert tab.sweep.table is not None and tab.session.model == arm.model_of(k)
     page.close()
 
 
@@ -288,7 +288,7 @@ def test_sweep_without_a_contact_parameter_is_a_chart(browser, app_server, sweep
     box = page.get_by_label("Point", exact=True)
     box.fill("7")
     box.press("Enter")
-    assert wait_for(lambda: tab.sweep_view.point_in.value == 7, 10)
+    assert wait_for(lambda: tab.sweep.point_in.value == 7, 10)
     page.get_by_role("button", name="Load point").click()
     assert wait_for(lambda: tab.session.model == load.model_of(7), 10)
     assert tab.session.model["load"]["wrench"][2] == pytest.approx(load.rows[7]["load.fz"])
@@ -297,9 +297,9 @@ def test_sweep_without_a_contact_parameter_is_a_chart(browser, app_server, sweep
 
 
 def test_colours_legend_and_refusals_without_a_browser(sweeps):
-    """The colouring and the checks of an upload, on their own (frontend/sweep_view.py)."""
-    from grasp_explorer.frontend.explorer import InputError
-    from grasp_explorer.frontend.sweep_view import GREY, colour_columns, colouring, read_table, scale_colour
+    """The colouring and the checks of an upload, on their own (frontend/sweep_table.py)."""
+    from grasp_explorer.frontend.inputs import InputError
+    from grasp_explorer.frontend.sweep_table import GREY, colour_columns, colouring, read_table, scale_colour
 
     tables, files = sweeps
     arm = tables["arm"]

@@ -129,7 +129,7 @@ def test_serve_binds_loopback_unless_told_otherwise():
 
 
 def test_the_explorer_viser_server_listens_on_loopback_only():
-    from grasp_explorer.frontend.explorer import Explorer
+    from grasp_explorer.frontend.app import Explorer
 
     exp = Explorer()
     try:
@@ -176,7 +176,7 @@ def _part(uuid, index, content):
 
 
 def test_upload_guard_refuses_oversized_and_overflowing_transfers():
-    from grasp_explorer.frontend.explorer import UploadGuard
+    from grasp_explorer.frontend.uploads import UploadGuard
 
     seen, refused = [], []
     gui = SimpleNamespace(_current_file_upload_states={})
@@ -216,7 +216,7 @@ def test_upload_guard_refuses_oversized_and_overflowing_transfers():
 
 
 def test_upload_guard_fails_loudly_on_an_unexpected_viser():
-    from grasp_explorer.frontend.explorer import UploadGuard
+    from grasp_explorer.frontend.uploads import UploadGuard
 
     with pytest.raises(RuntimeError, match="viser"):
         UploadGuard(10, print).install(SimpleNamespace(_incoming_handlers={}), SimpleNamespace())

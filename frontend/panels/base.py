@@ -1,0 +1,74 @@
+"""What a panel may use of its tab (:class:`TabContext`), and the flag a panel raises while it writes its own widgets.
+
+Each module of this package builds one tab of the panel (inside the tab's container) and owns
+its widgets and callbacks; it reaches the rest of the explorer only through a
+:class:`TabContext` (the tab, :class:`grasp_explorer.frontend.tab.Tab`, is one).
+"""
+
+from __future__ import annotations
+
+import threading
+from contextlib import contextmanager
+from typing import Callable, Iterator, Optional, Protocol
+
+import numpy as np
+import viser
+
+from ..animation import Animator
+from ..scene import Scene
+from ..session import Session
+
+
+class TabContext(Protocol):
+    """One tab as its panels see it."""
+
+    @property
+    def client(self) -> viser.ClientHandle: ...
+
+    @property
+    def session(self) -> Session: ...
+
+    @property
+    def lock(self) -> threading.RLock:
+        """Held by every callback that reads or changes the session."""
+
+    @property
+    def scene(self) -> Scene: ...
+
+    @property
+    def animator(self) -> Animator: ...
+
+    def guarded(self, fn: Callable[..., None]) -> Callable[..., None]:
+        """``fn`` as a widget callback: an error is shown in the panel, never raised."""
+
+    def do(self, action: Callable[[], object], camera: bool = False) -> None:
+        """Run an edit of the session; redraw everything on success, show the engine's message otherwise."""
+
+    def load_new_model(self, action: Callable[[], object]) -> None:
+        """Run an edit that loads another model (a preset, an upload): the sweep is unloaded."""
+
+    def show_error(self, text: Optional[str], edit: bool = True) -> None:
+        """Show (``None``: hide) a message about an edit (``edit``) or a callback."""
+
+    def redraw_forces(self, t: Optional[np.ndarray] = None, where: Optional[dict[str, np.ndarray]] = None,
+                      peak: Optional[float] = None) -> None:
+        """Arrows, cones and tables for the sliders' t, or for ``t`` drawn at ``where`` scaled to ``peak``."""
+
+    def set_y(self, y: np.ndarray) -> None:
+        """Set the active internal forces y (the sliders follow) and redraw the forces."""
+
+
+class Quiet:
+    """On while a panel writes its own widgets: viser calls ``on_update`` for those writes too, and
+    the panel's callbacks ignore them."""
+
+    def __init__(self) -> None:
+        self.on = False
+
+    @contextmanager
+    def __call__(self) -> Iterator[None]:
+        before, self.on = self.on, True
+        try:
+            yield
+        finally:
+            self.on = before

@@ -1,0 +1,265 @@
+"""The *Dynamics* tab (Prattichizzo & Bicchi 1996): the classification of the system, its rigid-body
+motions (animated), and the closed loop's step response played in the scene and plotted."""
+
+from __future__ import annotations
+
+from typing import Optional, Union
+
+import numpy as np
+import viser
+
+from grasp_explorer.engine.linalg import matrix_norm, numerical_rank, same_span
+from grasp_explorer.engine.errors import error_text
+
+from ..animation import FRAME_DT, FRAMES, TRANSIENT_FRAMES
+from ..inputs import number
+from ..session import DynamicsSummary, Motion, Session, TransientRun
+from .base import TabContext
+
+#: Colours of the plots' series.
+PALETTE = ("#dc2828", "#285adc", "#14a03c", "#c87800", "#9628be", "#00a0b4", "#787878", "#e6409b", "#6e8c00",
+           "#8c5a28", "#3c3cb4", "#b4b400")
+STEPS = ["joint set-points Δq(y)", "wrench Δw", "both"]
+
+
+class DynamicsPanel:
+    """The Dynamics tab of one tab (build it inside the tab's container)."""
+
+    def __init__(self, ctx: TabContext) -> None:
+        self.ctx = ctx
+        self.motion_buttons: list[Union[viser.GuiButtonHandle, viser.GuiMarkdownHandle]] = []
+        self.plots: list[viser.GuiUplotHandle] = []
+        self.run: Optional[TransientRun] = None  # the last transient
+        self.playing = False  # a transient is being played
+        self.at_sample = False  # the mechanism is drawn at a transient's sample, not at rest
+        self._gain, self._peak = 1.0, 1.0  # the displacements' magnification and the arrows' scale of `run`
+        gui = ctx.client.gui
+        self.summary_md = gui.add_markdown("")
+        self.motion_folder = gui.add_folder("Rigid-body motions Γ = ker[J −Gᵀ]")
+        with gui.add_folder("Transient: step response of the closed loop"):
+            self.step_kind = gui.add_dropdown("Step", STEPS, initial_value=STEPS[0])
+            self.step_force = gui.add_vector3("Δw force", (0.0, 0.0, 0.0), step=0.001)
+            self.step_moment = gui.add_vector3("Δw moment", (0.0, 0.0, 0.0), step=0.001)
+            self.horizon = gui.add_number("Horizon (s)", 10.0, min=1e-3, max=1e4, step=0.01)
+            self.samples = gui.add_slider("Samples", min=20, max=2000, step=10, initial_value=300)
+            self.play_button = gui.add_button("Play transient")
+            self.play_button.on_click(ctx.guarded(lambda _: self.play_transient()))
+            self.time_slider = gui.add_slider("Time (s)", min=0.0, max=1.0, step=0.001, initial_value=0.0,
+                                              disabled=True)
+            self.time_slider.on_update(ctx.guarded(lambda _: self._time_changed()))
+            self.transient_md = gui.add_markdown("")
+        self.plot_folder = gui.add_folder("Plots")
+
+    # ------------------------------------------------------------ new system
+    def refresh(self) -> None:
+        """The tab shows a new system: classification, stability, motion buttons; no transient."""
+        from grasp_explorer.engine import ModelError, PhysicsError
+
+        ctx = self.ctx
+        for handle in self.motion_buttons + self.plots:
+            handle.remove()
+        self.motion_buttons, self.plots, self.run = [], [], None
+        self.time_slider.disabled = True
+        self.transient_md.content = "Press *Play transient* for the response to a step (set y on the Explore tab first)."
+        s = ctx.session
+        try:
+            dyn = s.dynamics()
+        except (ModelError, PhysicsError) as exc:
+            self.summary_md.content = f"**The dynamics cannot be built:** {error_text(exc)}"
+            return
+        self.summary_md.content = dynamics_markdown(s, dyn)
+        self.horizon.value = float(f"{dyn.horizon:.3g}")
+        with self.motion_folder:
+            motions = dyn.basis_motions()
+            if not motions:
+                self.motion_buttons.append(ctx.client.gui.add_markdown(
+                    "Γ = 0: nothing can move without deforming a contact."))
+            for m in motions:
+                what = ("links move, the contacts and the object stay" if m.kind == "redundant"
+                        else "links and object move together, no contact deforms")
+                b = ctx.client.gui.add_button(f"Animate {m.label} ({m.kind})")
+                b.on_click(ctx.guarded(lambda _, m=m: self.play_motion(m)))
+                self.motion_buttons.append(b)
+                self.motion_buttons.append(ctx.client.gui.add_markdown(
+                    f"{m.label}: {what}. Δq = ({_fmt(m.dq)}), Δu = ({_fmt(m.du)})"
+                    + (" — (Δx, Δy, Δθ)" if s.planar else "")))
+
+    def leave_sample(self) -> bool:
+        """Whether the mechanism should go back to rest: it shows a transient's sample and none plays."""
+        if self.at_sample and not self.playing:
+            self.at_sample = False
+            return True
+        return False
+
+    # ------------------------------------------------------------- playback
+    def play_motion(self, motion: Motion) -> None:
+        """Animate one rigid-body (or redundant) motion basis vector, swinging back and forth twice."""
+        ctx = self.ctx
+        if ctx.animator.busy:
+            return
+        amp = self._amplitude(motion.dq[None, :], motion.du[None, :])
+
+        def frame(phase: float) -> None:
+            a = amp * np.sin(4 * np.pi * phase)
+            where = ctx.scene.draw_mechanism(a * motion.dq, a * motion.du)
+            ctx.redraw_forces(where=where)
+        ctx.animator.start(2 * FRAMES * FRAME_DT, frame)
+
+    def play_transient(self) -> None:
+        """Compute the step response chosen in the panel, show its summary and plots, and play it."""
+        from grasp_explorer.engine import ModelError, PhysicsError
+
+        ctx = self.ctx
+        if ctx.animator.busy:
+            return
+        with ctx.lock:
+            s = ctx.session
+            kind = self.step_kind.value
+            dw = s.wrench_coordinates(number(self.step_force.value, "Δw force"),
+                                      number(self.step_moment.value, "Δw moment"))
+            horizon = number(self.horizon.value, "Horizon (s)", 1e-3, 1e4)
+            samples = int(number(self.samples.value, "Samples", 20, 2000))
+            try:
+                run = s.transient(horizon=horizon, samples=samples, set_points=kind != STEPS[1],
+                                  wrench_step=dw if kind != STEPS[0] else None)
+            except (ModelError, PhysicsError) as exc:
+                self.transient_md.content = f"**No transient:** {error_text(exc)}"
+                return
+            self.run = run
+            tr = run.transient
+            still = not np.any(run.dq_ref) and not np.any(run.wrench_step)
+            self._gain = self._amplitude(tr.dq, tr.du) if not still else 1.0
+            self._peak = max(float(np.abs(tr.t).max(initial=0.0)), 1e-12)
+            err = float(np.abs(tr.final["t"] - run.quasi_static_t).max(initial=0.0))
+            end = float(np.abs(tr.t[-1] - run.quasi_static_t).max(initial=0.0))
+            lines = []
+            if still:
+                lines.append("**The step is zero**: move a y slider (Explore tab) or set Δw, then play again.")
+            lines += [f"Δq set-point step = ({_fmt(run.dq_ref)}); Δw = ({_fmt(run.wrench_step)})",
+                      f"{tr.time.size} samples over {tr.time[-1]:.4g} s (exact discretisation, e^(A h)); "
+                      f"displacements drawn ×{self._gain:.3g}",
+                      f"steady state = quasi-static t of eq. (31): max difference {err:.2g}; "
+                      f"at the last sample {end:.2g} {s.system.units['force']}"]
+            self.transient_md.content = "  \n".join(lines)
+            self._build_plots(run)
+            self.playing = True
+            self.time_slider.max = float(tr.time[-1])
+            self.time_slider.step = float(tr.time[-1]) / 1000
+            self.time_slider.disabled = False
+
+        def frame(phase: float) -> None:
+            if self.run is not run:
+                return
+            k = int(round(phase * (tr.time.size - 1)))
+            self.time_slider.value = float(tr.time[k])
+            self._show_sample(run, k)
+
+        def done() -> None:
+            self.playing = False
+        ctx.animator.start(TRANSIENT_FRAMES * FRAME_DT, frame, done)
+
+    def _time_changed(self) -> None:
+        if self.playing or self.run is None:
+            return
+        with self.ctx.lock:
+            tr = self.run.transient
+            at = number(self.time_slider.value, "Time (s)")
+            k = int(np.clip(np.searchsorted(tr.time, at), 0, tr.time.size - 1))
+            self._show_sample(self.run, k)
+
+    def _show_sample(self, run: TransientRun, k: int) -> None:
+        tr = run.transient
+        self.at_sample = True
+        where = self.ctx.scene.draw_mechanism(self._gain * tr.dq[k], self._gain * tr.du[k])
+        self.ctx.redraw_forces(t=tr.t[k], where=where, peak=self._peak)
+
+    def _amplitude(self, dq: np.ndarray, du: np.ndarray) -> float:
+        """Magnification that shows the largest displacement in ``dq``/``du`` (rows: samples) as about
+        a tenth of the scene (translations) or 0.35 rad (rotations)."""
+        s = self.ctx.session
+        joints = s.model.get("joints", [])
+        spatial = np.array([s.spatial(row) for row in du]) if du.size else np.zeros((0, 6))
+        lin = [np.abs(spatial[:, :3]).max(initial=0.0)] if spatial.size else []
+        ang = [np.abs(spatial[:, 3:]).max(initial=0.0)] if spatial.size else []
+        for j, jt in enumerate(joints):
+            (ang if jt["type"] == "revolute" else lin).append(np.abs(dq[:, j]).max(initial=0.0))
+        extent = 2.0 / self.ctx.scene.k
+        gains = [0.1 * extent / v for v in lin if v > 0] + [0.35 / v for v in ang if v > 0]
+        return min(gains) if gains else 1.0
+
+    def _build_plots(self, run: TransientRun) -> None:
+        from viser import uplot
+
+        for handle in self.plots:
+            handle.remove()
+        self.plots = []
+        s, tr = self.ctx.session, run.transient
+        f, length = s.system.units["force"], s.system.units["length"]
+        time_series = uplot.Series(label="time (s)")
+        names = s.contact_names()
+        obj_labels = (["Δx", "Δy", "Δθz"] if s.planar else ["Δx", "Δy", "Δz", "Δφx", "Δφy", "Δφz"])
+        charts = [(f"Contact normal forces ({f})", [run.normal_forces[:, i] for i in range(len(names))],
+                   [f"{n} f_n" for n in names]),
+                  (f"Object displacement Δu ({length}, rad)", [tr.du[:, i] for i in range(tr.du.shape[1])],
+                   obj_labels)]
+        if tr.dq.shape[1]:
+            charts.append(("Joint displacement Δq", [tr.dq[:, i] for i in range(tr.dq.shape[1])],
+                           s.joint_names()))
+        with self.plot_folder:
+            for title, columns, labels in charts:
+                series = (time_series,) + tuple(
+                    uplot.Series(label=lab, stroke=PALETTE[i % len(PALETTE)], width=2)
+                    for i, lab in enumerate(labels))
+                self.plots.append(self.ctx.client.gui.add_uplot(
+                    (tr.time,) + tuple(np.asarray(c, float) for c in columns), series,
+                    title=title, aspect=1.6, scales={"x": uplot.Scale(time=False)},
+                    axes=(uplot.Axis(label="time (s)"), uplot.Axis())))
+
+
+def dynamics_markdown(s: Session, dyn: DynamicsSummary) -> str:
+    """The Dynamics tab's summary: Γ split (eq. 4), Theorem 1's count and output matrix, stability."""
+    rb, rp, st = dyn.motions, dyn.reproducible, dyn.stability
+    d = s.system.G.shape[0]
+    g, r, c = rb.Gamma.shape[1], rb.Gamma_r.shape[1], rb.Gamma_uc.shape[1]
+    e, q = rp.F_hr.shape[1], s.dims["q"]
+    # [Γ_qc; Γ_uc] is orthonormal: Γ_uc's rank is decided against that basis's norm.
+    rank_uc = numerical_rank(rb.Gamma_uc, matrix_norm(np.vstack([rb.Gamma_qc, rb.Gamma_uc])))
+    count = rp.checks["count"]
+    closed = st.eigenvalues_closed
+    slow = float(-closed.real.max()) if closed.size else float("nan")
+    lemma = st.lemma_1
+    dm = dyn.model
+    lines = [
+        f"**Rigid-body motions** Γ = ker[J −Gᵀ] (eq. 4): {g} — redundant Γ_r = ker J: {r}; coordinated "
+        f"[Γ_qc; Γ_uc]: {c}, moving the object in {rank_uc} of its {d} freedoms.",
+        f"**Theorem 1**: #Γ_uc + #E + #Γ_r = {c} + {e} + {r} = {c + e + r} {'=' if count['holds'] else '≠'} q = {q} "
+        f"{_check(count['holds'])}; Z_C(0) of full row rank {_check(rp.checks['Z_C0_full_row_rank'])}. "
+        f"C has {rp.C.shape[0]} rows: {c} object motions (Γ_uc⁺ Δu), {e} internal forces (E⁺ Δt), "
+        f"{r} redundant motions (Γ_r⁺ Δq) — the outputs the joints can steer independently.",
+        f"**Stability**: closed loop {'asymptotically stable ' + _check(True) if st.closed_loop_asymptotically_stable else 'NOT asymptotically stable ' + _check(False)}"
+        f" (slowest mode Re λ = −{slow:.3g}/s; suggested horizon {dyn.horizon:.3g} s); open loop "
+        f"{'marginal' if st.open_loop_marginal else 'unstable'}. Lemma 1: G of full row rank "
+        f"{_check(lemma.G_full_row_rank)}, R_q ≻ 0 {_check(lemma.Rq_positive_definite)}, R_q̇ ≻ 0 "
+        f"{_check(lemma.Rqd_positive_definite)}.",
+        f"F_hr = range Z_t,τ(0) (eq. 2) is the quasi-static E: {_check(same_span(rp.F_hr, s.decomposition.E))}. "
+        f"Model: M_h {_diag_text(dm.M[:q, :q])}, object mass {dm.M[q, q]:.3g}, contact damping B, servo R_q "
+        f"{_diag_text(dm.Rq)}, R_q̇ {_diag_text(dm.Rqd)} (the model's *dynamics* field, or its defaults).",
+    ]
+    return "  \n".join(lines)
+
+
+def _fmt(v: np.ndarray) -> str:
+    return ", ".join(f"{x:.3g}" for x in np.asarray(v, float))
+
+
+def _check(ok: bool) -> str:
+    return "✓" if ok else "✗"
+
+
+def _diag_text(m: np.ndarray) -> str:
+    if m.size == 0:
+        return "(none)"
+    if np.allclose(m, np.diag(np.diag(m))):
+        v = np.diag(m)
+        return f"= {v[0]:.3g} I" if np.allclose(v, v[0]) else f"= diag({_fmt(v)})"
+    return "(full matrix)"

@@ -1,0 +1,73 @@
+"""The *Optimise* tab (Bicchi 1993, §6): sets y to the active internal force that keeps every contact
+in its friction cone at least cost, optionally compared with the optimum over all of ker G."""
+
+from __future__ import annotations
+
+from typing import Optional
+
+import numpy as np
+
+from grasp_explorer.engine.errors import error_text
+
+from ..inputs import number
+from .base import TabContext
+
+
+class OptimizePanel:
+    """The Optimise tab of one tab (build it inside the tab's container)."""
+
+    def __init__(self, ctx: TabContext) -> None:
+        self.ctx = ctx
+        #: The optimum over ker G of the last run (drawn in cyan), until the next edit.
+        self.compare_t: Optional[np.ndarray] = None
+        gui = ctx.client.gui
+        self.objective = gui.add_dropdown("Objective", ["torque", "min_squeeze", "max_margin"], initial_value="torque")
+        self.cone = gui.add_dropdown("Friction cone", ["pyramid", "exact"], initial_value="pyramid")
+        self.facets = gui.add_slider("Pyramid facets", min=3, max=64, step=1, initial_value=8)
+        self.f_min = gui.add_number("Minimum normal force", 0.0, min=0.0, step=0.01)
+        self.compare = gui.add_checkbox("Compare with the optimum over ker G (A)", initial_value=False)
+        self.button = gui.add_button("Optimise y")
+        self.button.on_click(ctx.guarded(lambda _: self.solve()))
+        self.result_md = gui.add_markdown("Sets the y sliders to the active internal force that keeps every "
+                                          "contact compressive and inside its friction cone at least cost "
+                                          "(§6). *torque*: V = τᵀτ; *min_squeeze*: least normal forces; "
+                                          "*max_margin*: the largest common margin.")
+
+    def solve(self) -> None:
+        """Optimise y with the panel's settings; the sliders and arrows show the optimum."""
+        from grasp_explorer.engine import ModelError
+        from grasp_explorer.engine.optimize import optimize
+
+        ctx = self.ctx
+        with ctx.lock:
+            s = ctx.session
+            kwargs = dict(objective=self.objective.value, cone=self.cone.value,
+                          facets=int(number(self.facets.value, "Pyramid facets", 3, 64)),
+                          f_min=number(self.f_min.value, "Minimum normal force", 0.0),
+                          z=s.z, wrench=s.wrench)
+            try:
+                res = optimize(s.system, s.decomposition, **kwargs)
+                over_a = optimize(s.system, s.decomposition, space="A", **kwargs) if self.compare.value else None
+            except ModelError as exc:
+                ctx.show_error(error_text(exc))
+                return
+            ctx.show_error(None)
+            self.compare_t = None if over_a is None else over_a.t
+            q = res.quality
+            bad = ", ".join(sorted({v["contact"] for v in res.violated})) or "none"
+            lines = [f"**{'Feasible' if res.feasible else 'Infeasible'}** — {res.objective}, {res.cone} cone"
+                     + (f" ({res.facets} facets)" if res.cone == "pyramid" else "") + f", solver {res.solver}",
+                     f"cost = {res.cost:.4g}; least friction margin = {q['friction_margin']:.3g} rad"
+                     if q.get("friction_margin") is not None else f"cost = {res.cost:.4g}",
+                     f"y = ({', '.join(f'{v:.4g}' for v in res.y)})",
+                     f"contacts that cannot be satisfied: {bad}",
+                     f"quality: σ_min(G) = {q['sigma_min_G']:.3g}, isotropy = {q['isotropy_G']:.3g}, "
+                     f"Ferrari–Canny ε = {q['ferrari_canny_epsilon']:.3g} ({q['ferrari_canny_note']})"]
+            if over_a is not None:
+                lines.append(f"over ker G: cost {over_a.cost:.4g}, "
+                             + ("realisable by the joints" if over_a.realisable else
+                                f"**not realisable** (needs preload of norm {np.linalg.norm(over_a.outside_E):.3g}) "
+                                "— cyan arrows"))
+            lines += [f"- {w}" for w in res.warnings]
+            self.result_md.content = "  \n".join(lines)
+            ctx.set_y(np.array(res.y, dtype=float))

@@ -1,0 +1,195 @@
+"""One browser tab: its :class:`~grasp_explorer.frontend.session.Session`, its scene and its panel.
+
+:class:`Tab` is the coordinator: it builds the panel's header and one panel per tab
+(:mod:`grasp_explorer.frontend.panels`), owns the :class:`~grasp_explorer.frontend.scene.Scene`
+and the :class:`~grasp_explorer.frontend.animation.Animator`, wraps every callback so that
+an error is shown in the panel instead of taking the tab down, runs edits and orchestrates
+the redraws.  The panels reach it through :class:`~grasp_explorer.frontend.panels.base.TabContext`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import threading
+from typing import Callable, Optional, TypeVar
+
+import numpy as np
+import viser
+
+from grasp_explorer.presets import DEFAULT_MODEL, preset_ids
+
+from .animation import Animator
+from .inputs import InputError
+from .panels.animate import AnimatePanel
+from .panels.base import Quiet
+from .panels.build import BuildPanel
+from .panels.dynamics import DynamicsPanel
+from .panels.explore import ExplorePanel
+from .panels.optimize import OptimizePanel
+from .panels.sweep import SweepPanel
+from .scene import Scene
+from .session import Session
+
+LOG = logging.getLogger("grasp_explorer.explorer")
+P = TypeVar("P")
+
+
+class Tab:
+    """One browser tab: session + scene + panel."""
+
+    def __init__(self, client: viser.ClientHandle) -> None:
+        self.client = client
+        self.session = Session.from_preset(DEFAULT_MODEL)
+        self.lock = threading.RLock()
+        self.closed = False
+        self.quiet = Quiet()
+        self._error_kind: Optional[str] = None  # what the message shown is about: "edit" or "callback"
+        self.scene = Scene(client, self.session, self.guarded, lambda event: self.build.scene_click(event))
+        self.animator = Animator(f"animation-{client.client_id}", self.lock, client.atomic, lambda: self.closed,
+                                 lambda text: self.show_error(text, edit=False))
+        gui = client.gui
+        gui.add_markdown("## Grasp Explorer\nForce decomposition in whole-limb manipulation: "
+                         "**t = −G_K^R w + E y + P z**")
+        self.preset = gui.add_dropdown("Preset", preset_ids(), initial_value=DEFAULT_MODEL)
+        self.preset.on_update(self.guarded(lambda _: self._preset_chosen(self.preset.value)))
+        self.error_md = gui.add_markdown("", visible=False)
+        self.analysis_md = gui.add_markdown("")
+        tabs = gui.add_tab_group()
+
+        def panel(label: str, make: Callable[[Tab], P]) -> P:
+            with tabs.add_tab(label):
+                return make(self)
+        self.explore = panel("Explore", ExplorePanel)
+        self.animate = panel("Animate", AnimatePanel)
+        self.dynamics = panel("Dynamics", DynamicsPanel)
+        self.optimize = panel("Optimise", OptimizePanel)
+        self.build = panel("Build", BuildPanel)
+        self.sweep = panel("Sweep", SweepPanel)
+        self.redraw(camera=True)
+
+    def close(self) -> None:
+        """The tab is gone: stop its animation; the Explorer drops the Tab (and with it the session)."""
+        self.closed = True
+
+    # ------------------------------------------------------------ robustness
+    def guarded(self, fn: Callable[..., None]) -> Callable[..., None]:
+        """``fn`` as a GUI callback that cannot take the tab (or the server) down: any error is shown
+        in this tab's panel and logged; the session keeps its last valid state."""
+        def callback(*args: object) -> None:
+            if self.closed:
+                return
+            try:
+                fn(*args)
+                if self._error_kind == "callback":  # the last callback's problem is behind us
+                    self.show_error(None)
+            except InputError as exc:
+                self.show_error(str(exc), edit=False)
+            except Exception as exc:  # noqa: BLE001 - shown to the user, the tab keeps working
+                LOG.exception("explorer callback failed")
+                self.show_error(f"internal error ({type(exc).__name__}): {exc}", edit=False)
+        return callback
+
+    def show_error(self, text: Optional[str], edit: bool = True) -> None:
+        """Show (or with None hide) a message at the top of the panel: about an edit (``edit``, nothing
+        was changed) or about a callback."""
+        self._error_kind = None if not text else ("edit" if edit else "callback")
+        if not text:
+            self.error_md.visible = False
+            return
+        if edit:
+            self.error_md.content = (f"**⚠ Invalid edit — nothing was changed.**\n\n{text}\n\n"
+                                     "The picture shows the last valid system; use *Undo* to step back.")
+        else:
+            self.error_md.content = f"**⚠ {text}**"
+        self.error_md.visible = True
+
+    # ----------------------------------------------------------------- edits
+    def do(self, action: Callable[[], object], camera: bool = False) -> None:
+        """Run an edit (``action`` returns False, with the session's error, if it was refused); redraw
+        on success (with ``camera``: aim the camera again), show the engine's message otherwise.
+
+        Nothing a user does may take the tab down: an unexpected error is shown in
+        the panel and the last valid state stays.
+        """
+        with self.lock:
+            try:
+                result = action()
+                if result is False and self.session.error:
+                    self.show_error(self.session.error)
+                    return
+                self.show_error(None)
+                self.optimize.compare_t = None
+                self.redraw(camera=camera)
+            except Exception as exc:  # noqa: BLE001 - shown to the user, the tab keeps working
+                self.show_error(f"internal error ({type(exc).__name__}): {exc}")
+
+    def load_new_model(self, action: Callable[[], object]) -> None:
+        """A preset or an uploaded model: loaded like an edit; if it loads, the sweep (Sweep tab),
+        whose points belong to the sweep's model, is unloaded."""
+        with self.lock:
+            before = self.session.model
+            self.do(action, camera=True)
+            if self.session.model is not before:
+                self.sweep.clear()
+
+    def _preset_chosen(self, pid: str) -> None:
+        if self.quiet.on:  # the panel showing the session's preset (after an undo, a sweep's base)
+            return
+        if pid not in preset_ids():
+            raise InputError(f"Preset: no preset named {pid!r}")
+        self.load_new_model(lambda: self.session.load_preset(pid))
+
+    def set_y(self, y: np.ndarray) -> None:
+        """Set the active internal forces y (the sliders follow) and redraw the forces."""
+        with self.lock:
+            self.session.y = y
+            self.explore.rebuild_sliders()
+            self.redraw_forces()
+
+    # ---------------------------------------------------------------- redraw
+    def redraw(self, camera: bool = False) -> None:
+        """Everything, for a new system: the panels, the scene (with ``camera``: aimed again), the forces."""
+        with self.lock, self.client.atomic():
+            self.refresh_panels()
+            self.scene.draw_static(camera)
+            self.sweep.draw_scene()  # the scene was reset: the sweep's points again
+            self.redraw_forces()
+
+    def refresh_panels(self) -> None:
+        """The header and every panel show the current system (the sliders rebuilt, no transient)."""
+        s = self.session
+        self.analysis_md.content = analysis_markdown(s)
+        with self.quiet():
+            if s.preset is not None and self.preset.value != s.preset:
+                self.preset.value = s.preset
+        self.build.refresh()
+        self.explore.refresh()
+        self.explore.rebuild_sliders()
+        self.dynamics.refresh()
+
+    def redraw_forces(self, t: Optional[np.ndarray] = None, where: Optional[dict[str, np.ndarray]] = None,
+                      peak: Optional[float] = None) -> None:
+        """Arrows, cones and the table for the sliders' t, or for ``t`` (a transient's sample) with
+        the contacts drawn at ``where`` and the arrows scaled to ``peak``."""
+        with self.lock:
+            resp = self.session.response()
+            if t is not None:
+                resp = dataclasses.replace(resp, t=np.asarray(t, float))
+            if where is None and self.dynamics.leave_sample():  # back to rest after a transient
+                self.scene.draw_rest()
+            rows = self.scene.draw_forces(resp.t, self.explore.arrows(), where, peak, self.optimize.compare_t)
+            self.explore.show_table(rows)
+            self.animate.show_response(resp)
+
+
+def analysis_markdown(s: Session) -> str:
+    """The header's summary of the system: dimensions, properties, units, warnings."""
+    d = s.dims
+    yes = ", ".join(k for k, v in s.decomposition.properties.items() if v) or "—"
+    warnings = "\n".join(f"- {w}" for w in s.decomposition.warnings) or "none"
+    units = s.system.units
+    return (f"**{s.system.name}**  \n"
+            f"dims: t={d['t']} q={d['q']} h={d['h']} e={d['e']} p={d['p']}  \n"
+            f"properties: {yes}  \nunits: {units['length']}, {units['force']}  \n"
+            f"<details><summary>warnings</summary>\n\n{warnings}\n\n</details>")
