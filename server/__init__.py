@@ -25,9 +25,9 @@ from typing import TYPE_CHECKING, Any
 
 #: The engine's public names (the same list as ``grasp_explorer.engine.__all__``, which a test checks).
 __all__ = [
-    "ActiveForceProjection", "Decomposition", "DynamicModel", "DynamicsAnalysis", "Limits", "Model", "ModelError",
-    "OptimizationResult", "PhysicsError", "Reproducible", "Response", "RigidBodyMotions", "Stability", "System",
-    "Transient", "active_internal_forces", "command", "compliance_matrix", "decompose", "dynamic_model",
+    "ActiveForceProjection", "CanonicalBasis", "Decomposition", "DynamicModel", "DynamicsAnalysis", "Limits",
+    "Model", "ModelError", "OptimizationResult", "PhysicsError", "Reproducible", "Response", "RightInverse",
+    "RigidBodyMotions", "Stability", "System", "Transient", "active_internal_forces", "command", "compliance_matrix", "decompose", "dynamic_model",
     "dynamics_analysis", "grasp_matrix", "grasp_matrix_right_inverse", "internal_forces", "jacobian", "load_model",
     "optimize", "preload_forces", "project_active_force", "reproducible", "respond", "rigid_body_motions",
     "stability", "step_response", "stiffness_matrix",
@@ -47,12 +47,13 @@ def __dir__() -> list[str]:
 
 
 if TYPE_CHECKING:  # pragma: no cover - for type checkers and IDEs
-    from .engine.decomposition import (Decomposition, active_internal_forces, decompose,
+    from .engine.decomposition import (Decomposition, RightInverse, active_internal_forces, decompose,
                                        grasp_matrix_right_inverse, internal_forces, preload_forces)
     from .engine.dynamics import (DynamicModel, DynamicsAnalysis, Reproducible, RigidBodyMotions, Stability,
                                   Transient, dynamic_model, dynamics_analysis, reproducible, rigid_body_motions,
                                   stability, step_response)
     from .engine.errors import ModelError, PhysicsError
+    from .engine.linalg import CanonicalBasis
     from .engine.model import Model
     from .engine.optimize import OptimizationResult, optimize
     from .engine.response import ActiveForceProjection, Response, command, project_active_force, respond

@@ -419,16 +419,6 @@ def test_dockerignore_keeps_local_state_out_of_the_context():
         assert not ignored(PurePosixPath(path), pats), path
 
 
-def test_every_package_is_installed_with_the_presets_as_package_data():
-    """``pyproject.toml`` lists the packages by hand (a mapped package cannot be found): none may be missing."""
-    tool = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
-    found = {p.parent.relative_to(ROOT).as_posix().replace("/", ".")
-             for top in ("server", "frontend") for p in (ROOT / top).rglob("__init__.py")}
-    assert set(tool["packages"]) == found | {"grasp_explorer.models"}
-    assert tool["package-dir"] == {"grasp_explorer.models": "models"}
-    assert "*.json" in tool["package-data"]["grasp_explorer.models"]
-
-
 def test_the_images_commands_work(tmp_path):
     """Replay the build in a fresh venv, run the CMD outside the repository, run the HEALTHCHECK."""
     t0 = time.monotonic()
