@@ -7,6 +7,7 @@ from typing import Optional
 
 import numpy as np
 
+from grasp_explorer.engine.contacts import force_scale, zero_small
 from grasp_explorer.engine.errors import error_text
 
 from ..inputs import number
@@ -55,11 +56,13 @@ class OptimizePanel:
             self.compare_t = None if over_a is None else over_a.t
             q = res.quality
             bad = ", ".join(sorted({v["contact"] for v in res.violated})) or "none"
+            y_scale = force_scale(res.y)
+            cost = zero_small(res.cost, max(abs(res.cost), force_scale(res.t) ** 2))
             lines = [f"**{'Feasible' if res.feasible else 'Infeasible'}** — {res.objective}, {res.cone} cone"
                      + (f" ({res.facets} facets)" if res.cone == "pyramid" else "") + f", solver {res.solver}",
-                     f"cost = {res.cost:.4g}; least friction margin = {q['friction_margin']:.3g} rad"
-                     if q.get("friction_margin") is not None else f"cost = {res.cost:.4g}",
-                     f"y = ({', '.join(f'{v:.4g}' for v in res.y)})",
+                     f"cost = {cost:.4g}; least friction margin = {zero_small(q['friction_margin'], 1.0):.3g} rad"
+                     if q.get("friction_margin") is not None else f"cost = {cost:.4g}",
+                     f"y = ({', '.join(f'{zero_small(v, y_scale):.4g}' for v in res.y)})",
                      f"contacts that cannot be satisfied: {bad}",
                      f"quality: σ_min(G) = {q['sigma_min_G']:.3g}, isotropy = {q['isotropy_G']:.3g}, "
                      f"Ferrari–Canny ε = {q['ferrari_canny_epsilon']:.3g} ({q['ferrari_canny_note']})"]

@@ -210,3 +210,69 @@ def contact_wrench(layout: Sequence[dict], t: np.ndarray, contact: str, normal: 
         else:
             m += value * d
     return Wrench(f, m)
+
+
+#: Relative tolerance of "inside a friction cone": a contact force within ``CONE_RTOL`` times the
+#: forces' scale of its cone (or of pushing) counts as inside.  One rule for the contact table,
+#: the cones' colours and the optimiser's feasibility (:func:`cone_tolerance`); it is the accuracy
+#: of the conic solver (about 1e-9 relative), with room to spare, not the rank tolerance, so that a
+#: feasible optimum lying on a cone's surface (a margin of -2e-15) is inside everywhere.
+CONE_RTOL = 1e-6
+#: Relative tolerance below which a number is rounding noise and shown as 0 (the rank tolerance
+#: of :mod:`.linalg`).
+ZERO_RTOL = 1e-9
+
+
+def force_scale(t: np.ndarray) -> float:
+    """The scale of a force vector ``t``: its largest entry's magnitude (0 for no force);
+    no equation (the scale of the tolerances of Bicchi §6's friction constraints).
+
+    >>> force_scale(np.array([0.5, -2.0])), force_scale(np.zeros(0))
+    (2.0, 0.0)
+    """
+    return float(np.abs(np.asarray(t, float)).max(initial=0.0))
+
+
+def cone_tolerance(scale: float) -> float:
+    """How far (in force units) a force of scale ``scale`` may be outside its cone and still count
+    as inside: ``CONE_RTOL * scale`` (the friction constraints of Bicchi §6).
+
+    >>> cone_tolerance(2.0)
+    2e-06
+    """
+    return CONE_RTOL * max(float(scale), 1e-300)
+
+
+def cone_violation(fn: float, ft: float, mn: float, mu, mu_t) -> float:
+    """How far a contact force is outside its cone, in force units (<= 0: inside): the largest of
+    ``-f_n`` (it must push), ``|f_t| - mu f_n`` (friction; with a coefficient) and ``|m_n| - mu_t f_n``
+    (torsion; with a torsional coefficient): the constraints of Bicchi §6.
+
+    >>> cone_violation(1.0, 0.5, 0.0, 0.5, None), cone_violation(1.0, 0.6, 0.0, 0.5, None)
+    (0.0, 0.09999999999999998)
+    """
+    v = -fn
+    if mu is not None:
+        v = max(v, ft - mu * fn)
+    if mu_t is not None:
+        v = max(v, abs(mn) - mu_t * fn)
+    return float(v)
+
+
+def inside_cone(fn: float, ft: float, mn: float, mu, mu_t, scale: float) -> bool:
+    """Whether the force is inside its cone (Bicchi §6) up to :func:`cone_tolerance` of ``scale``.
+
+    >>> inside_cone(1.0, 0.5 + 1e-15, 0.0, 0.5, None, 1.0), inside_cone(1.0, 0.51, 0.0, 0.5, None, 1.0)
+    (True, False)
+    """
+    return cone_violation(fn, ft, mn, mu, mu_t) <= cone_tolerance(scale)
+
+
+def zero_small(value: float, scale: float, rtol: float = ZERO_RTOL) -> float:
+    """``value``, or 0.0 when it is below ``rtol * scale`` (rounding noise, not a number to print); no equation.
+
+    >>> zero_small(-1.97e-16, 1.0), zero_small(0.25, 1.0)
+    (0.0, 0.25)
+    """
+    value = float(value)
+    return 0.0 if abs(value) <= rtol * max(float(scale), 0.0) else value

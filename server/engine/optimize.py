@@ -39,7 +39,8 @@ from typing import Any, NamedTuple, NotRequired, Optional, Sequence, TypedDict
 import numpy as np
 import scipy.sparse as sp
 
-from .contacts import component_direction, has_friction, normal_component, transmits_torsion
+from .contacts import (ZERO_RTOL, component_direction, cone_tolerance, force_scale, has_friction, inside_cone,
+                       normal_component, transmits_torsion, zero_small)
 from .decomposition import Decomposition
 from .documents import Vector, optional, to_document
 from .errors import ModelError
@@ -148,20 +149,24 @@ def friction_margins(ops: ContactOperators, t: np.ndarray) -> list[dict[str, Any
     ([False, True, True], 0.4329)
     """
     out = []
-    tiny = 1e-9 * max(float(np.abs(t).max(initial=0.0)), 1e-300)
+    scale = force_scale(t)
+    tiny = ZERO_RTOL * max(scale, 1e-300)
     for i, name in enumerate(ops.names):
         f = ops.force[i] @ t
-        fn = float(ops.normals[i] @ f)
-        ft = float(np.linalg.norm(f - fn * ops.normals[i]))
-        mn = float(ops.torque_n[i] @ t)
+        fn = zero_small(ops.normals[i] @ f, scale)
+        ft = zero_small(np.linalg.norm(f - fn * ops.normals[i]), scale)
+        mn = zero_small(ops.torque_n[i] @ t, scale)
         mu, mu_t = ops.mu[i], ops.mu_t[i]
+        # One rule for inside (the table, the cones' colours, the optimiser's feasibility).
+        inside = inside_cone(fn, ft, mn, mu, mu_t, scale)
         if mu is None:
-            margin, inside = fn, fn > 0
+            margin = fn
         elif abs(fn) <= tiny and ft <= tiny:  # no force at all: on the apex of the cone
-            margin, inside = 0.0, abs(mn) <= tiny
+            margin = 0.0
         else:
             margin = math.atan(mu) - math.atan2(ft, fn)
-            inside = fn > 0 and margin >= 0 and (mu_t is None or abs(mn) <= mu_t * fn)
+        if inside and margin < 0:  # on the surface up to rounding: the margin is 0, not -2e-15
+            margin = 0.0
         out.append({"contact": name, "model": ops.models[i], "normal_force": fn, "tangential_force": ft,
                     "torsion": mn, "margin": margin, "inside": bool(inside)})
     return out
@@ -466,7 +471,8 @@ def optimize(
             x = x[:n_var]
     t = t0 + basis @ x if x is not None else None
     slack = None if t is None else cons.b - cons.C @ t
-    tol = 1e-6 * max(float(np.abs(t0).max(initial=0.0)), 1.0)
+    # The shared tolerance of "inside a cone" (contacts.cone_tolerance), on the scale of the forces.
+    tol = cone_tolerance(max(force_scale(t0), force_scale(t) if t is not None else 0.0))
 
     def max_violation(tt: np.ndarray) -> float:
         v = float(max(0.0, -(cons.b - cons.C @ tt).min(initial=0.0)))
@@ -474,7 +480,11 @@ def optimize(
             v = max(v, float(np.linalg.norm(U @ tt) - mu * (nF @ tt)))
         return v
 
-    feasible = t is not None and max_violation(t) <= tol
+    def within(tt: np.ndarray) -> bool:
+        """Feasible up to the shared cone tolerance of ``tt``'s own scale (as the contact table judges)."""
+        return max_violation(tt) <= cone_tolerance(force_scale(tt))
+
+    feasible = t is not None and within(t)
     if not feasible:
         # Least-violating choice: minimise the common violation s >= 0 of all constraints.
         if n_var:
@@ -485,7 +495,7 @@ def optimize(
             x = np.zeros(0)
         t = t0 + basis @ x
         least = max_violation(t)
-        feasible = least <= tol  # the solver's first answer may only have missed by rounding
+        feasible = within(t)  # the solver's first answer may only have missed by rounding
         if not feasible and objective != "max_margin":
             # Among the least-violating choices, the one of least cost (phase one's is not unique).
             sol, more = solve(False, phase_one=False, relax=least * (1 + 1e-6) + tol)
