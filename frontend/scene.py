@@ -1,32 +1,232 @@
-"""The 3-D scene of one tab: the object, contacts, mechanism, force arrows, friction cones, gizmo, camera.
+"""The 3-D scene of one tab: the object, contacts, mechanism, force arrows, friction cones, labels, gizmo, camera.
 
-The scene is drawn in display units, :attr:`Scene.k` per model length unit, so that it is
-about 2 units across whatever the model's length unit; glyphs scale with :attr:`Scene.scale`.
-Arrows end at the contact they act on (forces on the object).
+The scene is drawn in display units, :attr:`Scene.k` per model length unit, so that its bounding
+box is 2 units across (:attr:`Scene.extent`) whatever the model's length unit; glyphs scale with
+:attr:`Scene.scale`.  Arrows point at the contact they act on (forces on the object); their heads
+stop just outside the friction cone so that the direction reads.
+
+The scene graph (stable names, so a redraw replaces nodes instead of stacking them):
+
+* ``/world/object`` (its edges as a child) moves with Δu;
+* ``/world/links/<link>`` one frame per moving link, posed by the forward kinematics; the link's
+  solid body, its joints (``…/joints/<joint>``) and their labels are children, so a pose is one
+  transform per link;
+* ``/world/contacts/<contact>`` one frame per contact (sphere, friction cone, label as children),
+  posed with its link;
+* ``/world/fixed/<link>`` boxes where each fixed link holds its contacts and joints;
+* ``/world/forces/*``, ``/world/torques/*`` arrows whose points are updated in place;
+* ``/world/ghost/<link>`` the set-point links (translucent), shown by :meth:`Scene.show_pose`.
+
+:meth:`Scene.draw_static` records every node it makes and removes, after drawing, those of the
+previous model that the new one lacks: nothing of a previous preset stays behind.
 """
 
 from __future__ import annotations
 
+import colorsys
+import hashlib
+import threading
+import time
+import weakref
 from dataclasses import dataclass
 from typing import Any, Callable, Optional
 
 import numpy as np
+import trimesh
 import viser
+from viser import _messages
 
 from grasp_explorer.engine.contacts import contact_wrench, has_friction
 
-from .geometry import friction_cone, link_frames, quaternion_matrix, rotation_vector, shape_mesh, wxyz
+from .geometry import friction_cone, link_frames, quaternion_matrix, rotation_vector, shape_mesh
 from .session import ContactRow, Session
 
 COLORS = {
     "t": (220, 40, 40), "t_p": (40, 90, 220), "E": (20, 160, 60), "P": (200, 120, 0),
     "torque": (150, 40, 190), "link": (70, 110, 200), "fixed": (120, 120, 120), "joint": (240, 140, 20),
     "object": (180, 200, 220), "A": (0, 190, 210), "inside": (40, 190, 70), "outside": (225, 50, 50), "normal": (90, 90, 90),
+    "edge": (40, 60, 90), "ghost": (150, 150, 160),
 }
+#: Solid colours of the kinematic chains (one per chain from a fixed link), muted so forces stand out.
+CHAIN_COLORS = ((84, 110, 160), (60, 140, 130), (140, 100, 160), (160, 130, 70), (100, 140, 80), (160, 95, 95),
+                (90, 130, 180), (120, 120, 80))
 #: The arrow families, in drawing order, with their panel names.
 FAMILIES = (("t_p", "load share t_p"), ("t", "total force t"), ("E", "active basis E"), ("P", "preload basis P"))
+#: Label groups the user can switch on and off (Labels folder).
+LABEL_GROUPS = (("contacts", "contacts"), ("joints", "joints"), ("fixed", "fixed links"), ("links", "moving links"),
+                ("forces", "basis forces E/P"), ("magnitudes", "force magnitudes"))
+#: Label groups hidden until the user asks (the joints already name the moving links' places).
+LABELS_OFF = ("links", "magnitudes")
+#: Label font: viser's screen-space labels are about 12 px at scale 1; this reads from the back row.
+LABEL_SCALE = 2.0
+LABEL_PX = 12.0 * LABEL_SCALE
+#: The right-hand panel of viser's floating layout covers this much of a wide canvas (pixels).
+PANEL_PX = 360
+DEFAULT_FOV = 75.0 * np.pi / 180.0
+#: The field of view the explorer gives the camera (narrow: little perspective distortion, face-on reads flat).
+FOV = 40.0 * np.pi / 180.0
 
 Guard = Callable[[Callable[..., None]], Callable[..., None]]
+
+
+def basis_color(key: str, k: int, n: int) -> tuple[int, int, int]:
+    """The hue of basis vector k (of n) of family ``key`` ("E": greens to cyans, "P": oranges to magentas)."""
+    if key == "E":
+        hue = (95 + (105 * k / max(n - 1, 1) if n > 1 else 0)) / 360
+    else:
+        hues = (30, 310, 50, 280, 15, 335)
+        hue = hues[k % len(hues)] / 360
+    r, g, b = colorsys.hsv_to_rgb(hue, 0.9, 0.78 - 0.12 * ((k // 6) % 2))
+    return int(255 * r), int(255 * g), int(255 * b)
+
+
+def quat(R: np.ndarray) -> tuple[float, float, float, float]:
+    """Quaternion (w, x, y, z) of a rotation matrix (fast, for per-frame poses)."""
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    if tr > 0:
+        s = 2.0 * np.sqrt(tr + 1.0)
+        q = (0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s)
+    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
+        q = ((R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s)
+    elif R[1, 1] > R[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
+        q = ((R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s)
+    else:
+        s = 2.0 * np.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
+        q = ((R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s)
+    return tuple(float(v) for v in q)
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    n = float(np.linalg.norm(v))
+    return v / n if n > 1e-15 else v
+
+
+def _perpendicular(v: np.ndarray) -> np.ndarray:
+    return _unit(np.cross(v, [1.0, 0, 0] if abs(v[0]) < 0.9 else [0, 1.0, 0]))
+
+
+#: Where viser's client puts its camera before the server moves it.
+VISER_DEFAULT_CAMERA = (3.0, 3.0, 3.0)
+
+
+def _camera_watchdog(ref: "weakref.ReferenceType[Scene]", timeout: float = 15.0) -> None:
+    """Until the client's camera shows the fitted view (or ``timeout`` passes): a client whose camera
+    still sits at viser's default gets the fitted view again.  A pose sent before the client's camera
+    existed is dropped by the client, and the first camera report can come before the model is
+    drawn, so neither the first draw nor that report is enough on its own.  Holds only a weak
+    reference: a closed tab is freed at once."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        time.sleep(0.3)
+        scene = ref()
+        if scene is None:
+            return
+        view = scene.fitted
+        try:
+            position = np.asarray(scene.client.camera.position, float)
+        except AssertionError:  # viser: no camera report from the client yet
+            view = None
+        if view is not None:
+            if np.linalg.norm(position - np.asarray(view.position)) < 1e-3 * max(scene.extent, 1e-9):
+                return
+            if np.linalg.norm(position - np.asarray(VISER_DEFAULT_CAMERA)) < 1e-6:
+                try:
+                    scene.set_camera(view)
+                except Exception:  # noqa: BLE001 - the client is not ready or has gone: try again
+                    pass
+        del scene
+
+
+def _digest(value: Any) -> bytes:
+    """A fingerprint of a node's arguments (arrays by dtype, shape and bytes)."""
+    h = hashlib.blake2b(digest_size=16)
+
+    def feed(v: Any) -> None:
+        if isinstance(v, np.ndarray):
+            h.update(f"a{v.dtype}{v.shape}".encode())
+            h.update(np.ascontiguousarray(v).tobytes())
+        elif isinstance(v, (tuple, list)):
+            h.update(b"(")
+            for x in v:
+                feed(x)
+            h.update(b")")
+        elif isinstance(v, dict):
+            h.update(b"{")
+            for k in sorted(v):
+                h.update(str(k).encode())
+                feed(v[k])
+            h.update(b"}")
+        else:
+            h.update(repr(v).encode())
+    feed(value)
+    return h.digest()
+
+
+def _capsules(segments: list[tuple[np.ndarray, np.ndarray]], radius: float) -> trimesh.Trimesh:
+    """Solid capsules (a cylinder and two balls) along ``segments`` (cached: an edit redraws the
+    same links)."""
+    key = (round(radius, 12), tuple(tuple(np.round(np.concatenate([a, b]), 12)) for a, b in segments))
+    mesh = _CAPSULES.get(key)
+    if mesh is None:
+        if len(_CAPSULES) > 512:
+            _CAPSULES.clear()
+        mesh = _CAPSULES[key] = _build_capsules(segments, radius)
+    return mesh
+
+
+_CAPSULES: dict[tuple, trimesh.Trimesh] = {}
+
+
+def _cylinder(radius: float, a: np.ndarray, b: np.ndarray) -> trimesh.Trimesh:
+    """A joint's cylinder from ``a`` to ``b`` (cached, as :func:`_capsules`)."""
+    key = ("cylinder", round(radius, 12), tuple(np.round(np.concatenate([a, b]), 12)))
+    mesh = _CAPSULES.get(key)
+    if mesh is None:
+        if len(_CAPSULES) > 512:
+            _CAPSULES.clear()
+        mesh = _CAPSULES[key] = trimesh.creation.cylinder(radius=radius, segment=np.array([a, b]), sections=24)
+    return mesh
+
+
+def _build_capsules(segments: list[tuple[np.ndarray, np.ndarray]], radius: float) -> trimesh.Trimesh:
+    """Solid capsules (a cylinder and two balls) along ``segments``."""
+    parts = []
+    for a, b in segments:
+        if np.linalg.norm(b - a) > 1e-9:
+            parts.append(trimesh.creation.cylinder(radius=radius, segment=np.array([a, b]), sections=20))
+        for p in (a, b):
+            parts.append(trimesh.creation.icosphere(subdivisions=1, radius=radius * 1.05).apply_translation(p))
+    return trimesh.util.concatenate(parts)
+
+
+def _set_pose(handle: Any, position: np.ndarray, wxyz: tuple[float, float, float, float]) -> None:
+    """Move a node, sending only what changed (cheaper than viser's setters' tolerance checks)."""
+    position = tuple(float(v) for v in position)
+    impl = handle._impl
+    if impl.removed:
+        return
+    cur_p, cur_q = impl.position, impl.wxyz
+    queue = impl.api._queue_scene_message
+    if (position[0] != cur_p[0]) or (position[1] != cur_p[1]) or (position[2] != cur_p[2]):
+        cur_p[:] = position
+        queue(_messages.SetPositionMessage(impl.name, position))
+    if (wxyz[0] != cur_q[0]) or (wxyz[1] != cur_q[1]) or (wxyz[2] != cur_q[2]) or (wxyz[3] != cur_q[3]):
+        cur_q[:] = wxyz
+        queue(_messages.SetOrientationMessage(impl.name, wxyz))
+
+
+class ContactView:
+    """A contact as drawn: ``position`` is where it is now (display units); ``node`` its scene node
+    (a child of its link's frame, so it moves with the link)."""
+
+    def __init__(self, scene: "Scene", index: int, node: Any) -> None:
+        self._scene, self._index, self.node = scene, index, node
+
+    @property
+    def position(self) -> np.ndarray:
+        return np.array(self._scene._where[self._index])
 
 
 @dataclass(frozen=True)
@@ -36,6 +236,27 @@ class Arrows:
     shown: frozenset[str]  # keys of FAMILIES
     basis: str  # "all", or one basis vector: "E1", "P2", ...
     gain: float
+
+
+@dataclass(frozen=True)
+class CameraView:
+    """A camera pose in display units."""
+
+    position: tuple[float, float, float]
+    target: tuple[float, float, float]
+    up: tuple[float, float, float]
+
+
+@dataclass
+class LabelSpot:
+    """A label the scene drew: its group, its element's name, its text and where it is (display units, at rest)."""
+
+    group: str
+    element: str
+    text: str
+    anchor: np.ndarray  # the element's point the label belongs to
+    position: np.ndarray  # where the label is drawn (near the anchor)
+    handle: Any = None
 
 
 class Scene:
@@ -52,60 +273,486 @@ class Scene:
         self.on_object_click = on_object_click
         self.mesh = None  # the object's trimesh (model units)
         self.k = 1.0
-        self.scale = 1.0
+        self.scale = 0.2
+        self._extent = 2.0
         self.gizmo: Optional[viser.TransformControlsHandle] = None
         self.obj_handle: Optional[viser.MeshHandle] = None
-        self.contact_handles: dict[str, viser.IcosphereHandle] = {}
+        #: The contacts' frames (their ``position`` is where the contact is drawn, display units).
+        self.contact_handles: dict[str, ContactView] = {}
+        self.link_handles: dict[str, viser.FrameHandle] = {}
+        self.ghost_handles: dict[str, viser.FrameHandle] = {}
+        self.cone_handles: dict[str, viser.MeshHandle] = {}
+        self.fixed_boxes: list[tuple[str, np.ndarray]] = []  # (fixed link, box centre in display units)
+        self.labels: list[LabelSpot] = []
+        self.label_on = {key: key not in LABELS_OFF for key, _ in LABEL_GROUPS}
+        self.nodes: dict[str, Any] = {}  # every node of the current model, by name
+        self._keys: dict[str, bytes] = {}  # the fingerprint of each node's arguments (see _add)
+        self._previous: dict[str, Any] = {}  # while drawing: the nodes of the previous drawing
+        self.fresh: set[str] = set()  # the nodes (re)created by the last drawing
+        self.fitted: Optional[CameraView] = None
+        self.model_view: Optional[CameraView] = None
+        self._arrow_nodes: dict[str, Any] = {}
+        self._force_labels: dict[str, Any] = {}
+        self._ready = False
+        self._camera_pending = True  # the client's first camera report replaces a pose set before it
+        self._pending_view: Optional[CameraView] = None
+        self._camera_tries = 0
+        on_update = getattr(client.camera, "on_update", None)
+        if on_update is not None:
+            on_update(self._first_camera)
+            threading.Thread(target=_camera_watchdog, args=(weakref.ref(self),), daemon=True,
+                             name=f"camera-{getattr(client, 'client_id', '?')}").start()
+
+    def _first_camera(self, _camera: Any) -> None:
+        """The client reported its camera for the first time: it now takes the fitted view (a pose sent
+        before the client's camera existed is lost)."""
+        if not self._camera_pending or self.fitted is None:
+            return
+        view = self._pending_view or self.fitted
+        if np.linalg.norm(np.subtract(self.client.camera.position, view.position)) < 1e-3 * self.extent:
+            self._camera_pending = False  # the client is where it should be
+            return
+        self._camera_tries += 1
+        if self._camera_tries > 5:
+            self._camera_pending = False
+        self.set_camera(view)
+
+    # --------------------------------------------------------------- helpers
+    def _add(self, kind: str, name: str, *args: Any, **kwargs: Any) -> Any:
+        """``client.scene.add_<kind>(name, …)``, recorded as a node of the current model.
+
+        Scene updates are diffs: a node drawn before with the same arguments is kept as it is
+        (nothing is sent); only new or changed nodes go to the client."""
+        # A label is kept and moved when only its position changed (the layout follows the view).
+        movable = kind == "label" and "position" in kwargs
+        key = _digest((kind, args, {k: v for k, v in kwargs.items() if not (movable and k == "position")}))
+        existing = self.nodes.get(name) or self._previous.get(name)
+        if existing is not None and self._keys.get(name) == key and not existing._impl.removed:
+            self.nodes[name] = existing
+            if movable:
+                _set_pose(existing, np.asarray(kwargs["position"], float), tuple(existing._impl.wxyz))
+            return existing
+        handle = getattr(self.client.scene, f"add_{kind}")(name, *args, **kwargs)
+        self.nodes[name] = handle
+        self._keys[name] = key
+        self.fresh.add(name)
+        return handle
+
+    def _label(self, group: str, element: str, name: str, text: str, anchor: np.ndarray,
+               position: np.ndarray, origin: np.ndarray = np.zeros(3)) -> LabelSpot:
+        """A label of ``group`` at ``position`` (display units, at rest); its node is a child at ``position - origin``."""
+        h = self._add("label", name, text, position=tuple(np.asarray(position) - origin), font_screen_scale=LABEL_SCALE,
+                      anchor="center-center", visible=self.label_on[group])
+        spot = LabelSpot(group, element, text, np.asarray(anchor, float), np.asarray(position, float), h)
+        self.labels.append(spot)
+        return spot
+
+    @property
+    def object_center(self) -> np.ndarray:
+        """The centre of the object's bounding box at rest, in display units."""
+        return self.k * self.mesh.bounds.mean(0)
+
+    @property
+    def extent(self) -> float:
+        """The scene's bounding-box diagonal in display units."""
+        return self._extent
 
     # ---------------------------------------------------------------- static
     def draw_static(self, camera: bool) -> None:
-        """Reset the scene and draw the object, contacts, normals and the mechanism at rest."""
-        s, scene = self.session, self.client.scene
+        """Draw the object, contacts and mechanism at rest for the session's model; nodes of the previous
+        model that this one lacks are removed.  With ``camera``: fit the camera to the model."""
+        s = self.session
         geo = s.system.geometry
-        scene.reset()
-        self.gizmo = None
+        old = self.nodes
+        self._previous, self.nodes, self.fresh = old, {}, set()
+        self.labels = []
+        self._arrow_nodes, self._force_labels = {}, {}
+        self.remove_gizmo()
         self.mesh = shape_mesh(s.model.get("object"), geo.contact_positions)
         pts = np.vstack([self.mesh.vertices, geo.contact_positions, geo.joint_origins.reshape(-1, 3)])
-        extent = float(np.linalg.norm(pts.max(0) - pts.min(0))) or 1.0
-        self.k = 2.0 / extent
+        diag = float(np.linalg.norm(pts.max(0) - pts.min(0))) or 1.0
+        self.k = k = 2.0 / diag
+        self._extent = 2.0
         self.scale = 0.2
-        k = self.k
-        obj = scene.add_mesh_simple("/world/object", (k * self.mesh.vertices).astype(np.float32),
-                                    self.mesh.faces.astype(np.uint32), color=COLORS["object"], opacity=0.55)
-        obj.on_click(self.guarded(self.on_object_click))
-        self.obj_handle = obj
-        r = 0.12 * self.scale
-        self.contact_handles = {}
-        for i, c in enumerate(s.model["contacts"]):
-            fixed = not geo.contact_joints[i]
-            h = scene.add_icosphere(f"/world/contacts/{c['name']}", radius=r, color=COLORS["fixed" if fixed else "link"],
-                                    position=tuple(k * geo.contact_positions[i]))
-            self.contact_handles[c["name"]] = h
-            scene.add_label(f"/world/contacts/{c['name']}/label", c["name"], position=(0.0, 0.0, 1.6 * r))
-        normals = np.stack([k * geo.contact_positions, k * geo.contact_positions + 0.6 * self.scale * geo.contact_normals], 1)
-        scene.add_arrows("/world/normals", normals.astype(np.float32), COLORS["normal"], shaft_radius=0.012 * self.scale,
-                         head_radius=0.03 * self.scale, head_length=0.08 * self.scale)
-        self.draw_rest()
-        if camera:
-            self._aim_camera(pts)
-
-    def _aim_camera(self, pts: np.ndarray) -> None:
-        """Look along the direction in which the system is thinnest (face-on for the planar §7
-        systems), tilted a little so depth still shows."""
-        center = 0.5 * (pts.min(0) + pts.max(0)) * self.k
+        self._center = 0.5 * (pts.min(0) + pts.max(0)) * k
         spread = pts - pts.mean(0)
-        thin = np.linalg.svd(spread, full_matrices=False)[2][-1]
+        self._thin = np.linalg.svd(spread, full_matrices=False)[2][-1]  # normal of the plane the system spans most
+        self._static_structure()
+        if camera:  # a new model: joint labels by default only where they do not crowd the picture
+            self.label_on["joints"] = len(self._joints) <= 8
+        scene = self.client.scene
+        scene.configure_default_lights(enabled=True, cast_shadow=False)
+        lo = pts.min(0) * k
+        self._add("grid", "/world/grid", width=6.0, height=6.0, cell_size=0.25, section_size=1.0,
+                  cell_color=(215, 215, 215), section_color=(170, 170, 170), fade_distance=12.0,
+                  position=(float(self._center[0]), float(self._center[1]), float(lo[2] - 0.15)))
+        obj = self._add("mesh_simple", "/world/object", (k * self.mesh.vertices).astype(np.float32),
+                        self.mesh.faces.astype(np.uint32), color=COLORS["object"], opacity=0.5, side="double",
+                        position=(0.0, 0.0, 0.0), wxyz=(1.0, 0.0, 0.0, 0.0))
+        if "/world/object" in self.fresh:  # a kept node keeps its callback
+            obj.on_click(self.guarded(self.on_object_click))
+        self.obj_handle = obj
+        edges = self._feature_edges(self.mesh)
+        if len(edges):
+            self._add("line_segments", "/world/object/edges", (k * edges).astype(np.float32), COLORS["edge"],
+                      thickness=2.0, thickness_units="screen")
+        self._draw_links()
+        self._draw_fixed()
+        self._draw_contacts()
+        self._layout_labels(camera)
+        for family in ("t_p", "t", "E", "P", "torque_t_p", "torque_t", "torque_E", "torque_P", "A"):
+            self._arrow_nodes[family] = None
+        for name, handle in old.items():  # what the new model lacks
+            if name not in self.nodes and not handle._impl.removed:
+                handle.remove()
+        self._previous = {}
+        self._keys = {name: key for name, key in self._keys.items() if name in self.nodes}
+        self._remove_orphans()
+        self.ghost_handles = {n: h for n, h in self.ghost_handles.items() if not h._impl.removed}
+        self._ready = True
+        self._pose(np.zeros(len(self._joints)), np.zeros(6))
+        if camera:
+            self.set_camera(self.fitted)
+
+    #: The parts of the scene graph this class owns (the sweep and the gizmo have their own).
+    ROOTS = ("/world/links", "/world/contacts", "/world/joints", "/world/fixed", "/world/ghost", "/world/forces",
+             "/world/torques", "/world/force_labels", "/world/object")
+
+    def _remove_orphans(self) -> None:
+        """Remove what is left under the scene's roots that the current model did not draw (the empty
+        parents viser creates for a path, once their children are gone)."""
+        live = set(self.nodes)
+        ancestors = {n.rsplit("/", i)[0] for n in live for i in range(1, n.count("/"))}
+        registry = self.client.scene._handle_from_node_name
+        for name, handle in list(registry.items()):
+            if handle._impl.removed or name in live or name in ancestors or name in self.ROOTS:
+                continue
+            if name.startswith(tuple(r + "/" for r in self.ROOTS)):
+                handle.remove()
+
+    @staticmethod
+    def _feature_edges(mesh: trimesh.Trimesh) -> np.ndarray:
+        """The object's sharp edges (adjacent faces at more than 25°), as segments (model units)."""
+        try:
+            sharp = mesh.face_adjacency_angles > np.radians(25)
+            return mesh.vertices[mesh.face_adjacency_edges[sharp]]
+        except Exception:  # noqa: BLE001 - an odd mesh: no outline
+            return np.zeros((0, 2, 3))
+
+    def _static_structure(self) -> None:
+        """Which link each contact and joint belongs to, chains and their colours, and the force operators."""
+        s = self.session
+        geo = s.system.geometry
+        self._joints = s.model.get("joints", [])
+        self._contacts = s.model["contacts"]
+        self._moving = [j["child"] for j in self._joints]
+        parent_joint = {j["child"]: i for i, j in enumerate(self._joints)}
+        chain_of: dict[str, int] = {}
+        roots: list[int] = []
+        for i, j in enumerate(self._joints):
+            link, root = j["child"], i
+            seen = 0
+            while self._joints[root]["parent"] in parent_joint and seen < len(self._joints):
+                root = parent_joint[self._joints[root]["parent"]]
+                seen += 1
+            if root not in roots:
+                roots.append(root)
+            chain_of[link] = roots.index(root)
+        self._chain_color = {link: CHAIN_COLORS[c % len(CHAIN_COLORS)] for link, c in chain_of.items()}
+        n = len(self._contacts)
+        T = int(np.asarray(s.decomposition.E).shape[0])
+        self._F = np.zeros((n, 3, T))
+        self._M = np.zeros((n, 3, T))
+        eye = np.eye(T)
+        for i, c in enumerate(self._contacts):
+            for j in range(T):
+                f, m = contact_wrench(s.system.layout, eye[:, j], c["name"], geo.contact_normals[i])
+                self._F[i, :, j], self._M[i, :, j] = f, m
+        self._friction = [float(c["friction"]) if has_friction(c["model"]) and c.get("friction") is not None else None
+                          for c in self._contacts]
+
+    def _draw_links(self) -> None:
+        """A frame per moving link with its solid body (capsules from its joint to its contacts and child
+        joints) and its joints; a frame per contact with its sphere and cone."""
+        s, k = self.session, self.k
+        geo = s.system.geometry
+        self.link_handles = {}
+        self._link_bodies: dict[str, trimesh.Trimesh] = {}
+        radius = 0.022
+        for j, joint in enumerate(self._joints):
+            link = joint["child"]
+            o = k * geo.joint_origins[j]
+            segs = [(o, k * geo.contact_positions[i]) for i, ln in enumerate(geo.contact_links) if ln == link]
+            segs += [(o, k * geo.joint_origins[jj]) for jj, other in enumerate(self._joints) if other["parent"] == link]
+            if not segs:
+                segs = [(o, o)]
+            if link not in self.link_handles:
+                self.link_handles[link] = self._add("frame", f"/world/links/{link}", show_axes=False,
+                                                    position=(0.0, 0.0, 0.0), wxyz=(1.0, 0.0, 0.0, 0.0))
+                self._link_bodies[link] = _capsules(segs, radius)
+            else:
+                self._link_bodies[link] = trimesh.util.concatenate([self._link_bodies[link], _capsules(segs, radius)])
+        for link, body in self._link_bodies.items():
+            self._add("mesh_simple", f"/world/links/{link}/body", body.vertices.astype(np.float32),
+                      body.faces.astype(np.uint32), color=self._chain_color.get(link, COLORS["link"]))
+        # Joints: an axis cylinder (revolute) or a long thin bar (prismatic), a child of the parent link.
+        for j, joint in enumerate(self._joints):
+            parent = joint["parent"]
+            base = f"/world/links/{parent}/joints" if parent in self.link_handles else "/world/joints"
+            o, ax = k * geo.joint_origins[j], geo.joint_axes[j]
+            half = 0.07 if joint.get("type", "revolute") == "revolute" else 0.14
+            r = 0.032 if joint.get("type", "revolute") == "revolute" else 0.016
+            cyl = _cylinder(r, o - half * ax, o + half * ax)
+            self._add("mesh_simple", f"{base}/{joint['name']}", cyl.vertices.astype(np.float32),
+                      cyl.faces.astype(np.uint32), color=COLORS["joint"])
+
+    def _draw_fixed(self) -> None:
+        """Each fixed link as boxes where it holds its contacts (behind them) and its joints (a mount);
+        no two boxes in one place; one label per fixed link."""
+        s, k = self.session, self.k
+        geo = s.system.geometry
+        size = 0.1
+        boxes: list[tuple[str, np.ndarray]] = []
+        for i, link in enumerate(geo.contact_links):
+            if link in geo.fixed_links:
+                boxes.append((link, k * geo.contact_positions[i] - (0.5 * size + 0.04) * geo.contact_normals[i]))
+        for j, joint in enumerate(self._joints):
+            if joint["parent"] in geo.fixed_links:
+                boxes.append((joint["parent"], k * geo.joint_origins[j]))
+        placed: list[tuple[str, np.ndarray]] = []
+        for link, c in boxes:
+            if any(lk == link and np.linalg.norm(c - p) < 1e-9 for lk, p in placed):
+                continue  # two joints of one link at one place: one mount
+            for _ in range(6):  # another link's box here: step away from the scene centre
+                clash = [p for lk, p in placed if np.linalg.norm(c - p) < 1.2 * size]
+                if not clash:
+                    break
+                away = _unit(c - self._center)
+                if np.linalg.norm(away) < 1e-9:
+                    away = _perpendicular(self._thin)
+                c = c + 1.3 * size * away
+            placed.append((link, c))
+        self.fixed_boxes = placed
+        count: dict[str, int] = {}
+        for link, c in placed:
+            n = count.get(link, 0)
+            count[link] = n + 1
+            self._add("box", f"/world/fixed/{link}/box{n}", color=COLORS["fixed"], dimensions=(size,) * 3,
+                      position=tuple(c), wxyz=(1.0, 0.0, 0.0, 0.0))
+
+    def _contact_node(self, i: int) -> str:
+        """The node of contact ``i``: a child of its link's frame (a fixed link's at the world)."""
+        geo = self.session.system.geometry
+        link, name = geo.contact_links[i], self._contacts[i]["name"]
+        return f"/world/links/{link}/contacts/{name}" if link in self.link_handles else f"/world/contacts/{name}"
+
+    def _draw_contacts(self) -> None:
+        s, k = self.session, self.k
+        geo = s.system.geometry
+        self.contact_handles, self.cone_handles = {}, {}
+        r = 0.035
+        self._sphere_r = r
+        self._cone_h = 0.16
+        for i, c in enumerate(self._contacts):
+            name, link = c["name"], geo.contact_links[i]
+            p = k * geo.contact_positions[i]
+            node = self._contact_node(i)
+            h = self._add("frame", node, show_axes=False, position=tuple(p), wxyz=(1.0, 0.0, 0.0, 0.0))
+            self.contact_handles[name] = ContactView(self, i, h)
+            color = COLORS["fixed"] if link in geo.fixed_links else self._chain_color.get(link, COLORS["link"])
+            self._add("icosphere", f"{node}/sphere", radius=r, color=color, position=(0.0, 0.0, 0.0))
+            mu = self._friction[i]
+            if mu is not None:
+                verts, faces = friction_cone(np.zeros(3), geo.contact_normals[i], mu, self._cone_h)
+                self.cone_handles[name] = self._add("mesh_simple", f"{node}/cone", verts, faces,
+                                                    color=COLORS["inside"], opacity=0.3, position=(0.0, 0.0, 0.0))
+
+    # ---------------------------------------------------------------- labels
+    def _layout_labels(self, camera: bool) -> None:
+        """Every label near its element, pushed outward from the scene's centre and then apart on the
+        screen of the fitted view so that no two overlap."""
+        s, k = self.session, self.k
+        geo = s.system.geometry
+        self.fitted = self.fit_view(self._default_direction())
+        self.model_view = self._model_view()
+        items: list[tuple[str, str, str, str, np.ndarray, np.ndarray, str]] = []  # group, element, name, text, anchor, origin, frame
+        for i, c in enumerate(self._contacts):
+            p = k * geo.contact_positions[i]
+            items.append(("contacts", c["name"], f"{self._contact_node(i)}/label", c["name"], p, p, ""))
+        for j, joint in enumerate(self._joints):
+            parent = joint["parent"]
+            base = f"/world/links/{parent}/joints" if parent in self.link_handles else "/world/joints"
+            p = k * geo.joint_origins[j]
+            items.append(("joints", joint["name"], f"{base}/{joint['name']}/label", joint["name"], p, np.zeros(3), ""))
+        for link in self.link_handles:
+            body = self._link_bodies[link]
+            p = body.vertices[np.argmin(np.linalg.norm(body.vertices - body.vertices.mean(0), axis=1))]
+            items.append(("links", link, f"/world/links/{link}/label", link, p, np.zeros(3), ""))
+        seen = set()
+        for link, c in self.fixed_boxes:
+            if link in seen:
+                continue
+            seen.add(link)
+            items.append(("fixed", link, f"/world/fixed/{link}/label", f"{link} (fixed)", c, np.zeros(3), ""))
+        view = self.fitted
+        pos = np.array(view.position)
+        f = _unit(np.array(view.target) - pos)
+        right = _unit(np.cross(f, view.up))
+        up = np.cross(right, f)
+        W, H = self._canvas()
+        focal = 0.5 * H / np.tan(0.5 * self._fov())
+
+        def project(x: np.ndarray) -> tuple[np.ndarray, float]:
+            rel = x - pos
+            z = max(float(rel @ f), 1e-6)
+            return np.array([rel @ right, rel @ up]) * focal / z, z
+
+        screens, depths, sizes = [], [], []
+        for group, element, name, text, anchor, origin, _ in items:
+            sp, z = project(anchor)
+            out = sp - project(self._center)[0]
+            if np.linalg.norm(out) < 1e-6:
+                out = np.array([1.0, 1.0])
+            w = (0.62 * len(text) + 1.4) * LABEL_PX
+            hgt = 1.7 * LABEL_PX
+            # Start beside the element, on the side away from the centre of the picture.
+            start = sp + _unit(out) * (0.5 * w + 18.0) * np.array([1.0, 0.45])
+            screens.append(start)
+            depths.append(z)
+            sizes.append(np.array([w, hgt]))
+        screens = np.array(screens) if screens else np.zeros((0, 2))
+        sizes_a = np.array(sizes) if sizes else np.zeros((0, 2))
+        shown = [self.label_on[it[0]] for it in items]
+        for _ in range(200):  # push overlapping boxes of shown labels apart (a few px of margin)
+            moved = False
+            for a in range(len(screens)):
+                for b in range(a + 1, len(screens)):
+                    if not (shown[a] and shown[b]):
+                        continue
+                    d = screens[b] - screens[a]
+                    need = 0.5 * (sizes_a[a] + sizes_a[b]) + 4.0
+                    over = need - np.abs(d)
+                    if over[0] > 0 and over[1] > 0:
+                        axis = 1 if over[1] < over[0] else 0
+                        sign = 1.0 if d[axis] >= 0 else -1.0
+                        if abs(d[axis]) < 1e-6:
+                            sign = 1.0 if (a + b) % 2 else -1.0
+                        step = np.zeros(2)
+                        step[axis] = 0.5 * over[axis] + 0.5
+                        screens[a] -= sign * step
+                        screens[b] += sign * step
+                        moved = True
+            if not moved:
+                break
+        for (group, element, name, text, anchor, origin, _), sp, z in zip(items, screens, depths):
+            x = pos + f * z + (right * sp[0] + up * sp[1]) * z / focal
+            self._label(group, element, name, text, anchor, x, origin)
+
+    def set_labels(self, group: str, on: bool) -> None:
+        """Show or hide a group of labels (``LABEL_GROUPS``)."""
+        self.label_on[group] = bool(on)
+        for spot in self.labels:
+            if spot.group == group and spot.handle is not None and not spot.handle._impl.removed:
+                spot.handle.visible = bool(on)
+        if group in ("forces", "magnitudes"):
+            for key, h in self._force_labels.items():
+                if (key.startswith("mag/") == (group == "magnitudes")) and not h._impl.removed:
+                    h.visible = bool(on) and getattr(h, "_wanted", True)
+
+    # ---------------------------------------------------------------- camera
+    def _cam(self, attr: str, default: float) -> float:
+        """A number the client reported about its camera (``default`` before it has)."""
+        try:
+            return float(getattr(self.client.camera, attr, 0.0) or default)
+        except Exception:  # noqa: BLE001 - viser asserts until the client's first camera message
+            return default
+
+    def _fov(self) -> float:
+        return FOV
+
+    def _canvas(self) -> tuple[float, float]:
+        """The part of the canvas the scene is seen in (pixels): the panel covers the right of a wide one."""
+        W = self._cam("image_width", 1920.0)
+        H = self._cam("image_height", 1080.0)
+        return (W - PANEL_PX if W > 1000 else W), H
+
+    def _default_direction(self) -> tuple[np.ndarray, np.ndarray]:
+        """From where the fitted view looks (camera minus target) and its up: the model's view, else
+        face-on to the plane the system spans (planar models: from +z), tilted a little."""
+        mv = self.session.model.get("view")
+        if mv:
+            d = np.subtract(mv["position"], mv["target"]).astype(float)
+            return _unit(d), _unit(np.asarray(mv.get("up", [0, 0, 1]), float))
+        if self.session.planar:
+            return _unit(np.array([0.0, -0.25, 1.0])), np.array([0.0, 1.0, 0.0])
+        thin = self._thin.copy()
         if thin @ np.array([1.0, -0.7, 0.5]) < 0:
             thin = -thin
         up = np.array([0.0, 0.0, 1.0])
-        view = thin + 0.35 * np.cross(up, thin) + 0.3 * up
-        if self.session.planar:  # from above the x-y plane, y up on the screen, tilted a little
-            up, view = np.array([0.0, 1.0, 0.0]), np.array([0.0, -0.3, 1.0])
-        view /= np.linalg.norm(view)
+        if abs(thin @ up) > 0.9:
+            return _unit(thin + 0.3 * np.array([0, -1.0, 0])), np.array([0.0, 1.0, 0.0])
+        view = thin + 0.3 * _unit(np.cross(up, thin)) + 0.25 * up
+        return _unit(view), up
+
+    def _model_view(self) -> Optional[CameraView]:
+        """The model's ``view``: its direction and up, the distance fitted to the scene."""
+        mv = self.session.model.get("view")
+        if not mv:
+            return None
+        return self.fit_view((np.subtract(mv["position"], mv["target"]).astype(float),
+                              np.asarray(mv.get("up", [0, 0, 1]), float)))
+
+    def fit_view(self, direction: tuple[np.ndarray, np.ndarray]) -> CameraView:
+        """The camera looking from ``direction = (towards the camera, up)`` at the scene, as close as it
+        can be with every point of the model in the visible part of the canvas (10 % margin)."""
+        d, up = (np.asarray(v, float) for v in direction)
+        d = _unit(d)
+        if abs(d @ _unit(up)) > 0.999:
+            up = _perpendicular(d)
+        f = -d
+        right = _unit(np.cross(f, up))
+        up = np.cross(right, f)
+        geo = self.session.system.geometry
+        pts = self.k * np.vstack([self.mesh.vertices, geo.contact_positions, geo.joint_origins.reshape(-1, 3)])
+        pts = np.vstack([pts] + [c[None] for _, c in self.fixed_boxes])
+        center = 0.5 * (pts.min(0) + pts.max(0))
+        W, H = self._canvas()
+        tv = np.tan(0.5 * self._fov()) * 0.72
+        th = tv * W / H
+        rel = pts - center
+        x, y, z = rel @ right, rel @ up, rel @ f
+        pad = 0.1  # glyphs (boxes, spheres) around the points
+        dist = float(max(np.max((np.abs(x) + pad) / th - z), np.max((np.abs(y) + pad) / tv - z), 0.5))
+        # The panel covers the right of the canvas: shift the camera so the scene sits in the visible part.
+        full_w = self._cam("image_width", 1920.0)
+        shift = (full_w - W) / H * np.tan(0.5 * self._fov()) * dist if full_w > W else 0.0
+        target = center + right * shift
+        return CameraView(tuple(target + dist * d), tuple(target), tuple(up))
+
+    def named_view(self, which: str) -> CameraView:
+        """``fit`` (the fitted view), ``front`` (from −y), ``side`` (from +x), ``top`` (from +z) or ``model``."""
+        if which == "model":
+            return self.model_view or self.fitted
+        dirs = {"front": (np.array([0.0, -1.0, 0.0]), np.array([0.0, 0.0, 1.0])),
+                "side": (np.array([1.0, 0.0, 0.0]), np.array([0.0, 0.0, 1.0])),
+                "top": (np.array([0.0, 0.0, 1.0]), np.array([0.0, 1.0, 0.0]))}
+        if which in dirs:
+            return self.fit_view(dirs[which])
+        return self.fitted
+
+    def set_camera(self, view: Optional[CameraView]) -> None:
+        """Move the camera to ``view``."""
+        if view is None:
+            return
+        cam = self.client.camera
+        try:
+            cam.fov = FOV
+        except Exception:  # noqa: BLE001 - a camera without a field of view (tests' fake clients)
+            pass
         # Position first: viser keeps the view direction when the position changes.
-        self.client.camera.position = tuple(center + 2.4 * view)
-        self.client.camera.look_at = tuple(center)
-        self.client.camera.up_direction = tuple(up)
+        cam.position = view.position
+        cam.look_at = view.target
+        cam.up_direction = view.up
 
     # ------------------------------------------------------------- mechanism
     def draw_rest(self) -> None:
@@ -113,131 +760,212 @@ class Scene:
         self.draw_mechanism(np.zeros(len(self.session.model.get("joints", []))), np.zeros(6))
 
     def draw_mechanism(self, dq: np.ndarray, du: np.ndarray) -> dict[str, np.ndarray]:
-        """Links, joints and fixed links after the joint motion ``dq`` (and the object after ``du``).
+        """Pose the links, contacts (with their cones and labels) after the joint motion ``dq`` and the
+        object after ``du``.  Returns where each contact is drawn, in display units."""
+        self._pose(np.asarray(dq, float), np.asarray(du, float))
+        return {c["name"]: self._where[i] for i, c in enumerate(self._contacts)}
 
-        Returns where each contact (on its link) is drawn, in display units.
-        """
-        s, scene = self.session, self.client.scene
-        du = s.spatial(du)
+    def _pose(self, dq: np.ndarray, du: np.ndarray, frames_out: Optional[dict] = None) -> None:
+        s, k = self.session, self.k
         geo = s.system.geometry
-        frames = link_frames(s.model, dq)
-        joints = s.model.get("joints", [])
-        k = self.k
+        frames = link_frames(s.model, dq) if self._joints else {}
+        eye, zero = np.eye(3), np.zeros(3)
+        for link, h in self.link_handles.items():
+            R, p = frames.get(link, (eye, zero))
+            _set_pose(h, k * p, quat(R))
+        where = np.empty((len(self._contacts), 3))
+        normals = np.empty((len(self._contacts), 3))
+        for i in range(len(self._contacts)):
+            R, p = frames.get(geo.contact_links[i], (eye, zero))
+            where[i] = k * (R @ geo.contact_positions[i] + p)
+            normals[i] = R @ geo.contact_normals[i]
+        self._where, self._normals = where, normals
+        du = s.spatial(du)
+        _set_pose(self.obj_handle, k * du[:3], quat(rotation_vector(du[3:6])))
 
-        def moved(link: str, x: np.ndarray) -> np.ndarray:
-            """Where point ``x`` of ``link`` is after the motion, in display units."""
+    # ------------------------------------------------------------ animation
+    def show_pose(self, dq: np.ndarray, du: np.ndarray, t: np.ndarray, arrows: Arrows,
+                  ghost_dq: Optional[np.ndarray] = None, peak: Optional[float] = None) -> list[ContactRow]:
+        """Draw the mechanism displaced by ``(dq, du)`` (already magnified by the caller), with everything
+        attached to a link (contact spheres, friction cones, force arrows for the contact forces ``t``,
+        labels) moved with it, and the object moved by ``du``; ``ghost_dq``: the set-point links drawn
+        as a translucent ghost (None: no ghost).  Returns the contact rows of ``t``.
+
+        A frame only moves existing nodes (link and contact frames, the object) and updates the
+        arrows' points."""
+        self._pose(np.asarray(dq, float), np.asarray(du, float))
+        if ghost_dq is None:
+            self.clear_ghost()
+        else:
+            self._show_ghost(np.asarray(ghost_dq, float))
+        return self.draw_forces(np.asarray(t, float), arrows, peak=peak)
+
+    def _show_ghost(self, dq: np.ndarray) -> None:
+        s, k = self.session, self.k
+        frames = link_frames(s.model, dq) if self._joints else {}
+        for link in self.link_handles:
+            h = self.ghost_handles.get(link)
+            if h is None or h._impl.removed:
+                h = self._add("frame", f"/world/ghost/{link}", show_axes=False)
+                body = self._link_bodies[link]
+                self._add("mesh_simple", f"/world/ghost/{link}/body", body.vertices.astype(np.float32),
+                          body.faces.astype(np.uint32), color=COLORS["ghost"], opacity=0.3)
+                self.ghost_handles[link] = h
             R, p = frames.get(link, (np.eye(3), np.zeros(3)))
-            return k * (R @ x + p)
+            _set_pose(h, k * p, quat(R))
+            h.visible = True
 
-        segs, colors, fixed_pts = [], [], {}
-        for j, joint in enumerate(joints):
-            o = moved(joint["parent"], geo.joint_origins[j])
-            for i, link in enumerate(geo.contact_links):
-                if link == joint["child"]:
-                    segs.append([o, moved(link, geo.contact_positions[i])])
-                    colors.append(COLORS["link"])
-            for jj, other in enumerate(joints):
-                if other["parent"] == joint["child"]:
-                    segs.append([o, moved(joint["child"], geo.joint_origins[jj])])
-                    colors.append(COLORS["link"])
-        for i, link in enumerate(geo.contact_links):
-            if link in geo.fixed_links:
-                fixed_pts.setdefault(link, []).append(k * geo.contact_positions[i])
-        for j, joint in enumerate(joints):
-            if joint["parent"] in geo.fixed_links:
-                fixed_pts.setdefault(joint["parent"], []).append(k * geo.joint_origins[j])
-        if segs:
-            scene.add_line_segments("/world/links", np.array(segs, dtype=np.float32),
-                                    np.repeat(np.array(colors, dtype=np.uint8)[:, None, :], 2, axis=1),
-                                    thickness=0.06 * self.scale)
-        for link, pts in fixed_pts.items():
-            pts = np.array(pts)
-            centroid = pts.mean(0)
-            scene.add_box(f"/world/fixed/{link}", color=COLORS["fixed"], dimensions=(0.5 * self.scale,) * 3,
-                          position=tuple(centroid))
-            scene.add_label(f"/world/fixed/{link}/label", f"{link} (fixed)", position=(0.0, 0.0, 0.5 * self.scale))
-            scene.add_line_segments(f"/world/fixed_arms/{link}", np.array([[centroid, p] for p in pts], dtype=np.float32),
-                                    COLORS["fixed"], thickness=0.1 * self.scale)
-        if joints:
-            starts = np.array([moved(jt["parent"], geo.joint_origins[j]) for j, jt in enumerate(joints)])
-            axes = np.array([frames.get(jt["parent"], (np.eye(3), None))[0] @ geo.joint_axes[j]
-                             for j, jt in enumerate(joints)])
-            pts = np.stack([starts - 0.5 * self.scale * axes, starts + 0.5 * self.scale * axes], 1)
-            scene.add_arrows("/world/joints", pts.astype(np.float32), COLORS["joint"], shaft_radius=0.03 * self.scale,
-                             head_radius=0.07 * self.scale, head_length=0.12 * self.scale)
-            for j, jt in enumerate(joints):
-                scene.add_label(f"/world/joint_labels/{jt['name']}", jt["name"], position=tuple(starts[j]))
-        where = {}
-        for i, c in enumerate(s.model["contacts"]):
-            where[c["name"]] = moved(geo.contact_links[i], geo.contact_positions[i])
-            h = self.contact_handles.get(c["name"])
-            if h is not None:
-                h.position = tuple(where[c["name"]])
-        self.obj_handle.wxyz = wxyz(rotation_vector(du[3:6]))
-        self.obj_handle.position = tuple(k * du[:3])
-        return where
+    def clear_ghost(self) -> None:
+        """Hide the set-point ghost of :meth:`show_pose`."""
+        for h in self.ghost_handles.values():
+            if not h._impl.removed:
+                h.visible = False
 
     # ---------------------------------------------------------------- forces
     def draw_forces(self, t: np.ndarray, arrows: Arrows, where: Optional[dict[str, np.ndarray]] = None,
                     peak: Optional[float] = None, compare_t: Optional[np.ndarray] = None) -> list[ContactRow]:
-        """Arrows and cones of the contact forces ``t``, the contacts drawn at ``where`` (default: at
-        rest) and the arrows scaled to ``peak`` (default: the largest of t and t_p); ``compare_t``
-        (the optimum over ker G) in thinner cyan arrows.  Returns the contact rows of ``t``."""
-        s, scene = self.session, self.client.scene
+        """Arrows and cones of the contact forces ``t`` at the contacts where they are drawn (``where``
+        overrides that) and the arrows scaled to ``peak`` (default: the largest of t and t_p);
+        ``compare_t`` (the optimum over ker G) in thinner cyan arrows.  Returns the contact rows of ``t``."""
+        s = self.session
         dec = s.decomposition
-        geo = s.system.geometry
-        families = {"t": [t], "t_p": [-dec.GKR @ (s.system.wrench if s.wrench is None else s.wrench)]}
-        families["E"] = [dec.E[:, k] for k in range(dec.E.shape[1]) if arrows.basis in ("all", f"E{k + 1}")]
-        families["P"] = [dec.P[:, k] for k in range(dec.P.shape[1]) if arrows.basis in ("all", f"P{k + 1}")]
+        t = np.asarray(t, float)
+        if not self._ready:
+            self.draw_static(camera=False)
+        at = self._where.copy()
+        if where is not None:
+            for i, c in enumerate(self._contacts):
+                if c["name"] in where:
+                    at[i] = where[c["name"]]
+        tp = -dec.GKR @ (s.system.wrench if s.wrench is None else s.wrench)
+        E, P = np.asarray(dec.E), np.asarray(dec.P)
         if peak is None:
-            peak = max(float(np.abs(t).max(initial=0.0)), float(np.abs(families["t_p"][0]).max(initial=0.0)), 1e-12)
-
-        def at(i: int, name: str) -> np.ndarray:
-            return where[name] if where is not None and name in where else self.k * geo.contact_positions[i]
-
-        def wrench(vec: np.ndarray, i: int, name: str) -> tuple[np.ndarray, np.ndarray]:
-            return contact_wrench(s.system.layout, vec, name, geo.contact_normals[i])
-
-        unit = 2.0 * self.scale / peak * arrows.gain
+            peak = max(float(np.abs(t).max(initial=0.0)), float(np.abs(tp).max(initial=0.0)), 1e-12)
+        L = 0.5 * arrows.gain  # display length of the largest force
+        unit = L / peak
+        nrm = self._normals
+        thin = self._thin
+        fam: dict[str, list[tuple[np.ndarray, float, tuple[int, int, int], str]]] = {"t": [(t, unit, COLORS["t"], "t")],
+                                                                                      "t_p": [(tp, unit, COLORS["t_p"], "t_p")]}
+        for key, M in (("E", E), ("P", P)):
+            fam[key] = []
+            for j in range(M.shape[1]):
+                if arrows.basis in ("all", f"{key}{j + 1}"):
+                    vec = M[:, j]
+                    fmax = float(np.linalg.norm(np.einsum("nij,j->ni", self._F, vec), axis=1).max(initial=0.0))
+                    fam[key].append((vec, 0.45 * arrows.gain / max(fmax, 1e-12), basis_color(key, j, M.shape[1]),
+                                     f"{key}{j + 1}"))
+        shafts = {"t": 0.016, "t_p": 0.012, "E": 0.013, "P": 0.013}
+        labels_wanted: dict[str, tuple[str, np.ndarray]] = {}
         for key, _label in FAMILIES:
-            force_pts, torque_pts = [], []
+            force_pts, force_cols, torque_pts = [], [], []
             if key in arrows.shown:
-                for vec in families[key]:
-                    gain = unit if key in ("t", "t_p") else 2.0 * self.scale * arrows.gain
-                    for i, c in enumerate(s.model["contacts"]):
-                        f, m = wrench(vec, i, c["name"])
-                        p = at(i, c["name"])
-                        if np.linalg.norm(f) > 1e-12 * peak:
-                            force_pts.append([p - gain * f, p])
-                        if np.linalg.norm(m) > 1e-12 * peak:
-                            torque_pts.append([p, p + gain * m * self.k])
-            self._arrows(f"/forces/{key}", force_pts, COLORS[key], 0.035)
-            self._arrows(f"/torques/{key}", torque_pts, COLORS["torque"], 0.015)
+                for vec, gain, color, tag in fam[key]:
+                    F = np.einsum("nij,j->ni", self._F, vec)
+                    Mo = np.einsum("nij,j->ni", self._M, vec)
+                    scale_ref = float(np.abs(vec).max(initial=0.0)) or 1.0
+                    best, best_len = None, 0.0
+                    for i in range(len(self._contacts)):
+                        f = F[i]
+                        fl = float(np.linalg.norm(f))
+                        p = at[i]
+                        if fl > 1e-9 * scale_ref:
+                            fh = f / fl
+                            stand = self._standoff(i, fh, nrm[i])
+                            tip = p - stand * fh
+                            if key == "t_p":  # beside t: the two tell apart when they coincide
+                                tip = tip + 2.4 * shafts["t"] * _unit(np.cross(fh, thin) if np.linalg.norm(np.cross(fh, thin)) > 1e-6 else _perpendicular(fh))
+                            tail = tip - gain * f
+                            force_pts.append([tail, tip])
+                            force_cols.append(color)
+                            if gain * fl > best_len:
+                                best, best_len = tail, gain * fl
+                            if key == "t":
+                                labels_wanted[f"mag/{self._contacts[i]['name']}"] = (f"{fl:.3g} {s.system.units['force']}", tail)
+                        m = Mo[i]
+                        ml = float(np.linalg.norm(m))
+                        if ml > 1e-9 * scale_ref and gain * ml * self.k > 1e-4:
+                            torque_pts.append([p + self._sphere_r * m / ml, p + self._sphere_r * m / ml + gain * m * self.k])
+                    if key in ("E", "P") and best is not None:
+                        labels_wanted[f"basis/{tag}"] = (tag, best)
+            self._set_arrows(key, force_pts, force_cols, shafts[key])
+            self._set_arrows(f"torque_{key}", torque_pts, [COLORS["torque"]] * len(torque_pts), 0.012)
         compare_pts = []
-        if compare_t is not None and compare_t.shape == t.shape:
-            for i, c in enumerate(s.model["contacts"]):
-                f, _m = wrench(compare_t, i, c["name"])
-                p = self.k * geo.contact_positions[i]
-                if np.linalg.norm(f) > 1e-12 * peak:
-                    compare_pts.append([p - unit * f, p])
-        self._arrows("/world/forces/A_optimum", compare_pts, COLORS["A"], 0.025)
+        if compare_t is not None and np.shape(compare_t) == t.shape:
+            F = np.einsum("nij,j->ni", self._F, np.asarray(compare_t, float))
+            for i in range(len(self._contacts)):
+                fl = float(np.linalg.norm(F[i]))
+                if fl > 1e-12 * peak:
+                    fh = F[i] / fl
+                    tip = at[i] - self._standoff(i, fh, nrm[i]) * fh
+                    compare_pts.append([tip - unit * F[i], tip])
+        self._set_arrows("A", compare_pts, [COLORS["A"]] * len(compare_pts), 0.012)
+        self._set_force_labels(labels_wanted)
         rows = s.contact_rows(t)
-        for i, c in enumerate(s.model["contacts"]):
-            mu = c.get("friction")
-            if not has_friction(c["model"]) or mu is None:
-                continue
-            verts, faces = friction_cone(at(i, c["name"]), geo.contact_normals[i], float(mu), 0.9 * self.scale)
-            scene.add_mesh_simple(f"/world/cones/{c['name']}", verts, faces,
-                                  color=COLORS["inside" if rows[i].inside else "outside"], opacity=0.35)
+        for i, c in enumerate(self._contacts):
+            h = self.cone_handles.get(c["name"])
+            if h is not None:
+                color = COLORS["inside" if rows[i].inside else "outside"]
+                if tuple(h.color) != color:
+                    h.color = color
         return rows
 
-    def _arrows(self, name: str, pts: list, color: tuple[int, int, int], shaft: float) -> None:
-        scene = self.client.scene
+    def _standoff(self, i: int, fh: np.ndarray, n: np.ndarray) -> float:
+        """How far before contact ``i`` an arrow along ``fh`` stops: just outside its friction cone
+        (or its sphere, without friction)."""
+        mu = self._friction[i]
+        if mu is None:
+            return 1.4 * self._sphere_r
+        cos = float(fh @ n)
+        half = np.cos(np.arctan(mu))
+        if cos >= half:  # inside the cone: beyond its rim
+            return min(1.1 * self._cone_h / max(cos, 0.2), 3.0 * self._cone_h)
+        return 1.4 * self._sphere_r
+
+    def _set_arrows(self, family: str, pts: list, colors: list, shaft: float) -> None:
+        """The arrows of ``family``: their points updated in place (a new node when their number changes)."""
+        name = f"/world/forces/{family}" if not family.startswith("torque_") else f"/world/torques/{family[7:]}"
+        h = self._arrow_nodes.get(family)
+        if h is not None and h._impl.removed:
+            h = None
         if not pts:
-            scene.add_arrows(name, np.zeros((0, 2, 3), np.float32), color, visible=False)
+            if h is not None:
+                h.visible = False
             return
-        scene.add_arrows(name, np.array(pts, dtype=np.float32), color, shaft_radius=shaft * self.scale,
-                         head_radius=2.5 * shaft * self.scale, head_length=5 * shaft * self.scale)
+        arr = np.asarray(pts, dtype=np.float32)
+        cols = np.asarray(colors, dtype=np.uint8)
+        if h is not None and np.shape(h.points) == arr.shape:
+            h.points = arr
+            if not np.array_equal(h.colors, cols):
+                h.colors = cols
+            h.visible = True
+            return
+        self._arrow_nodes[family] = self._add("arrows", name, arr, cols, shaft_radius=shaft,
+                                              head_radius=2.6 * shaft, head_length=5.5 * shaft)
+
+    def _set_force_labels(self, wanted: dict[str, tuple[str, np.ndarray]]) -> None:
+        """Labels of the basis vectors (E1, P2, …) at their longest arrow's tail, and optional magnitudes of t."""
+        for key, (text, pos) in wanted.items():
+            group = "magnitudes" if key.startswith("mag/") else "forces"
+            on = self.label_on[group]
+            h = self._force_labels.get(key)
+            if h is None or h._impl.removed:
+                if not on:
+                    continue
+                h = self._add("label", f"/world/force_labels/{key}", text, position=tuple(pos),
+                              font_screen_scale=LABEL_SCALE * (0.85 if group == "magnitudes" else 1.0),
+                              anchor="center-center")
+                self._force_labels[key] = h
+            h._wanted = True
+            if on:
+                h.position = tuple(pos)
+                if h.text != text:
+                    h.text = text
+            h.visible = on
+        for key, h in self._force_labels.items():
+            if key not in wanted and not h._impl.removed:
+                h._wanted = False
+                h.visible = False
 
     # ----------------------------------------------------------------- gizmo
     def show_gizmo(self, name: str, position: np.ndarray, rotations: bool,
@@ -258,5 +986,6 @@ class Scene:
 
     def remove_gizmo(self) -> None:
         if self.gizmo is not None:
-            self.gizmo.remove()
+            if not self.gizmo._impl.removed:
+                self.gizmo.remove()
             self.gizmo = None

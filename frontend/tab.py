@@ -28,6 +28,7 @@ from .panels.dynamics import DynamicsPanel
 from .panels.explore import ExplorePanel
 from .panels.optimize import OptimizePanel
 from .panels.sweep import SweepPanel
+from .panels.view import ViewPanel
 from .scene import Scene
 from .session import Session
 
@@ -55,6 +56,7 @@ class Tab:
         self.preset.on_update(self.guarded(lambda _: self._preset_chosen(self.preset.value)))
         self.error_md = gui.add_markdown("", visible=False)
         self.analysis_md = gui.add_markdown("")
+        self.view = ViewPanel(self)
         tabs = gui.add_tab_group()
 
         def panel(label: str, make: Callable[[Tab], P]) -> P:
@@ -153,6 +155,7 @@ class Tab:
         with self.lock, self.client.atomic():
             self.refresh_panels()
             self.scene.draw_static(camera)
+            self.view.refresh()
             self.sweep.draw_scene()  # the scene was reset: the sweep's points again
             self.redraw_forces()
 
@@ -167,6 +170,10 @@ class Tab:
         self.explore.refresh()
         self.explore.rebuild_sliders()
         self.dynamics.refresh()
+
+    def arrows(self):
+        """The arrows chosen on the Explore tab (what an animation draws)."""
+        return self.explore.arrows()
 
     def redraw_forces(self, t: Optional[np.ndarray] = None, where: Optional[dict[str, np.ndarray]] = None,
                       peak: Optional[float] = None) -> None:

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 from typing import Annotated, Literal, Optional, Union
 
-from pydantic import BaseModel, ConfigDict, Field, StringConstraints
+from pydantic import BaseModel, ConfigDict, Field, StringConstraints, model_validator
 
 from .contacts import ContactModelName
 
@@ -127,6 +127,30 @@ class ObjectSpec(_Strict):
     inertia: Optional[Annotated[list[Vec3], Field(min_length=3, max_length=3)]] = None
 
 
+class View(_Strict):
+    """A camera for the explorer, in the model's length units: where it is, the point it looks at and
+    which way is up on the screen (the explorer fits the distance to the model, keeping the direction)."""
+
+    position: Vec3
+    target: Vec3
+    up: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 1.0])
+
+    @model_validator(mode="after")
+    def _proper(self) -> "View":
+        d = [p - t for p, t in zip(self.position, self.target)]
+        dn = sum(v * v for v in d) ** 0.5
+        un = sum(v * v for v in self.up) ** 0.5
+        if dn <= MIN_POSITIVE:
+            raise ValueError("view: position and target coincide")
+        if un <= MIN_POSITIVE:
+            raise ValueError("view: up is zero")
+        cross = [d[1] * self.up[2] - d[2] * self.up[1], d[2] * self.up[0] - d[0] * self.up[2],
+                 d[0] * self.up[1] - d[1] * self.up[0]]
+        if sum(v * v for v in cross) ** 0.5 <= 1e-9 * dn * un:
+            raise ValueError("view: up is along the viewing direction")
+        return self
+
+
 class DynamicsSpec(_Strict):
     """Parameters of the linearised dynamics (Prattichizzo & Bicchi 1996, §2); all optional.
 
@@ -185,3 +209,5 @@ class Model(_Strict):
     load: Optional[Load] = None
     dynamics: Optional[DynamicsSpec] = None
     matrices: Optional[Matrices] = None
+    #: The explorer's camera for this model (optional; default: fitted, face-on to the system's plane).
+    view: Optional[View] = None
