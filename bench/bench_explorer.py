@@ -20,7 +20,10 @@ For every preset in ``models/*.json`` (via :func:`grasp_explorer.presets.preset_
     (``scene.reset`` and the object, contacts, mechanism) and the force
     arrows / cones / table is printed in a second table;
 (c) ``load``: loading the preset, ``tab.do(lambda: tab.session.load_preset(id), camera=True)``;
-(d) ``decompose``: ``decompose(system)`` alone, for comparison.
+(d) ``decompose``: ``decompose(system)`` alone, for comparison;
+(e) ``frame``: one frame of *Play Δq/Δu* at y = 0.5 (``tab.animate.prepare()``'s ``frame(phase)``
+    inside the client's ``atomic()``): the server time an animating tab pays per frame (target
+    ≤ 1 ms, reported on its own line).
 
 Median and p90 of ``time.perf_counter_ns`` over 200 repetitions for sliders
 and ``decompose``, 50 for edits and loads (``--quick``: 10 of each, timings
@@ -68,8 +71,10 @@ from grasp_explorer.engine import decompose, load_model  # noqa: E402
 from grasp_explorer.presets import DEFAULT_MODEL, preset_ids  # noqa: E402
 
 TARGET_MS = 30.0
-FULL_RUNS = {"slider": 200, "edit": 50, "load": 50, "decompose": 200}
-QUICK_RUNS = {"slider": 10, "edit": 10, "load": 10, "decompose": 10}
+FULL_RUNS = {"slider": 200, "edit": 50, "load": 50, "decompose": 200, "frame": 200}
+QUICK_RUNS = {"slider": 10, "edit": 10, "load": 10, "decompose": 10, "frame": 20}
+FRAME_TARGET_MS = 1.0
+FRAME_SUMMARY = "animation frame ≤ 1 ms of server time for every preset"
 WARMUP = {"full": 3, "quick": 1}
 SUMMARY = "server-side edit → scene < 30 ms for every preset"
 TWO_TABS = "two tabs keep their own sessions"
@@ -210,6 +215,19 @@ def bench_preset(tab: Tab, preset: str, runs: dict[str, int], warmup: int) -> di
     breakdown.unwrap()
     tab.session.history.clear()
 
+    # (e) one frame of Play Δq/Δu (actual motion, automatic magnification) at y = 0.5: the server time
+    # of frame(phase) inside the client's atomic() — what the Animator's thread pays per frame.
+    if s.dims["e"] > 0:
+        tab.set_y(np.full(s.dims["e"], 0.5))
+    frame, _done, _options = tab.animate.prepare()
+    phases = np.linspace(0.0, 1.0, 48)
+
+    def one_frame(i: int) -> None:
+        with tab.lock, tab.client.atomic():
+            frame(float(phases[i % phases.size]))
+    out["frame"] = measure(one_frame, runs["frame"], warmup)
+    tab.set_y(np.zeros(s.dims["e"]))
+
     # (d) decompose alone, on the system as loaded.
     system = load_model(s.model)
     out["decompose"] = measure(lambda i: decompose(system), runs["decompose"], warmup)
@@ -225,7 +243,17 @@ def _breakdown_tail(breakdown: Breakdown, runs: int) -> dict[str, float]:
 
 def two_tab_check(server: viser.ViserServer) -> tuple[bool, str]:
     """Two Tabs on one server: each keeps its own session."""
-    a, b = Tab(FakeClient(server, 101)), Tab(FakeClient(server, 102))
+    # Each tab on a server of its own, as a real ClientHandle has its own scene and gui (one scene
+    # shared by two tabs would have each tab's reset remove the other's nodes).
+    other_server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    try:
+        return _two_tab_check(server, other_server)
+    finally:
+        other_server.stop()
+
+
+def _two_tab_check(server: viser.ViserServer, other_server: viser.ViserServer) -> tuple[bool, str]:
+    a, b = Tab(FakeClient(server, 101)), Tab(FakeClient(other_server, 102))
     problems = []
     if a.session is b.session or a.session.y is b.session.y:
         problems.append("the two tabs share a Session / y vector")
@@ -332,6 +360,18 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             b = r["breakdown"]
             print(f"{r['preset']:<34} " + " ".join(f"{b[p]:8.2f}" for p in Breakdown.PARTS)
                   + f" {sum(b.values()):8.2f} {r['edit'].median:8.2f}")
+        print()
+        print("animation frame (Play Δq/Δu at y = 0.5, actual motion, automatic magnification), server ms "
+              "(→ frames/s one core could draw)")
+        fhead = f"{'preset':<34} {'median':>8} {'p90':>8} {'frames/s':>9}"
+        print(fhead)
+        print("-" * len(fhead))
+        for r in results:
+            st = r["frame"]
+            print(f"{r['preset']:<34} {st.median:8.3f} {st.p90:8.3f} {1e3 / st.median:9.0f}")
+        worst_frame = max(results, key=lambda r: r["frame"].median)
+        print(f"{FRAME_SUMMARY}: {'PASS' if worst_frame['frame'].median <= FRAME_TARGET_MS else 'FAIL'} "
+              f"(worst median {worst_frame['frame'].median:.3f} ms on {worst_frame['preset']})")
         refused = [r["preset"] for r in results if r["refused"]]
         if refused:
             ok_functional = False

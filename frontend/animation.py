@@ -13,6 +13,7 @@ import logging
 import os
 import threading
 import time
+from collections import deque
 from typing import Callable, ContextManager, Optional
 
 LOG = logging.getLogger("grasp_explorer.explorer")
@@ -64,6 +65,10 @@ class Animator:
     ``lock`` is the tab's; ``atomic`` groups a frame's scene messages (the client's ``atomic``);
     ``closed`` tells that the tab is gone (the animation stops); ``on_error`` shows why an
     animation stopped.
+
+    An animation plays once or, with ``loop``, until :meth:`stop`; :meth:`pause` holds it on its
+    frame (:meth:`resume` goes on from there) and :attr:`speed` scales its clock (read at every
+    frame, so it can change while it plays).
     """
 
     def __init__(self, name: str, lock: threading.RLock, atomic: Callable[[], ContextManager[object]],
@@ -74,31 +79,82 @@ class Animator:
         self.closed = closed
         self.on_error = on_error
         self.thread: Optional[threading.Thread] = None
+        self.speed = 1.0
+        self.loop = False
+        self._paused = threading.Event()
+        self._stop = threading.Event()
+        #: Server time (s) of each frame of the current (or last) animation, at most the last 1000.
+        self.frame_times: deque[float] = deque(maxlen=1000)
 
     @property
     def busy(self) -> bool:
         """An animation is playing (a new one is not started meanwhile)."""
         return self.thread is not None and self.thread.is_alive()
 
+    @property
+    def paused(self) -> bool:
+        return self._paused.is_set()
+
+    def pause(self) -> None:
+        """Hold the animation on its current frame."""
+        if self.busy:
+            self._paused.set()
+
+    def resume(self) -> None:
+        self._paused.clear()
+
+    def stop(self) -> None:
+        """End the animation (its last frame, phase 1, is drawn: the rest pose); a no-op when idle."""
+        self._stop.set()
+        self._paused.clear()
+
     def start(self, duration: float, frame: Callable[[float], None],
-              done: Optional[Callable[[], None]] = None) -> None:
-        """Run ``frame(phase)``, phase from 0 to 1 over ``duration`` seconds, then ``done()``.
+              done: Optional[Callable[[], None]] = None, loop: Optional[bool] = None,
+              speed: Optional[float] = None) -> None:
+        """Run ``frame(phase)``, phase from 0 to 1 over ``duration`` seconds (divided by :attr:`speed`),
+        then ``done()``; with ``loop``, again from 0 until :meth:`stop` (or the tab closes).
 
         Frames follow the clock (a late frame is skipped, the last one is always drawn).
         """
+        if loop is not None:
+            self.loop = bool(loop)
+        if speed is not None:
+            self.speed = float(speed)
+        self._stop.clear()
+        self._paused.clear()
+        self.frame_times.clear()
+
+        def draw(phase: float, wait: Optional[float]) -> None:
+            if (wait is None or FRAME_BUDGET.take()) and FRAME_SLOTS.acquire(timeout=wait):
+                try:
+                    with self.lock, self.atomic():
+                        if not self.closed():
+                            t0 = time.perf_counter()
+                            frame(phase)
+                            self.frame_times.append(time.perf_counter() - t0)
+                finally:
+                    FRAME_SLOTS.release()
+
         def run() -> None:
-            start = time.monotonic()
+            played, last_clock = 0.0, time.monotonic()  # seconds of animation played (speed applied)
             try:
                 while not self.closed():
-                    phase = min((time.monotonic() - start) / duration, 1.0)
+                    now = time.monotonic()
+                    if not self._paused.is_set():
+                        played += (now - last_clock) * max(self.speed, 0.0)
+                    last_clock = now
+                    if self._stop.is_set():
+                        draw(1.0, None)
+                        return
+                    if self._paused.is_set():
+                        time.sleep(FRAME_DT)
+                        continue
+                    phase = played / duration
+                    if phase >= 1.0 and self.loop:
+                        played %= duration
+                        phase = played / duration
                     last = phase >= 1.0
-                    if (last or FRAME_BUDGET.take()) and FRAME_SLOTS.acquire(timeout=None if last else FRAME_DT):
-                        try:
-                            with self.lock, self.atomic():
-                                if not self.closed():
-                                    frame(phase)
-                        finally:
-                            FRAME_SLOTS.release()
+                    draw(min(phase, 1.0), None if last else FRAME_DT)
                     if last:
                         return
                     time.sleep(FRAME_DT)
@@ -107,6 +163,7 @@ class Animator:
                     LOG.exception("explorer animation failed")
                     self.on_error(f"the animation stopped ({type(exc).__name__}: {exc})")
             finally:
+                self._paused.clear()
                 if done is not None:
                     done()
         self.thread = threading.Thread(target=run, daemon=True, name=self.name)

@@ -30,8 +30,10 @@ def dims_text(pid: str) -> str:
     return f"dims: t={d['t']} q={d['q']} h={d['h']} e={d['e']} p={d['p']}"
 
 
-def open_tab(browser, url):
-    page = browser.new_page(viewport={"width": 1400, "height": 900})
+def open_tab(browser, url, size: tuple[int, int] = (1400, 900)):
+    """A new page on ``url`` (``size``: the viewport; 1920×1080 is a classroom projector), connected,
+    with the "software WebGL" notice closed."""
+    page = browser.new_page(viewport={"width": size[0], "height": size[1]})
     page.goto(url)
     page.get_by_text("Connected").first.wait_for(timeout=30_000)
     page.get_by_text("dims: t=").first.wait_for(timeout=30_000)
@@ -144,7 +146,13 @@ def test_play_animation(browser, app_server):
     assert np.abs(dq).max() > 0
     rest = tuple(tab.scene.contact_handles["c3"].position)
     page.get_by_role("tab", name="Animate").click()
-    page.get_by_text("Δq (set-point) = (" + ", ".join(f"{v:.3g}" for v in dq) + ")").first.wait_for(timeout=5_000)
+    from grasp_explorer.frontend.panels.animate import fmt_vector
+
+    resp = tab.session.response()
+    scale = max(np.abs(v).max() for v in (resp.dq, resp.du, resp.dq_actual))
+    shown = fmt_vector(dq, scale)
+    assert "e-16" not in shown and "e-17" not in shown  # rounding noise is shown as 0
+    page.get_by_text("Δq (set-point) = (" + shown + ")").first.wait_for(timeout=5_000)
     page.get_by_role("button", name="Play Δq/Δu").click()
     assert wait_for(lambda: tab.animator.busy, 10)
     # c3 sits on the last link of the arm: it moves while the animation plays ...
@@ -156,6 +164,21 @@ def test_play_animation(browser, app_server):
     page.close()
 
 
+def screen_point(tab, bb: dict, point) -> tuple[float, float]:
+    """Where ``point`` (display units) appears on the canvas ``bb``, from the client's camera."""
+    cam = tab.client.camera
+    pos, target = np.asarray(cam.position, float), np.asarray(cam.look_at, float)
+    f = (target - pos) / np.linalg.norm(target - pos)
+    right = np.cross(f, np.asarray(cam.up_direction, float))
+    right /= np.linalg.norm(right)
+    up = np.cross(right, f)
+    rel = np.asarray(point, float) - pos
+    focal = 0.5 * bb["height"] / np.tan(0.5 * float(cam.fov))
+    depth = rel @ f
+    return (bb["x"] + bb["width"] / 2 + focal * (rel @ right) / depth,
+            bb["y"] + bb["height"] / 2 - focal * (rel @ up) / depth)
+
+
 def test_add_contact_by_clicking_the_object(browser, app_server):
     app, srv = app_server
     page = open_tab(browser, srv.url)
@@ -164,10 +187,15 @@ def test_add_contact_by_clicking_the_object(browser, app_server):
     page.get_by_role("tab", name="Build").click()
     page.get_by_label("Add contact on click").check()
     assert wait_for(lambda: tab.build.click_add.value)
+    # The client takes the fitted view once it has reported its camera (under load that can come
+    # after the page shows the model); the object then covers the middle of the canvas.
+    assert wait_for(lambda: np.linalg.norm(np.subtract(tab.client.camera.position, tab.scene.fitted.position)) < 1e-2,
+                    20), (tab.client.camera.position, [(t.client.client_id, t.closed, t.session.preset)
+                                                       for t in app.state.explorer.tabs.values()])
     canvas = page.locator("canvas").first
     bb = canvas.bounding_box()
-    # The camera looks at the object's centre, which projects to the middle of the canvas.
-    page.mouse.click(bb["x"] + bb["width"] / 2, bb["y"] + bb["height"] / 2)
+    x, y = screen_point(tab, bb, tab.scene.object_center)  # the fitted view leaves room for the panel
+    page.mouse.click(x, y)
     assert wait_for(lambda: tab.session.dims["t"] > before["t"], 10), "no contact was added"
     d = tab.session.dims
     page.get_by_text(f"dims: t={d['t']} q={d['q']} h={d['h']} e={d['e']} p={d['p']}").first.wait_for(timeout=10_000)

@@ -15,7 +15,7 @@ import numpy as np
 import viser
 
 from ..animation import Animator
-from ..scene import Scene
+from ..scene import Arrows, Scene
 from ..session import Session
 
 
@@ -53,6 +53,9 @@ class TabContext(Protocol):
     def redraw_forces(self, t: Optional[np.ndarray] = None, where: Optional[dict[str, np.ndarray]] = None,
                       peak: Optional[float] = None) -> None:
         """Arrows, cones and tables for the sliders' t, or for ``t`` drawn at ``where`` scaled to ``peak``."""
+
+    def arrows(self) -> Arrows:
+        """The arrows chosen on the Explore tab (what an animation draws)."""
 
     def set_y(self, y: np.ndarray) -> None:
         """Set the active internal forces y (the sliders follow) and redraw the forces."""

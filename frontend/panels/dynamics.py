@@ -15,6 +15,7 @@ from ..animation import FRAME_DT, FRAMES, TRANSIENT_FRAMES
 from ..inputs import number
 from ..session import DynamicsSummary, Motion, Session, TransientRun
 from .base import TabContext
+from .playback import PlaybackControls
 
 #: Colours of the plots' series.
 PALETTE = ("#dc2828", "#285adc", "#14a03c", "#c87800", "#9628be", "#00a0b4", "#787878", "#e6409b", "#6e8c00",
@@ -48,6 +49,8 @@ class DynamicsPanel:
                                               disabled=True)
             self.time_slider.on_update(ctx.guarded(lambda _: self._time_changed()))
             self.transient_md = gui.add_markdown("")
+        with gui.add_folder("Playback"):
+            self.playback = PlaybackControls(ctx)
         self.plot_folder = gui.add_folder("Plots")
 
     # ------------------------------------------------------------ new system
@@ -97,13 +100,22 @@ class DynamicsPanel:
         ctx = self.ctx
         if ctx.animator.busy:
             return
-        amp = self._amplitude(motion.dq[None, :], motion.du[None, :])
+        with ctx.lock:
+            amp = self._amplitude(motion.dq[None, :], motion.du[None, :])
+            dq, du = amp * np.asarray(motion.dq, float), amp * np.asarray(motion.du, float)
+            t = np.asarray(ctx.session.response().t, float)  # a rigid-body motion changes no force
+            arrows = ctx.arrows()
+            options = self.playback.options()
+        scene = ctx.scene
 
         def frame(phase: float) -> None:
-            a = amp * np.sin(4 * np.pi * phase)
-            where = ctx.scene.draw_mechanism(a * motion.dq, a * motion.du)
-            ctx.redraw_forces(where=where)
-        ctx.animator.start(2 * FRAMES * FRAME_DT, frame)
+            a = np.sin(4 * np.pi * phase)
+            scene.show_pose(a * dq, a * du, t, arrows)
+
+        def done() -> None:
+            if not ctx.animator.closed():
+                ctx.redraw_forces()
+        ctx.animator.start(2 * FRAMES * FRAME_DT, frame, done, **options)
 
     def play_transient(self) -> None:
         """Compute the step response chosen in the panel, show its summary and plots, and play it."""
@@ -146,17 +158,26 @@ class DynamicsPanel:
             self.time_slider.max = float(tr.time[-1])
             self.time_slider.step = float(tr.time[-1]) / 1000
             self.time_slider.disabled = False
+            arrows = ctx.arrows()
+            options = self.playback.options()
+            gain, peak = self._gain, self._peak
+            dqs, dus, ts = gain * tr.dq, gain * tr.du, tr.t  # precomputed: a frame only picks a sample
+        scene = ctx.scene
 
         def frame(phase: float) -> None:
             if self.run is not run:
                 return
             k = int(round(phase * (tr.time.size - 1)))
             self.time_slider.value = float(tr.time[k])
-            self._show_sample(run, k)
+            self.at_sample = True
+            scene.show_pose(dqs[k], dus[k], ts[k], arrows, None, peak)
 
         def done() -> None:
             self.playing = False
-        ctx.animator.start(TRANSIENT_FRAMES * FRAME_DT, frame, done)
+            if self.run is run and not ctx.animator.closed():
+                with ctx.lock:
+                    self._show_sample(run, tr.time.size - 1)  # the table shows the final sample
+        ctx.animator.start(TRANSIENT_FRAMES * FRAME_DT, frame, done, **options)
 
     def _time_changed(self) -> None:
         if self.playing or self.run is None:
@@ -183,7 +204,7 @@ class DynamicsPanel:
         ang = [np.abs(spatial[:, 3:]).max(initial=0.0)] if spatial.size else []
         for j, jt in enumerate(joints):
             (ang if jt["type"] == "revolute" else lin).append(np.abs(dq[:, j]).max(initial=0.0))
-        extent = 2.0 / self.ctx.scene.k
+        extent = self.ctx.scene.extent / self.ctx.scene.k
         gains = [0.1 * extent / v for v in lin if v > 0] + [0.35 / v for v in ang if v > 0]
         return min(gains) if gains else 1.0
 

@@ -7,7 +7,9 @@ from typing import Union
 import numpy as np
 import viser
 
-from ..inputs import number
+from grasp_explorer.engine.contacts import zero_small
+
+from ..inputs import number, round_up
 from ..scene import FAMILIES, Arrows
 from ..session import ContactRow
 from .base import Quiet, TabContext
@@ -103,8 +105,8 @@ class ExplorePanel:
         ctx = self.ctx
         s = ctx.session
         dec = s.decomposition
-        span = max(5.0 * float(np.abs(dec.t_p).max(initial=0.0)), 1.0,
-                   1.2 * float(np.abs(s.y).max(initial=0.0)), 1.2 * float(np.abs(s.z).max(initial=0.0)))
+        span = round_up(max(5.0 * float(np.abs(dec.t_p).max(initial=0.0)), 1.0,
+                            1.2 * float(np.abs(s.y).max(initial=0.0)), 1.2 * float(np.abs(s.z).max(initial=0.0))))
         for kind, folder, vec, labels in (("y", self.y_folder, s.y, dec.basis_labels("E")),
                                           ("z", self.z_folder, s.z, dec.basis_labels("P"))):
             with folder:
@@ -114,7 +116,7 @@ class ExplorePanel:
                                     else "every internal force is active")))
                 for k in range(vec.size):
                     sl = ctx.client.gui.add_slider(f"{kind}{k + 1} ({labels[k]})", min=-span, max=span,
-                                                   step=span / 500, initial_value=float(vec[k]))
+                                                   step=span / 1000, initial_value=float(vec[k]))
                     sl.on_update(ctx.guarded(lambda ev, kind=kind, k=k: self.set_slider(kind, k, ev.target.value)))
                     self.sliders.append(sl)
 
@@ -125,7 +127,9 @@ class ExplorePanel:
         lines = [f"**Contact forces** ({f}; torsion about the normal {f}·{length}; margin: angle to the cone, "
                  "rad)", "",
                  "| contact | model | normal | tangential | torsion | margin | ok |", "|---|---|---|---|---|---|---|"]
-        for r in rows:
-            lines.append(f"| {r.name} | {r.model} | {r.normal_force:.4g} | {r.tangential_force:.4g} | "
-                         f"{r.torque:.3g} | {r.margin:.3g} | {'✓' if r.inside else '✗'} |")
+        scale = max((max(abs(r.normal_force), abs(r.tangential_force)) for r in rows), default=0.0)
+        for r in rows:  # rounding noise (below the rank tolerance of the largest force) is shown as 0
+            lines.append(f"| {r.name} | {r.model} | {zero_small(r.normal_force, scale):.4g} | "
+                         f"{zero_small(r.tangential_force, scale):.4g} | {zero_small(r.torque, scale):.3g} | "
+                         f"{zero_small(r.margin, 1.0):.3g} | {'✓' if r.inside else '✗'} |")
         self.table_md.content = "\n".join(lines)

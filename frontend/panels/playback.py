@@ -1,0 +1,46 @@
+"""Playback controls shared by the panels that animate (Animate, Dynamics): loop, speed, pause, stop.
+
+They act on the tab's one :class:`~grasp_explorer.frontend.animation.Animator`; the speed applies
+at once to an animation that plays, the loop to the next one started from this panel.
+"""
+
+from __future__ import annotations
+
+from ..inputs import number
+from .base import TabContext
+
+SPEEDS = (0.25, 4.0)
+
+
+class PlaybackControls:
+    """Loop checkbox, speed slider, Pause/Resume and Stop buttons (build them inside a panel's container)."""
+
+    def __init__(self, ctx: TabContext) -> None:
+        self.ctx = ctx
+        gui = ctx.client.gui
+        self.loop = gui.add_checkbox("Loop", initial_value=False, hint="Play again and again until Stop")
+        self.speed = gui.add_slider("Speed", min=SPEEDS[0], max=SPEEDS[1], step=0.25, initial_value=1.0)
+        self.speed.on_update(ctx.guarded(lambda _: self._speed_changed()))
+        self.pause_button = gui.add_button("Pause / resume")
+        self.pause_button.on_click(ctx.guarded(lambda _: self.toggle_pause()))
+        self.stop_button = gui.add_button("Stop")
+        self.stop_button.on_click(ctx.guarded(lambda _: self.ctx.animator.stop()))
+
+    def options(self) -> dict:
+        """``loop`` and ``speed`` for :meth:`Animator.start`."""
+        return {"loop": bool(self.loop.value), "speed": self.speed_value()}
+
+    def speed_value(self) -> float:
+        return float(number(self.speed.value, "Speed", *SPEEDS))
+
+    def _speed_changed(self) -> None:
+        if self.ctx.animator.busy:
+            self.ctx.animator.speed = self.speed_value()
+
+    def toggle_pause(self) -> None:
+        """Pause a playing animation, or resume a paused one."""
+        animator = self.ctx.animator
+        if animator.paused:
+            animator.resume()
+        else:
+            animator.pause()
