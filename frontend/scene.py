@@ -164,30 +164,29 @@ def _digest(value: Any) -> bytes:
     return h.digest()
 
 
-def _capsules(segments: list[tuple[np.ndarray, np.ndarray]], radius: float) -> trimesh.Trimesh:
-    """Solid capsules (a cylinder and two balls) along ``segments`` (cached: an edit redraws the
-    same links)."""
-    key = (round(radius, 12), tuple(tuple(np.round(np.concatenate([a, b]), 12)) for a, b in segments))
-    mesh = _CAPSULES.get(key)
+def _cached_mesh(key: tuple, build: Callable[[], trimesh.Trimesh]) -> trimesh.Trimesh:
+    """``build()``, remembered under ``key`` (an edit redraws the same links and joints)."""
+    mesh = _MESHES.get(key)
     if mesh is None:
-        if len(_CAPSULES) > 512:
-            _CAPSULES.clear()
-        mesh = _CAPSULES[key] = _build_capsules(segments, radius)
+        if len(_MESHES) > 512:
+            _MESHES.clear()
+        mesh = _MESHES[key] = build()
     return mesh
 
 
-_CAPSULES: dict[tuple, trimesh.Trimesh] = {}
+_MESHES: dict[tuple, trimesh.Trimesh] = {}
+
+
+def _capsules(segments: list[tuple[np.ndarray, np.ndarray]], radius: float) -> trimesh.Trimesh:
+    """Solid capsules (a cylinder and two balls) along ``segments`` (cached)."""
+    key = ("capsules", round(radius, 12), tuple(tuple(np.round(np.concatenate([a, b]), 12)) for a, b in segments))
+    return _cached_mesh(key, lambda: _build_capsules(segments, radius))
 
 
 def _cylinder(radius: float, a: np.ndarray, b: np.ndarray) -> trimesh.Trimesh:
-    """A joint's cylinder from ``a`` to ``b`` (cached, as :func:`_capsules`)."""
+    """A joint's cylinder from ``a`` to ``b`` (cached)."""
     key = ("cylinder", round(radius, 12), tuple(np.round(np.concatenate([a, b]), 12)))
-    mesh = _CAPSULES.get(key)
-    if mesh is None:
-        if len(_CAPSULES) > 512:
-            _CAPSULES.clear()
-        mesh = _CAPSULES[key] = trimesh.creation.cylinder(radius=radius, segment=np.array([a, b]), sections=24)
-    return mesh
+    return _cached_mesh(key, lambda: trimesh.creation.cylinder(radius=radius, segment=np.array([a, b]), sections=24))
 
 
 def _build_capsules(segments: list[tuple[np.ndarray, np.ndarray]], radius: float) -> trimesh.Trimesh:
