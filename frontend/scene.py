@@ -133,10 +133,30 @@ def _camera_watchdog(ref: "weakref.ReferenceType[Scene]", timeout: float = 15.0)
                 return
             if np.linalg.norm(position - np.asarray(VISER_DEFAULT_CAMERA)) < 1e-6:
                 try:
-                    scene.set_camera(view)
+                    scene.set_camera(view, reset=True)
                 except Exception:  # noqa: BLE001 - the client is not ready or has gone: try again
                     pass
         del scene
+
+
+def _set_reset_view(client: viser.ClientHandle, view: CameraView) -> None:
+    """Make ``view`` the pose viser's "Reset View" returns to, for this client only.
+
+    Viser keeps that pose in the client's initial-camera store, set by camera messages flagged
+    ``initial`` (what :class:`viser.InitialCameraConfig` sends, but to every client).  A client whose
+    store still holds viser's default also moves there as soon as its camera exists, so a tab that
+    connects before the model is drawn still gets the fitted view.  Viser's message buffer keeps one
+    message per redundancy key, and the key of a camera message ignores ``initial``: the live pose
+    sent right after would cull these, so they get keys of their own."""
+    queue = getattr(getattr(client, "_websock_connection", None), "queue_message", None)
+    if queue is None:  # tests' fake clients
+        return
+    for message in (_messages.SetCameraFovMessage(FOV, initial=True),
+                    _messages.SetCameraUpDirectionMessage(tuple(map(float, view.up)), initial=True),
+                    _messages.SetCameraLookAtMessage(tuple(map(float, view.target)), initial=True),
+                    _messages.SetCameraPositionMessage(tuple(map(float, view.position)), initial=True)):
+        object.__setattr__(message, "_cached_redundancy_key", type(message).__name__ + "-initial")
+        queue(message)
 
 
 def _digest(value: Any) -> bytes:
@@ -293,28 +313,9 @@ class Scene:
         self._arrow_nodes: dict[str, Any] = {}
         self._force_labels: dict[str, Any] = {}
         self._ready = False
-        self._camera_pending = True  # the client's first camera report replaces a pose set before it
-        self._pending_view: Optional[CameraView] = None
-        self._camera_tries = 0
-        on_update = getattr(client.camera, "on_update", None)
-        if on_update is not None:
-            on_update(self._first_camera)
+        if getattr(client.camera, "on_update", None) is not None:  # a real client (tests use fakes too)
             threading.Thread(target=_camera_watchdog, args=(weakref.ref(self),), daemon=True,
                              name=f"camera-{getattr(client, 'client_id', '?')}").start()
-
-    def _first_camera(self, _camera: Any) -> None:
-        """The client reported its camera for the first time: it now takes the fitted view (a pose sent
-        before the client's camera existed is lost)."""
-        if not self._camera_pending or self.fitted is None:
-            return
-        view = self._pending_view or self.fitted
-        if np.linalg.norm(np.subtract(self.client.camera.position, view.position)) < 1e-3 * self.extent:
-            self._camera_pending = False  # the client is where it should be
-            return
-        self._camera_tries += 1
-        if self._camera_tries > 5:
-            self._camera_pending = False
-        self.set_camera(view)
 
     # --------------------------------------------------------------- helpers
     def _add(self, kind: str, name: str, *args: Any, **kwargs: Any) -> Any:
@@ -411,7 +412,7 @@ class Scene:
         self._ready = True
         self._pose(np.zeros(len(self._joints)), np.zeros(6))
         if camera:
-            self.set_camera(self.fitted)
+            self.set_camera(self.fitted, reset=True)
 
     #: The parts of the scene graph this class owns (the sweep and the gizmo have their own).
     ROOTS = ("/world/links", "/world/contacts", "/world/joints", "/world/fixed", "/world/ghost", "/world/forces",
@@ -739,10 +740,13 @@ class Scene:
             return self.fit_view(dirs[which])
         return self.fitted
 
-    def set_camera(self, view: Optional[CameraView]) -> None:
-        """Move the camera to ``view``."""
+    def set_camera(self, view: Optional[CameraView], reset: bool = False) -> None:
+        """Move the camera to ``view``; with ``reset``, also make it the view viser's "Reset View"
+        returns to (the fitted view, not the view buttons' ones)."""
         if view is None:
             return
+        if reset:
+            _set_reset_view(self.client, view)
         cam = self.client.camera
         try:
             cam.fov = FOV

@@ -155,8 +155,23 @@ def test_view_buttons(page_and_tab):
         page.screenshot(path=str(ARTIFACTS / f"scene_view_{name.lower()}.png"))
     np.testing.assert_allclose(cam.position, fitted.position, atol=1e-2)
     np.testing.assert_allclose(tab.scene.named_view("model").position, fitted.position, atol=1e-6)
-    # Viser's "Reset View" still returns to viser's default view (3, 3, 3), not the fitted one: that
-    # part of issue 13 is open.
+    # Viser's "Reset View" (in its settings menu, the second icon at the top of the panel) returns to
+    # the fitted view, not to viser's default, after the camera was moved elsewhere; also after a new
+    # preset, to that preset's fitted view.
+    for pid in ("bicchi_7_1_simple_gripper", "bicchi_7_4_limb_and_chest"):
+        choose(page, tab, pid)
+        fitted = tab.scene.fitted
+        page.get_by_role("button", name="Top", exact=True).click()
+        top = tab.scene.named_view("top")
+        assert wait_for(lambda: np.linalg.norm(np.subtract(cam.position, top.position)) < 1e-2)
+        page.locator(".mantine-ActionIcon-root").nth(1).click()
+        page.get_by_text("Reset View", exact=True).first.click()
+        assert wait_for(lambda: np.linalg.norm(np.subtract(cam.position, fitted.position)) < 1e-2), (
+            pid, cam.position, fitted.position)
+        np.testing.assert_allclose(cam.look_at, fitted.target, atol=1e-2)
+        page.screenshot(path=str(ARTIFACTS / f"scene_reset_view_{pid}.png"))
+        page.locator(".mantine-ActionIcon-root").nth(1).click()  # back from the settings to the panel
+        page.get_by_label("Preset", exact=True).first.wait_for(timeout=10_000)
 
 
 def test_show_pose_moves_attached_nodes(page_and_tab):
