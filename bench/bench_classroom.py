@@ -10,16 +10,28 @@ Run as ``python bench/bench_classroom.py [--quick]``.  The script starts
 2. opens 30 scripted explorer sessions plus one *probe* session
    (``tests/viser_wire.py``: the browser's wire protocol through the same
    websocket relay a browser uses) and reads the server's RSS;
-3. the probe's slider round trip (send a y1 value, until the new contact
-   table arrives) with nothing else going on, then while the 30 sessions
-   animate (each plays Play Δq/Δu, or Play transient, again as soon as it ends):
-   median and p99, and the frames per second each animating session receives;
-4. the same REST batch as (1) while the 30 sessions animate;
+3. the 30 sessions animate (each plays Play Δq/Δu, or Play transient, again
+   as soon as it ends): for a few seconds with nothing else going on, the frames
+   per second each animating session receives (median and min over the
+   sessions), the frames the server draws per second, the server CPU time a
+   frame costs (its ``frame(phase)`` alone, from ``GET /api/sessions``, and
+   all-in: the server's CPU over the frames drawn, with the clicks that restart
+   the animations, the serialisation and the relay), and a frame's bytes on the
+   wire; then the probe's slider round trip (send a y1 value, until the new
+   contact table arrives), idle and while they animate: median and p99;
+4. the same REST batch as (1) while the 30 sessions animate, with the frames
+   per second each session receives meanwhile;
 5. closes every session, then opens and closes 1,000 more in waves of 50
    (each waits for its panel, moves its y1 slider and sees the new table),
    reading the RSS after every 250 and the number of open sessions the
    server reports once they have closed (``GET /api/sessions``, when the
    server has it).
+
+The summary line ``animating tabs: …`` gives, from this one run, the frames/s per
+animating session (median and min over the sessions, animating with nothing else
+going on and during the REST batch (b)), the frame cost (server CPU ms per frame
+drawn) and the REST p99 ratio (b)/(a), next to the frame budget in force
+(:data:`grasp_explorer.frontend.animation.FRAME_BUDGET`).
 
 Ratios (animating / idle) are of figures measured in the same run; absolute
 times depend on the machine and are given as medians and p99 (latencies are
@@ -61,6 +73,7 @@ import numpy as np  # noqa: E402
 from bench_api import free_port, start_server  # noqa: E402
 from bench_decompose import environment  # noqa: E402
 from grasp_explorer.engine import decompose, load_model  # noqa: E402
+from grasp_explorer.frontend.animation import FRAME_BUDGET, FRAME_DT  # noqa: E402
 from grasp_explorer.presets import DEFAULT_MODEL, preset_path  # noqa: E402
 from viser_wire import WireClient, close_all, rss_kib  # noqa: E402
 
@@ -79,6 +92,7 @@ class Plan:
         self.wave = 25 if quick else 50
         self.rss_every = 50 if quick else 250
         self.seconds = 4.0 if quick else 12.0  # time limit of a REST batch and of the animated round trips
+        self.window = 2.0 if quick else 6.0  # seconds the sessions animate with nothing else going on
 
 
 # ============================================================================= REST
@@ -120,11 +134,11 @@ class RawClient:
 
 
 def rest_batch(url: str, body: bytes, per_client: int, dims: dict,
-               seconds: float = float("inf")) -> tuple[np.ndarray, float, int]:
-    """``REST_CLIENTS`` threads x ``per_client`` requests (each client stops early after ``seconds``):
+               seconds: float = float("inf"), clients: int = REST_CLIENTS) -> tuple[np.ndarray, float, int]:
+    """``clients`` threads x ``per_client`` requests (each client stops early after ``seconds``):
     latencies (ms), requests/s over the batch, and how many replies were not 200 with the engine's dims
     (every reply's status is checked, its JSON every 8th)."""
-    barrier = threading.Barrier(REST_CLIENTS + 1, timeout=120)
+    barrier = threading.Barrier(clients + 1, timeout=120)
     deadline = [float("inf")]
 
     def client(_):
@@ -144,8 +158,8 @@ def rest_batch(url: str, body: bytes, per_client: int, dims: dict,
             c.close()
         return lat, bad
 
-    with ThreadPoolExecutor(max_workers=REST_CLIENTS) as pool:
-        futures = [pool.submit(client, k) for k in range(REST_CLIENTS)]
+    with ThreadPoolExecutor(max_workers=clients) as pool:
+        futures = [pool.submit(client, k) for k in range(clients)]
         barrier.wait()  # every client connected and warmed up
         t0 = time.perf_counter()
         deadline[0] = t0 + seconds
@@ -238,6 +252,44 @@ class Animators:
             t.join(timeout=10)
 
 
+def frame_stats(url: str) -> tuple[float, float]:
+    """(frames the server has drawn, CPU seconds they took) so far, from ``GET /api/sessions`` (nan: not reported)."""
+    try:
+        r = httpx.get(f"{url}/api/sessions", timeout=5)
+        body = r.json() if r.status_code == 200 else {}
+    except (httpx.HTTPError, ValueError):
+        body = {}
+    return float(body.get("frames_drawn", "nan")), float(body.get("frame_seconds", "nan"))
+
+
+class Window:
+    """What the animating sessions and the server do over a ``with`` block: the frames per second each
+    session receives (``fps``, one per session) and their bytes, the frames the server draws, their CPU
+    time (``frame_ms`` per frame: ``frame(phase)`` alone) and the server's CPU per frame (``all_in_ms``)."""
+
+    def __init__(self, pid: int, url: str, clients: list[WireClient]) -> None:
+        self.pid, self.url, self.clients = pid, url, clients
+
+    def __enter__(self) -> "Window":
+        self.f0 = [c.frames for c in self.clients]
+        self.b0 = [c.bytes for c in self.clients]
+        self.s0 = frame_stats(self.url)
+        self.t0, self.c0 = time.perf_counter(), cpu_s(self.pid)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        dt, cpu = time.perf_counter() - self.t0, cpu_s(self.pid) - self.c0
+        frames = np.asarray([c.frames - f for c, f in zip(self.clients, self.f0)], float)
+        sent = sum(c.bytes - b for c, b in zip(self.clients, self.b0))
+        drawn, seconds = (a - b for a, b in zip(frame_stats(self.url), self.s0))
+        self.fps = frames / dt
+        self.bytes_per_frame = sent / max(frames.sum(), 1.0)
+        self.drawn_per_s = drawn / dt
+        self.frame_ms = 1e3 * seconds / drawn if drawn > 0 else float("nan")
+        self.all_in_ms = 1e3 * cpu / drawn if drawn > 0 else float("nan")
+        self.cores = cpu / dt
+
+
 def sessions_open(url: str) -> str:
     try:
         r = httpx.get(f"{url}/api/sessions", timeout=5)
@@ -297,6 +349,17 @@ def mib(kib: int) -> str:
     return f"{kib / 1024:.1f} MiB"
 
 
+def summary_line(tabs: int, fps: np.ndarray, fps_rest: np.ndarray, frame_ms: float, p99_animating: float,
+                 p99_idle: float) -> str:
+    """The one-line summary both explorer benchmarks print (tests/test_bench_*.py parse it): frames/s per
+    animating tab with nothing else going on and during the REST batch, the frame cost, the REST p99 ratio."""
+    return (f"animating tabs: {tabs}, frames/s per tab median {np.median(fps):.1f} min {np.min(fps):.1f} "
+            f"(during the REST batch median {np.median(fps_rest):.1f} min {np.min(fps_rest):.1f}); "
+            f"frame cost {frame_ms:.3f} ms per frame (server CPU); REST p99 animating/idle "
+            f"{p99_animating / p99_idle:.2f}x ({p99_animating:.1f} ms / {p99_idle:.1f} ms); "
+            f"budget {FRAME_BUDGET.rate:.0f} frames/s in all, at most {1 / FRAME_DT:.0f} per tab")
+
+
 # ============================================================================= main
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -341,11 +404,13 @@ def main(argv=None) -> int:
         rt_idle = round_trips(probe, plan.idle_round_trips, 0.5)
         with Animators(animating) as anim:
             time.sleep(1.0)  # every animation started
+            with Window(pid, url, animating) as alone:
+                time.sleep(plan.window)
             with Cpu(pid) as cpu_probe:
                 rt_anim = round_trips(probe, plan.round_trips, 0.7, plan.seconds)
             fps_probe_phase = anim.fps()
             rss_anim = rss_kib(pid)
-            with Cpu(pid) as cpu_b:
+            with Window(pid, url, animating) as during_b, Cpu(pid) as cpu_b:
                 lat_b, rps_b, bad_b = rest_batch(url, body, plan.per_client, dims, plan.seconds)
             fps_all = anim.fps()
         failures += anim.errors
@@ -400,6 +465,15 @@ def main(argv=None) -> int:
           f"{np.median(fps_probe_phase):.1f} "
           f"during the probe, {np.median(fps_all):.1f} over the probe and REST (b) (min {fps_all.min():.1f})")
     print()
+    print(f"animation: {n_s} sessions, frame budget {FRAME_BUDGET.rate:.0f} frames/s in all, at most "
+          f"{1 / FRAME_DT:.0f} per session:")
+    for label, w in ((f"{plan.window:.0f} s animating, nothing else", alone), ("during REST (b)", during_b)):
+        print(f"  {label:<34} frames/s per session median {np.median(w.fps):5.1f} min {w.fps.min():5.1f}; "
+              f"{w.drawn_per_s:4.0f} frames/s drawn; {w.frame_ms:.2f} ms server CPU per frame, "
+              f"{w.all_in_ms:.2f} ms all-in; {w.bytes_per_frame:.0f} bytes per frame   [server {w.cores:.2f} cores]")
+    print("  (per frame: frame(phase) alone, and all-in: the server's CPU over the frames drawn, with the clicks "
+          "that restart the animations, the serialising and the relay)")
+    print()
     print(f"memory (server RSS, VmRSS of pid {pid}):")
 
     def mem(label: str, text: str) -> None:
@@ -423,6 +497,7 @@ def main(argv=None) -> int:
         print(f"errors: {failures[:5]}")
     print()
     print(f"{n_s + 1} sessions opened at once in {t_open:.2f} s; whole run {time.perf_counter() - t_run:.0f} s")
+    print(summary_line(n_s, alone.fps, during_b.fps, alone.frame_ms, pct(lat_b, 99), pct(lat_a, 99)))
     freed = n_after.startswith("n/a") or (n_after == "0" and n_end == "0")
     ok = not failures and bad_a == 0 and bad_b == 0 and freed
     print(f"classroom: {'OK' if ok else 'FAIL'} (every REST reply 200, every session freed, no client error)")

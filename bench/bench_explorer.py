@@ -23,7 +23,16 @@ For every preset in ``models/*.json`` (via :func:`grasp_explorer.presets.preset_
 (d) ``decompose``: ``decompose(system)`` alone, for comparison;
 (e) ``frame``: one frame of *Play Δq/Δu* at y = 0.5 (``tab.animate.prepare()``'s ``frame(phase)``
     inside the client's ``atomic()``): the server time an animating tab pays per frame (target
-    ≤ 1 ms, reported on its own line).
+    ≤ 1 ms, reported on its own line), wall time and the thread's CPU time;
+(f) ``animating tabs``: 30 tabs (``--quick``: 8) animate at once in this process, each on a viser
+    server of its own (the default preset at y = 0.5, *Play Δq/Δu* looping, played by the tabs' real
+    :class:`~grasp_explorer.frontend.animation.Animator` under the frame budget), while 8 clients post
+    the default preset to ``POST /api/decompose`` of the API served in this process (uvicorn in a
+    thread; the clients run in a child process): the frames/s each tab draws (median and min over the
+    tabs, alone and during the REST batch), the server CPU time per frame (the budget's count) and the
+    REST p99 while they animate over the p99 before they opened, measured in the same run. No client is
+    connected, so a frame's messages are queued but not serialised nor sent: ``bench_classroom.py``
+    measures that part, through the relay.
 
 Median and p90 of ``time.perf_counter_ns`` over 200 repetitions for sliders
 and ``decompose``, 50 for edits and loads (``--quick``: 10 of each, timings
@@ -62,6 +71,8 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+import json  # noqa: E402
+
 import numpy as np  # noqa: E402
 import viser  # noqa: E402
 
@@ -70,12 +81,19 @@ from grasp_explorer.frontend.tab import Tab  # noqa: E402
 from grasp_explorer.engine import decompose, load_model  # noqa: E402
 from grasp_explorer.presets import DEFAULT_MODEL, preset_ids  # noqa: E402
 
+sys.path.insert(0, str(ROOT / "bench"))
+from bench_classroom import summary_line  # noqa: E402
+
 TARGET_MS = 30.0
 FULL_RUNS = {"slider": 200, "edit": 50, "load": 50, "decompose": 200, "frame": 200}
 QUICK_RUNS = {"slider": 10, "edit": 10, "load": 10, "decompose": 10, "frame": 20}
 FRAME_TARGET_MS = 1.0
 FRAME_SUMMARY = "animation frame ≤ 1 ms of server time for every preset"
 WARMUP = {"full": 3, "quick": 1}
+ANIMATING_TABS = {"full": 30, "quick": 8}
+ANIMATE_SECONDS = {"full": 6.0, "quick": 1.5}  # the animating tabs alone, before the REST batch
+REST_THREADS = 8
+REST_PER_CLIENT = {"full": 60, "quick": 10}
 SUMMARY = "server-side edit → scene < 30 ms for every preset"
 TWO_TABS = "two tabs keep their own sessions"
 
@@ -221,11 +239,15 @@ def bench_preset(tab: Tab, preset: str, runs: dict[str, int], warmup: int) -> di
         tab.set_y(np.full(s.dims["e"], 0.5))
     frame, _done, _options = tab.animate.prepare()
     phases = np.linspace(0.0, 1.0, 48)
+    cpu: list[int] = []
 
     def one_frame(i: int) -> None:
+        c0 = time.thread_time_ns()
         with tab.lock, tab.client.atomic():
             frame(float(phases[i % phases.size]))
+        cpu.append(time.thread_time_ns() - c0)
     out["frame"] = measure(one_frame, runs["frame"], warmup)
+    out["frame_cpu"] = Stats(cpu[-runs["frame"]:])
     tab.set_y(np.zeros(s.dims["e"]))
 
     # (d) decompose alone, on the system as loaded.
@@ -276,6 +298,98 @@ def _two_tab_check(server: viser.ViserServer, other_server: viser.ViserServer) -
     a.close()
     b.close()
     return not problems, "; ".join(problems) or f"A y[0]=1.2345, B y[0]=-0.5, A loaded {other}, B kept {preset_b}"
+
+
+#: A REST batch from a child process (so that the load generator does not share this process's interpreter).
+REST_CHILD = """
+import json, sys
+sys.path.insert(0, {bench!r})
+from bench_classroom import rest_batch
+url, per_client, clients, dims = {url!r}, {per_client}, {clients}, {dims!r}
+body = json.dumps({{"model": json.load(open({model!r}))}}).encode()
+lats, _, bad = rest_batch(url, body, per_client, dims, clients=clients)
+print(json.dumps({{"lats": lats.tolist(), "bad": bad}}))
+"""
+
+
+def rest_from_child(url: str, per_client: int, dims: dict) -> tuple[np.ndarray, int]:
+    """``REST_THREADS`` clients x ``per_client`` ``POST /api/decompose`` from a child process: latencies (ms),
+    and the replies that were not 200."""
+    import subprocess
+
+    from grasp_explorer.presets import preset_path
+
+    code = REST_CHILD.format(bench=str(ROOT / "bench"), url=url, per_client=per_client, clients=REST_THREADS,
+                             dims=dims, model=str(preset_path(DEFAULT_MODEL)))
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
+                          env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
+    if proc.returncode != 0:
+        raise RuntimeError(f"the REST clients failed: {proc.stderr[-2000:]}")
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    return np.asarray(out["lats"], float), int(out["bad"])
+
+
+def animating_tabs(n: int, seconds: float, per_client: int) -> dict:
+    """(f): ``n`` tabs animating at once in this process next to the REST API it serves (see the docstring)."""
+    import threading
+
+    import uvicorn
+
+    from grasp_explorer.frontend.animation import FRAME_BUDGET, FRAME_DT, FRAMES
+    from grasp_explorer.main import build_app
+    from grasp_explorer.presets import preset_path
+
+    dims = decompose(load_model(preset_path(DEFAULT_MODEL))).dims
+    api = uvicorn.Server(uvicorn.Config(build_app(explorer=False), host="127.0.0.1", port=free_port(),
+                                        log_level="warning"))
+    api_thread = threading.Thread(target=api.run, daemon=True, name="bench-api")
+    api_thread.start()
+    servers = [viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False) for _ in range(n)]
+    tabs: list[Tab] = []
+    try:
+        deadline = time.monotonic() + 30
+        while not api.started and time.monotonic() < deadline:
+            time.sleep(0.02)
+        url = f"http://127.0.0.1:{api.config.port}"
+        rest_from_child(url, per_client // 2, dims)  # warm up (the API's worker processes start)
+        idle, bad_idle = rest_from_child(url, per_client, dims)  # no tab open yet, as bench_classroom's (a)
+        for k, server in enumerate(servers):
+            tab = Tab(FakeClient(server, 1000 + k))
+            tab.set_y(np.full(tab.session.dims["e"], 0.5))
+            tabs.append(tab)
+        gc.collect()
+
+        def counts() -> tuple[np.ndarray, int, float]:
+            return np.array([t.animator.frames_drawn for t in tabs], float), FRAME_BUDGET.drawn, FRAME_BUDGET.seconds
+
+        for k, tab in enumerate(tabs):
+            frame, done, _options = tab.animate.prepare()
+            tab.animator.start(FRAMES * FRAME_DT, frame, done, loop=True, speed=1.0)
+            time.sleep(0.5 / n)  # not all in the same instant
+        time.sleep(0.5)
+        out: dict = {"tabs": n, "rate": FRAME_BUDGET.rate, "per_tab_max": 1 / FRAME_DT}
+        for phase in ("alone", "rest"):
+            (f0, d0, s0), t0 = counts(), time.perf_counter()
+            if phase == "alone":
+                time.sleep(seconds)
+            else:
+                busy, bad_busy = rest_from_child(url, per_client, dims)
+            (f1, d1, s1), dt = counts(), time.perf_counter() - t0
+            out[phase] = {"fps": (f1 - f0) / dt, "drawn_per_s": (d1 - d0) / dt,
+                          "frame_ms": 1e3 * (s1 - s0) / (d1 - d0) if d1 > d0 else float("nan")}
+        out.update(idle=idle, busy=busy, bad=bad_idle + bad_busy)
+        return out
+    finally:
+        for tab in tabs:
+            tab.animator.stop()
+        for tab in tabs:
+            if tab.animator.thread is not None:
+                tab.animator.thread.join(timeout=5)
+            tab.close()
+        for server in servers:
+            server.stop()
+        api.should_exit = True
+        api_thread.join(timeout=10)
 
 
 def profile_edit(tab: Tab, edits: int, top: int = 12) -> None:
@@ -363,12 +477,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print()
         print("animation frame (Play Δq/Δu at y = 0.5, actual motion, automatic magnification), server ms "
               "(→ frames/s one core could draw)")
-        fhead = f"{'preset':<34} {'median':>8} {'p90':>8} {'frames/s':>9}"
+        fhead = f"{'preset':<34} {'median':>8} {'p90':>8} {'frames/s':>9} {'CPU med':>8}"
         print(fhead)
         print("-" * len(fhead))
         for r in results:
             st = r["frame"]
-            print(f"{r['preset']:<34} {st.median:8.3f} {st.p90:8.3f} {1e3 / st.median:9.0f}")
+            print(f"{r['preset']:<34} {st.median:8.3f} {st.p90:8.3f} {1e3 / st.median:9.0f} {r['frame_cpu'].median:8.3f}")
         worst_frame = max(results, key=lambda r: r["frame"].median)
         print(f"{FRAME_SUMMARY}: {'PASS' if worst_frame['frame'].median <= FRAME_TARGET_MS else 'FAIL'} "
               f"(worst median {worst_frame['frame'].median:.3f} ms on {worst_frame['preset']})")
@@ -376,6 +490,25 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         if refused:
             ok_functional = False
             print(f"\nWARNING: the contact move was refused on {', '.join(refused)} (nothing was redrawn there)")
+
+        print()
+        mode = "quick" if args.quick else "full"
+        n = ANIMATING_TABS[mode]
+        anim = animating_tabs(n, ANIMATE_SECONDS[mode], REST_PER_CLIENT[mode])
+        if anim["bad"]:
+            ok_functional = False
+        p99_idle, p99_busy = (float(np.percentile(anim[k], 99)) for k in ("idle", "busy"))
+        print(f"(f) {n} tabs animating at once in this process (default preset {DEFAULT_MODEL}, y = 0.5, Play Δq/Δu "
+              f"looping; frame budget {anim['rate']:.0f} frames/s in all, at most {anim['per_tab_max']:.0f} per tab; "
+              f"no client connected: frames queued, not sent)")
+        for phase, label in (("alone", f"{ANIMATE_SECONDS[mode]:.1f} s, nothing else"), ("rest", "during the REST batch")):
+            a = anim[phase]
+            print(f"  {label:<26} frames/s per tab median {np.median(a['fps']):5.1f} min {a['fps'].min():5.1f}; "
+                  f"{a['drawn_per_s']:4.0f} frames/s drawn in all; {a['frame_ms']:.3f} ms server CPU per frame")
+        print(f"  POST /api/decompose from {REST_THREADS} clients: p50 {np.median(anim['idle']):.1f} ms, p99 "
+              f"{p99_idle:.1f} ms with no tab open; p50 {np.median(anim['busy']):.1f} ms, p99 {p99_busy:.1f} ms "
+              f"while they animate ({anim['idle'].size} + {anim['busy'].size} requests, {anim['bad']} not 200)")
+        print(summary_line(n, anim["alone"]["fps"], anim["rest"]["fps"], anim["alone"]["frame_ms"], p99_busy, p99_idle))
 
         if args.profile:
             print()

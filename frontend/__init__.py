@@ -7,7 +7,8 @@ Where things are:
 - :mod:`.tab` — one browser tab: session, scene, panels, guarded callbacks, redraws;
 - :mod:`.session` — a tab's state (model, sliders, undo), pure Python;
 - :mod:`.scene` — drawing the model, forces, cones, gizmo and camera; :mod:`.geometry` — its geometry;
-- :mod:`.animation` — animation threads and the frame budgets shared by all tabs;
+- :mod:`.animation` — the frame clock (one thread draws every tab's animations) and the frame
+  budgets shared by all tabs;
 - :mod:`.panels` — one module per tab of the panel (Explore, Animate, Dynamics, Optimise, Build, Sweep);
 - :mod:`.sweep_table` — reading and colouring an uploaded sweep table;
 - :mod:`.inputs` — checked numbers from the panel; :mod:`.uploads` — the upload size guard.

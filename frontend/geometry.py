@@ -178,3 +178,120 @@ def link_frames(model: dict, dq: np.ndarray) -> dict[str, tuple[np.ndarray, np.n
         if not progressed:  # pragma: no cover - a validated model is a forest
             break
     return frames
+
+
+class LinkKinematics:
+    """:func:`link_frames` for one model, prepared once and batched over the joints (an animation's
+    frames call it thirty times a second).
+
+    A joint's child link is displaced by its parent's displacement composed with the joint's own
+    motion about (or along) its axis at rest: ``D_child = D_parent ∘ L_j(Δq_j)``, which equals
+    link_frames' rotation about the parent-displaced axis.  :meth:`frames` returns every row's
+    ``(R, p)`` stacked; :attr:`row` gives each link's row (row 0, the identity, for the fixed links,
+    the ground and any link no joint reaches)."""
+
+    def __init__(self, model: dict) -> None:
+        joints = model.get("joints", [])
+        moving = {j["child"] for j in joints}
+        row = {"ground": 0}
+        for link in model.get("links", []):
+            if link["name"] not in moving:
+                row.setdefault(link["name"], 0)
+        # The same sweep as link_frames (a link set twice keeps its last joint's entry): entries
+        # (joint, parent entry, depth), entry 0 the identity.
+        entries: list[tuple[int, int, int]] = [(-1, 0, 0)]
+        pending = list(range(len(joints)))
+        while pending:
+            progressed = False
+            for j in list(pending):
+                parent = joints[j]["parent"]
+                if parent not in row:
+                    continue
+                entries.append((j, row[parent], entries[row[parent]][2] + 1))
+                row[joints[j]["child"]] = len(entries) - 1
+                pending.remove(j)
+                progressed = True
+            if not progressed:
+                break
+        # Rows sorted by depth: each level is a slice and needs only rows of lower levels.
+        by_depth = sorted(range(len(entries)), key=lambda e: entries[e][2])
+        renumber = {e: r for r, e in enumerate(by_depth)}
+        self.row = {link: renumber[e] for link, e in row.items()}
+        self.size = len(entries)
+        order = [entries[e][0] for e in by_depth[1:]]
+        self._order = np.array(order, dtype=int)
+        axes = np.array([joints[j]["axis"] for j in order], float).reshape(-1, 3)
+        if len(axes):
+            axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+        self._origin = np.array([joints[j].get("origin", [0, 0, 0]) for j in order], float).reshape(-1, 3)
+        revolute = np.array([joints[j].get("type", "revolute") == "revolute" for j in order], bool)
+        x, y, z = axes.T if len(axes) else (np.zeros(0),) * 3
+        K = np.zeros((len(order), 3, 3))
+        K[:, 0, 1], K[:, 0, 2], K[:, 1, 0], K[:, 1, 2], K[:, 2, 0], K[:, 2, 1] = -z, y, z, -x, -y, x
+        self._K = K * revolute[:, None, None]
+        self._K2 = self._K @ self._K
+        self._slide = axes * (~revolute)[:, None]  # prismatic joints: displacement per unit Δq
+        self._levels: list[tuple[slice, Optional[np.ndarray]]] = []  # (rows, their parents' rows or None: row 0)
+        depth = [entries[e][2] for e in by_depth]
+        for d in range(1, max(depth) + 1):
+            rows = [r for r in range(self.size) if depth[r] == d]
+            parents = [renumber[entries[by_depth[r]][1]] for r in rows]
+            self._levels.append((slice(rows[0], rows[-1] + 1), np.array(parents) if any(parents) else None))
+
+    def frames(self, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(R, p)`` of every row after the joint motion ``dq``: shapes ``(size, 3, 3)`` and ``(size, 3)``."""
+        R = np.empty((self.size, 3, 3))
+        p = np.empty((self.size, 3))
+        R[0], p[0] = _EYE3, 0.0
+        if self.size == 1:
+            return R, p
+        th = np.asarray(dq, float)[self._order]
+        Rl = _EYE3 + np.sin(th)[:, None, None] * self._K + (1.0 - np.cos(th))[:, None, None] * self._K2
+        o = self._origin
+        pl = o - (Rl @ o[:, :, None])[:, :, 0] + th[:, None] * self._slide  # about the axis through o
+        for rows, par in self._levels:
+            local = slice(rows.start - 1, rows.stop - 1)
+            if par is None:  # children of the fixed links
+                R[rows], p[rows] = Rl[local], pl[local]
+            else:
+                Rp = R[par]
+                R[rows] = Rp @ Rl[local]
+                p[rows] = (Rp @ pl[local][:, :, None])[:, :, 0] + p[par]
+        return R, p
+
+
+_EYE3 = np.eye(3)
+
+
+def quaternions(R: np.ndarray) -> np.ndarray:
+    """Unit quaternions (w, x, y, z) of a stack of rotation matrices ``(n, 3, 3)``, as ``(n, 4)`` (the same
+    branches, and so the same signs, as the scene's per-matrix ``quat``)."""
+    R = np.asarray(R, float)
+    q = np.empty((len(R), 4))
+    tr = R[:, 0, 0] + R[:, 1, 1] + R[:, 2, 2]
+    if tr.min(initial=1.0) > 0:  # the usual case (rotations below 120°): one branch for all
+        s = 2.0 * np.sqrt(tr + 1.0)
+        q[:, 0] = 0.25 * s
+        q[:, 1] = (R[:, 2, 1] - R[:, 1, 2]) / s
+        q[:, 2] = (R[:, 0, 2] - R[:, 2, 0]) / s
+        q[:, 3] = (R[:, 1, 0] - R[:, 0, 1]) / s
+        return q
+    for n, m in enumerate(R):
+        q[n] = _quat(m)
+    return q
+
+
+def _quat(R: np.ndarray) -> tuple[float, float, float, float]:
+    """One matrix's quaternion, branch by branch as the scene's ``quat`` (which this module cannot import)."""
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    if tr > 0:
+        s = 2.0 * np.sqrt(tr + 1.0)
+        return 0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s
+    if R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
+        return (R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s
+    if R[1, 1] > R[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
+        return (R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s
+    s = 2.0 * np.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
+    return (R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s

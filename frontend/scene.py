@@ -2,8 +2,9 @@
 
 The scene is drawn in display units, :attr:`Scene.k` per model length unit, so that its bounding
 box is 2 units across (:attr:`Scene.extent`) whatever the model's length unit; glyphs scale with
-:attr:`Scene.scale`.  Arrows point at the contact they act on (forces on the object); their heads
-stop just outside the friction cone so that the direction reads.
+:attr:`Scene.scale`.  Arrows are forces on the object at their contact, drawn outside the object: a
+push ends at the contact, a pull starts there; either stops just outside the friction cone so that the
+direction reads, and every arrow is at least :data:`ARROW_STUB` long (longer means larger).
 
 The scene graph (stable names, so a redraw replaces nodes instead of stacking them):
 
@@ -11,9 +12,12 @@ The scene graph (stable names, so a redraw replaces nodes instead of stacking th
 * ``/world/links/<link>`` one frame per moving link, posed by the forward kinematics; the link's
   solid body, its joints (``…/joints/<joint>``) and their labels are children, so a pose is one
   transform per link;
-* ``/world/contacts/<contact>`` one frame per contact (sphere, friction cone, label as children),
-  posed with its link;
+* ``/world/contacts/<contact>`` one frame per contact (sphere, friction cone as children),
+  posed with its link; a contact's label is ``/world/links/<link>/contact_labels/<contact>`` (or
+  ``/world/fixed/<link>/contact_labels/<contact>``): every label's parent is the identity at rest;
 * ``/world/fixed/<link>`` boxes where each fixed link holds its contacts and joints;
+* ``<label node>/leader`` a line from an element to its label, when the label had to go far;
+* ``/world/lights/*`` the key, fill and back lights and the sky and ambient light;
 * ``/world/forces/*``, ``/world/torques/*`` arrows whose points are updated in place;
 * ``/world/ghost/<link>`` the set-point links (translucent), shown by :meth:`Scene.show_pose`.
 
@@ -25,6 +29,7 @@ from __future__ import annotations
 
 import colorsys
 import hashlib
+import math
 import threading
 import time
 import weakref
@@ -38,14 +43,15 @@ from viser import _messages
 
 from grasp_explorer.engine.contacts import contact_wrench, has_friction
 
-from .geometry import friction_cone, link_frames, quaternion_matrix, rotation_vector, shape_mesh
+from .geometry import (LinkKinematics, friction_cone, quaternion_matrix, quaternions, rotation_vector,
+                       shape_mesh)
 from .session import ContactRow, Session
 
 COLORS = {
     "t": (220, 40, 40), "t_p": (40, 90, 220), "E": (20, 160, 60), "P": (200, 120, 0),
     "torque": (150, 40, 190), "link": (70, 110, 200), "fixed": (120, 120, 120), "joint": (240, 140, 20),
     "object": (180, 200, 220), "A": (0, 190, 210), "inside": (40, 190, 70), "outside": (225, 50, 50), "normal": (90, 90, 90),
-    "edge": (40, 60, 90), "ghost": (150, 150, 160),
+    "edge": (40, 60, 90), "ghost": (150, 150, 160), "leader": (50, 50, 50),
 }
 #: Solid colours of the kinematic chains (one per chain from a fixed link), muted so forces stand out.
 CHAIN_COLORS = ((84, 110, 160), (60, 140, 130), (140, 100, 160), (160, 130, 70), (100, 140, 80), (160, 95, 95),
@@ -62,9 +68,26 @@ LABEL_SCALE = 2.0
 LABEL_PX = 12.0 * LABEL_SCALE
 #: The right-hand panel of viser's floating layout covers this much of a wide canvas (pixels).
 PANEL_PX = 360
+#: Labels keep this far (pixels) inside the visible canvas; one whose box ends farther than LEADER_PX
+#: from its element gets a leader line to it.
+LABEL_MARGIN_PX = 8.0
+LEADER_PX = 44.0
+#: The order labels are placed in (first placed, nearest their elements).
+LABEL_ORDER = {"contacts": 0, "fixed": 1, "joints": 2, "links": 3}
 DEFAULT_FOV = 75.0 * np.pi / 180.0
 #: The field of view the explorer gives the camera (narrow: little perspective distortion, face-on reads flat).
 FOV = 40.0 * np.pi / 180.0
+#: Every force arrow is at least this long (display units; the scene's diagonal is 2): its head and a
+#: short shaft, so that a small force still reads as an arrow.  Beyond it the length grows in proportion
+#: to the force (the largest force of a drawing gets the full length), so longer still means larger.
+ARROW_STUB = 0.15
+#: An arrow within this cosine of the direction of its contact's link is moved LINK_CLEAR beside the link.
+LINK_ALONG_COS = float(np.cos(np.radians(25.0)))
+LINK_CLEAR = 0.07
+#: The edge of a fixed link's block (display units).
+FIXED_BOX = 0.1
+#: Light intensities (three.js units) of :meth:`Scene._draw_lights`.
+LIGHTS = {"key": 1.9, "fill": 0.6, "back": 0.5, "sky": 0.5, "ambient": 0.2}
 
 Guard = Callable[[Callable[..., None]], Callable[..., None]]
 
@@ -109,6 +132,35 @@ def _perpendicular(v: np.ndarray) -> np.ndarray:
 
 #: Where viser's client puts its camera before the server moves it.
 VISER_DEFAULT_CAMERA = (3.0, 3.0, 3.0)
+
+
+#: Seconds after a drawing that made new labels at which their positions are sent again (_resend_labels).
+LABEL_RESEND_S = (0.5, 1.5)
+
+
+def _resend_labels(ref: "weakref.ReferenceType[Scene]", names: frozenset[str]) -> None:
+    """Send the positions of the labels ``names`` again, LABEL_RESEND_S after they were made.
+
+    Viser's client (1.1) now and then loses the position of a label it has just made (seen when a
+    preset comes back after others: the label shows at its parent's origin, several piled up there,
+    while the server's position is right); the same position sent again once the client has made the
+    label puts it back.  A daemon thread with a weak reference (a closed tab is freed at once); labels
+    removed meanwhile are skipped."""
+    start = time.monotonic()
+    for at in LABEL_RESEND_S:
+        time.sleep(max(0.0, start + at - time.monotonic()))
+        scene = ref()
+        if scene is None:
+            return
+        try:
+            for spot in list(scene.labels):
+                impl = spot.handle._impl if spot.handle is not None else None
+                if impl is not None and impl.name in names and not impl.removed:
+                    impl.api._queue_scene_message(
+                        _messages.SetPositionMessage(impl.name, tuple(float(v) for v in impl.position)))
+        except Exception:  # noqa: BLE001 - the client has gone: nothing to repair
+            return
+        del scene
 
 
 def _camera_watchdog(ref: "weakref.ReferenceType[Scene]", timeout: float = 15.0) -> None:
@@ -220,20 +272,161 @@ def _build_capsules(segments: list[tuple[np.ndarray, np.ndarray]], radius: float
     return trimesh.util.concatenate(parts)
 
 
-def _set_pose(handle: Any, position: np.ndarray, wxyz: tuple[float, float, float, float]) -> None:
-    """Move a node, sending only what changed (cheaper than viser's setters' tolerance checks)."""
-    position = tuple(float(v) for v in position)
+def _set_pose(handle: Any, position: Any, wxyz: Any) -> None:
+    """Move a node, sending only what changed (cheaper than viser's setters' tolerance checks):
+    ``position`` (3) and ``wxyz`` (4) are numpy vectors or sequences of floats."""
     impl = handle._impl
     if impl.removed:
         return
+    position = tuple(position.tolist() if isinstance(position, np.ndarray) else map(float, position))
+    wxyz = tuple(wxyz.tolist() if isinstance(wxyz, np.ndarray) else map(float, wxyz))
     cur_p, cur_q = impl.position, impl.wxyz
     queue = impl.api._queue_scene_message
-    if (position[0] != cur_p[0]) or (position[1] != cur_p[1]) or (position[2] != cur_p[2]):
+    if position != tuple(cur_p.tolist()):
         cur_p[:] = position
         queue(_messages.SetPositionMessage(impl.name, position))
-    if (wxyz[0] != cur_q[0]) or (wxyz[1] != cur_q[1]) or (wxyz[2] != cur_q[2]) or (wxyz[3] != cur_q[3]):
+    if wxyz != tuple(cur_q.tolist()):
         cur_q[:] = wxyz
         queue(_messages.SetOrientationMessage(impl.name, wxyz))
+
+
+def _place_labels(anchors: np.ndarray, halves: np.ndarray, radii: np.ndarray, shown: np.ndarray,
+                  priority: list[int], obstacles: list[tuple[np.ndarray, float, float]], centre: np.ndarray,
+                  bounds: np.ndarray, leader: float = LEADER_PX) -> np.ndarray:
+    """Screen centres of label boxes (half sizes ``halves``) beside their elements (``anchors``, glyphs of
+    ``radii`` px), inside ``bounds`` ([[x_lo, y_lo], [x_hi, y_hi]]), no two shown ones overlapping.
+
+    Greedy, then a pass that re-places each shown label among the others: each label takes the candidate
+    (rings of 16 directions around its element, nearest first) of least cost, where a box overlapping a
+    placed one is all but forbidden and covering an obstacle (an element, a link, a cone, an arrow),
+    being far from the element and facing the picture's centre cost.  Shown labels are placed first
+    (by ``priority``, then the most crowded first); hidden ones after, clear of the shown ones.  What
+    still overlaps is pushed apart, inside the bounds."""
+    n = len(anchors)
+    out = anchors.copy()
+    if n == 0:
+        return out
+    ang = np.linspace(0.0, 2 * np.pi, 16, endpoint=False)
+    dirs = np.stack([np.cos(ang), np.sin(ang)], 1)
+    rings = np.array([6.0, 18.0, 34.0, 54.0, 80.0, 112.0, 150.0, 200.0])
+    obs_p = np.array([o[0] for o in obstacles]).reshape(-1, 2)
+    obs_r = np.array([o[1] for o in obstacles])
+    obs_w = np.array([o[2] for o in obstacles])
+    own = np.zeros((n, len(obstacles)), bool)
+    for a in range(n):  # an element's own glyph is obstacle ``a`` (the first n obstacles are the glyphs)
+        if a < len(obstacles):
+            own[a, a] = True
+    crowd = np.array([int(np.sum(np.linalg.norm(anchors - anchors[a], axis=1) < 200.0)) for a in range(n)])
+    order = sorted(range(n), key=lambda a: (not shown[a], priority[a], -crowd[a], a))
+    lo, hi = bounds
+
+    def candidates(a: int) -> np.ndarray:
+        support = np.abs(dirs) @ halves[a]
+        ring = rings if shown[a] else rings[:4]  # a hidden label: near its element, clear of the shown ones
+        c = anchors[a] + (dirs[None] * (ring[:, None, None] + radii[a] + support[None, :, None])).reshape(-1, 2)
+        return np.clip(c, lo + halves[a], hi - halves[a])
+
+    def best(a: int, c: np.ndarray, placed: list[int]) -> np.ndarray:
+        """The candidate of least cost: the cheap terms (overlaps, distance, side) for all, then the
+        obstacles' (never negative) in chunks, cheapest first, until no chunk can do better."""
+        h = halves[a]
+        total = np.zeros(len(c))
+        if placed:
+            pc, ph = out[placed], halves[placed]
+            over = (h[None, None] + ph[None] + 4.0) - np.abs(c[:, None] - pc[None])  # (M, P, 2)
+            hit = (over[..., 0] > 0) & (over[..., 1] > 0)
+            total += (1e3 + np.where(hit, over[..., 0] * over[..., 1], 0.0).sum(1) * 0.1) * hit.any(1)
+        gap = np.linalg.norm(np.maximum(np.abs(c - anchors[a]) - h, 0.0), axis=1)
+        total += 0.05 * gap + 2.0 * (gap > leader)
+        away = anchors[a] - centre
+        if np.linalg.norm(away) > 1e-6:
+            total += 0.6 * (1.0 - (c - anchors[a]) @ _unit_2(away) / np.maximum(np.linalg.norm(c - anchors[a], axis=1), 1e-9))
+        # Only the obstacles within reach of some candidate's box.
+        near = np.all((obs_p >= c.min(0) - h - obs_r[:, None]) & (obs_p <= c.max(0) + h + obs_r[:, None]), axis=1)
+        op, orad = obs_p[near], obs_r[near]
+        w = np.where(own[a], 2.0 * obs_w, obs_w)[near]
+        rank = np.argsort(total, kind="stable")
+        if not shown[a]:  # a hidden label: near its element, clear of the other labels (obstacles not weighed)
+            return c[rank[0]]
+        found, found_cost = rank[0], np.inf
+        for start in range(0, len(rank), 16):
+            chunk = rank[start:start + 16]
+            if total[chunk[0]] >= found_cost:
+                break
+            extra = np.zeros(len(chunk))
+            if len(op):
+                reach = np.abs(c[chunk, None] - op[None]) - h  # (m, K, 2)
+                inside = (reach[..., 0] < orad) & (reach[..., 1] < orad)
+                extra = inside @ w
+            j = int(np.argmin(total[chunk] + extra))
+            if total[chunk[j]] + extra[j] < found_cost:
+                found, found_cost = chunk[j], total[chunk[j]] + extra[j]
+        return c[found]
+
+    placed: list[int] = []
+    for sweep in range(2):
+        for a in order:
+            if sweep == 0:
+                others = [b for b in placed if shown[b] or not shown[a]]
+            else:
+                others = [b for b in order if b != a and (shown[b] or not shown[a])]
+            if sweep and not shown[a]:
+                continue
+            out[a] = best(a, candidates(a), others)
+            if sweep == 0:
+                placed.append(a)
+    vis = [a for a in order if shown[a]]
+    for _ in range(200):  # what still overlaps: pushed apart, kept inside the bounds
+        moved = False
+        for i, a in enumerate(vis):
+            for b in vis[i + 1:]:
+                d = out[b] - out[a]
+                over = halves[a] + halves[b] + 4.0 - np.abs(d)
+                if over[0] > 0 and over[1] > 0:
+                    axis = 1 if over[1] < over[0] else 0
+                    sign = 1.0 if d[axis] > 1e-6 else -1.0 if d[axis] < -1e-6 else (1.0 if (a + b) % 2 else -1.0)
+                    step = np.zeros(2)
+                    step[axis] = 0.5 * over[axis] + 0.5
+                    out[a] -= sign * step
+                    out[b] += sign * step
+                    moved = True
+        for a in vis:
+            out[a] = np.clip(out[a], lo + halves[a], hi - halves[a])
+        if not moved:
+            break
+    return out
+
+
+def _unit_2(v: np.ndarray) -> np.ndarray:
+    return v / max(float(np.linalg.norm(v)), 1e-12)
+
+
+def _rotation_quat(x: float, y: float, z: float) -> tuple[float, float, float, float]:
+    """``quat(rotation_vector((x, y, z)))`` in plain floats: (cos θ/2, sin θ/2 · axis) for a rotation by θ
+    below a right angle (an object's small motion), the matrix's quaternion beyond."""
+    angle = math.sqrt(x * x + y * y + z * z)
+    if angle < 1e-15:
+        return 1.0, 0.0, 0.0, 0.0
+    if angle > 0.5 * math.pi:
+        return quat(rotation_vector(np.array([x, y, z])))
+    s = math.sin(0.5 * angle) / angle
+    return math.cos(0.5 * angle), s * x, s * y, s * z
+
+
+class _PosePlan:
+    """Per drawing, what a pose needs: the model's batched kinematics, each moving link's handle and
+    row, and each contact's row, position and normal at rest (model units)."""
+
+    def __init__(self, model: dict, system: Any, handles: "dict[str, Any]") -> None:
+        self.model, self.system, self.handles = model, system, handles
+        self.kinematics = LinkKinematics(model)
+        row = self.kinematics.row
+        self.links = [(h, row.get(link, 0)) for link, h in handles.items()]
+        self.link_rows = np.array([r for _, r in self.links], dtype=int)
+        geo = system.geometry
+        self.contact_rows = np.array([row.get(link, 0) for link in geo.contact_links], dtype=int)
+        self.contact_positions = np.asarray(geo.contact_positions, float).reshape(-1, 3)
+        self.contact_normals = np.asarray(geo.contact_normals, float).reshape(-1, 3)
 
 
 class ContactView:
@@ -313,6 +506,8 @@ class Scene:
         self._arrow_nodes: dict[str, Any] = {}
         self._force_labels: dict[str, Any] = {}
         self._ready = False
+        self._lit = False  # the client's default lights and environment map switched off
+        self._label_memo: Optional[tuple] = None  # the last layout (see _layout_labels)
         if getattr(client.camera, "on_update", None) is not None:  # a real client (tests use fakes too)
             threading.Thread(target=_camera_watchdog, args=(weakref.ref(self),), daemon=True,
                              name=f"camera-{getattr(client, 'client_id', '?')}").start()
@@ -380,14 +575,15 @@ class Scene:
         self._static_structure()
         if camera:  # a new model: joint labels by default only where they do not crowd the picture
             self.label_on["joints"] = len(self._joints) <= 8
-        scene = self.client.scene
-        scene.configure_default_lights(enabled=True, cast_shadow=False)
         lo = pts.min(0) * k
         self._add("grid", "/world/grid", width=6.0, height=6.0, cell_size=0.25, section_size=1.0,
                   cell_color=(215, 215, 215), section_color=(170, 170, 170), fade_distance=12.0,
                   position=(float(self._center[0]), float(self._center[1]), float(lo[2] - 0.15)))
-        obj = self._add("mesh_simple", "/world/object", (k * self.mesh.vertices).astype(np.float32),
-                        self.mesh.faces.astype(np.uint32), color=COLORS["object"], opacity=0.5, side="double",
+        # Drawn with its vertices split along the sharp edges, so that each flat face is shaded as one
+        # (a curved surface stays smooth); self.mesh stays the model's mesh (picking, fitting).
+        shown = self._shaded(self.mesh)
+        obj = self._add("mesh_simple", "/world/object", (k * shown.vertices).astype(np.float32),
+                        shown.faces.astype(np.uint32), color=COLORS["object"], opacity=0.5, side="double",
                         position=(0.0, 0.0, 0.0), wxyz=(1.0, 0.0, 0.0, 0.0))
         if "/world/object" in self.fresh:  # a kept node keeps its callback
             obj.on_click(self.guarded(self.on_object_click))
@@ -400,6 +596,11 @@ class Scene:
         self._draw_fixed()
         self._draw_contacts()
         self._layout_labels(camera)
+        made = frozenset(spot.handle._impl.name for spot in self.labels if spot.handle._impl.name in self.fresh)
+        if made and getattr(self.client.camera, "on_update", None) is not None:  # a real client (see _resend_labels)
+            threading.Thread(target=_resend_labels, args=(weakref.ref(self), made), daemon=True,
+                             name=f"labels-{getattr(self.client, 'client_id', '?')}").start()
+        self._draw_lights()
         for family in ("t_p", "t", "E", "P", "torque_t_p", "torque_t", "torque_E", "torque_P", "A"):
             self._arrow_nodes[family] = None
         for name, handle in old.items():  # what the new model lacks
@@ -429,6 +630,38 @@ class Scene:
                 continue
             if name.startswith(tuple(r + "/" for r in self.ROOTS)):
                 handle.remove()
+
+    @staticmethod
+    def _shaded(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
+        """``mesh`` with its vertices split where faces meet at more than 25° (cached)."""
+        key = ("shaded", len(mesh.vertices), hashlib.blake2b(np.ascontiguousarray(mesh.vertices).tobytes()
+                                                              + np.ascontiguousarray(mesh.faces).tobytes()).digest())
+        try:
+            return _cached_mesh(key, lambda: trimesh.graph.smooth_shade(mesh, angle=np.radians(25), facet_minarea=None))
+        except Exception:  # noqa: BLE001 - an odd mesh: drawn as it is
+            return mesh
+
+    def _draw_lights(self) -> None:
+        """Lights set from the fitted view, so that the object's faces and edges read: a key light from
+        the upper left in front, a weaker fill from the lower right, a back light that rims the edges,
+        and a soft sky/ground ambient (viser's default lights and environment map are switched off)."""
+        if not self._lit:
+            scene = self.client.scene
+            scene.configure_default_lights(enabled=False, cast_shadow=False)
+            scene.configure_environment_map(hdri=None)
+            self._lit = True
+        view = self.fitted
+        d = _unit(np.subtract(view.position, view.target))
+        up = _unit(np.asarray(view.up, float) - (np.asarray(view.up, float) @ d) * d)
+        right = np.cross(-d, up)
+        for name, towards, intensity in (("key", 0.8 * d + 1.0 * up - 0.9 * right, LIGHTS["key"]),
+                                         ("fill", 0.8 * d - 0.4 * up + 1.0 * right, LIGHTS["fill"]),
+                                         ("back", -d + 0.8 * up + 0.3 * right, LIGHTS["back"])):
+            self._add("light_directional", f"/world/lights/{name}", intensity=intensity,
+                      position=tuple(float(v) for v in 10.0 * _unit(towards)))
+        self._add("light_hemisphere", "/world/lights/sky", sky_color=(255, 255, 255), ground_color=(150, 140, 130),
+                  intensity=LIGHTS["sky"], position=(0.0, 0.0, 10.0))
+        self._add("light_ambient", "/world/lights/ambient", intensity=LIGHTS["ambient"])
 
     @staticmethod
     def _feature_edges(mesh: trimesh.Trimesh) -> np.ndarray:
@@ -478,14 +711,22 @@ class Scene:
         geo = s.system.geometry
         self.link_handles = {}
         self._link_bodies: dict[str, trimesh.Trimesh] = {}
+        #: Per contact: the unit directions (rest, display units) from it along the link bodies that end there.
+        self._link_dirs: list[np.ndarray] = [np.zeros((0, 3)) for _ in self._contacts]
+        self._link_segments: list[tuple[np.ndarray, np.ndarray]] = []  # every capsule's axis (rest, display units)
         radius = 0.022
         for j, joint in enumerate(self._joints):
             link = joint["child"]
             o = k * geo.joint_origins[j]
             segs = [(o, k * geo.contact_positions[i]) for i, ln in enumerate(geo.contact_links) if ln == link]
+            for i, ln in enumerate(geo.contact_links):
+                d = o - k * geo.contact_positions[i]
+                if ln == link and np.linalg.norm(d) > 1e-9:
+                    self._link_dirs[i] = np.vstack([self._link_dirs[i], _unit(d)[None]])
             segs += [(o, k * geo.joint_origins[jj]) for jj, other in enumerate(self._joints) if other["parent"] == link]
             if not segs:
                 segs = [(o, o)]
+            self._link_segments += segs
             if link not in self.link_handles:
                 self.link_handles[link] = self._add("frame", f"/world/links/{link}", show_axes=False,
                                                     position=(0.0, 0.0, 0.0), wxyz=(1.0, 0.0, 0.0, 0.0))
@@ -511,16 +752,18 @@ class Scene:
         no two boxes in one place; one label per fixed link."""
         s, k = self.session, self.k
         geo = s.system.geometry
-        size = 0.1
-        boxes: list[tuple[str, np.ndarray]] = []
+        size = FIXED_BOX
+        boxes: list[tuple[str, np.ndarray, Optional[int]]] = []  # (link, centre, the contact it holds)
         for i, link in enumerate(geo.contact_links):
             if link in geo.fixed_links:
-                boxes.append((link, k * geo.contact_positions[i] - (0.5 * size + 0.04) * geo.contact_normals[i]))
+                boxes.append((link, k * geo.contact_positions[i] - (0.5 * size + 0.04) * geo.contact_normals[i], i))
         for j, joint in enumerate(self._joints):
             if joint["parent"] in geo.fixed_links:
-                boxes.append((joint["parent"], k * geo.joint_origins[j]))
+                boxes.append((joint["parent"], k * geo.joint_origins[j], None))
         placed: list[tuple[str, np.ndarray]] = []
-        for link, c in boxes:
+        #: Per contact: where its block's centre is from it (display units), or None (a moving link's contact).
+        self._contact_box: list[Optional[np.ndarray]] = [None] * len(self._contacts)
+        for link, c, owner in boxes:
             if any(lk == link and np.linalg.norm(c - p) < 1e-9 for lk, p in placed):
                 continue  # two joints of one link at one place: one mount
             for _ in range(6):  # another link's box here: step away from the scene centre
@@ -532,6 +775,8 @@ class Scene:
                     away = _perpendicular(self._thin)
                 c = c + 1.3 * size * away
             placed.append((link, c))
+            if owner is not None:
+                self._contact_box[owner] = c - k * geo.contact_positions[owner]
         self.fixed_boxes = placed
         count: dict[str, int] = {}
         for link, c in placed:
@@ -575,10 +820,18 @@ class Scene:
         geo = s.system.geometry
         self.fitted = self.fit_view(self._default_direction())
         self.model_view = self._model_view()
+        self._view_dir = _unit(np.subtract(self.fitted.position, self.fitted.target))  # towards the camera
         items: list[tuple[str, str, str, str, np.ndarray, np.ndarray, str]] = []  # group, element, name, text, anchor, origin, frame
         for i, c in enumerate(self._contacts):
             p = k * geo.contact_positions[i]
-            items.append(("contacts", c["name"], f"{self._contact_node(i)}/label", c["name"], p, p, ""))
+            # Not a child of the contact's frame (which sits at the contact): viser's client was seen to
+            # draw such labels at the wrong place after a preset change (the parent's transform applied
+            # late or not at all).  Every label's parent is the identity at rest (a link's frame, or no
+            # frame at all), so a label still moves with its link; see also _resend_labels.
+            link = geo.contact_links[i]
+            node = (f"/world/links/{link}/contact_labels/{c['name']}" if link in self.link_handles
+                    else f"/world/fixed/{link}/contact_labels/{c['name']}")
+            items.append(("contacts", c["name"], node, c["name"], p, np.zeros(3), ""))
         for j, joint in enumerate(self._joints):
             parent = joint["parent"]
             base = f"/world/links/{parent}/joints" if parent in self.link_handles else "/world/joints"
@@ -607,46 +860,98 @@ class Scene:
             z = max(float(rel @ f), 1e-6)
             return np.array([rel @ right, rel @ up]) * focal / z, z
 
-        screens, depths, sizes = [], [], []
+        full_w = self._cam("image_width", 1920.0)
+        # The visible canvas, in screen coordinates from the principal point (the panel covers the right).
+        bounds = np.array([[-0.5 * full_w + LABEL_MARGIN_PX, -0.5 * H + LABEL_MARGIN_PX],
+                           [-0.5 * full_w + W - LABEL_MARGIN_PX, 0.5 * H - LABEL_MARGIN_PX]])
+        anchors, depths, halves, radii = [], [], [], []
         for group, element, name, text, anchor, origin, _ in items:
             sp, z = project(anchor)
-            out = sp - project(self._center)[0]
-            if np.linalg.norm(out) < 1e-6:
-                out = np.array([1.0, 1.0])
-            w = (0.62 * len(text) + 1.4) * LABEL_PX
-            hgt = 1.7 * LABEL_PX
-            # Start beside the element, on the side away from the centre of the picture.
-            start = sp + _unit(out) * (0.5 * w + 18.0) * np.array([1.0, 0.45])
-            screens.append(start)
+            anchors.append(sp)
             depths.append(z)
-            sizes.append(np.array([w, hgt]))
-        screens = np.array(screens) if screens else np.zeros((0, 2))
-        sizes_a = np.array(sizes) if sizes else np.zeros((0, 2))
-        shown = [self.label_on[it[0]] for it in items]
-        for _ in range(200):  # push overlapping boxes of shown labels apart (a few px of margin)
-            moved = False
-            for a in range(len(screens)):
-                for b in range(a + 1, len(screens)):
-                    if not (shown[a] and shown[b]):
-                        continue
-                    d = screens[b] - screens[a]
-                    need = 0.5 * (sizes_a[a] + sizes_a[b]) + 4.0
-                    over = need - np.abs(d)
-                    if over[0] > 0 and over[1] > 0:
-                        axis = 1 if over[1] < over[0] else 0
-                        sign = 1.0 if d[axis] >= 0 else -1.0
-                        if abs(d[axis]) < 1e-6:
-                            sign = 1.0 if (a + b) % 2 else -1.0
-                        step = np.zeros(2)
-                        step[axis] = 0.5 * over[axis] + 0.5
-                        screens[a] -= sign * step
-                        screens[b] += sign * step
-                        moved = True
-            if not moved:
-                break
-        for (group, element, name, text, anchor, origin, _), sp, z in zip(items, screens, depths):
+            halves.append(0.5 * np.array([(0.56 * len(text) + 1.0) * LABEL_PX, 1.45 * LABEL_PX]))
+            glyph = {"contacts": self._sphere_r, "joints": 0.05, "fixed": 0.6 * FIXED_BOX, "links": 0.03}[group]
+            radii.append(glyph * focal / z)
+        anchors_a = np.array(anchors).reshape(-1, 2)
+        halves_a = np.array(halves).reshape(-1, 2)
+        shown = np.array([self.label_on[it[0]] for it in items], bool)
+        keys = tuple((it[2], it[3]) for it in items) + (tuple(shown), tuple(bounds.ravel()))
+        memo = self._label_memo
+        screens = None
+        if memo is not None and memo[0] == keys and np.abs(memo[1] - anchors_a).max(initial=0.0) < 3.0:
+            # A small edit (the elements moved by a few pixels at most): the labels keep their places
+            # beside their elements, if they still neither overlap nor leave the canvas.
+            screens = np.clip(anchors_a + memo[2], bounds[0] + halves_a, bounds[1] - halves_a)
+            vis = np.flatnonzero(shown)
+            d = np.abs(screens[vis, None] - screens[None, vis])
+            need = halves_a[vis, None] + halves_a[None, vis] + 4.0
+            clash = np.all(d < need, axis=2)
+            np.fill_diagonal(clash, False)
+            if clash.any():
+                screens = None
+        if screens is None:
+            screens = _place_labels(anchors_a, halves_a, np.array(radii), shown, [LABEL_ORDER[it[0]] for it in items],
+                                    self._label_obstacles(project, focal, anchors_a, np.array(radii)),
+                                    project(self._center)[0], bounds)
+        self._label_memo = (keys, anchors_a, screens - anchors_a)
+        for idx, ((group, element, name, text, anchor, origin, _), sp, z) in enumerate(zip(items, screens, depths)):
+            a, half = anchors[idx], halves[idx]
             x = pos + f * z + (right * sp[0] + up * sp[1]) * z / focal
             self._label(group, element, name, text, anchor, x, origin)
+            gap = float(np.linalg.norm(np.maximum(np.abs(a - sp) - half, 0.0)))
+            if gap > LEADER_PX:  # far from its element: a leader line from the element to the label's box
+                d = a - sp
+                edge = sp + d * min(half[0] / max(abs(d[0]), 1e-9), half[1] / max(abs(d[1]), 1e-9))
+                near = a - _unit_2(d) * 0.5 * radii[idx]
+                pts = [pos + f * z + (right * q[0] + up * q[1]) * z / focal - x for q in (near, edge)]
+                self._add("line_segments", f"{name}/leader", np.array([pts], np.float32), COLORS["leader"],
+                          thickness=2.0, thickness_units="screen")
+
+    def _label_obstacles(self, project: Callable[[np.ndarray], tuple[np.ndarray, float]], focal: float,
+                         anchors: np.ndarray, radii: np.ndarray) -> list[tuple[np.ndarray, float, float]]:
+        """What a label should not cover, as (screen point, radius px, weight): the elements' glyphs
+        (first, in the labels' order), the links, the friction cones and the arrows of the current t."""
+        s, k = self.session, self.k
+        geo = s.system.geometry
+        obstacles: list[tuple[np.ndarray, float, float]] = [(sp, float(r), 6.0) for sp, r in zip(anchors, radii)]
+        pts, rad, wts = [], [], []  # 3-D samples: point, radius (display units), weight
+        for a, b in self._link_segments:
+            for u in np.linspace(0.0, 1.0, max(2, int(np.linalg.norm(b - a) / 0.06))):
+                pts.append(a + u * (b - a))
+                rad.append(0.022)
+                wts.append(1.0)
+        normals = np.asarray(geo.contact_normals, float)
+        self._normals = normals.copy()  # the rest pose (_pose sets them again)
+        t_now = s.response().t
+        tp = -s.decomposition.GKR @ (s.system.wrench if s.wrench is None else s.wrench)
+        peak = max(float(np.abs(t_now).max(initial=0.0)), float(np.abs(tp).max(initial=0.0)), 1e-12)
+        F = np.einsum("nij,j->ni", self._F, t_now)
+        for i in range(len(self._contacts)):
+            p = k * geo.contact_positions[i]
+            mu = self._friction[i]
+            if mu is not None:
+                for hgt in (0.08, self._cone_h):
+                    pts.append(p - hgt * normals[i])
+                    rad.append(0.5 * mu * hgt)
+                    wts.append(0.5)
+            fl = float(np.linalg.norm(F[i]))
+            if fl > 1e-9 * peak:
+                tail, tip, _ = self._arrow(i, p, F[i] / fl, ARROW_STUB + max(0.5 - ARROW_STUB, 0.25) * fl / peak, False)
+                for u in np.linspace(0.0, 1.0, 6):
+                    pts.append(tail + u * (tip - tail))
+                    rad.append(0.03)
+                    wts.append(2.0)
+        if pts:
+            view = self.fitted
+            eye = np.asarray(view.position, float)
+            f = _unit(np.asarray(view.target, float) - eye)
+            right = _unit(np.cross(f, view.up))
+            up = np.cross(right, f)
+            rel = np.asarray(pts) - eye
+            z = np.maximum(rel @ f, 1e-6)
+            q = np.stack([rel @ right, rel @ up], 1) * (focal / z)[:, None]
+            obstacles += list(zip(q, np.asarray(rad) * focal / z, wts))
+        return obstacles
 
     def set_labels(self, group: str, on: bool) -> None:
         """Show or hide a group of labels (``LABEL_GROUPS``)."""
@@ -770,21 +1075,36 @@ class Scene:
 
     def _pose(self, dq: np.ndarray, du: np.ndarray, frames_out: Optional[dict] = None) -> None:
         s, k = self.session, self.k
-        geo = s.system.geometry
-        frames = link_frames(s.model, dq) if self._joints else {}
-        eye, zero = np.eye(3), np.zeros(3)
-        for link, h in self.link_handles.items():
-            R, p = frames.get(link, (eye, zero))
-            _set_pose(h, k * p, quat(R))
-        where = np.empty((len(self._contacts), 3))
-        normals = np.empty((len(self._contacts), 3))
-        for i in range(len(self._contacts)):
-            R, p = frames.get(geo.contact_links[i], (eye, zero))
-            where[i] = k * (R @ geo.contact_positions[i] + p)
-            normals[i] = R @ geo.contact_normals[i]
-        self._where, self._normals = where, normals
-        du = s.spatial(du)
-        _set_pose(self.obj_handle, k * du[:3], quat(rotation_vector(du[3:6])))
+        plan = self._pose_plan()
+        R, p = plan.kinematics.frames(dq)
+        self._move_links(plan.links, R, p, plan.link_rows)
+        rows = plan.contact_rows
+        Rc = R[rows]
+        self._where = k * ((Rc @ plan.contact_positions[:, :, None])[:, :, 0] + p[rows])
+        self._normals = (Rc @ plan.contact_normals[:, :, None])[:, :, 0]
+        du = s.spatial(du).tolist()
+        _set_pose(self.obj_handle, (k * du[0], k * du[1], k * du[2]), _rotation_quat(du[3], du[4], du[5]))
+
+    def _move_links(self, links: "list[tuple[Any, int]]", R: np.ndarray, p: np.ndarray,
+                    rows: Optional[np.ndarray] = None) -> None:
+        """Pose each ``(handle, row)`` of ``links`` at row ``row`` of the kinematics' ``(R, p)`` (``rows``:
+        those rows, as an array)."""
+        if not links:
+            return
+        rows = np.array([r for _, r in links], dtype=int) if rows is None else rows
+        positions = (self.k * p[rows]).tolist()
+        wxyzs = quaternions(R[rows]).tolist()
+        for (h, _), x, w in zip(links, positions, wxyzs):
+            _set_pose(h, x, w)
+
+    def _pose_plan(self) -> "_PosePlan":
+        """What posing the current drawing needs, prepared once per drawing (per model and set of nodes)."""
+        s = self.session
+        plan = getattr(self, "_plan", None)
+        if (plan is None or plan.model is not s.model or plan.system is not s.system
+                or plan.handles is not self.link_handles):
+            plan = self._plan = _PosePlan(s.model, s.system, self.link_handles)
+        return plan
 
     # ------------------------------------------------------------ animation
     def show_pose(self, dq: np.ndarray, du: np.ndarray, t: np.ndarray, arrows: Arrows,
@@ -804,9 +1124,9 @@ class Scene:
         return self.draw_forces(np.asarray(t, float), arrows, peak=peak)
 
     def _show_ghost(self, dq: np.ndarray) -> None:
-        s, k = self.session, self.k
-        frames = link_frames(s.model, dq) if self._joints else {}
-        for link in self.link_handles:
+        plan = self._pose_plan()
+        ghosts = []
+        for link, (_, row) in zip(self.link_handles, plan.links):
             h = self.ghost_handles.get(link)
             if h is None or h._impl.removed:
                 h = self._add("frame", f"/world/ghost/{link}", show_axes=False)
@@ -814,14 +1134,17 @@ class Scene:
                 self._add("mesh_simple", f"/world/ghost/{link}/body", body.vertices.astype(np.float32),
                           body.faces.astype(np.uint32), color=COLORS["ghost"], opacity=0.3)
                 self.ghost_handles[link] = h
-            R, p = frames.get(link, (np.eye(3), np.zeros(3)))
-            _set_pose(h, k * p, quat(R))
+            ghosts.append((h, row))
+        R, p = plan.kinematics.frames(dq)
+        self._move_links(ghosts, R, p)
+        for h, _ in ghosts:
             h.visible = True
 
     def clear_ghost(self) -> None:
         """Hide the set-point ghost of :meth:`show_pose`."""
         for h in self.ghost_handles.values():
-            if not h._impl.removed:
+            impl = h._impl
+            if impl.visible and not impl.removed:
                 h.visible = False
 
     # ---------------------------------------------------------------- forces
@@ -835,63 +1158,62 @@ class Scene:
         t = np.asarray(t, float)
         if not self._ready:
             self.draw_static(camera=False)
-        at = self._where.copy()
+        at = self._where  # read only (a copy when ``where`` overrides it)
         if where is not None:
+            at = at.copy()
             for i, c in enumerate(self._contacts):
                 if c["name"] in where:
                     at[i] = where[c["name"]]
         tp = -dec.GKR @ (s.system.wrench if s.wrench is None else s.wrench)
-        E, P = np.asarray(dec.E), np.asarray(dec.P)
         if peak is None:
             peak = max(float(np.abs(t).max(initial=0.0)), float(np.abs(tp).max(initial=0.0)), 1e-12)
         L = 0.5 * arrows.gain  # display length of the largest force
-        unit = L / peak
-        nrm = self._normals
-        thin = self._thin
-        fam: dict[str, list[tuple[np.ndarray, float, tuple[int, int, int], str]]] = {"t": [(t, unit, COLORS["t"], "t")],
-                                                                                      "t_p": [(tp, unit, COLORS["t_p"], "t_p")]}
-        for key, M in (("E", E), ("P", P)):
-            fam[key] = []
-            for j in range(M.shape[1]):
-                if arrows.basis in ("all", f"{key}{j + 1}"):
-                    vec = M[:, j]
-                    fmax = float(np.linalg.norm(np.einsum("nij,j->ni", self._F, vec), axis=1).max(initial=0.0))
-                    fam[key].append((vec, 0.45 * arrows.gain / max(fmax, 1e-12), basis_color(key, j, M.shape[1]),
-                                     f"{key}{j + 1}"))
+        unit = max(L - ARROW_STUB, 0.5 * L) / peak  # display length per force unit beyond the stub
+        fam = {"t": [(t, unit, COLORS["t"], "t")], "t_p": [(tp, unit, COLORS["t_p"], "t_p")]}
         shafts = {"t": 0.016, "t_p": 0.012, "E": 0.013, "P": 0.013}
         labels_wanted: dict[str, tuple[str, np.ndarray]] = {}
+        force_unit = s.system.units["force"]
+        magnitudes = self.label_on["magnitudes"]  # their texts are only needed when shown
+        mags = magnitudes or any(key.startswith("mag/") for key in self._force_labels)  # labels to keep up
+        k, r = self.k, self._sphere_r
+        moments = getattr(self, "_moments", None)
+        if moments is None or moments[0] is not self._M:  # no contact transmits a moment: no torque arrows
+            moments = self._moments = (self._M, bool(np.any(self._M)))
         for key, _label in FAMILIES:
-            force_pts, force_cols, torque_pts = [], [], []
+            force_pts, force_cols, torque_pts = [], [], []  # arrays of arrows (n, 2, 3), one per basis vector
             if key in arrows.shown:
-                for vec, gain, color, tag in fam[key]:
-                    F = np.einsum("nij,j->ni", self._F, vec)
-                    Mo = np.einsum("nij,j->ni", self._M, vec)
+                for vec, gain, color, tag in (fam[key] if key in fam else self._basis_arrows(key, arrows)):
+                    F = self._F @ vec  # (contacts, 3): the force at each
+                    fls = np.sqrt(np.einsum("ij,ij->i", F, F))
                     scale_ref = float(np.abs(vec).max(initial=0.0)) or 1.0
                     best, best_len = None, 0.0
-                    for i in range(len(self._contacts)):
-                        f = F[i]
-                        fl = float(np.linalg.norm(f))
-                        p = at[i]
-                        if fl > 1e-9 * scale_ref:
-                            fh = f / fl
-                            stand = self._standoff(i, fh, nrm[i])
-                            tip = p - stand * fh
-                            if key == "t_p":  # beside t: the two tell apart when they coincide
-                                tip = tip + 2.4 * shafts["t"] * _unit(np.cross(fh, thin) if np.linalg.norm(np.cross(fh, thin)) > 1e-6 else _perpendicular(fh))
-                            tail = tip - gain * f
-                            force_pts.append([tail, tip])
-                            force_cols.append(color)
-                            if gain * fl > best_len:
-                                best, best_len = tail, gain * fl
-                            if key == "t":
-                                labels_wanted[f"mag/{self._contacts[i]['name']}"] = (f"{fl:.3g} {s.system.units['force']}", tail)
-                        m = Mo[i]
-                        ml = float(np.linalg.norm(m))
-                        if ml > 1e-9 * scale_ref and gain * ml * self.k > 1e-4:
-                            torque_pts.append([p + self._sphere_r * m / ml, p + self._sphere_r * m / ml + gain * m * self.k])
+                    drawn = np.flatnonzero(fls > 1e-9 * scale_ref)
+                    if drawn.size:
+                        fl = fls[drawn]
+                        tails, tips, outers = self._arrows(drawn, at[drawn], F[drawn] / fl[:, None],
+                                                           ARROW_STUB + gain * fl, key == "t_p")
+                        force_pts.append(np.stack([tails, tips], axis=1))
+                        force_cols.extend([color] * drawn.size)
+                        lengths = gain * fl
+                        longest = int(np.argmax(lengths))
+                        if lengths[longest] > best_len:
+                            best, best_len = outers[longest], float(lengths[longest])
+                        if key == "t" and mags:
+                            for i, f, outer in zip(drawn.tolist(), fl.tolist(), outers):
+                                text = f"{f:.3g} {force_unit}" if magnitudes else ""
+                                labels_wanted[f"mag/{self._contacts[i]['name']}"] = (text, outer)
                     if key in ("E", "P") and best is not None:
                         labels_wanted[f"basis/{tag}"] = (tag, best)
-            self._set_arrows(key, force_pts, force_cols, shafts[key])
+                    if not moments[1]:
+                        continue
+                    Mo = self._M @ vec
+                    mls = np.sqrt(np.einsum("ij,ij->i", Mo, Mo))
+                    twist = np.flatnonzero((mls > 1e-9 * scale_ref) & (gain * mls * k > 1e-4))
+                    if twist.size:
+                        base = at[twist] + r * Mo[twist] / mls[twist, None]
+                        torque_pts.append(np.stack([base, base + gain * Mo[twist] * k], axis=1))
+            torque_pts = np.concatenate(torque_pts) if torque_pts else []
+            self._set_arrows(key, np.concatenate(force_pts) if force_pts else [], force_cols, shafts[key])
             self._set_arrows(f"torque_{key}", torque_pts, [COLORS["torque"]] * len(torque_pts), 0.012)
         compare_pts = []
         if compare_t is not None and np.shape(compare_t) == t.shape:
@@ -899,11 +1221,11 @@ class Scene:
             for i in range(len(self._contacts)):
                 fl = float(np.linalg.norm(F[i]))
                 if fl > 1e-12 * peak:
-                    fh = F[i] / fl
-                    tip = at[i] - self._standoff(i, fh, nrm[i]) * fh
-                    compare_pts.append([tip - unit * F[i], tip])
+                    tail, tip, _ = self._arrow(i, at[i], F[i] / fl, ARROW_STUB + unit * fl, False)
+                    compare_pts.append([tail, tip])
         self._set_arrows("A", compare_pts, [COLORS["A"]] * len(compare_pts), 0.012)
-        self._set_force_labels(labels_wanted)
+        if labels_wanted or self._force_labels:
+            self._set_force_labels(labels_wanted)
         rows = s.contact_rows(t)
         for i, c in enumerate(self._contacts):
             h = self.cone_handles.get(c["name"])
@@ -913,38 +1235,181 @@ class Scene:
                     h.color = color
         return rows
 
-    def _standoff(self, i: int, fh: np.ndarray, n: np.ndarray) -> float:
-        """How far before contact ``i`` an arrow along ``fh`` stops: just outside its friction cone
-        (or its sphere, without friction)."""
-        mu = self._friction[i]
-        if mu is None:
-            return 1.4 * self._sphere_r
-        cos = float(fh @ n)
-        half = np.cos(np.arctan(mu))
-        if cos >= half:  # inside the cone: beyond its rim
-            return min(1.1 * self._cone_h / max(cos, 0.2), 3.0 * self._cone_h)
-        return 1.4 * self._sphere_r
+    def _basis_arrows(self, key: str, arrows: Arrows) -> list[tuple[np.ndarray, float, tuple[int, int, int], str]]:
+        """The basis vectors of family ``key`` ("E" or "P") that ``arrows`` shows, each with its arrow scale
+        (its largest contact force drawn 0.45 × the arrow scale long), colour and tag; computed once per
+        decomposition and choice (an animation draws them every frame)."""
+        dec = self.session.decomposition
+        cache_key = (key, arrows.basis, arrows.gain)
+        cache = getattr(self, "_basis_cache", None)
+        if cache is None or cache[0] is not dec or cache[1] is not self._F:
+            cache = self._basis_cache = (dec, self._F, {})
+        out = cache[2].get(cache_key)
+        if out is None:
+            M = np.asarray(dec.E if key == "E" else dec.P)
+            out = cache[2][cache_key] = []
+            top = 0.45 * arrows.gain
+            for j in range(M.shape[1]):
+                if arrows.basis in ("all", f"{key}{j + 1}"):
+                    vec = M[:, j]
+                    fmax = float(np.linalg.norm(self._F @ vec, axis=1).max(initial=0.0))
+                    out.append((vec, max(top - ARROW_STUB, 0.5 * top) / max(fmax, 1e-12),
+                                basis_color(key, j, M.shape[1]), f"{key}{j + 1}"))
+        return out
 
-    def _set_arrows(self, family: str, pts: list, colors: list, shaft: float) -> None:
-        """The arrows of ``family``: their points updated in place (a new node when their number changes)."""
+    def _arrows(self, idx: np.ndarray, p: np.ndarray, fh: np.ndarray, length: np.ndarray, beside: bool
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`_arrow` of many arrows at once, without a Python loop (an animation draws them every
+        frame): contacts ``idx`` (m,), drawn at ``p`` (m, 3), unit directions ``fh`` (m, 3), lengths
+        (m,).  Returns ``(tails, tips, outer ends)``, each (m, 3): arrow by arrow the numbers of
+        :meth:`_arrow` (tests/test_scene_frames.py compares the two)."""
+        c = self._arrow_constants()
+        every = len(idx) == len(c["has_mu"])  # all contacts, in order: no gathering
+        n = self._normals if every else self._normals[idx]
+        push = np.einsum("ij,ij->i", fh, n) >= 0.0
+        body = fh * np.where(push, -1.0, 1.0)[:, None]  # from the contact along the arrow
+        side = body @ c["view_cross"]  # body × the view direction
+        size = np.sqrt(np.einsum("ij,ij->i", side, side))
+        ok = size > 1e-6
+        side /= np.where(ok, size, 1.0)[:, None]
+        if not ok.all():
+            for m in np.flatnonzero(~ok).tolist():
+                side[m] = _perpendicular(body[m])
+        shift = None
+        if c["dirs"] is not None:
+            dirs = c["dirs"] if every else c["dirs"][idx]  # (m, k, 3), padded
+            along = np.where(c["has_dir"] if every else c["has_dir"][idx], np.einsum("mkj,mj->mk", dirs, body),
+                             -np.inf)
+            j = np.argmax(along, axis=1)
+            rows = np.arange(len(idx))
+            top = along[rows, j]
+            hides = top > LINK_ALONG_COS  # the link hides the arrow: beside it, on the side it leans away from
+            if hides.any():
+                lean = np.einsum("ij,ij->i", dirs[rows, j] - np.where(hides, top, 0.0)[:, None] * body, side)
+                side = np.where((hides & (lean > 0))[:, None], -side, side)
+                shift = np.where(hides[:, None], LINK_CLEAR * side, 0.0)
+        if beside:  # t_p beside t: the two tell apart when they coincide
+            shift = 0.038 * side if shift is None else shift + 0.038 * side
+        # _standoff of -body: outside the friction cone (or the sphere), clear of a fixed link's block.
+        cos = -np.einsum("ij,ij->i", body, n)
+        cone = (c["has_mu"] if every else c["has_mu"][idx]) & (cos >= (c["mu_cos"] if every else c["mu_cos"][idx]))
+        stand = np.where(cone, np.minimum(1.1 * self._cone_h / np.maximum(cos, 0.2), 3.0 * self._cone_h),
+                         1.4 * self._sphere_r)
+        if c["any_box"]:
+            box = c["box"] if every else c["box"][idx]
+            b = np.einsum("ij,ij->i", box, body)
+            disc = b * b - (c["box2"] if every else c["box2"][idx]) + 0.75 * FIXED_BOX ** 2
+            root = np.sqrt(np.maximum(disc, 0.0))
+            clear = (c["has_box"] if every else c["has_box"][idx]) & (disc > 0) & (b + root > 0)
+            stand = np.where(clear, np.maximum(stand, b + root + 0.01), stand)
+        near = p + stand[:, None] * body
+        if shift is not None:
+            near += shift
+        far = near + length[:, None] * body
+        pushed = push[:, None]
+        return np.where(pushed, far, near), np.where(pushed, near, far), far
+
+    def _arrow_constants(self) -> dict[str, Any]:
+        """Per contact, what :meth:`_arrows` needs of the drawing (friction, fixed blocks, link
+        directions) as arrays, prepared once per drawing."""
+        key = (self._friction, self._contact_box, self._link_dirs, self._view_dir)
+        cached = getattr(self, "_arrow_const", None)
+        if cached is not None and all(a is b for a, b in zip(cached[0], key)):
+            return cached[1]
+        n = len(self._contacts)
+        mu = self._friction
+        has_box = np.array([b is not None for b in self._contact_box], bool)
+        kmax = max((len(d) for d in self._link_dirs), default=0)
+        dirs = np.zeros((n, kmax, 3))
+        has_dir = np.zeros((n, kmax), bool)
+        for i, d in enumerate(self._link_dirs):
+            dirs[i, :len(d)] = d
+            has_dir[i, :len(d)] = True
+        box = np.array([b if b is not None else np.zeros(3) for b in self._contact_box], float).reshape(n, 3)
+        v = self._view_dir
+        const = {"has_mu": np.array([m is not None for m in mu], bool),
+                 "mu_cos": np.array([np.cos(np.arctan(m)) if m is not None else np.inf for m in mu], float),
+                 "has_box": has_box, "any_box": bool(has_box.any()), "box": box,
+                 "box2": np.einsum("ij,ij->i", box, box),
+                 "dirs": dirs if kmax else None, "has_dir": has_dir,
+                 # a @ view_cross = a × v (the skew matrix of v, transposed)
+                 "view_cross": np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])}
+        self._arrow_const = (key, const)
+        return const
+
+    def _arrow(self, i: int, p: np.ndarray, fh: np.ndarray, length: float, beside: bool
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The arrow of a force along ``fh`` on the object at contact ``i`` (drawn at ``p``), ``length`` long:
+        ``(tail, tip, outer end)``.  A push (into the object) ends at the contact and a pull (out of it)
+        starts there, so that the arrow stays outside the object; either stops short of the friction
+        cone and the fixed block (see :meth:`_standoff`).  An arrow along the contact's own link is
+        moved beside it; ``beside`` (t_p) moves it beside t."""
+        n = self._normals[i]
+        push = float(fh @ n) >= 0.0
+        body = -fh if push else fh  # from the contact along the arrow
+        side = np.cross(body, self._view_dir)
+        side = side / np.linalg.norm(side) if np.linalg.norm(side) > 1e-6 else _perpendicular(body)
+        shift = np.zeros(3)
+        dirs = self._link_dirs[i]
+        if len(dirs):
+            along = dirs @ body
+            j = int(np.argmax(along))
+            if along[j] > LINK_ALONG_COS:  # the link hides the arrow: beside it, on the side it leans away from
+                if (dirs[j] - along[j] * body) @ side > 0:
+                    side = -side
+                shift = LINK_CLEAR * side
+        if beside:  # t_p beside t: the two tell apart when they coincide
+            shift = shift + 0.038 * side
+        near = p + self._standoff(i, -body, n) * body + shift
+        far = near + length * body
+        return (far, near, far) if push else (near, far, far)
+
+    def _standoff(self, i: int, fh: np.ndarray, n: np.ndarray) -> float:
+        """How far before contact ``i`` an arrow along ``fh`` (its body at the contact minus multiples of
+        ``fh``) stops: just outside its friction cone (or its sphere, without friction) and, on a fixed
+        link, clear of the block behind the contact."""
+        mu = self._friction[i]
+        stand = 1.4 * self._sphere_r
+        if mu is not None:
+            cos = float(fh @ n)
+            if cos >= np.cos(np.arctan(mu)):  # inside the cone: beyond its rim
+                stand = min(1.1 * self._cone_h / max(cos, 0.2), 3.0 * self._cone_h)
+        box = self._contact_box[i]
+        if box is not None:  # the block's bounding sphere, along the arrow's body
+            b = -float(box @ fh)
+            disc = b * b - float(box @ box) + 0.75 * FIXED_BOX ** 2
+            if disc > 0 and b + np.sqrt(disc) > 0:
+                stand = max(stand, b + float(np.sqrt(disc)) + 0.01)
+        return stand
+
+    def _set_arrows(self, family: str, pts: Any, colors: list, shaft: float) -> None:
+        """The arrows of ``family`` (``pts``: (n, 2, 3), an array or a list; ``colors``: n RGB tuples):
+        their points updated in place, sent only when they changed (a new node when their number changes)."""
         name = f"/world/forces/{family}" if not family.startswith("torque_") else f"/world/torques/{family[7:]}"
         h = self._arrow_nodes.get(family)
         if h is not None and h._impl.removed:
             h = None
-        if not pts:
+        if len(pts) == 0:
             if h is not None:
                 h.visible = False
             return
         arr = np.asarray(pts, dtype=np.float32)
-        cols = np.asarray(colors, dtype=np.uint8)
-        if h is not None and np.shape(h.points) == arr.shape:
-            h.points = arr
-            if not np.array_equal(h.colors, cols):
-                h.colors = cols
+        if arr is pts:  # the message keeps its own copy
+            arr = arr.copy()
+        if h is not None and h._impl.props.points.shape == arr.shape:
+            current = h._impl.props.points
+            if not np.array_equal(current, arr):  # what viser's setter does, without its per-call type casts
+                current[:] = arr
+                h._queue_update("points", arr)
+            if getattr(h, "_drawn_colors", None) != colors:
+                h.colors = np.asarray(colors, dtype=np.uint8)
+                h._drawn_colors = list(colors)
             h.visible = True
             return
-        self._arrow_nodes[family] = self._add("arrows", name, arr, cols, shaft_radius=shaft,
-                                              head_radius=2.6 * shaft, head_length=5.5 * shaft)
+        h = self._arrow_nodes[family] = self._add("arrows", name, arr, np.asarray(colors, dtype=np.uint8),
+                                                  shaft_radius=shaft, head_radius=2.6 * shaft,
+                                                  head_length=5.5 * shaft)
+        h._drawn_colors = list(colors)
 
     def _set_force_labels(self, wanted: dict[str, tuple[str, np.ndarray]]) -> None:
         """Labels of the basis vectors (E1, P2, …) at their longest arrow's tail, and optional magnitudes of t."""

@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from test_bench_explorer import check_animating_line
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -24,3 +26,8 @@ def test_classroom_benchmark_runs_quick() -> None:
                  "at start (after a REST warm-up)", "more opened and closed", "classroom: OK"):
         assert line in out, f"missing {line!r}:\n{out}"
     assert " 0 not 200)" in out and "req/s" in out and "p99" in out, out
+    # The animation figures of this one run: frames/s per session, frame cost, bytes, the REST p99 ratio.
+    for line in ("animation: 8 sessions, frame budget", "s animating, nothing else", "during REST (b)",
+                 "ms server CPU per frame", "bytes per frame"):
+        assert line in out, f"missing {line!r}:\n{out}"
+    check_animating_line([line.strip() for line in out.splitlines()], tabs=8)

@@ -66,7 +66,8 @@ class Recorder:
                 "contacts": {n: world_of_contact(scene, n) for n in names},
                 "cones": {n: h.name for n, h in scene.cone_handles.items()},
                 "nodes": {n: scene.contact_handles[n].node.name for n in names},
-                "tips": None if arrows_t is None or not arrows_t.visible else np.array(arrows_t.points)[:, 1],
+                # The end of each arrow of t at its contact: the tip of a push, the tail of a pull.
+                "tips": None if arrows_t is None or not arrows_t.visible else np.array(arrows_t.points),
                 "object": (np.array(scene.obj_handle.position, float), quaternion_matrix(scene.obj_handle.wxyz)),
             })
             return rows
@@ -127,10 +128,11 @@ def test_play_shows_the_actual_motion_on_every_preset(browser, app_server):
                 local = R_obj.T @ (smp["contacts"][name] - p_obj) / k
                 surface = max(surface, surface_distance(mesh, local) * k / extent)
                 peak_move = max(peak_move, float(np.linalg.norm(smp["contacts"][name] - rest[name])) / extent)
-            if smp["tips"] is not None:  # every arrow of t ends next to its contact, wherever it is
+            if smp["tips"] is not None:  # every arrow of t ends (or, a pull, starts) next to its contact
                 where = np.array(list(smp["contacts"].values()))
-                for tip in smp["tips"]:
-                    tip_gap = max(tip_gap, float(np.linalg.norm(where - tip, axis=1).min()) / extent)
+                for ends in smp["tips"]:
+                    gap = min(float(np.linalg.norm(where - end, axis=1).min()) for end in ends)
+                    tip_gap = max(tip_gap, gap / extent)
         worst[pid] = (peak_move, surface, tip_gap)
         assert surface < 0.05, f"{pid}: a contact leaves the object's surface by {surface:.3f} of the scene"
         assert tip_gap < 0.15, f"{pid}: an arrow ends {tip_gap:.3f} of the scene away from its contact"

@@ -1,6 +1,8 @@
 """The scene a person sees (issue 13): no node of a previous model stays, labels sit on their elements
-and do not overlap in the default view, fixed links apart, the camera fitted; in a real browser at
-1920×1080, with screenshots in tests/artifacts/.
+(or have a leader line to them), inside the visible canvas, and do not overlap in the default view,
+fixed links apart, the camera fitted, small forces drawn as arrows outside the object and beside their
+links, faces shaded apart by the lights; in a real browser at 1920×1080, with screenshots in
+tests/artifacts/.
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ import pytest
 
 from conftest import ARTIFACTS, LiveServer
 from grasp_explorer.frontend.geometry import quaternion_matrix
-from grasp_explorer.frontend.scene import LABEL_PX
+from grasp_explorer.frontend.scene import ARROW_STUB, LABEL_PX, LEADER_PX, PANEL_PX
 from grasp_explorer.main import build_app
 from grasp_explorer.presets import DEFAULT_MODEL, preset_ids
 from test_gui import wait_for
@@ -188,12 +190,193 @@ def test_show_pose_moves_attached_nodes(page_and_tab):
     moved = [n for n in rest if np.linalg.norm(scene.contact_handles[n].position - rest[n]) > 1e-3]
     assert sorted(moved) == ["c2", "c3"]
     arrows = scene._arrow_nodes["t"]
-    tips = np.asarray(arrows.points)[:, 1]
-    for name in moved:  # an arrow still points at its contact
-        d = np.linalg.norm(tips - scene.contact_handles[name].position, axis=1).min()
-        assert d < 0.6, d
+    ends = np.asarray(arrows.points).reshape(-1, 3)  # tails and tips: a push ends at its contact, a pull starts there
+    for name in moved:  # an arrow still sits at its contact
+        d = np.linalg.norm(ends - scene.contact_handles[name].position, axis=1).min()
+        assert d < 0.3, d
     assert set(scene_nodes(tab)) - nodes_before <= {n for n in scene_nodes(tab) if n.startswith("/world/ghost")}
     with tab.lock, tab.client.atomic():
         scene.clear_ghost()
         tab.redraw_forces()
         scene.draw_rest()
+
+
+#: How far (pixels) a label's box may end from its element's point without a leader line: the
+#: layout's LEADER_PX plus the difference between its box estimate and the (smaller) one of these tests.
+NEAR_PX = LEADER_PX + 12
+
+
+def projector(tab):
+    """Pixel coordinates (x right, y down) of scene points for the client's camera, and the camera."""
+    cam = tab.client.camera
+    R, pos = quaternion_matrix(cam.wxyz), np.asarray(cam.position)
+    f = 0.5 * cam.image_height / np.tan(0.5 * cam.fov)
+
+    def px(x):
+        rel = (np.asarray(x, float) - pos) @ R
+        return np.stack([0.5 * cam.image_width + f * rel[..., 0] / rel[..., 2],
+                         0.5 * cam.image_height + f * rel[..., 1] / rel[..., 2]], -1)
+    return px, cam
+
+
+def fresh(page, tab, pid: str) -> None:
+    """``pid`` loaded anew (its default view, whatever the previous test did to the camera)."""
+    if pid == tab.session.preset:
+        choose(page, tab, DEFAULT_MODEL if pid != DEFAULT_MODEL else "two_arm_hug")
+    choose(page, tab, pid)
+
+
+def test_labels_on_their_elements_inside_the_canvas(page_and_tab):
+    """In the default view of every preset, each shown label's box ends within NEAR_PX of its element's
+    point, or a leader line runs from next to the element to the edge of the box; every box lies inside
+    the visible canvas (left of the panel, which covers PANEL_PX); the text is at least 20 px."""
+    assert LABEL_PX >= 20
+    page, tab = page_and_tab
+    worst = {}
+    for pid in preset_ids():
+        fresh(page, tab, pid)
+        px, cam = projector(tab)
+        width, height = cam.image_width - PANEL_PX, cam.image_height
+        nodes = scene_nodes(tab)
+        shown = [spot for spot in tab.scene.labels if spot.handle.visible]
+        assert shown, pid
+        for spot in shown:
+            c, a = px(spot.position), px(spot.anchor)
+            half = 0.5 * np.array([(0.55 * len(spot.text) + 0.8) * LABEL_PX, 1.3 * LABEL_PX])
+            assert np.all(c - half >= 0) and c[0] + half[0] <= width and c[1] + half[1] <= height, (
+                f"{pid}: label {spot.text!r} leaves the visible canvas", c, half)
+            gap = float(np.linalg.norm(np.maximum(np.abs(a - c) - half, 0.0)))
+            leader = nodes.get(spot.handle._impl.name + "/leader")
+            if leader is None:
+                assert gap <= NEAR_PX, f"{pid}: label {spot.text!r} ends {gap:.0f} px from its element, no leader"
+                worst[pid] = max(worst.get(pid, 0.0), gap)
+                continue
+            # The leader is a child of the label (shown with it): from next to the element to the box.
+            ends = px(np.asarray(leader.points, float).reshape(-1, 3) + spot.position)
+            layout_half = 0.5 * np.array([(0.56 * len(spot.text) + 1.0) * LABEL_PX, 1.45 * LABEL_PX])
+            assert np.linalg.norm(ends[0] - a) < 40, (pid, spot.text, ends[0], a)
+            assert np.all(np.abs(ends[1] - c) <= layout_half + 3), (pid, spot.text, ends[1], c)
+    print("largest label gap without a leader (px):", {k: round(v) for k, v in worst.items()})
+
+
+def t_arrows(tab) -> np.ndarray:
+    """The arrows of t drawn now: (n, 2, 3) tails and tips, display units."""
+    h = tab.scene._arrow_nodes.get("t")
+    return np.asarray(h.points, float) if h is not None and h.visible else np.zeros((0, 2, 3))
+
+
+def contact_forces(tab) -> np.ndarray:
+    """Each contact's force on the object for the current t (contacts × 3)."""
+    return np.einsum("nij,j->ni", tab.scene._F, tab.session.response().t)
+
+
+def outside_object(tab, x: np.ndarray) -> np.ndarray:
+    """How far points ``x`` (display units) are outside the (convex) object at rest: the largest
+    face-plane distance (negative inside)."""
+    mesh = tab.scene.mesh
+    local = np.asarray(x, float) / tab.scene.k
+    d = np.einsum("fj,nfj->nf", mesh.face_normals, local[:, None, :] - mesh.triangles[None, :, 0])
+    return d.max(1) * tab.scene.k
+
+
+def test_small_forces_read_as_arrows_outside_the_object(page_and_tab):
+    """§7.4 at y = 0: the chest takes almost all of the load, c2 and c3 next to nothing, and c1's force is
+    adhesive.  Every contact still gets an arrow at least ARROW_STUB long (its head and a shaft), a
+    larger force a longer one; the adhesive pull starts at c1 and points away from the object; no arrow
+    enters the object.  On every preset the arrows of t keep the order of the forces' magnitudes."""
+    page, tab = page_and_tab
+    fresh(page, tab, "bicchi_7_4_limb_and_chest")
+    s, scene = tab.session, tab.scene
+    assert not np.any(s.y) and not np.any(s.z)
+    F = contact_forces(tab)
+    mags = np.linalg.norm(F, axis=1)
+    assert mags.min() < 0.01 * mags.max()  # the case of the issue: tiny forces next to a large one
+    pts = t_arrows(tab)
+    assert len(pts) == len(F)
+    lengths = np.linalg.norm(pts[:, 1] - pts[:, 0], axis=1)
+    assert lengths.min() >= ARROW_STUB - 1e-6, lengths
+    for u in np.linspace(0.0, 1.0, 25):
+        assert outside_object(tab, pts[:, 0] + u * (pts[:, 1] - pts[:, 0])).min() > 0.0, u
+    n = scene._normals
+    c1 = [c["name"] for c in s.model["contacts"]].index("c1")
+    assert F[c1] @ n[c1] < 0  # adhesive: the force on the object points out of it
+    tail, tip = pts[c1]
+    assert np.linalg.norm(tail - scene._where[c1]) < 0.3  # starts at c1 (past its cone and block) ...
+    assert (tip - tail) @ n[c1] < -0.9 * np.linalg.norm(tip - tail)  # ... and points away from the object
+    page.screenshot(path=str(ARTIFACTS / "scene_small_forces_7_4.png"))
+    for pid in ("two_arm_hug", "three_finger_power_grasp", "bicchi_7_1_simple_gripper"):
+        fresh(page, tab, pid)
+        mags = np.linalg.norm(contact_forces(tab), axis=1)
+        pts = t_arrows(tab)
+        drawn = mags > 1e-9 * np.abs(tab.session.response().t).max()
+        lengths = np.linalg.norm(pts[:, 1] - pts[:, 0], axis=1)
+        order = np.argsort(mags[drawn])
+        assert np.all(np.diff(lengths[order]) >= -1e-9), (pid, mags[drawn][order], lengths[order])
+        assert lengths.min() >= ARROW_STUB - 1e-6, pid
+
+
+def segment_distance(a0, a1, b0, b1) -> float:
+    """The least distance between two segments (sampled finely enough for these tests)."""
+    u = np.linspace(0.0, 1.0, 200)[:, None]
+    pa, pb = a0 + u * (a1 - a0), b0 + u * (b1 - b0)
+    return float(np.linalg.norm(pa[:, None] - pb[None], axis=2).min())
+
+
+def test_arrow_beside_its_link(page_and_tab):
+    """1996 case 4: c2's force on the disk runs along finger 2's only link; its arrow is drawn beside
+    the link (clear of its capsule), still ending next to c2."""
+    page, tab = page_and_tab
+    fresh(page, tab, "prattichizzo_1996_case_4")
+    s, scene = tab.session, tab.scene
+    geo = s.system.geometry
+    i = [c["name"] for c in s.model["contacts"]].index("c2")
+    j = [jt["name"] for jt in s.model["joints"]].index("f2_j1")
+    joint, contact = scene.k * geo.joint_origins[j], scene._where[i]
+    link_dir = (joint - contact) / np.linalg.norm(joint - contact)
+    f = contact_forces(tab)[i]
+    assert -f / np.linalg.norm(f) @ link_dir > np.cos(np.radians(10))  # the arrow would lie on the link
+    tail, tip = t_arrows(tab)[i]
+    assert segment_distance(tail, tip, contact, joint) > 0.022 + 0.016  # link radius + shaft radius
+    assert np.linalg.norm(tip - contact) < 0.3
+    page.screenshot(path=str(ARTIFACTS / "scene_arrow_beside_link_1996_4.png"))
+
+
+def test_lights_shade_the_faces_apart(page_and_tab):
+    """Viser's default lights give way to a key, a fill and a back light and a sky and an ambient light;
+    the object is drawn with its vertices split at its sharp edges, and in the default view of §7.1 the
+    two largest faces of the prism one sees are shaded apart on the screen."""
+    page, tab = page_and_tab
+    fresh(page, tab, "bicchi_7_1_simple_gripper")
+    nodes = scene_nodes(tab)
+    for name in ("key", "fill", "back", "sky", "ambient"):
+        assert f"/world/lights/{name}" in nodes, name
+    scene = tab.scene
+    mesh = scene.mesh
+    assert len(scene.obj_handle.vertices) > len(mesh.vertices)  # one normal per flat face
+    time.sleep(0.6)
+    path = ARTIFACTS / "scene_lights_7_1.png"
+    page.screenshot(path=str(path))
+    from PIL import Image
+    image = np.asarray(Image.open(path).convert("L"), float)
+    px, cam = projector(tab)
+    eye = np.asarray(cam.position)
+    rng = np.random.default_rng(0)
+    shades = []
+    groups = np.unique(np.round(mesh.face_normals, 3), axis=0, return_inverse=True)[1].ravel()
+    for g in np.unique(groups):  # the convex object's faces: its triangles of one normal
+        facet = np.flatnonzero(groups == g)
+        normal, area = mesh.face_normals[facet[0]], float(mesh.area_faces[facet].sum())
+        tri = mesh.triangles[facet] * scene.k
+        centre = tri.mean((0, 1))
+        if normal @ (eye - centre) <= 0:
+            continue  # a face turned away
+        w = rng.dirichlet(np.ones(3), size=(80,))
+        pick = tri[rng.integers(len(tri), size=80)]
+        q = px(np.einsum("nk,nkj->nj", 0.8 * w + 0.2 / 3, pick)).round().astype(int)
+        ok = (q[:, 0] >= 0) & (q[:, 0] < cam.image_width - PANEL_PX) & (q[:, 1] >= 0) & (q[:, 1] < cam.image_height)
+        shades.append((area, float(np.median(image[q[ok, 1], q[ok, 0]]))))
+    shades.sort(reverse=True)
+    assert len(shades) >= 2, shades
+    (_, first), (_, second) = shades[:2]
+    print("the two largest faces seen:", round(first), round(second))
+    assert abs(first - second) >= 8, shades

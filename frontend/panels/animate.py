@@ -10,6 +10,7 @@ deformation at most a few per cent: see :mod:`grasp_explorer.frontend.motion`) u
 
 from __future__ import annotations
 
+import math
 from typing import Callable, Optional
 
 import numpy as np
@@ -128,7 +129,7 @@ class AnimatePanel:
         scene = ctx.scene
 
         def frame(phase: float) -> None:
-            a = 0.5 * (1.0 - np.cos(2.0 * np.pi * phase))  # 0 -> 1 -> 0, smooth when looping
+            a = 0.5 * (1.0 - math.cos(2.0 * math.pi * phase))  # 0 -> 1 -> 0, smooth when looping
             scene.show_pose(a * dq, a * du, t_p + a * dt, arrows, None if ghost is None else a * ghost, peak)
 
         def done() -> None:

@@ -3,6 +3,7 @@ motions (animated), and the closed loop's step response played in the scene and 
 
 from __future__ import annotations
 
+import math
 from typing import Optional, Union
 
 import numpy as np
@@ -109,7 +110,7 @@ class DynamicsPanel:
         scene = ctx.scene
 
         def frame(phase: float) -> None:
-            a = np.sin(4 * np.pi * phase)
+            a = math.sin(4 * math.pi * phase)
             scene.show_pose(a * dq, a * du, t, arrows)
 
         def done() -> None:
@@ -164,11 +165,17 @@ class DynamicsPanel:
             dqs, dus, ts = gain * tr.dq, gain * tr.du, tr.t  # precomputed: a frame only picks a sample
         scene = ctx.scene
 
+        times = tr.time.tolist()
+        shown = [-1]  # the sample drawn last (a frame that lands on it again sends nothing)
+
         def frame(phase: float) -> None:
             if self.run is not run:
                 return
-            k = int(round(phase * (tr.time.size - 1)))
-            self.time_slider.value = float(tr.time[k])
+            k = int(round(phase * (len(times) - 1)))
+            if k == shown[0]:
+                return
+            shown[0] = k
+            self.time_slider.value = times[k]
             self.at_sample = True
             scene.show_pose(dqs[k], dus[k], ts[k], arrows, None, peak)
 

@@ -15,7 +15,9 @@ from ..session import ContactRow
 from .base import Quiet, TabContext
 
 LEGEND = (
-    "Arrows end at the contact they act on (forces on the object).  \n"
+    "Arrows are forces on the object at their contact: a push ends there, a pull starts there.  \n"
+    "Length = a short stub + a part proportional to |force| (a small force still shows as an arrow; "
+    "longer is larger; the table gives the values).  \n"
     "<span style='color:#dc2828'>■</span> total t = t_p + E y + P z · "
     "<span style='color:#285adc'>■</span> load share t_p · "
     "<span style='color:#14a03c'>■</span> E basis · <span style='color:#c87800'>■</span> P basis · "
