@@ -1,6 +1,9 @@
 # Grasp Explorer in a container (see README.md, "Docker"):
 #   docker build -t grasp-explorer .
-#   docker run --rm -p 127.0.0.1:8000:8000 grasp-explorer      # then open http://127.0.0.1:8000/
+#   docker run --rm -p 127.0.0.1:8000:8000 grasp-explorer      # then open the URL `docker logs` shows:
+#                                                               # http://127.0.0.1:8000/?token=...
+# The server listens on 0.0.0.0 inside the container, so it requires an access token: a random one,
+# printed at start, or your own with -e GRASP_EXPLORER_TOKEN=... (only /api/health needs none).
 #
 # No Docker engine runs in CI, so tests/test_dockerfile.py lints this file with hadolint and
 # replays it: it copies what the COPY steps copy, runs the RUN steps in a fresh venv (all but
@@ -35,10 +38,13 @@ USER 10001:10001
 # 8080: Viser's own server (its page and websocket, reached directly).
 EXPOSE 8000 8080
 
-# Slim images have no curl: ask the API with Python's urllib (any error or non-200 status exits 1).
+# Slim images have no curl: ask the API with Python's urllib (any error or non-200 status exits 1),
+# directly: no proxy for loopback, whatever HTTP_PROXY Docker passes into the container. /api/health
+# needs no token.
 HEALTHCHECK --interval=30s --timeout=5s --start-period=30s --retries=3 \
-    CMD ["python", "-I", "-c", "import sys, urllib.request; r = urllib.request.urlopen('http://127.0.0.1:8000/api/health', timeout=4); sys.exit(0 if r.status == 200 else 1)"]
+    CMD ["python", "-I", "-c", "import sys, urllib.request as u; r = u.build_opener(u.ProxyHandler({})).open('http://127.0.0.1:8000/api/health', timeout=4); sys.exit(0 if r.status == 200 else 1)"]
 
 # The container's own interface is 0.0.0.0 so that `docker run -p` reaches it; to keep the
-# server local to the host, publish on loopback: -p 127.0.0.1:8000:8000.
+# server local to the host, publish on loopback: -p 127.0.0.1:8000:8000. Reached under another
+# name than 127.0.0.1/localhost (the host's address or DNS name), add --allow-host NAME.
 CMD ["grasp-explorer", "serve", "--host", "0.0.0.0", "--viser-port", "8080"]

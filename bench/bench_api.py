@@ -15,6 +15,19 @@ client's Python does not share the server's GIL), then for every preset in
 and prints the ratio HTTP / in-process, which is the cost of HTTP, uvicorn and
 FastAPI.  Medians and p99 because latencies are right-skewed; everything is
 measured in the same run on the same machine.
+
+Then the bounds on engine work (deadlines, worker processes, admission control), on two
+more servers (``build_app(explorer=False)`` in subprocesses, default settings):
+
+* the worker hop: small requests (a §7 preset: decompose, command, optimize) as served
+  (in the server process) next to the same requests through a worker process (a server
+  with ``in_process_components=0``): medians and their ratio, the cost of the hop;
+* 45 clients posting the issue's heavy request (a 200-contact / 200-joint model,
+  ``space: "A"``, 64 facets, ``compare``) for a few seconds, honouring Retry-After:
+  how many were admitted and refused, and the p50 / p99 of ``GET /api/health`` and of a
+  small decompose meanwhile;
+* resident memory (RSS, and PSS, which counts shared pages once) of the server and its
+  workers at idle before the load and after it.
 """
 
 from __future__ import annotations
@@ -37,12 +50,57 @@ import orjson  # noqa: E402
 
 from grasp_explorer.api.schemas import DecomposeRequest  # noqa: E402
 from grasp_explorer.engine import decompose, load_model  # noqa: E402
+from grasp_explorer.engine.random_systems import random_model  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 MODELS = sorted((ROOT / "models").glob("*.json"))
 SECTION7 = "bicchi_7_"
 P50_TARGET_MS = 3.0
 CONCURRENCY = 16
+HEAVY_CLIENTS = 45
+#: A server of the API alone with the given ApiSettings fields (JSON in argv[2]) on port argv[1].
+SERVE_API = """
+import json, os, sys
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+import uvicorn
+from grasp_explorer.api import ApiSettings
+from grasp_explorer.main import build_app
+app = build_app(ApiSettings(**json.loads(sys.argv[2])), explorer=False)
+uvicorn.run(app, host="127.0.0.1", port=int(sys.argv[1]), log_level="warning")
+"""
+#: Clients in a process of their own: argv = port, clients, seconds; the body on stdin; each posts it
+#: to /api/optimize until the time is up, honouring Retry-After; prints the statuses (JSON).
+HEAVY_LOAD = """
+import http.client, json, socket, sys, threading, time
+port, n, secs, body = int(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3]), sys.stdin.buffer.read()
+out, lock, go = [], threading.Lock(), threading.Event()
+def client():
+    go.wait()
+    stop = time.monotonic() + secs
+    while time.monotonic() < stop:
+        c = http.client.HTTPConnection("127.0.0.1", port, timeout=max(0.1, stop - time.monotonic()))
+        try:
+            c.request("POST", "/api/optimize", body, {"content-type": "application/json"})
+            r = c.getresponse()
+            r.read()
+            status, after = r.status, r.getheader("retry-after")
+        except (socket.timeout, TimeoutError, OSError):
+            status, after = "gave up", None  # the window ended: the client goes, its work is cancelled
+        finally:
+            c.close()
+        with lock:
+            out.append(status)
+        if status == 429:
+            time.sleep(min(float(after), max(0.0, stop - time.monotonic())))
+threads = [threading.Thread(target=client) for _ in range(n)]
+for t in threads:
+    t.start()
+print("ready", flush=True)
+go.set()
+for t in threads:
+    t.join()
+print(json.dumps(out), flush=True)
+"""
 
 
 def free_port() -> int:
@@ -51,11 +109,12 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def start_server(port: int) -> subprocess.Popen:
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "grasp_explorer.cli", "serve", "--port", str(port)], cwd=ROOT,
-        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env={**os.environ, "OPENBLAS_NUM_THREADS": "1"},
-    )
+def start_server(port: int, settings: dict | None = None) -> subprocess.Popen:
+    """``grasp-explorer serve`` (or, with ``settings``, the API alone with those ApiSettings fields)."""
+    cmd = ([sys.executable, "-m", "grasp_explorer.cli", "serve", "--port", str(port)] if settings is None
+           else [sys.executable, "-c", SERVE_API, str(port), json.dumps(settings)])
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline:
         try:
@@ -115,11 +174,136 @@ def concurrent(url: str, body: bytes, per_client: int) -> tuple[np.ndarray, floa
     return np.asarray(lats), len(lats) / wall
 
 
-def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="few requests (a smoke test)")
-    args = ap.parse_args()
-    n_seq, n_conc, n_local = (30, 5, 50) if args.quick else (400, 40, 2000)
+# -- the bounds on engine work --
+
+def _tree(root: int) -> list[int]:
+    """``root`` and its descendants (the server, the fork server, the workers), from /proc."""
+    parents = {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as f:
+                    parents[int(entry)] = int(f.read().rsplit(")", 1)[1].split()[1])
+            except OSError:
+                pass
+    found, frontier = [root], [root]
+    while frontier:
+        frontier = [pid for pid, ppid in parents.items() if ppid in frontier]
+        found += frontier
+    return found
+
+
+def memory(root: int) -> tuple[float, float, int]:
+    """RSS and PSS (MiB) of a server and its workers, and how many processes."""
+    rss = pss = 0.0
+    pids = _tree(root)
+    for pid in pids:
+        try:
+            with open(f"/proc/{pid}/statm") as f:
+                rss += int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+            with open(f"/proc/{pid}/smaps_rollup") as f:
+                pss += next(int(line.split()[1]) for line in f if line.startswith("Pss:")) / 1024
+        except (OSError, StopIteration):
+            pass
+    return rss, pss, len(pids)
+
+
+def hop(n: int) -> None:
+    """Small requests served in the server process next to the same through a worker (the two servers
+    in turn, so that both see the same machine)."""
+    ports = free_port(), free_port()
+    servers = [start_server(ports[0], {}), start_server(ports[1], {"in_process_components": 0})]
+    pid = "bicchi_7_3_three_joint_limb"
+    model = json.loads((ROOT / "models" / f"{pid}.json").read_text())
+    cases = (("/api/decompose", {"preset": pid}), ("/api/command", {"preset": pid, "y": [1.0, 0.0]}),
+             ("/api/optimize", {"preset": pid}), ("/api/decompose", {"model": model}))
+    clients = [httpx.Client(base_url=f"http://127.0.0.1:{p}", headers={"content-type": "application/json"})
+               for p in ports]
+    try:
+        print(f"{'small requests (' + pid + ')':<48} | {'in-process':>10} {'via worker':>10} {'ratio':>6}")
+        for path, body in cases:
+            data = json.dumps(body).encode()
+            times = np.empty((n, 2))
+            for i in range(-min(20, n), n):  # warm-up first
+                for k, c in enumerate(clients):
+                    t0 = time.perf_counter_ns()
+                    r = c.post(path, content=data)
+                    if i >= 0:
+                        times[i, k] = (time.perf_counter_ns() - t0) / 1e6
+                    assert r.status_code == 200, r.text
+            here, there = np.median(times, axis=0)
+            label = f"POST {path} ({'preset' if 'preset' in body else 'model'})"
+            print(f"{label:<48} | {here:>9.2f}m {there:>9.2f}m {there / here:>5.2f}x")
+    finally:
+        for c in clients:
+            c.close()
+        for proc in servers:
+            proc.terminate()
+            proc.wait(timeout=20)
+
+
+def heavy_load(seconds: float) -> None:
+    """45 clients posting the issue's heavy request; /api/health and a small decompose timed meanwhile,
+    on the loaded server and, in turn, on an idle one (what the machine itself allows)."""
+    import http.client
+
+    port, ref_port = free_port(), free_port()
+    proc, ref = start_server(port, {}), start_server(ref_port, {})
+    small = json.dumps({"preset": "bicchi_7_3_three_joint_limb"}).encode()
+    heavy = json.dumps({"model": random_model(1, 200, 200), "space": "A", "facets": 64, "compare": True}).encode()
+    try:
+        time.sleep(1.0)
+        before = memory(proc.pid)
+        clients = subprocess.Popen([sys.executable, "-c", HEAVY_LOAD, str(port), str(HEAVY_CLIENTS), str(seconds)],
+                                   stdin=subprocess.PIPE, stdout=subprocess.PIPE, cwd=ROOT)
+        clients.stdin.write(heavy)
+        clients.stdin.close()
+        clients.stdout.readline()
+        conns = {name: http.client.HTTPConnection("127.0.0.1", p, timeout=30)
+                 for name, p in (("loaded", port), ("idle", ref_port))}
+        lat: dict[tuple[str, str], list[float]] = {}
+        peak = 0.0
+        stop = time.monotonic() + seconds
+        while time.monotonic() < stop:
+            for server, conn in conns.items():
+                for name, method, path, body in (("GET /api/health", "GET", "/api/health", None),
+                                                 ("POST /api/decompose (preset)", "POST", "/api/decompose", small)):
+                    t0 = time.perf_counter()
+                    conn.request(method, path, body, {"content-type": "application/json"})
+                    r = conn.getresponse()
+                    r.read()
+                    lat.setdefault((name, server), []).append((time.perf_counter() - t0) * 1e3)
+                    assert r.status == 200, r.status
+            if len(lat[("GET /api/health", "loaded")]) % 25 == 0:
+                peak = max(peak, memory(proc.pid)[0])
+            time.sleep(0.01)
+        statuses = json.loads(clients.stdout.readline())
+        clients.wait(30)
+        time.sleep(1.5)  # the cancelled computations' workers replaced, the load over
+        after = memory(proc.pid)
+        counts = {s: statuses.count(s) for s in sorted(set(statuses), key=str)}
+        print(f"{HEAVY_CLIENTS} clients x {seconds:g} s of the heavy request ({len(heavy) // 1000} kB; 10 s deadline, "
+              f"max_heavy 2, 2 workers): answers {counts}")
+        print(f"  {'':<30} {'under the load':>24}   {'idle server, same time':>24}")
+        for name in ("GET /api/health", "POST /api/decompose (preset)"):
+            cells = [f"p50 {np.median(v):6.2f}  p99 {np.percentile(v, 99):6.2f} ms"
+                     for v in (lat[(name, "loaded")], lat[(name, "idle")])]
+            print(f"  {name:<30} {cells[0]:>24}   {cells[1]:>24}")
+        ratios = [np.percentile(lat[(name, "loaded")], 99) / np.percentile(lat[(name, "idle")], 99)
+                  for name in ("GET /api/health", "POST /api/decompose (preset)")]
+        print(f"  ({len(lat[('GET /api/health', 'loaded')])} requests of each; p99 under the load / on the idle "
+              f"server: health {ratios[0]:.1f}x, decompose {ratios[1]:.1f}x)")
+        print(f"  memory at idle before the load: RSS {before[0]:.0f} MiB, PSS {before[1]:.0f} MiB ({before[2]} "
+              f"process{'es' if before[2] > 1 else ''}); peak RSS during it {peak:.0f} MiB; at idle after it: "
+              f"RSS {after[0]:.0f} MiB, PSS {after[1]:.0f} MiB ({after[2]} processes)")
+    finally:
+        for p in (proc, ref):
+            p.terminate()
+            p.wait(timeout=20)
+
+
+def presets_table(n_seq: int, n_conc: int, n_local: int) -> None:
+    """Every preset's decompose over HTTP next to the engine in this process."""
     port = free_port()
     proc = start_server(port)
     url = f"http://127.0.0.1:{port}"
@@ -152,6 +336,22 @@ def main() -> int:
     print("(m = milliseconds; engine = decompose() alone; pipeline = validate + build + decompose + to_dict + JSON)")
     print(f"§7 presets sequential p50 < {P50_TARGET_MS} ms: {'PASS' if worst < P50_TARGET_MS else 'FAIL'} "
           f"(worst {worst:.2f} ms)")
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="few requests (a smoke test)")
+    ap.add_argument("--bounds", action="store_true", help="only the bounds on engine work (hop, load, memory)")
+    args = ap.parse_args()
+    n_seq, n_conc, n_local = (30, 5, 50) if args.quick else (400, 40, 2000)
+    n_hop, load_seconds = (30, 3.0) if args.quick else (300, 8.0)
+    if not args.bounds:
+        presets_table(n_seq, n_conc, n_local)
+        print()
+    print("Bounds on engine work (API-only servers, default settings)")
+    hop(n_hop)
+    print()
+    heavy_load(load_seconds)
     return 0
 
 

@@ -5,19 +5,41 @@ process relays it, see :mod:`grasp_explorer.frontend.web`).  Each connecting tab
 :class:`~grasp_explorer.frontend.tab.Tab` (its session, the 3-D scene drawn in
 ``client.scene`` and the panel in ``client.gui``), up to ``max_sessions`` of them; the
 next ones get a "server full" page.  Closing the tab drops all of it.
+
+Viser's server listens on a TCP port every local user can reach, and on its own it accepts
+anyone's websocket, with frames of up to 50 MiB.  :class:`ViserDoor` is the check it gets
+instead (installed on Viser's websocket server as its ``process_request`` hook, see
+:func:`_guarded_serve`): a connection must carry the relay's per-process secret (the header
+:data:`RELAY_HEADER`, sent by :mod:`grasp_explorer.frontend.web`), or, only when
+``--viser-port`` serves Viser's page directly, pass the same ``gate`` as the main port (its Host,
+Origin and token rules); frames are limited to ``max_frame_bytes``, the relay's limit; and
+websockets are counted (:class:`ConnectionBudget`) from the moment they open, whether or not
+they ever become sessions.
 """
 
 from __future__ import annotations
 
+import asyncio
+import hmac
+import http
+import secrets
 import socket
 import threading
 from dataclasses import dataclass
-from typing import Optional
+from typing import Any, Callable, Iterable, Optional
 
 import viser
 
 from .tab import Tab
 from .uploads import UploadGuard
+
+#: The header by which the relay proves it is the relay (its value: :attr:`Explorer.relay_secret`).
+RELAY_HEADER = "X-Grasp-Explorer-Relay"
+
+#: ``gate(path, query, headers, method=..., websocket=..., secure=...)``: None to let a request to
+#: Viser's own port through, or ``(status, headers, body)`` to answer instead
+#: (:meth:`grasp_explorer.guard.Access.check` is one).
+Gate = Callable[..., Optional[tuple[int, list[tuple[str, str]], bytes]]]
 
 
 @dataclass(frozen=True)
@@ -33,6 +55,15 @@ class ExplorerSettings:
     max_sessions: int = 64
     #: Model uploads larger than this are refused before their bytes are buffered.
     max_upload_bytes: int = 1 << 20
+    #: The largest websocket frame Viser's server takes from a client (the relay's limit, 4 MiB).
+    max_frame_bytes: int = 4 << 20
+
+    @property
+    def max_connections(self) -> int:
+        """Websockets served at once (through the relay or on Viser's own port), counted from the
+        moment they open: ``max_sessions`` sessions plus a few tabs shown the "server full" page.
+        Past that a websocket is refused (HTTP 503) before it reaches Viser."""
+        return self.max_sessions + max(2, self.max_sessions // 8)
 
 
 def free_port() -> int:
@@ -42,12 +73,160 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+class ConnectionBudget:
+    """Websockets open at once, at most ``limit`` (thread-safe: the relay runs on uvicorn's loop,
+    Viser's own port on Viser's)."""
+
+    def __init__(self, limit: int) -> None:
+        self.limit = limit
+        self.open = 0
+        self.refused = 0
+        self._lock = threading.Lock()
+
+    def acquire(self) -> bool:
+        with self._lock:
+            if self.open >= self.limit:
+                self.refused += 1
+                return False
+            self.open += 1
+            return True
+
+    def release(self) -> None:
+        with self._lock:
+            self.open = max(0, self.open - 1)
+
+
+FULL_MESSAGE = "This server is full: too many explorer tabs are open. Try again in a minute.\n"
+
+
+class ViserDoor:
+    """The ``process_request`` hook of Viser's websocket server (see the module docstring)."""
+
+    def __init__(self, secret: str, *, direct: bool, gate: Optional[Gate], budget: ConnectionBudget,
+                 max_frame_bytes: int) -> None:
+        self.secret = secret.encode()
+        self.direct = direct
+        self.gate = gate
+        self.budget = budget
+        self.max_frame_bytes = max_frame_bytes
+        self.installed = False
+
+    def wrap(self, viser_handler: Optional[Callable[..., Any]]) -> Callable[..., Any]:
+        from websockets.datastructures import Headers
+        from websockets.http11 import Response
+
+        def reply(status: int, headers: Iterable[tuple[str, str]], body: bytes) -> Response:
+            h = Headers()
+            for k, v in headers:
+                h[k] = v
+            h.setdefault("Content-Type", "text/plain; charset=utf-8")
+            h.setdefault("Content-Length", str(len(body)))
+            h.setdefault("Connection", "close")
+            return Response(status, http.HTTPStatus(status).phrase, h, body)
+
+        def process_request(connection, request):
+            websocket = request.headers.get("Upgrade", "").lower() == "websocket"
+            proof = request.headers.get(RELAY_HEADER)
+            if proof is not None and hmac.compare_digest(proof.encode("utf-8", "replace"), self.secret):
+                return viser_handler(connection, request) if viser_handler is not None else None
+            if not self.direct:
+                return reply(403, (), b"Viser's internal server is reached only through the explorer's own port.\n")
+            if self.gate is not None:
+                path, _, query = request.path.partition("?")
+                denied = self.gate(path, query, list(request.headers.raw_items()), method="GET", websocket=websocket)
+                if denied is not None:
+                    return reply(*denied)
+            if websocket:
+                if not self.budget.acquire():
+                    return reply(503, (("Retry-After", "30"),), FULL_MESSAGE.encode())
+                asyncio.get_running_loop().create_task(self._release_when_closed(connection))
+            return viser_handler(connection, request) if viser_handler is not None else None
+
+        return process_request
+
+    async def _release_when_closed(self, connection) -> None:
+        try:
+            await connection.wait_closed()
+        finally:
+            self.budget.release()
+
+
+# Viser 1.1 starts its websocket server (``websockets.asyncio.server.serve(..., process_request=...,
+# max_size=50 MiB)``) inside ``ViserServer.__init__``, in its own thread, with no way to pass either.
+# While an Explorer builds its ViserServer, viser's module sees the ``websockets`` package through
+# _WebsocketsForViser, whose ``asyncio.server.serve`` adds the pending door's hook and frame limit;
+# every other name is the real package's.  The lock makes the door the one of the server being built.
+_DOOR_LOCK = threading.Lock()
+_pending_door: Optional[ViserDoor] = None
+
+
+class _Overlay:
+    """A module seen through: the names in ``overrides``, else the module's own."""
+
+    def __init__(self, base: Any, **overrides: Any) -> None:
+        self._base = base
+        self.__dict__.update(overrides)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._base, name)
+
+
+def _guarded_serve(real_serve: Callable[..., Any]) -> Callable[..., Any]:
+    def serve(handler, *args, **kwargs):
+        door = _pending_door
+        if door is not None:  # (else a ViserServer not built by an Explorer: as viser made it)
+            door.installed = True
+            kwargs["process_request"] = door.wrap(kwargs.get("process_request"))
+            kwargs["max_size"] = door.max_frame_bytes
+        return real_serve(handler, *args, **kwargs)
+    return serve
+
+
+def _install_viser_overlay() -> None:
+    import websockets
+    import websockets.asyncio.server
+    from viser.infra import _infra
+
+    current = getattr(_infra, "websockets", None)
+    if isinstance(current, _Overlay):
+        return
+    if current is not websockets:
+        raise RuntimeError("viser's websocket server is not what the explorer expects (viser 1.1): cannot guard it")
+    server = _Overlay(websockets.asyncio.server, serve=_guarded_serve(websockets.asyncio.server.serve))
+    _infra.websockets = _Overlay(websockets, asyncio=_Overlay(websockets.asyncio, server=server))
+
+
+def guarded_viser_server(door: ViserDoor, **kwargs: Any) -> viser.ViserServer:
+    """``viser.ViserServer(**kwargs)`` whose websocket server has ``door`` as its ``process_request``
+    hook and its frame limit (RuntimeError, and no server left running, if viser does not let us)."""
+    global _pending_door
+    with _DOOR_LOCK:
+        _install_viser_overlay()
+        _pending_door = door
+        try:
+            server = viser.ViserServer(**kwargs)
+        finally:
+            _pending_door = None
+    if not door.installed:
+        server.stop()
+        raise RuntimeError("viser started its websocket server without the explorer's guard (viser changed?)")
+    return server
+
+
 class Explorer:
     """The Viser server and its tabs (at most ``settings.max_sessions`` at a time)."""
 
-    def __init__(self, settings: ExplorerSettings = ExplorerSettings()) -> None:
+    def __init__(self, settings: ExplorerSettings = ExplorerSettings(), gate: Optional[Gate] = None) -> None:
+        """``gate``: the check of requests to Viser's own port when ``settings.port`` serves it directly
+        (None: let them through); without ``settings.port`` only the relay gets in."""
         self.settings = settings
-        self.server = viser.ViserServer(host=settings.host, port=settings.port or free_port(), verbose=False)
+        #: What the relay shows Viser's server (a header) to be let in; new for every Explorer.
+        self.relay_secret = secrets.token_urlsafe(32)
+        #: Websockets open (the relay's and, with ``settings.port``, Viser's own port's).
+        self.connections = ConnectionBudget(settings.max_connections)
+        door = ViserDoor(self.relay_secret, direct=settings.port is not None, gate=gate, budget=self.connections,
+                         max_frame_bytes=settings.max_frame_bytes)
+        self.server = guarded_viser_server(door, host=settings.host, port=settings.port or free_port(), verbose=False)
         self.server.gui.configure_theme(control_width="large", show_logo=False)
         self.tabs: dict[int, Tab] = {}
         self.refused = 0  # tabs turned away because the server was full

@@ -4,29 +4,62 @@ The Viser server listens on an internal loopback port; this module gives a
 FastAPI application the explorer page at ``/`` (the prebuilt client from the
 viser wheel) and a websocket at ``/`` that relays every frame to the internal
 server, so a user opens one address and the REST API stays under ``/api``.
+
+The relay counts its websockets against the explorer's limit from the moment they
+open (:attr:`Explorer.connections <grasp_explorer.frontend.app.Explorer.connections>`;
+past it: HTTP 503), shows Viser's server the explorer's secret (the header
+:data:`~grasp_explorer.frontend.app.RELAY_HEADER`: nothing else gets in there), and
+never goes through a proxy: its connection is to this machine's loopback, whatever
+``http_proxy``/``all_proxy`` say (``websockets`` honours them by default).
 """
 
 from __future__ import annotations
 
 import asyncio
+import inspect
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import viser
 import websockets
+import websockets.asyncio.client
 from fastapi import FastAPI, WebSocket, WebSocketDisconnect
-from fastapi.responses import FileResponse, HTMLResponse
+from fastapi.responses import FileResponse, HTMLResponse, PlainTextResponse
 from starlette.websockets import WebSocketState
+
+from .app import FULL_MESSAGE, RELAY_HEADER
+
+if TYPE_CHECKING:
+    from .app import Explorer
 
 CLIENT_BUILD = Path(viser.__file__).resolve().parent / "client" / "build"
 MAX_FRAME = 50 * 1024 * 1024
 
+_connect = websockets.asyncio.client.connect
+#: No proxy for the relay's loopback connection (websockets >= 15 uses the environment's proxy by
+#: default; older versions never used one and have no ``proxy`` argument).
+NO_PROXY = {"proxy": None} if "proxy" in inspect.signature(_connect.__init__).parameters else {}
+#: What the relay may not be stopped by: a browser that has already gone (uvicorn raises
+#: ClientDisconnected, an OSError; Starlette turns it into WebSocketDisconnect, or RuntimeError once
+#: it has seen the socket closed; anyio-based servers raise ClosedResourceError, also an OSError here
+#: or a subclass of Exception).
+GONE = (WebSocketDisconnect, RuntimeError, OSError, websockets.ConnectionClosed)
+try:  # pragma: no cover - anyio is Starlette's dependency
+    from anyio import BrokenResourceError, ClosedResourceError
 
-def mount_explorer(app: FastAPI, viser_port: int) -> None:
+    GONE = GONE + (ClosedResourceError, BrokenResourceError)
+except ImportError:  # pragma: no cover
+    pass
+
+
+def mount_explorer(app: FastAPI, explorer: "Explorer") -> None:
     """Add ``GET /`` (the explorer page), its static files and the ``/`` websocket relay to ``app``."""
     index_html = (CLIENT_BUILD / "index.html").read_text(encoding="utf-8")
     assets = {p.relative_to(CLIENT_BUILD).as_posix(): p for p in CLIENT_BUILD.rglob("*")
               if p.is_file() and p.name != "index.html"}
-    upstream_url = f"ws://127.0.0.1:{viser_port}"
+    upstream_url = f"ws://127.0.0.1:{explorer.port}"
+    proof = {RELAY_HEADER: explorer.relay_secret}
+    budget = explorer.connections
 
     @app.get("/", include_in_schema=False, response_class=HTMLResponse)
     def explorer_page() -> HTMLResponse:
@@ -40,15 +73,28 @@ def mount_explorer(app: FastAPI, viser_port: int) -> None:
         protocols = [p.strip() for p in ws.headers.get("sec-websocket-protocol", "").split(",") if p.strip()]
         chosen = next((p for p in protocols if p.startswith("viser-v")), None)
         if chosen is None:
-            await ws.close(code=1002)
+            await _quietly(ws.close(code=1002))
+            return
+        if not budget.acquire():
+            await _refuse(ws, 503, FULL_MESSAGE, {"Retry-After": "30"})
             return
         try:
-            upstream = await websockets.connect(upstream_url, subprotocols=[chosen], max_size=MAX_FRAME,
-                                                compression=None, open_timeout=10)
-        except (OSError, websockets.WebSocketException):
-            await ws.close(code=1011)
+            await _relay(ws, chosen)
+        finally:
+            budget.release()
+
+    async def _relay(ws: WebSocket, chosen: str) -> None:
+        try:
+            upstream = await _connect(upstream_url, subprotocols=[chosen], max_size=MAX_FRAME, compression=None,
+                                      open_timeout=10, additional_headers=proof, **NO_PROXY)
+        except (OSError, asyncio.TimeoutError, websockets.WebSocketException):
+            await _quietly(ws.close(code=1011))
             return
-        await ws.accept(subprotocol=upstream.subprotocol or chosen)
+        try:
+            await ws.accept(subprotocol=upstream.subprotocol or chosen)
+        except GONE:  # the browser left while the relay connected
+            await upstream.close()
+            return
 
         async def browser_to_viser() -> None:
             while True:
@@ -68,15 +114,34 @@ def mount_explorer(app: FastAPI, viser_port: int) -> None:
         tasks = [asyncio.create_task(browser_to_viser()), asyncio.create_task(viser_to_browser())]
         try:
             await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
-        except (WebSocketDisconnect, websockets.ConnectionClosed):
-            pass
         finally:
             for task in tasks:
                 task.cancel()
-            await asyncio.gather(*tasks, return_exceptions=True)
-            await upstream.close()
-            if ws.client_state == WebSocketState.CONNECTED:
-                await ws.close()
+            await asyncio.gather(*tasks, return_exceptions=True)  # a gone browser or Viser: nothing to report
+            await _quietly(upstream.close())
+            if ws.client_state == WebSocketState.CONNECTED and ws.application_state == WebSocketState.CONNECTED:
+                code = upstream.close_code
+                await _quietly(ws.close(code=code if code in _SENDABLE else 1000))
+
+
+#: Close codes a server may send on (1005, 1006 and 1015 only describe a close, they are not sent).
+_SENDABLE = frozenset(range(1000, 1004)) | frozenset(range(1007, 1015)) | frozenset(range(3000, 5000))
+
+
+async def _quietly(awaitable) -> None:
+    """Await a send or close to a browser (or Viser) that may already have gone."""
+    try:
+        await awaitable
+    except GONE:
+        pass
+
+
+async def _refuse(ws: WebSocket, status: int, message: str, headers: dict[str, str]) -> None:
+    """Refuse a websocket before its handshake: an HTTP status where the server can send one."""
+    if "websocket.http.response" in ws.scope.get("extensions", {}):
+        await _quietly(ws.send_denial_response(PlainTextResponse(message, status_code=status, headers=headers)))
+    else:  # pragma: no cover - a server without the denial-response extension: a refused handshake
+        await _quietly(ws.close(code=1013))
 
 
 def _file_route(path: Path):

@@ -21,6 +21,7 @@ from typing import Optional, Sequence  # noqa: E402
 
 from .engine import ModelError, PhysicsError, command, decompose, load_model, respond
 from .engine.errors import error_text  # noqa: E402
+from .guard import BODY_TIMEOUT, HEADER_TIMEOUT, KEEP_ALIVE_TIMEOUT  # noqa: E402
 from .presets import DEFAULT_MODEL, preset_ids, preset_path  # noqa: E402
 from .report import decomposition_report, response_report
 
@@ -68,13 +69,18 @@ def _parser() -> argparse.ArgumentParser:
     w = sub.add_parser("sweep", help="run a parameter sweep (a sweep JSON file) on Dask and write its table")
     w.add_argument("sweep", help="the sweep file (JSON; see the README)")
     w.add_argument("--out", required=True, help="results table: .parquet (pyarrow) or .csv")
+    # No proxy variable (http_proxy, all_proxy, ...) applies to Dask: its tcp:// comms are plain sockets
+    # (distributed/comm/tcp.py connects with tornado's TCPClient, which never reads them, nor do its
+    # inproc:// and ws:// comms), so the local cluster on loopback and a --scheduler elsewhere are
+    # reached directly.  A scheduler behind a proxy needs a tunnel (ssh -L 8786:HOST:8786).
     w.add_argument("--scheduler", default=None, help="an existing Dask scheduler, e.g. tcp://HOST:8786 "
-                                                      "(default: a local cluster)")
+                                                      "(default: a local cluster; reached directly, never "
+                                                      "through http_proxy/all_proxy)")
     w.add_argument("--workers", type=_positive, default=2, help="local cluster worker processes (default 2)")
     w.add_argument("--chunk-size", type=_positive, default=None, help="points per task (default: automatic)")
     w.add_argument("--serial", action="store_true", help="no cluster: evaluate the points in this process")
     w.add_argument("--no-progress", action="store_true", help="no progress bar")
-    v = sub.add_parser("serve", help="serve the REST API (under /api, docs at /docs)")
+    v = sub.add_parser("serve", help="serve the REST API (under /api, docs at /docs)", formatter_class=_ServeHelp)
     v.add_argument("--host", default="127.0.0.1",
                    help="interface to listen on (default 127.0.0.1; 0.0.0.0 opens it to the network)")
     v.add_argument("--port", type=int, default=8000)
@@ -90,7 +96,61 @@ def _parser() -> argparse.ArgumentParser:
                         "private loopback port reached only through --port)")
     v.add_argument("--cors-origin", action="append", default=[], metavar="ORIGIN",
                    help="allow cross-origin API requests from ORIGIN (repeatable; default: none, CORS off)")
+    g = v.add_argument_group("who may connect (see the README, 'In front of a class')")
+    g.add_argument("--token", default=None,
+                   help="the access token every request but /api/health must carry (default: $GRASP_EXPLORER_TOKEN; "
+                        "none on loopback, a random one printed at start when --host reaches beyond loopback)")
+    g.add_argument("--allow-host", action="append", default=[], metavar="NAME",
+                   help="also answer requests whose Host is NAME (repeatable; *.domain: its subdomains; '*': any). "
+                        "Served without it: loopback names, and the --host address (0.0.0.0: this machine's names)")
+    g.add_argument("--allow-origin", action="append", default=[], metavar="ORIGIN",
+                   help="let pages of ORIGIN (scheme://host[:port]) open the explorer's websocket (repeatable; "
+                        "'*': any). Default: only the server's own pages")
+    c = v.add_argument_group("connection limits")
+    c.add_argument("--header-timeout", type=_seconds, default=HEADER_TIMEOUT, metavar="S",
+                   help=f"close connections that take longer to send a request's headers (default {HEADER_TIMEOUT:g})")
+    c.add_argument("--body-timeout", type=_seconds, default=BODY_TIMEOUT, metavar="S",
+                   help=f"close connections that take longer to send a request's body (default {BODY_TIMEOUT:g})")
+    c.add_argument("--keep-alive-timeout", type=_seconds, default=KEEP_ALIVE_TIMEOUT, metavar="S",
+                   help=f"close idle kept-alive connections after S seconds (default {KEEP_ALIVE_TIMEOUT:g})")
+    c.add_argument("--max-header-bytes", type=_positive, default=16 << 10, metavar="N",
+                   help="larger request heads get 400 (default 16 KiB)")
+    c.add_argument("--max-connections", type=_positive, default=None, metavar="N",
+                   help="connections served at once, HTTP and websocket; past it requests get 503 (default: "
+                        "the explorer's websocket limit, --max-sessions plus an eighth, + 128)")
+    a = v.add_argument_group("compute limits of the API")
+    a.add_argument("--deadline", type=_seconds, default=None, metavar="S",
+                   help="stop engine work on a large system after S seconds: 504 (default {api:deadline_seconds})")
+    a.add_argument("--max-heavy", type=_positive, default=None, metavar="N",
+                   help="large requests computed at once; more get 429 (default {api:max_heavy})")
+    a.add_argument("--workers", type=_positive, default=None, metavar="N",
+                   help="worker processes for large requests (default {api:worker_processes})")
+    a.add_argument("--max-response-bytes", type=_positive, default=None, metavar="N",
+                   help="larger responses get 422 (default {api:max_response_bytes})")
     return p
+
+
+def _seconds(text: str) -> float:
+    value = float(text)
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError("must be a positive number of seconds")
+    return value
+
+
+class _ServeHelp(argparse.HelpFormatter):
+    """``{api:NAME}`` in a help text: the default of ApiSettings' field NAME (looked up only when the
+    help is shown, so that other commands do not import the web framework)."""
+
+    def _expand_help(self, action):
+        text = super()._expand_help(action)
+        if "{api:" in text:
+            from .api import ApiSettings
+
+            fields = ApiSettings.__dataclass_fields__
+            for name, field in fields.items():
+                text = text.replace("{api:%s}" % name, f"{field.default:g}" if isinstance(field.default, float)
+                                    else str(field.default))
+        return text
 
 
 def _positive(text: str) -> int:
@@ -121,19 +181,44 @@ def _sweep(args) -> int:
     return 0
 
 
+def serve_options(args):
+    """The :class:`~grasp_explorer.main.ServeOptions` of ``serve``'s parsed flags (ValueError: a bad token)."""
+    from .guard import check_token_option
+    from .main import ServeOptions
+
+    token = check_token_option(args.token if args.token is not None else os.environ.get("GRASP_EXPLORER_TOKEN"))
+    return ServeOptions(host=args.host, port=args.port, max_body_bytes=args.max_body_bytes,
+                        max_contacts=args.max_contacts, max_joints=args.max_joints,
+                        cors_origins=tuple(args.cors_origin), viser_port=args.viser_port,
+                        max_sessions=args.max_sessions, max_upload_bytes=args.max_upload_bytes,
+                        allow_hosts=tuple(args.allow_host), allow_origins=tuple(args.allow_origin), token=token,
+                        header_timeout=args.header_timeout, body_timeout=args.body_timeout,
+                        keep_alive_timeout=args.keep_alive_timeout, max_header_bytes=args.max_header_bytes,
+                        max_connections=args.max_connections, deadline_seconds=args.deadline,
+                        max_heavy=args.max_heavy, worker_processes=args.workers,
+                        max_response_bytes=args.max_response_bytes)
+
+
+def _serve(args) -> int:
+    from .main import serve
+
+    try:
+        options = serve_options(args)
+        options.api_settings()  # the API's own checks of its limits, before anything starts
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    serve(options)
+    return 0
+
+
 def main(argv: Optional[Sequence[str]] = None) -> int:
     args = _parser().parse_args(argv)
     try:
         if args.cmd == "sweep":
             return _sweep(args)
         if args.cmd == "serve":
-            from .main import ServeOptions, serve
-
-            serve(ServeOptions(host=args.host, port=args.port, max_body_bytes=args.max_body_bytes,
-                               max_contacts=args.max_contacts, max_joints=args.max_joints,
-                               cors_origins=tuple(args.cors_origin), viser_port=args.viser_port,
-                               max_sessions=args.max_sessions, max_upload_bytes=args.max_upload_bytes))
-            return 0
+            return _serve(args)
         if args.cmd == "models":
             for pid in preset_ids():
                 dec = decompose(load_model(preset_path(pid)))

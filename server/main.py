@@ -6,13 +6,16 @@ them from the command's flags (:class:`ServeOptions`) and puts them behind one
 HTTP port: the
 explorer page and its websocket at ``/``, the API under ``/api`` (plus
 ``GET /api/sessions``, the explorer's session count, added here because only
-this module knows both).
+this module knows both).  In front of both are the guards of :mod:`grasp_explorer.guard`
+(Host, Origin, the token, header and body timeouts); :func:`serve` adds uvicorn's own
+limits (keep-alive timeout, header size, concurrent connections).
 """
 
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+import secrets
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Optional
 
 from fastapi import FastAPI
@@ -21,6 +24,8 @@ from pydantic import BaseModel
 
 from .api import ApiSettings, create_app
 from .engine import Limits
+from .guard import (BODY_TIMEOUT, HEADER_TIMEOUT, KEEP_ALIVE_TIMEOUT, Access, AccessGuard, binds_beyond_loopback,
+                    guarded_h11, hosts_and_names, is_wildcard, machine_names)
 
 if TYPE_CHECKING:  # the explorer (and viser) are imported only when the explorer is served
     from .frontend.app import ExplorerSettings
@@ -28,6 +33,10 @@ if TYPE_CHECKING:  # the explorer (and viser) are imported only when the explore
 #: Largest websocket frame a browser may send through the relay (uploads arrive in parts smaller
 #: than this; a model file is limited by the explorer's max_upload_bytes).
 MAX_WS_FRAME = 4 << 20
+#: Largest request head (request line and headers) uvicorn's h11 parser buffers; larger: 400.
+MAX_HEADER_BYTES = 16 << 10
+#: HTTP connections served at once besides the explorer's websockets (``--max-connections`` default).
+HTTP_CONNECTIONS = 128
 
 
 class Sessions(BaseModel):
@@ -39,32 +48,50 @@ class Sessions(BaseModel):
     #: Animation frames drawn and skipped (over the frame budget) since the server started.
     frames_drawn: int
     frames_skipped: int
+    #: CPU seconds the drawn frames took (their drawing threads'), since the server started.
+    frame_seconds: float
+    #: Websockets open (through the relay, or on Viser's own port), sessions or not, the most served
+    #: at once, and how many were refused (HTTP 503) because that many were open.
+    websockets: int
+    websockets_max: int
+    websockets_refused: int
 
 
 def build_app(settings: ApiSettings = ApiSettings(), explorer: bool = True,
-              explorer_settings: Optional["ExplorerSettings"] = None) -> FastAPI:
-    """The ASGI application ``grasp-explorer serve`` runs (``explorer=False``: the API alone)."""
+              explorer_settings: Optional["ExplorerSettings"] = None, access: Optional[Access] = None) -> FastAPI:
+    """The ASGI application ``grasp-explorer serve`` runs (``explorer=False``: the API alone).
+
+    ``access``: who may use it (:class:`~grasp_explorer.guard.Access`; default: loopback Host
+    names, same-origin websockets, no token).  It guards the API, the explorer's page and relay,
+    and Viser's own port when ``explorer_settings.port`` serves it.
+    """
+    access = access if access is not None else Access()
     app = create_app(settings)
+    app.state.access = access
     if explorer:
         from .frontend.animation import FRAME_BUDGET
         from .frontend.app import Explorer, ExplorerSettings
         from .frontend.web import mount_explorer
 
-        exp = Explorer(explorer_settings or ExplorerSettings())
-        mount_explorer(app, exp.port)
+        exp = Explorer(explorer_settings or ExplorerSettings(max_frame_bytes=MAX_WS_FRAME), gate=access.check)
+        mount_explorer(app, exp)
         app.state.explorer = exp
         app.router.on_shutdown.append(exp.stop)
 
         @app.get("/api/sessions", response_model=Sessions, tags=["service"])
         def sessions() -> Sessions:
             """How many explorer sessions (browser tabs) are open, the most served at once, and how many
-            tabs were turned away because the server was full."""
+            tabs were turned away because the server was full; the same for the websockets behind them."""
+            ws = exp.connections
             return Sessions(open=exp.sessions, max=exp.settings.max_sessions, refused=exp.refused,
-                            frames_drawn=FRAME_BUDGET.drawn, frames_skipped=FRAME_BUDGET.skipped)
+                            frames_drawn=FRAME_BUDGET.drawn, frames_skipped=FRAME_BUDGET.skipped,
+                            frame_seconds=FRAME_BUDGET.seconds,
+                            websockets=ws.open, websockets_max=ws.limit, websockets_refused=ws.refused)
     else:
         @app.get("/", include_in_schema=False)
         def index() -> RedirectResponse:
             return RedirectResponse("/docs")
+    app.add_middleware(AccessGuard, access=access)  # the outermost layer: before CORS, limits and routes
     return app
 
 
@@ -82,17 +109,72 @@ class ServeOptions:
     viser_port: Optional[int] = None
     max_sessions: int = 64
     max_upload_bytes: int = 1 << 20
+    #: Host names served besides loopback and the listening address's own (``*``: any).
+    allow_hosts: tuple[str, ...] = ()
+    #: Origins whose pages may open the explorer's websocket besides the server's own (``*``: any).
+    allow_origins: tuple[str, ...] = ()
+    #: The access token (None: none on loopback; a random one, see :meth:`with_token`, beyond it).
+    token: Optional[str] = None
+    #: Seconds a connection may take to send a request's headers, and its body.
+    header_timeout: float = HEADER_TIMEOUT
+    body_timeout: float = BODY_TIMEOUT
+    #: Seconds an idle kept-alive connection stays open.
+    keep_alive_timeout: float = KEEP_ALIVE_TIMEOUT
+    max_header_bytes: int = MAX_HEADER_BYTES
+    #: Connections (HTTP and websocket) served at once; past it requests get 503 (None: the explorer's
+    #: websocket limit plus :data:`HTTP_CONNECTIONS`).
+    max_connections: Optional[int] = None
+    #: The API's compute limits (None: :class:`~grasp_explorer.api.ApiSettings`' defaults).
+    deadline_seconds: Optional[float] = None
+    max_heavy: Optional[int] = None
+    worker_processes: Optional[int] = None
+    max_response_bytes: Optional[int] = None
+
+    @property
+    def needs_token(self) -> bool:
+        """A token is needed beyond loopback, and wherever one is given."""
+        return self.token is not None or binds_beyond_loopback(self.host)
+
+    def with_token(self) -> "ServeOptions":
+        """These options, with a random token if one is needed and none was given."""
+        if self.token is None and self.needs_token:
+            return replace(self, token=secrets.token_urlsafe(24))
+        return self
+
+    def access(self) -> Access:
+        if self.token is None and self.needs_token:
+            raise ValueError(f"--host {self.host} reaches beyond loopback: it needs a token (with_token())")
+        return Access(allow_hosts=hosts_and_names(self.host, self.allow_hosts), allow_origins=self.allow_origins,
+                      token=self.token, cookie_name=f"grasp_explorer_token_{self.port}")
 
     def api_settings(self) -> ApiSettings:
+        extra = {name: getattr(self, name) for name in ("deadline_seconds", "max_heavy", "worker_processes",
+                                                         "max_response_bytes") if getattr(self, name) is not None}
         return ApiSettings(max_body_bytes=self.max_body_bytes, cors_origins=self.cors_origins,
-                           limits=Limits(max_contacts=self.max_contacts, max_joints=self.max_joints))
+                           limits=Limits(max_contacts=self.max_contacts, max_joints=self.max_joints), **extra)
 
     def explorer_settings(self) -> "ExplorerSettings":
         from .frontend.app import ExplorerSettings
 
         return ExplorerSettings(host=self.host if self.viser_port is not None else "127.0.0.1",
                                 port=self.viser_port, max_sessions=self.max_sessions,
-                                max_upload_bytes=self.max_upload_bytes)
+                                max_upload_bytes=self.max_upload_bytes, max_frame_bytes=MAX_WS_FRAME)
+
+    def connection_limit(self) -> int:
+        if self.max_connections is not None:
+            return self.max_connections
+        return self.explorer_settings().max_connections + HTTP_CONNECTIONS
+
+    def uvicorn_config(self) -> dict:
+        """uvicorn's settings for these options (its keyword arguments, the app aside)."""
+        return dict(host=self.host, port=self.port, log_level="info", ws_max_size=MAX_WS_FRAME,
+                    http=guarded_h11(self.header_timeout, self.body_timeout),
+                    timeout_keep_alive=self.keep_alive_timeout, h11_max_incomplete_event_size=self.max_header_bytes,
+                    limit_concurrency=self.connection_limit())
+
+
+def _url_host(host: str) -> str:
+    return f"[{host}]" if ":" in host and not host.startswith("[") else host
 
 
 def serve(options: ServeOptions = ServeOptions()) -> None:
@@ -100,19 +182,31 @@ def serve(options: ServeOptions = ServeOptions()) -> None:
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # effective only if numpy is not loaded yet
     import uvicorn
 
+    options = options.with_token()
     host, port = options.host, options.port
-    app = build_app(options.api_settings(), explorer_settings=options.explorer_settings())
+    access = options.access()
+    app = build_app(options.api_settings(), explorer_settings=options.explorer_settings(), access=access)
     default = next((p for p in app.state.presets.summaries if p.default), None)
-    shown = "all interfaces (0.0.0.0)" if host == "0.0.0.0" else host
-    local = "127.0.0.1" if host == "0.0.0.0" else host
-    print(f"Grasp Explorer: open http://{local}:{port}/  (listening on {shown}; API under /api, docs at /docs)",
+    wildcard = is_wildcard(host)
+    shown = f"all interfaces ({host or '0.0.0.0'})" if wildcard else host
+    local = "127.0.0.1" if wildcard else _url_host(host)
+    query = f"?token={options.token}" if options.token else ""
+    print(f"Grasp Explorer: open http://{local}:{port}/{query}  (listening on {shown}; API under /api, docs at /docs)",
           flush=True)
-    if host == "0.0.0.0":
-        print("  reachable from the network: anyone who can reach this machine can open the explorer", flush=True)
+    if wildcard:
+        others = sorted(n for n in machine_names() if not n.startswith("127.") and n != "::1")
+        address = next((n for n in others if n[0].isdigit() and "." in n), others[0] if others else None)
+        if address is not None:
+            print(f"  from other machines: http://{_url_host(address)}:{port}/{query}", flush=True)
+        print(f"  reachable from the network, with the token; served under the names {', '.join(others) or '(none)'}"
+              " and loopback (others: --allow-host NAME)", flush=True)
+    if options.token:
+        print(f"  access token: {options.token}  (the API takes it as 'Authorization: Bearer <token>'; "
+              "/api/health needs none)", flush=True)
     exp = app.state.explorer
     if exp.settings.port is not None:
-        print(f"  Viser's own server: http://{local}:{exp.port}/ (the same explorer, directly)", flush=True)
+        print(f"  Viser's own server: http://{local}:{exp.port}/{query} (the same explorer, directly)", flush=True)
     if default is not None:
         d = default.dims
         print(f"default model: {default.id} — {default.name} (t={d.t} q={d.q} h={d.h} e={d.e} p={d.p})", flush=True)
-    uvicorn.run(app, host=host, port=port, log_level="info", ws_max_size=MAX_WS_FRAME)
+    uvicorn.run(app, **options.uvicorn_config())

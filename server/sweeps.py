@@ -193,8 +193,9 @@ def run_sweep(sweep: dict, *, scheduler: Optional[str] = None, workers: int = 2,
 
             cluster = None
             if scheduler is None:
+                # Loopback only: neither the scheduler nor its dashboard is reachable from the network.
                 cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                                       dashboard_address=":0", silence_logs=40)
+                                       host="127.0.0.1", dashboard_address="127.0.0.1:0", silence_logs=40)
                 client = Client(cluster)
             else:
                 client = Client(scheduler)

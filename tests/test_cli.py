@@ -97,3 +97,20 @@ def test_errors_name_the_field_and_exit_2(tmp_path):
     assert out.returncode == 2 and "no preset" in out.stderr
     out = run("command", "bicchi_7_1_simple_gripper", "--y", "1,2")
     assert out.returncode == 2 and "y: must have 1 entries" in out.stderr
+
+
+def test_serve_help_lists_the_access_and_limit_flags():
+    out = run("serve", "--help")
+    assert out.returncode == 0, out.stderr
+    for flag in ("--token", "--allow-host", "--allow-origin", "--header-timeout", "--body-timeout",
+                 "--keep-alive-timeout", "--max-header-bytes", "--max-connections", "--deadline", "--max-heavy",
+                 "--workers", "--max-response-bytes", "GRASP_EXPLORER_TOKEN"):
+        assert flag in out.stdout, flag
+    assert "{api:" not in out.stdout  # the API's defaults are filled in
+
+
+def test_serve_refuses_a_bad_token_or_limit_before_starting():
+    out = run("serve", "--token", "short")
+    assert out.returncode == 2 and "--token" in out.stderr
+    out = run("serve", "--body-timeout", "-1")
+    assert out.returncode == 2 and "positive" in out.stderr

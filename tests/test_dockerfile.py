@@ -12,7 +12,9 @@ No Docker engine runs in CI, so the image cannot be built there. Instead:
   filesystem, creates a *fresh* venv (no system site packages) and runs the ``RUN`` steps
   with that venv first on ``PATH``, then starts the ``CMD`` in ``WORKDIR`` with the ``ENV``
   environment (``--port``/``--viser-port`` appended: argparse lets the last flag win),
-  runs the ``HEALTHCHECK`` command against it and asks it for its presets and page.
+  runs the ``HEALTHCHECK`` command against it (no token: ``/api/health`` is open) and asks it
+  for its presets and page with the access token it printed (listening on ``0.0.0.0``, it
+  requires one; without it the presets are a 401).
 
 What the replay cannot do the way ``docker build`` does, and does instead:
 
@@ -39,6 +41,7 @@ import subprocess
 import sys
 import time
 import tomllib
+import urllib.error
 import urllib.request
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
@@ -279,9 +282,24 @@ def build(image: Image, context: Path, tmp: Path) -> Built:
     return Built(fs=fs, venv=venv, workdir=host(workdir), env=env, log=log)
 
 
-def get(url: str, timeout: float = 10) -> tuple[int, str, bytes]:
-    with urllib.request.urlopen(url, timeout=timeout) as r:
-        return r.status, r.headers.get("content-type", ""), r.read()
+#: Straight to the server: the replay's requests never go through this machine's proxy.
+DIRECT = urllib.request.build_opener(urllib.request.ProxyHandler({}))
+
+
+def get(url: str, timeout: float = 10, token: str | None = None) -> tuple[int, str, bytes]:
+    request = urllib.request.Request(url, headers={"Authorization": f"Bearer {token}"} if token else {})
+    try:
+        with DIRECT.open(request, timeout=timeout) as r:
+            return r.status, r.headers.get("content-type", ""), r.read()
+    except urllib.error.HTTPError as exc:
+        return exc.code, exc.headers.get("content-type", ""), exc.read()
+
+
+def printed_token(log: str) -> str:
+    """The access token the server printed (it listens on 0.0.0.0 in the image: it needs one)."""
+    found = re.search(r"http://127\.0\.0\.1:\d+/\?token=([A-Za-z0-9_.~-]+)", log)
+    assert found, f"the server printed no URL with its token:\n{log}"
+    return found.group(1)
 
 
 def replay(context: Path, tmp: Path) -> list[str]:
@@ -318,7 +336,7 @@ def replay(context: Path, tmp: Path) -> list[str]:
                 assert proc.poll() is None, f"the server exited ({proc.returncode}):\n{server_log.read_text()}"
                 assert time.monotonic() - t0 < 120, f"the server did not answer in 120 s:\n{server_log.read_text()}"
                 try:
-                    if get(f"{base}/api/health", timeout=2)[0] == 200:
+                    if get(f"{base}/api/health", timeout=2)[0] == 200 and "Uvicorn running" in server_log.read_text():
                         break
                 except OSError:
                     pass
@@ -332,12 +350,16 @@ def replay(context: Path, tmp: Path) -> list[str]:
                                    timeout=timeout)
             assert check.returncode == 0, f"HEALTHCHECK exited {check.returncode}:\n{check.stderr}"
 
-            status, _, body = get(f"{base}/api/models")
+            # Listening on 0.0.0.0, the server wants its token (printed, as `docker logs` shows it) for
+            # everything but the health check.
+            token = printed_token(server_log.read_text())
+            assert get(f"{base}/api/models")[0] == 401
+            status, _, body = get(f"{base}/api/models", token=token)
             assert status == 200
             ids = sorted(p["id"] for p in json.loads(body))
             assert ids == sorted(p.stem for p in (ROOT / "models").glob("*.json")) and len(ids) == 11, ids
 
-            status, ctype, body = get(f"{base}/")
+            status, ctype, body = get(f"{base}/", token=token)
             assert status == 200 and ctype.startswith("text/html"), (status, ctype)
             assert b"<html" in body.lower() and b"<script" in body.lower(), body[:300]
 

@@ -120,6 +120,8 @@ def test_serve_binds_loopback_unless_told_otherwise():
 
     args = _parser().parse_args(["serve"])
     assert args.host == "127.0.0.1" and args.viser_port is None and args.cors_origin == []
+    # No token on loopback, no extra Host names or websocket origins (tests/test_access.py: the rules).
+    assert args.token is None and args.allow_host == [] and args.allow_origin == []
     assert args.max_sessions == 64 and args.max_upload_bytes == 1 << 20
     args = _parser().parse_args(["serve", "--host", "0.0.0.0", "--cors-origin", "https://a", "--cors-origin",
                                  "https://b", "--max-sessions", "30"])

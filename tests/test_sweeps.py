@@ -5,20 +5,31 @@
   contacts moved, the joint stiffnesses and the load changed, G/J/C and the
   decomposition's numbers (``h e p``, ranks, properties, ``t_p``) are those of
   ``load_model`` + ``decompose`` of the edited model;
-* sweep validation (every bad input is a :class:`ModelError` naming its field),
-  a point whose compliance is singular (a joint stiffness of 1e-12) gets an
-  ``error`` while the other rows are unaffected;
+* a joint stiffness of 1e-12 (the smallest a model allows) is an ordinary, if
+  ill-conditioned, point: the batched path decomposes it as the one-at-a-time path does
+  (whose decomposition warns "ill-conditioned"; sweep rows carry no warnings);
+* sweep validation (every bad input is a :class:`ModelError` naming its field);
+  a point that genuinely cannot be decomposed gets an ``error`` while the other rows are
+  unaffected, however the points are chunked, serially, on Dask and in the CLI's count.
+  Positive contact compliances make ``C_s``, hence ``C = C_s + J C_q J^T``, positive
+  definite whatever the joints and placements, so the failing point needs a base whose
+  ``structural_compliance`` is rigid along one direction that only a joint makes compliant
+  (:func:`_rigid_normal_model`: c1's normal, given only by joint j1); with c1 moved onto
+  j1's axis (:func:`_axis_sweep`) the joint no longer moves it, ``C`` is singular and no
+  stiffness ``K`` exists — in the batched path and the reference path alike;
 * :func:`surface_samples`: on the surface, unit inward normals, deterministic grids,
   seeded random draws;
-* the issue's test: a small sweep on a 2-worker local cluster gives the same table
-  as the serial loop (and the batched path the same as the reference path);
+* the issue's test: a small sweep (with failing points) on a 2-worker local cluster gives
+  the same table as the serial loop (and the batched path the same as the reference path);
 * tables round-trip through CSV and Parquet (and fall back to CSV without pyarrow);
-* ``grasp-explorer sweep`` as a subprocess.
+* ``grasp-explorer sweep`` as a subprocess (it counts the failing points; a 1e-12
+  stiffness is none).
 """
 
 from __future__ import annotations
 
 import copy
+import dataclasses
 import json
 import math
 import subprocess
@@ -165,6 +176,23 @@ def _edited(model: dict, pos, nrm, k, w) -> dict:
     return m
 
 
+def _rigid_normal_model() -> dict:
+    """The simple gripper with a ``structural_compliance``: its contacts' compliances, except that c1's
+    normal force (``fy``; c1 sits at (0, 0, 100) with normal +y) has none.  There only the servo of
+    j1 (revolute about the x axis through the origin) gives, so ``C = C_s + J C_q J^T`` is positive
+    definite as long as j1 moves c1 along its normal: wherever c1 is off the x axis.  With c1 on the
+    axis, J's row of c1.fy is zero, C is singular and no stiffness K exists: a genuine failing point."""
+    m = preset_model(GRIPPER)
+    system = load_model(m)
+    assert system.layout[1] == {"contact": "c1", "component": "fy", "kind": "force"}
+    cs = np.diag(system.Cs).copy()
+    cs[1] = 0.0
+    for c in m["contacts"]:
+        c.pop("compliance")
+    m["structural_compliance"] = np.diag(cs).tolist()
+    return m
+
+
 # ------------------------------------------------------------------- batched == one at a time
 @pytest.mark.parametrize("label,model", SYSTEMS, ids=[s[0] for s in SYSTEMS])
 def test_batch_of_the_unchanged_system_is_the_system(label, model):
@@ -243,12 +271,48 @@ def test_batch_with_structural_compliance():
         _assert_batch_matches(mats, bd, b, load_model(_edited(model, pos[b], nrm[b], k[b], w[b])), f"[{b}]")
 
 
+def test_decompose_batch_of_a_1e_12_joint_stiffness_is_the_one_at_a_time_decomposition():
+    """The smallest stiffness a model allows makes C span 18 orders of magnitude; K and t_p come from
+    C_s and C_q (never inverting C): the point decomposes, as load_model + decompose does (which
+    warns that it is ill-conditioned)."""
+    model = preset_model(GRIPPER)
+    system = load_model(model)
+    k = np.array([[100.0], [1e-12], [10.0]])
+    mats = batch_matrices(system, stiffness=k)
+    bd = decompose_batch(mats)
+    for b in range(3):
+        m = copy.deepcopy(model)
+        m["joints"][0]["stiffness"] = float(k[b, 0])
+        one = load_model(m)
+        _assert_batch_matches(mats, bd, b, one, f"stiffness {k[b, 0]:g}")
+        ill = [w for w in decompose(one).warnings if w.startswith("ill-conditioned")]
+        assert bool(ill) == (b == 1), (k[b, 0], ill)
+    _assert_identities(bd)
+
+
 def test_decompose_batch_singular_compliance_names_the_point():
-    system = load_model(preset_path(GRIPPER))
-    mats = batch_matrices(system, stiffness=np.array([[100.0], [1e-12], [10.0]]))
+    """c1 moved onto j1's axis in a base with a rigid direction (see :func:`_rigid_normal_model`)."""
+    model = _rigid_normal_model()
+    system = load_model(model)
+    decompose(system)  # the base decomposes
+    P, N = system.geometry.contact_positions, system.geometry.contact_normals
+    pos = np.stack([P, P, P])
+    pos[1, 0] = [0.0, 0.0, 0.0]  # point 1: c1 on the axis
+    pos[2, 0] = [0.0, 0.0, -40.0]  # point 2: below it, off the axis
     with pytest.raises(PhysicsError) as exc:
-        decompose_batch(mats)
+        decompose_batch(batch_matrices(system, positions=pos))
     assert exc.value.field == "batch[1]" and "compliance" in exc.value.msg
+    # the one-at-a-time path refuses that point too ...
+    w, k = system.wrench, [j["stiffness"] for j in model["joints"]]
+    with pytest.raises(PhysicsError) as exc:
+        decompose(load_model(_edited(model, pos[1], N, k, w)))
+    assert "compliance" in exc.value.msg and "singular" in exc.value.msg
+    # ... and the other two are fine, batched without it
+    good = pos[[0, 2]]
+    mats = batch_matrices(system, positions=good)
+    bd = decompose_batch(mats)
+    for b in range(2):
+        _assert_batch_matches(mats, bd, b, load_model(_edited(model, good[b], N, k, w)), f"[{b}]")
 
 
 def test_batch_matrices_bad_inputs():
@@ -416,30 +480,69 @@ def test_random_sampling_is_reproducible_from_the_seed():
     assert set(a["friction.all"]) <= {0.2, 0.4, 0.8} and np.all(np.abs(a["load.fy"]) <= 1)
 
 
-def _singular_sweep(outputs=("dims", "properties", "t_p")) -> dict:
+ALL_OUTPUTS = ("dims", "properties", "t_p", "quality", "optimal")
+
+
+def _soft_joint_sweep(outputs=("dims", "properties", "t_p")) -> dict:
     """A joint stiffness of 1e-12 (valid in a model: the smallest positive number allowed) makes
-    C_s + J C_q J^T span 18 orders of magnitude, which the engine rejects as singular."""
+    C_s + J C_q J^T span 18 orders of magnitude: an ill-conditioned point, but one that decomposes."""
     return _sweep(parameters=[{**STIFF, "values": [100.0, 1e-12, 10.0, 1.0]}], outputs=list(outputs))
+
+
+def _axis_sweep(outputs=("dims", "properties", "t_p"), points: int = 5, extra=()) -> dict:
+    """c1 of :func:`_rigid_normal_model` moved down the z axis from (0, 0, 100) to (0, 0, -100):
+    with an odd number of ``points`` the middle one puts c1 exactly on j1's axis, where C is
+    singular (the only failing point); ``extra`` parameters come after it."""
+    return _sweep(base={"model": _rigid_normal_model()},
+                  parameters=[{"kind": "contact_path", "contact": "c1", "points": [[0, 0, 100], [0, 0, -100]]},
+                              *extra],
+                  sampling={"points": points}, outputs=list(outputs))
+
+
+@pytest.mark.parametrize("batched", [True, False])
+def test_a_1e_12_joint_stiffness_is_an_ordinary_point(batched):
+    spec = _soft_joint_sweep(ALL_OUTPUTS)
+    base = preset_model(GRIPPER)
+    p = plan(spec, base)
+    rows = evaluate(p, batched=batched)
+    assert [r["point"] for r in rows] == [0, 1, 2, 3] and rows[1]["stiffness.j1"] == 1e-12
+    assert "warnings" not in rows[1] and list(rows[1]) == ["point"] + list(p.columns) + output_columns(p)
+    for r in rows:
+        assert r["error"] == "" and all(r[k] is not None for k in output_columns(p)), r
+        dec = decompose(load_model(apply_point(base, parse_sweep(spec), r)))
+        assert {k: r[k] for k in dec.dims} == dec.dims and {k: r[k] for k in dec.properties} == dec.properties
+        np.testing.assert_allclose([r[f"t_p.{e['contact']}.{e['component']}"] for e in dec.layout], dec.t_p,
+                                   rtol=TP_RTOL, atol=TP_RTOL * _amax(dec.t_p, 0.0))
+        # rows carry no warnings: the point's own decomposition says it is ill-conditioned
+        ill = [w for w in dec.warnings if w.startswith("ill-conditioned")]
+        assert bool(ill) == (r["stiffness.j1"] == 1e-12), (r["stiffness.j1"], ill)
+    # the batched path equals the reference path at that point too
+    assert_rows_equal(rows, evaluate(p, batched=not batched), rtol=TP_RTOL)
 
 
 @pytest.mark.parametrize("batched", [True, False])
 def test_a_singular_point_gets_an_error_and_the_others_are_fine(batched):
-    spec = _singular_sweep(("dims", "properties", "t_p", "quality", "optimal"))
-    p = plan(spec, preset_model(GRIPPER))
+    spec = _axis_sweep(ALL_OUTPUTS)
+    base = spec["base"]["model"]
+    p = plan(spec, base)
     rows = evaluate(p, batched=batched)
-    assert [r["point"] for r in rows] == [0, 1, 2, 3]
-    bad = rows[1]
+    assert [r["point"] for r in rows] == [0, 1, 2, 3, 4]
+    assert [r["c1.z"] for r in rows] == [100.0, 50.0, 0.0, -50.0, -100.0]
+    bad = rows[2]
     assert "compliance" in bad["error"] and "singular" in bad["error"]
     assert all(bad[k] is None for k in output_columns(p) if k != "error")
-    assert bad["stiffness.j1"] == 1e-12
-    good = evaluate(plan(_sweep(parameters=[{**STIFF, "values": [100.0, 10.0, 1.0]}],
-                                outputs=list(spec["outputs"])), preset_model(GRIPPER)), batched=batched)
-    for r, g in zip([rows[0], rows[2], rows[3]], good):
+    # the other points, evaluated on their own (one batch without the failing point), give the same rows
+    keep = [0, 1, 3, 4]
+    good = evaluate(dataclasses.replace(p, columns={k: v[keep] for k, v in p.columns.items()}, n_points=4),
+                    batched=batched)
+    assert all(g["error"] == "" for g in good)
+    for r, g in zip([rows[i] for i in keep], good):
         assert r["error"] == ""
         assert_rows_equal([dict(r, point=0)], [dict(g, point=0)], rtol=TP_RTOL)
     # the row of the failing point still gives its model (which fails on its own, the same way)
-    with pytest.raises(PhysicsError):
-        decompose(load_model(apply_point(preset_model(GRIPPER), parse_sweep(spec), bad)))
+    with pytest.raises(PhysicsError) as exc:
+        decompose(load_model(apply_point(base, parse_sweep(spec), bad)))
+    assert "compliance" in exc.value.msg and "singular" in exc.value.msg
 
 
 # ---------------------------------------------------------------------------------- surfaces
@@ -640,7 +743,8 @@ EVAL_SWEEPS = {
     "kerr-roth random surface": _sweep(base={"preset": "kerr_roth_7_5"}, parameters=[
         {"kind": "contact_surface", "contact": "c1"}, {"kind": "contact_surface", "contact": "c2"}],
         sampling={"method": "random", "samples": 25, "seed": 1}),
-    "singular point": _singular_sweep(),
+    "1e-12 joint stiffness": _soft_joint_sweep(),
+    "contact on the joint axis (a failing point)": _axis_sweep(ALL_OUTPUTS),
 }
 
 
@@ -655,6 +759,10 @@ def test_batched_evaluate_equals_the_reference_path(name):
     for r in fast:
         if not r["error"] and "dims" in p.sweep.outputs:
             assert r["e"] + r["p"] == r["h"]
+    if "failing point" in name:
+        assert [r["point"] for r in fast if r["error"]] == [2]
+    else:
+        assert not any(r["error"] for r in fast)
     # chunks of any size give the same rows as the whole range, bit for bit (also when some
     # chunks contain a failing point: their other points are still evaluated batched)
     for size in (1, 4):
@@ -663,12 +771,15 @@ def test_batched_evaluate_equals_the_reference_path(name):
 
 def test_the_table_does_not_depend_on_the_chunk_size():
     """run_sweep's default chunk size depends on the number of workers; a chunk with a failing
-    point must not change the other points' rows (50 good points, then 50 failing ones)."""
-    spec = _sweep(parameters=[{**STIFF, "values": [100.0, 1e-12]}, {"kind": "contact_surface", "contact": "c2"}],
-                  sampling={"points": 50}, outputs=["dims", "t_p"])
-    ref = run_sweep(spec, serial=True, progress=False)  # chunks of 13: 39..52 mixes good and failing points
-    assert sum(1 for r in ref.rows if r["error"]) == 50
-    for size in (7, 100):
+    point must not change the other points' rows (20 loads x 5 placements of c1: every fifth
+    point, c1 on j1's axis, fails)."""
+    spec = _axis_sweep(["dims", "t_p"])
+    spec["parameters"].insert(0, {"kind": "load", "component": "fy", "values": np.linspace(-1, 1, 20).tolist()})
+    ref = run_sweep(spec, serial=True, progress=False)  # chunks of 13: most mix good and failing points
+    assert len(ref.rows) == 100
+    assert [r["point"] for r in ref.rows if r["error"]] == list(range(2, 100, 5))
+    assert all(r["c1.z"] == 0.0 for r in ref.rows if r["error"])
+    for size in (1, 7, 100):
         assert_rows_equal(run_sweep(spec, serial=True, progress=False, chunk_size=size).rows, ref.rows)
 
 
@@ -705,10 +816,9 @@ def cluster():
         yield c
 
 
-ISSUE_SWEEP = _sweep(parameters=[{"kind": "contact_surface", "contact": "c2"},
-                                 {**STIFF, "values": [1.0, 1e-12, 1000.0]},  # with failing points
-                                 {"kind": "friction", "values": [0.3, 1.0]}],
-                     sampling={"points": 7}, outputs=["dims", "properties", "t_p", "quality", "optimal"])
+# c1 at 7 places along the z axis (the middle one on j1's axis: failing points), 3 stiffnesses, 2 frictions
+ISSUE_SWEEP = _axis_sweep(ALL_OUTPUTS, points=7, extra=[{**STIFF, "values": [1.0, 100.0, 1000.0]},
+                                                         {"kind": "friction", "values": [0.3, 1.0]}])
 
 
 def test_a_small_sweep_on_a_local_cluster_gives_the_same_table_as_the_serial_loop(cluster):
@@ -721,7 +831,8 @@ def test_a_small_sweep_on_a_local_cluster_gives_the_same_table_as_the_serial_loo
     assert_rows_equal(dist.rows, serial.rows)  # exactly, in point order
     assert len(calls) == len(chunks(42, 5)) == 9 and calls[-1] == (42, 42)
     assert [d for d, _ in calls] == sorted(d for d, _ in calls)
-    assert sum(1 for r in dist.rows if r["error"]) == 7 * 2  # the 1e-12 stiffness points
+    assert [r["point"] for r in dist.rows if r["error"]] == list(range(18, 24))  # c1 on j1's axis
+    assert all("compliance" in r["error"] and "singular" in r["error"] for r in dist.rows if r["error"])
     # the reference (one point at a time) path on the cluster, too
     slow = run_sweep(ISSUE_SWEEP, scheduler=cluster.scheduler_address, chunk_size=4, progress=False, batched=False)
     assert_rows_equal(slow.rows, serial.rows, rtol=TP_RTOL)
@@ -736,7 +847,7 @@ def test_run_sweep_on_its_own_local_cluster():
 
 
 def test_progress_bar_on_stderr(capsys):
-    run_sweep(EVAL_SWEEPS["singular point"], serial=True, progress=True)
+    run_sweep(EVAL_SWEEPS["1e-12 joint stiffness"], serial=True, progress=True)
     assert "sweep" in capsys.readouterr().err
 
 
@@ -811,10 +922,20 @@ def test_cli_sweep_serial_and_on_a_local_cluster(tmp_path):
 
 def test_cli_reports_failing_points(tmp_path):
     spec = tmp_path / "sweep.json"
-    spec.write_text(json.dumps(_singular_sweep()))
+    spec.write_text(json.dumps(_axis_sweep()))
     out = _cli(spec, "--out", tmp_path / "o.csv", "--serial", "--no-progress")
     assert out.returncode == 0, out.stderr
-    assert "1 points could not be decomposed" in out.stdout
+    assert "5 points" in out.stdout and "1 points could not be decomposed" in out.stdout
+    back = SweepTable.read(tmp_path / "o.csv")
+    assert [r["point"] for r in back.rows if r["error"]] == [2] and "singular" in back.rows[2]["error"]
+
+
+def test_cli_reports_no_failing_points_for_a_1e_12_joint_stiffness(tmp_path):
+    spec = tmp_path / "sweep.json"
+    spec.write_text(json.dumps(_soft_joint_sweep()))
+    out = _cli(spec, "--out", tmp_path / "o.csv", "--serial", "--no-progress")
+    assert out.returncode == 0, out.stderr
+    assert "4 points" in out.stdout and "could not be decomposed" not in out.stdout
 
 
 @pytest.mark.parametrize("content,field", [

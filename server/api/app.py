@@ -10,13 +10,22 @@ and nothing of the frontend; the process that serves both composes them
 * :mod:`.schemas`: the request bodies, and the response models derived from the
   engine's result classes; :mod:`.responses`: how a route sends a document;
 * :mod:`.openapi`: the presets as request examples; :mod:`.limits`: the body size limit;
+* :mod:`.admission`: where a request's engine work runs (in this process for a small system, in
+  :mod:`.workers`' processes under a deadline otherwise) and how many large ones run at once;
 * :mod:`.settings`: :class:`ApiSettings`.
+
+The worker processes start with the first large request and stop when the application shuts
+down (its lifespan), or at the latest when the process exits; an application that never
+gets a large request starts none.
 """
 
 from __future__ import annotations
 
+import weakref
+
 from fastapi import FastAPI
 
+from .admission import BOUND_HANDLERS, Bounds, HeavyGate
 from .dependencies import Presets
 from .errors import EXCEPTION_HANDLERS
 from .limits import BodySizeLimit
@@ -37,10 +46,15 @@ def create_app(settings: ApiSettings = ApiSettings()) -> FastAPI:
             "Force decomposition in whole-limb manipulation (Bicchi 1993; Prattichizzo & Bicchi 1996): "
             "t = -G_K^R w + E y + P z. Models in the version 1 format (see the README). Errors: 422 "
             "with a list of problems naming their fields, or a plain message for physically impossible "
-            f"systems; 413 for bodies over {settings.max_body_bytes} bytes."
+            f"systems; 413 for bodies over {settings.max_body_bytes} bytes; 422 for responses that would be "
+            f"over {settings.max_response_bytes} bytes. Large systems are computed in worker processes: "
+            f"at most {settings.max_heavy} at once (429 with Retry-After beyond), each stopped after "
+            f"{settings.deadline_seconds:g} s (504)."
         ),
-        exception_handlers=EXCEPTION_HANDLERS,
+        exception_handlers={**EXCEPTION_HANDLERS, **BOUND_HANDLERS},
     )
+    bounds = Bounds(settings, presets)
+    app.add_middleware(HeavyGate, bounds=bounds)  # inside the body size limit, which bounds what it reads
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     if settings.cors_origins:
         from fastapi.middleware.cors import CORSMiddleware
@@ -49,6 +63,9 @@ def create_app(settings: ApiSettings = ApiSettings()) -> FastAPI:
                            allow_headers=["content-type"])
     app.state.settings = settings
     app.state.presets = presets
+    app.state.bounds = bounds
+    app.router.on_shutdown.append(bounds.pool.close)
+    weakref.finalize(app, bounds.pool.close)  # an application dropped without a shutdown (lifespan off)
     for router in ROUTERS:
         app.include_router(router)
     add_preset_examples(app, presets)

@@ -4,6 +4,9 @@
   route runs: resolving the system, or the engine checking the arguments): 422 with
   ``{"detail": [{"loc", "msg", "type"}, …]}``, each ``loc`` under ``"body"``;
 * FastAPI's own request validation: the same shape;
+* a body FastAPI cannot parse beyond a JSON syntax error (arrays or objects nested deeper than
+  the JSON decoder's recursion limit, bytes that are not UTF-8): the same shape, at ``["body"]``
+  (FastAPI would answer 400); any other :class:`~starlette.exceptions.HTTPException` as FastAPI does;
 * :class:`~grasp_explorer.engine.PhysicsError` (a well-formed but physically
   impossible system): 422 with ``{"detail": "<message>"}``;
 * 413 (body too large) comes from :class:`~grasp_explorer.api.limits.BodySizeLimit`.
@@ -16,8 +19,10 @@ from __future__ import annotations
 from typing import Any, Callable
 
 from fastapi import Request
+from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException
 
 from ..engine import ModelError, PhysicsError
 
@@ -44,6 +49,29 @@ async def _invalid_request(_: Request, exc: RequestValidationError) -> JSONRespo
     return JSONResponse(status_code=422, content={"detail": detail})
 
 
+#: FastAPI's 400 for a body its JSON decoder raised on with anything but a syntax error.
+_UNPARSED = "There was an error parsing the body"
+
+
+def body_parse_problem(cause: BaseException) -> dict[str, Any]:
+    """The 422 problem for a body the JSON decoder could not parse (``cause``: what it raised)."""
+    if isinstance(cause, RecursionError):
+        msg = ("JSON nested too deeply: the body's arrays and objects nest beyond the JSON decoder's "
+               "recursion limit (a request body nests a few levels: a matrix is a list of lists)")
+    elif isinstance(cause, UnicodeError):
+        msg = "the body is not UTF-8 text (JSON must be UTF-8)"
+    else:
+        msg = f"the body could not be parsed as JSON ({type(cause).__name__})"
+    return {"loc": list(BODY), "msg": msg, "type": "json_invalid"}
+
+
+async def _http_error(request: Request, exc: HTTPException) -> Any:
+    cause = exc.__cause__
+    if exc.status_code == 400 and exc.detail == _UNPARSED and cause is not None:
+        return JSONResponse(status_code=422, content={"detail": [body_parse_problem(cause)]})
+    return await http_exception_handler(request, exc)
+
+
 async def _invalid_model(_: Request, exc: ModelError) -> JSONResponse:
     return JSONResponse(status_code=422, content={"detail": exc.problems(BODY)})
 
@@ -55,6 +83,7 @@ async def _impossible(_: Request, exc: PhysicsError) -> JSONResponse:
 #: ``FastAPI(exception_handlers=...)``.
 EXCEPTION_HANDLERS: dict[type[Exception], Callable[..., Any]] = {
     RequestValidationError: _invalid_request,
+    HTTPException: _http_error,
     ModelError: _invalid_model,
     PhysicsError: _impossible,
 }

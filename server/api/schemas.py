@@ -11,15 +11,18 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal, Optional
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
 from ..engine.decomposition import Decomposition, Dims as _Dims, LayoutEntry as _LayoutEntry, Properties as _Properties
 from ..engine.documents import document_model
 from ..engine.dynamics import DynamicsAnalysis, Transient
-from ..engine.model import MAX_MAGNITUDE, Load, Matrices, Model
+from ..engine.model import MAX_MAGNITUDE, Load, Matrices, Model, rectangular
 from ..engine.optimize import Constraint, ContactMargin, OptimizationResult, Quality
 from ..engine.response import Response
 
+# Every number of a body is finite and bounded, every vector a flat list of them and every matrix
+# a list of rows of one length (Matrix in the engine's model), so no ragged, NaN or infinite input
+# reaches numpy; the engine checks the dimensions against the system (a 422 naming the field).
 Number = Annotated[float, Field(ge=-MAX_MAGNITUDE, le=MAX_MAGNITUDE, allow_inf_nan=False)]
 Vector = Annotated[list[Number], Field(max_length=2000)]
 PresetId = Annotated[str, Field(pattern=r"^[A-Za-z0-9_]{1,64}$")]
@@ -66,7 +69,7 @@ class OptimizeRequest(SystemSpec):
     f_max: Optional[Annotated[float, Field(gt=0, le=MAX_MAGNITUDE, allow_inf_nan=False)]] = None
     z: Optional[Vector] = None
     wrench: Optional[Vector] = None
-    W: Optional[Annotated[list[Vector], Field(max_length=200)]] = Field(
+    W: Optional[Annotated[list[Vector], Field(max_length=200), AfterValidator(rectangular)]] = Field(
         default=None, description="Weight of V = tau^T W tau (q x q, positive definite; default identity).")
     solver: Optional[Literal["daqp", "quadprog", "clarabel"]] = None
     space: Literal["E", "A"] = Field(default="E", description="optimise over E (active) or all of ker G (A)")

@@ -28,3 +28,27 @@ class ApiSettings:
     #: Origins allowed to call the API from another site's pages (CORS). Empty: CORS is off, so
     #: browsers only let pages served by this server itself use it.
     cors_origins: tuple[str, ...] = ()
+    #: Engine work on a large system is stopped after this many seconds: a 504 that says what to ask
+    #: for less of (its worker process is killed and replaced).
+    deadline_seconds: float = 10.0
+    #: Worker processes that compute the large requests (started with the first one).
+    worker_processes: int = 2
+    #: Large requests computed (or waiting for a worker) at once; beyond that a 429 with Retry-After.
+    #: The default is the number of workers: an admitted request never waits for one.
+    max_heavy: int = 2
+    #: Responses over this many bytes are refused with a 422 that names the limit (before computing
+    #: when the size is known from the request).
+    max_response_bytes: int = 8 << 20
+    #: Systems with at most this many contact-force components (t; every preset has t <= 36) are
+    #: computed in the server process (at most ~35 ms of engine work), never refused or queued behind
+    #: large ones; larger ones in the workers, admitted and under the deadline (0: all in workers).
+    in_process_components: int = 40
+
+    def __post_init__(self) -> None:
+        if not self.deadline_seconds > 0:
+            raise ValueError("deadline_seconds must be positive")
+        for name in ("worker_processes", "max_heavy", "max_response_bytes"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be at least 1")
+        if self.in_process_components < 0:
+            raise ValueError("in_process_components must not be negative")

@@ -29,9 +29,9 @@ from typing import Optional
 import numpy as np
 
 from .errors import PhysicsError
-from .linalg import DEFAULT_RTOL, equilibrate_columns
+from .linalg import DEFAULT_RTOL, EPS, equilibrate_columns, equilibrated_cholesky
 from .contacts import PLANAR_ROWS, contact_directions, planar_keep, transmits_torsion
-from .system import SINGULAR_COMPLIANCE_RTOL, System, compliance_matrix
+from .system import System, compliance_matrix
 
 
 def _skew(v: np.ndarray) -> np.ndarray:
@@ -46,12 +46,15 @@ def _skew(v: np.ndarray) -> np.ndarray:
 
 @dataclass
 class BatchMatrices:
-    """``G`` (B, d, t), ``J`` (B, t, q), compliance ``C`` (B, t, t), wrench ``w`` (B, d)."""
+    """``G`` (B, d, t), ``J`` (B, t, q), compliance ``C`` (B, t, t), wrench ``w`` (B, d); and the parts
+    of ``C = C_s + J C_q J^T``: ``C_s`` (t, t, shared) and the diagonal of ``C_q`` (B, q)."""
 
     G: np.ndarray
     J: np.ndarray
     C: np.ndarray
     w: np.ndarray
+    Cs: Optional[np.ndarray] = None
+    Cq_diag: Optional[np.ndarray] = None
 
 
 def batch_matrices(system: System, positions: Optional[np.ndarray] = None, normals: Optional[np.ndarray] = None,
@@ -123,7 +126,34 @@ def batch_matrices(system: System, positions: Optional[np.ndarray] = None, norma
         Cq[:, np.arange(q), np.arange(q)] = 1.0 / k
     C = compliance_matrix(system.Cs[None], J, Cq)
     w = np.broadcast_to(system.wrench, (B, system.G.shape[0])) if wrench is None else np.asarray(wrench, float)
-    return BatchMatrices(G=G, J=J, C=C, w=np.array(w, dtype=float))
+    return BatchMatrices(G=G, J=J, C=C, w=np.array(w, dtype=float), Cs=system.Cs,
+                         Cq_diag=np.array(np.diagonal(Cq, axis1=1, axis2=2)))
+
+
+def _batch_stiffness(mats: BatchMatrices) -> np.ndarray:
+    """``K = C^-1`` (B, t, t) for systems whose ``C_s`` is not positive definite (else the load share
+    is solved from ``C_s`` and ``C_q`` directly, see :func:`decompose_batch`), with the same
+    positive-definiteness test as the one-at-a-time path (Bicchi eq. 11)."""
+    C = mats.C
+    t = C.shape[1]
+    lam = np.linalg.eigvalsh(C)
+    top = np.maximum(np.abs(lam[:, 0]), np.abs(lam[:, -1]))
+    bad = np.flatnonzero(lam[:, 0] <= t * EPS * top)
+    if bad.size:
+        raise PhysicsError(f"batch[{int(bad[0])}]", "the compliance C_s + J C_q J^T is singular or not "
+                           "positive definite, so the stiffness K does not exist")
+    K = np.linalg.inv(C)
+    return 0.5 * (K + np.swapaxes(K, 1, 2))
+
+
+def _stacked_solve_equilibrated(m: np.ndarray, rhs: np.ndarray, refine: int = 2) -> np.ndarray:
+    """:func:`~grasp_explorer.engine.linalg.solve_equilibrated` for a stack ``m`` (b, n, n), ``rhs`` (b, n, k)."""
+    d = 1.0 / np.sqrt(np.abs(m).max(axis=2))
+    ms = d[:, :, None] * m * d[:, None, :]
+    x = d[:, :, None] * np.linalg.solve(ms, d[:, :, None] * rhs)
+    for _ in range(refine):
+        x = x + d[:, :, None] * np.linalg.solve(ms, d[:, :, None] * (rhs - m @ x))
+    return x
 
 
 @dataclass
@@ -164,7 +194,8 @@ def decompose_batch(mats: BatchMatrices, rtol: float = DEFAULT_RTOL) -> BatchDec
     """``rank G``, ``h``, ``rank J``, ``e``, ``p``, ``t_p`` and the singular values of G for each system.
 
     Raises :class:`PhysicsError` (field ``"batch[i]"``) when the compliance of system ``i`` is singular
-    or not positive definite, as :func:`~grasp_explorer.engine.system.stiffness_matrix` would.  The
+    or not positive definite, as :func:`~grasp_explorer.engine.system.structural_stiffness` would (never
+    for positive contact compliances and joint stiffnesses: ``C_s`` is then positive definite).  The
     dimensions are those of Bicchi eq. (2) (``h``), (25) (``e``) and (27) (``p``), ``t_p`` that of
     Proposition 1.
 
@@ -173,19 +204,13 @@ def decompose_batch(mats: BatchMatrices, rtol: float = DEFAULT_RTOL) -> BatchDec
     >>> bd.h.tolist(), bd.e.tolist(), bd.p.tolist(), bd.t_p.shape
     ([6, 6], [1, 1], [5, 5], (2, 12))
     """
-    G, J, C, w = mats.G, mats.J, mats.C, mats.w
+    G, J, w = mats.G, mats.J, mats.w
     B, d, t = G.shape
     q = J.shape[2]
-    # K = C^-1 with the same positive-definiteness test as the one-at-a-time path.
-    lam = np.linalg.eigvalsh(C) if t else np.zeros((B, 0))
-    if t:
-        top = np.maximum(np.abs(lam[:, 0]), np.abs(lam[:, -1]))
-        bad = np.flatnonzero((top == 0) | (lam[:, 0] <= SINGULAR_COMPLIANCE_RTOL * top))
-        if bad.size:
-            raise PhysicsError(f"batch[{int(bad[0])}]", "the compliance C_s + J C_q J^T is singular or not "
-                               "positive definite, so the stiffness K does not exist")
-    K = np.linalg.inv(C) if t else np.zeros((B, 0, 0))
-    K = 0.5 * (K + np.swapaxes(K, 1, 2))
+    # The load share from C_s and C_q (as decompose does, without forming K) when C_s is positive definite.
+    parts = (mats.Cs is not None and mats.Cq_diag is not None and t > 0
+             and equilibrated_cholesky(mats.Cs) is not None)
+    K = None if parts else _batch_stiffness(mats) if t else np.zeros((B, 0, 0))
     # G = U S V^T: rank against rtol ||G||_F (the scale of grasp_matrix_right_inverse).
     u, s, vt = np.linalg.svd(G, full_matrices=True)
     normG = np.sqrt((G * G).sum(axis=(1, 2)))
@@ -202,10 +227,25 @@ def decompose_batch(mats: BatchMatrices, rtol: float = DEFAULT_RTOL) -> BatchDec
     for r in np.unique(rank_G):
         idx = np.flatnonzero(rank_G == r)
         vr = np.swapaxes(vt[idx, :r, :], 1, 2)  # (b, t, r)
-        # G_K^R = K V_r (V_r^T K V_r)^-1 S_r^-1 U_r^T (Proposition 1, on range G).
-        kv = K[idx] @ vr
         rhs = np.swapaxes(u[idx, :, :r] / s[idx, None, :r], 1, 2) @ w[idx][:, :, None]  # (b, r, 1)
-        if r:
+        if r and parts:
+            # The equilibrium of the contact springs and the servos (grasp_matrix_right_inverse).
+            b = idx.size
+            JL = J[idx] * np.sqrt(np.maximum(mats.Cq_diag[idx], 0.0))[:, None, :]
+            n = t + q + r
+            M = np.zeros((b, n, n))
+            M[:, :t, :t] = mats.Cs
+            M[:, :t, t:t + q] = JL
+            M[:, t:t + q, :t] = np.swapaxes(JL, 1, 2)
+            M[:, t:t + q, t:t + q] = -np.eye(q)
+            M[:, :t, t + q:] = vr
+            M[:, t + q:, :t] = np.swapaxes(vr, 1, 2)
+            R = np.zeros((b, n, 1))
+            R[:, t + q:] = rhs
+            t_p[idx] = -_stacked_solve_equilibrated(M, R)[:, :t, 0]
+        elif r:
+            # G_K^R = K V_r (V_r^T K V_r)^-1 S_r^-1 U_r^T (Proposition 1, on range G).
+            kv = K[idx] @ vr
             t_p[idx] = -(kv @ np.linalg.solve(np.swapaxes(vr, 1, 2) @ kv, rhs))[:, :, 0]
         # A: the rows of V^T beyond the rank, an orthonormal basis of ker G; e = rank A^T J (eq. 25).
         if t - r and q:

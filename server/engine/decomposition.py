@@ -20,7 +20,11 @@ without forming ``Q`` or ``Q_o``.  Write ``A`` for an orthonormal basis of
 * (25): ``(x, Δq, Δu) ∈ ker Q`` means ``A x = K (J Δq - G^T Δu)``, i.e.
   ``C_c A x - J Δq ∈ R(G^T)``; projecting on ``R(A)``: ``A^T C_c A x ∈ R(A^T J)``.
   So ``R(B_1) = H^-1 R(L)`` with ``H = A^T C_c A`` and ``L = A^T J``, and
-  ``F_hr = A H^-1 R(L)``.
+  ``F_hr = A H^-1 R(L)``.  With ``C_c = C_s + J C_q J^T``, ``H = H_s + L C_q L^T``
+  (``H_s = A^T C_s A``) and ``H^-1 R(L) = H_s^-1 R(L)`` (if ``H y = L x`` then
+  ``H_s y = L (x - C_q L^T y)``, and both sides have dimension ``rank L``): the joints'
+  compliance drops out, so ``E`` is computed from ``C_s`` when it is positive definite,
+  which keeps it exact when the joints are far softer than the contacts.
 * (27): ``A z_1 ∈ R(C) = R(J)^⊥`` means ``J^T A z_1 = 0``: ``R(B_o1) = ker L^T``
   and ``F_ho = A ker L^T`` (no ``K`` in it, as the paper remarks).
 
@@ -50,14 +54,14 @@ from functools import cached_property
 from typing import Any, ClassVar, NamedTuple, Optional, TypedDict
 
 import numpy as np
-
+import scipy.linalg as sla
 from scipy.linalg import lapack
 
 from .documents import Matrix, Vector, to_document
 from .errors import PhysicsError
-from .linalg import (DEFAULT_RTOL, CanonicalBasis, Equilibrated, canonical_basis, equilibrate_columns, matrix_norm,
-                     pinv, svd_rank, zero_columns)
-from .system import System
+from .linalg import (DEFAULT_RTOL, CanonicalBasis, Equilibrated, canonical_basis, definiteness, equilibrate_columns,
+                     matrix_norm, pinv, solve_equilibrated, svd_rank, zero_columns)
+from .system import ZERO_GRASP, System
 
 
 class Dims(TypedDict):
@@ -240,14 +244,23 @@ def _no_basis(t: int) -> CanonicalBasis:
     return CanonicalBasis(np.zeros((t, 0)), _EMPTY_PIVOTS.copy())
 
 
-def grasp_matrix_right_inverse(G: np.ndarray, K: np.ndarray, rtol: float = DEFAULT_RTOL) -> RightInverse:
+def grasp_matrix_right_inverse(G: np.ndarray, K: np.ndarray, rtol: float = DEFAULT_RTOL,
+                               compliance_parts: Optional[tuple[np.ndarray, np.ndarray]] = None) -> RightInverse:
     """``G_K^R = K G^T (G K G^T)^-1`` (Bicchi Proposition 1, eq. 15-18), on ``range G`` when ``G`` is
     rank deficient; the load share is ``t_p = -G_K^R w``.
 
     With the SVD ``G = U S V^T`` truncated to rank ``r`` (singular values above
     ``rtol ||G||``): ``G_K^R = K V_r (V_r^T K V_r)^-1 S_r^-1 U_r^T``, which
     equals the formula above for full-row-rank ``G`` and is
-    ``K G^T (G K G^T)^+`` otherwise.
+    ``K G^T (G K G^T)^+`` otherwise.  Raises :class:`PhysicsError` when ``G`` is zero (rank 0).
+
+    With ``compliance_parts`` ``(C_s, J L)`` (``K^-1 = C_s + J L (J L)^T``, ``C_q = L L^T``; see
+    :attr:`System.compliance_parts <grasp_explorer.engine.system.System.compliance_parts>`) ``K`` is
+    not used: ``t_p`` minimises ``t^T K^-1 t`` over ``G t = -w`` (eq. 18), the equilibrium of the
+    contact springs and the servos, ``[[C_s, J L, V_r], [(J L)^T, -I, 0], [V_r^T, 0, 0]]
+    [t; ν; λ] = [0; 0; -S_r^-1 U_r^T w]`` (``ν = L^T J^T t``), solved by
+    :func:`~grasp_explorer.engine.linalg.solve_equilibrated`: accurate where ``K`` is nearly
+    singular (joints far softer than the contacts, where ``G K G^T`` cannot be formed in floating point).
 
     >>> from grasp_explorer import load_model
     >>> s = load_model("models/bicchi_7_1_simple_gripper.json")
@@ -257,11 +270,27 @@ def grasp_matrix_right_inverse(G: np.ndarray, K: np.ndarray, rtol: float = DEFAU
     """
     u, s, vt, info = svd_rank(G, matrix_norm(G), rtol)
     r = info.rank
+    if r == 0:
+        raise PhysicsError("G", ZERO_GRASP)
     vr = vt[:r].T
+    if compliance_parts is not None:
+        Cs, JL = compliance_parts
+        t, k = JL.shape
+        M = np.block([[Cs, JL, vr], [JL.T, -np.eye(k), np.zeros((k, r))], [vr.T, np.zeros((r, k + r))]])
+        try:
+            X = solve_equilibrated(M, np.vstack([np.zeros((t + k, r)), np.eye(r)]))
+        except np.linalg.LinAlgError:
+            raise PhysicsError("K", "the equilibrium of the contacts and joints is singular to rounding: "
+                                    "the compliance is too ill-conditioned to share the load") from None
+        return RightInverse(X[:t] @ (u[:, :r] / s[:r]).T, u, s, vt, r)
     kv = K @ vr
     x, info_p = lapack.dposv(vr.T @ kv, (u[:, :r] / s[:r]).T)[1:]
     if info_p != 0:
-        raise PhysicsError("K", "V_r^T K V_r is not positive definite: K is not a stiffness matrix")
+        check = definiteness(vr.T @ kv, matrix_norm(K))
+        what = ("is not positive definite: K is not a stiffness matrix" if check.verdict == "indefinite" else
+                "is singular to rounding: K is too ill-conditioned (nearly singular along the directions "
+                "of range G^T) to share the load")
+        raise PhysicsError("K", f"V_r^T K V_r {what} ({check.describe()})")
     return RightInverse(kv @ x, u, s, vt, r)
 
 
@@ -312,12 +341,17 @@ def coupling_split(A: np.ndarray, J: np.ndarray, rtol: float = DEFAULT_RTOL,
 
 
 def active_internal_forces(A: np.ndarray, compliance: np.ndarray, J: np.ndarray,
-                           rtol: float = DEFAULT_RTOL, split: Optional[CouplingSplit] = None) -> CanonicalBasis:
+                           rtol: float = DEFAULT_RTOL, split: Optional[CouplingSplit] = None,
+                           Cs_factor: Optional[np.ndarray] = None) -> CanonicalBasis:
     """``E``: canonical basis of the active internal forces, Bicchi eq. (25) solved blockwise.
 
     ``F_hr = R(A B_1) = A H^-1 R(A^T J)`` with ``H = A^T K^-1 A`` (see the module
     docstring for the derivation).  ``compliance`` is ``K^-1 = C_s + J C_q J^T``;
-    ``split`` may pass a precomputed :func:`coupling_split`.
+    ``split`` may pass a precomputed :func:`coupling_split`.  With ``Cs_factor`` (``R`` with
+    ``C_s = R^T R``, :attr:`System.Cs_factor <grasp_explorer.engine.system.System.Cs_factor>`)
+    ``H = A^T C_s A`` is used instead, from the QR factorisation of ``R A``: the same space, since
+    ``R(H^-1 L) = R(H_s^-1 L)`` for ``H = H_s + L C_q L^T`` (see the module docstring), without
+    ``C_s``'s part being lost to rounding beside a much larger ``J C_q J^T`` (very soft joints).
 
     >>> from grasp_explorer import load_model
     >>> s = load_model("models/bicchi_7_1_simple_gripper.json")
@@ -329,10 +363,18 @@ def active_internal_forces(A: np.ndarray, compliance: np.ndarray, J: np.ndarray,
     u, e = split if split is not None else coupling_split(A, J, rtol)
     if e == 0:
         return _no_basis(t)
-    H = A.T @ compliance @ A
-    _, x, info = lapack.dposv(H, u[:, :e])
+    if Cs_factor is not None:
+        r = np.linalg.qr(Cs_factor @ A, mode="r")  # H_s = A^T C_s A = r^T r
+        x = sla.solve_triangular(r, sla.solve_triangular(r, u[:, :e], trans="T"))
+        info = 0 if np.all(np.isfinite(x)) and np.all(np.diag(r)) else 1
+    else:
+        H = A.T @ compliance @ A
+        _, x, info = lapack.dposv(H, u[:, :e])
     if info != 0:
-        raise PhysicsError("K", "A^T K^-1 A is not positive definite: K is not a stiffness matrix")
+        check = definiteness(A.T @ compliance @ A, matrix_norm(compliance))
+        what = ("is not positive definite: K is not a stiffness matrix" if check.verdict == "indefinite" else
+                "is singular to rounding: the compliance is too ill-conditioned on the internal forces")
+        raise PhysicsError("K", f"A^T K^-1 A {what} ({check.describe()})")
     qr_, tau, _, _ = lapack.dgeqrf(x)
     q = lapack.dorgqr(qr_, tau)[0]
     return canonical_basis(A @ q)
@@ -455,13 +497,13 @@ def decompose(system: System, rtol: float = DEFAULT_RTOL) -> Decomposition:
     q = J.shape[1]
     warnings = list(system.warnings)
 
-    GKR, u, s, vt, rG = grasp_matrix_right_inverse(G, K, rtol)
+    GKR, u, s, vt, rG = grasp_matrix_right_inverse(G, K, rtol, system.compliance_parts)
     A = vt[rG:].T  # an orthonormal basis of ker G; its canonical form is Decomposition.A
     equilibrated = equilibrate_columns(J, rtol)
     rJ = _rank(equilibrated.scaled, equilibrated.norm, rtol)
 
     split = coupling_split(A, J, rtol, equilibrated)
-    E, E_piv = active_internal_forces(A, system.compliance, J, rtol, split)
+    E, E_piv = active_internal_forces(A, system.compliance, J, rtol, split, system.Cs_factor)
     P, P_piv = preload_forces(A, J, rtol, split)
 
     w = system.wrench

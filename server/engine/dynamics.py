@@ -31,13 +31,15 @@ from typing import NamedTuple, Optional, Sequence, TypedDict
 import numpy as np
 import scipy.linalg as sla
 
-from .decomposition import active_internal_forces_direct, decompose, grasp_matrix_right_inverse
+from .decomposition import (active_internal_forces, active_internal_forces_direct, decompose,
+                            grasp_matrix_right_inverse, internal_forces)
 from .documents import Matrix, Vector, flattened, internal, to_document
 from .errors import ModelError, PhysicsError
-from .linalg import DEFAULT_RTOL, canonical_basis, matrix_norm, null_space, numerical_rank, range_space
+from .linalg import (DEFAULT_RTOL, canonical_basis, equilibrated_cholesky, matrix_norm, null_space, numerical_rank,
+                     range_space)
 from .response import _vector
 from .contacts import PLANAR_ROWS
-from .system import System, skew
+from .system import System, _joint_factor, skew, structural_stiffness
 
 #: Limits on what a transient may ask for.
 MAX_SAMPLES = 20_000
@@ -163,7 +165,12 @@ def dynamic_model(system: System, **overrides) -> DynamicModel:
         Mo = Mo[np.ix_(PLANAR_ROWS, PLANAR_ROWS)]
     M = sla.block_diag(_spd(Mh, "joint_inertia"), _spd(Mo, "object_inertia"))
     if system.Cs is not None:
-        K = np.linalg.inv(system.Cs)  # the structural (contact) part of the quasi-static stiffness
+        # the structural (contact) part of the quasi-static stiffness
+        if system.Cs_factor is None and equilibrated_cholesky(system.Cs) is None:
+            field = "structural_compliance" if model is not None and model.matrices is None else "matrices.Cs"
+            raise PhysicsError(field, "the dynamics need a positive definite C_s (the contact stiffness is "
+                                      "C_s^-1), and this one is singular")
+        K = structural_stiffness(system.Cs, np.zeros((t, 0)), np.zeros((0, 0)), "matrices.Cs").K
     else:
         K = system.K
     K = 0.5 * (K + K.T)
@@ -175,7 +182,10 @@ def dynamic_model(system: System, **overrides) -> DynamicModel:
     if get("servo_stiffness") is not None:
         Rq = _diag_or_matrix(get("servo_stiffness"), q, "servo_stiffness")
     elif system.Cq is not None and q:
-        Rq = np.diag(1.0 / np.diag(system.Cq))
+        if equilibrated_cholesky(system.Cq) is None:
+            raise ModelError.single(("dynamics", "servo_stiffness"), "required: C_q is singular, so the servo "
+                                    "gains R_q = C_q^-1 do not exist")
+        Rq = np.linalg.inv(system.Cq)  # = diag(joint stiffness) for a model with joints
     else:
         Rq = np.eye(q)
     Rq = _spd(Rq, "servo_stiffness")
@@ -319,11 +329,19 @@ def reproducible(dm: DynamicModel, rtol: float = DEFAULT_RTOL) -> Reproducible:
     system = dm.system
     J, G = system.J, system.G
     q, d = J.shape[1], G.shape[0]
-    Kinv = np.linalg.inv(dm.K)
-    Kbar = np.linalg.inv(Kinv + J @ np.linalg.inv(dm.Rq) @ J.T) if q else dm.K
-    Kbar = 0.5 * (Kbar + Kbar.T)
-    GKR = grasp_matrix_right_inverse(G, Kbar, rtol).GKR
-    F_hr = active_internal_forces_direct(GKR, G, Kbar, J, rtol).basis
+    Kinv = system.Cs if system.Cs is not None else np.linalg.inv(dm.K)  # dm.K = C_s^-1 when there is C_s
+    Kinv = 0.5 * (Kinv + Kinv.T)
+    # K̄ = (K^-1 + J R_q^-1 J^T)^-1 without inverting the sum (exact when the servos are far softer
+    # than the contacts), and F_hr by the blockwise method of eq. (25) (see decomposition).
+    bar = structural_stiffness(Kinv, J, np.linalg.inv(dm.Rq) if q else np.zeros((0, 0)), "dynamics")
+    Kbar = bar.K
+    parts = (Kinv, J @ _joint_factor(np.linalg.inv(dm.Rq)) if q else np.zeros((J.shape[0], 0)))
+    GKR = grasp_matrix_right_inverse(G, Kbar, rtol, parts).GKR
+    if bar.Cs_factor is not None:
+        A = internal_forces(G, rtol).basis
+        F_hr = active_internal_forces(A, bar.C, J, rtol, Cs_factor=bar.Cs_factor).basis
+    else:
+        F_hr = active_internal_forces_direct(GKR, G, Kbar, J, rtol).basis
     Zu0 = GKR.T @ J  # (G K̄ G^T)^-1 G K̄ J
     U_r = range_space(Zu0, matrix_norm(GKR) * matrix_norm(J), rtol).basis if q else np.zeros((d, 0))
     rb = rigid_body_motions(system, rtol)
@@ -340,10 +358,18 @@ def reproducible(dm: DynamicModel, rtol: float = DEFAULT_RTOL) -> Reproducible:
         blocks.append(rb.Gamma_r.T @ Cq)
     C = np.vstack(blocks) if blocks else np.zeros((0, 2 * n))
     A, B_in, _ = dm.matrices(closed_loop=True)
-    gain = np.linalg.solve(A, B_in) if C.shape[0] and q else np.zeros((A.shape[0], q))
-    ZC0 = -C @ gain
+    try:
+        gain = np.linalg.solve(A, B_in) if C.shape[0] and q else np.zeros((A.shape[0], q))
+    except np.linalg.LinAlgError:
+        # A singular to rounding (a motion neither the contacts nor the servos resist: G not of full row
+        # rank, or servo gains far below the contact stiffness): no static gain Z_C(0), so Theorem 1's
+        # rank condition does not hold.
+        gain = None
     count = rb.Gamma_uc.shape[1] + F_hr.shape[1] + rb.Gamma_r.shape[1]
-    rank = numerical_rank(ZC0, matrix_norm(C) * matrix_norm(gain), rtol)  # scale: the factors of Z_C(0)
+    if gain is None:
+        rank = -1
+    else:
+        rank = numerical_rank(-C @ gain, matrix_norm(C) * matrix_norm(gain), rtol)  # scale: the factors of Z_C(0)
     checks = {
         "count": {"Gamma_uc": rb.Gamma_uc.shape[1], "E": F_hr.shape[1], "Gamma_r": rb.Gamma_r.shape[1],
                   "q": q, "holds": count == q},
@@ -429,7 +455,12 @@ def step_response(dm: DynamicModel, dq_ref: Optional[Sequence[float]] = None,
         t0 = _vector(initial_forces, dm.S.shape[0], "initial_forces")
     forces = t0 + xs @ dm.output_forces().T
     # Final (steady) values: A x = -B u.
-    x_inf = -np.linalg.solve(A, B @ u)
+    try:
+        x_inf = -np.linalg.solve(A, B @ u)
+    except np.linalg.LinAlgError:
+        raise PhysicsError("dynamics", "the closed loop has no steady state: its matrix A is singular to rounding "
+                                       "(an object or joint motion that neither the contacts nor the servos resist)"
+                           ) from None
     final = {"dq": x_inf[:q], "du": x_inf[q:n], "t": t0 + dm.output_forces() @ x_inf}
     return Transient(time=np.linspace(0.0, horizon, samples), dq=xs[:, :q], du=xs[:, q:n], t=forces,
                      final=final, dq_ref=r)

@@ -198,6 +198,114 @@ def equilibrate_columns(m: np.ndarray, rtol: float = DEFAULT_RTOL,
     return Equilibrated(scaled, float(norm) if m.ndim == 2 else norm.astype(float), norms)
 
 
+#: Machine epsilon of double precision (the unit of rounding in the positive-definiteness checks).
+EPS = float(np.finfo(float).eps)
+
+
+class Definiteness(NamedTuple):
+    """The verdict of :func:`definiteness` on a symmetric matrix."""
+
+    #: ``"positive definite"``, ``"singular"`` (an eigenvalue zero to rounding) or ``"indefinite"``.
+    verdict: str
+    lam_min: float
+    lam_max: float
+    #: Eigenvalues within ``tol`` of 0 are zero to rounding.
+    tol: float
+
+    @property
+    def condition(self) -> float:
+        """``lam_max / lam_min`` (inf unless positive definite and ``lam_min`` resolved above 0)."""
+        ok = self.verdict == "positive definite" and self.lam_min > 0
+        return self.lam_max / self.lam_min if ok else float("inf")
+
+    def describe(self) -> str:
+        """``"eigenvalues from a to b"``."""
+        return f"eigenvalues from {self.lam_min:.3g} to {self.lam_max:.3g}"
+
+
+def definiteness(m: np.ndarray, scale: Optional[float] = None) -> Definiteness:
+    """Whether the symmetric ``m`` (``n x n``) is positive definite, judged against rounding, not
+    against its condition number.
+
+    Positive definite when its equilibrated Cholesky factorisation succeeds
+    (:func:`equilibrated_cholesky`: independent of the scale of each row, so a diagonal stiffness of
+    1e-12 beside 1e6 passes).  Otherwise *indefinite* when an eigenvalue is negative beyond
+    ``tol = n eps scale`` (``scale``: the norm of what produced ``m``, by default its spectral norm
+    ``max |lambda|``: the error of the eigenvalues of a symmetric matrix computed in floating point),
+    else *singular* (an eigenvalue that cannot be told from 0).  The check behind a stiffness ``K``
+    (Bicchi eq. 11).
+
+    >>> definiteness(np.array([[1.0, 1.0], [1.0, 1.0 + 1e-13]])).verdict, definiteness(np.diag([1.0, 1e-20])).verdict
+    ('positive definite', 'positive definite')
+    >>> definiteness(np.array([[1.0, 1.0], [1.0, 1.0]])).verdict, definiteness(np.diag([1.0, -1e-3])).verdict
+    ('singular', 'indefinite')
+    """
+    n = m.shape[0]
+    if n == 0:
+        return Definiteness("positive definite", float("inf"), 0.0, 0.0)
+    sym = 0.5 * (m + m.T)
+    lam = np.linalg.eigvalsh(sym)
+    top = float(max(abs(lam[0]), abs(lam[-1])))
+    tol = n * EPS * (top if scale is None else max(float(scale), top))
+    lo = float(lam[0])
+    if equilibrated_cholesky(sym) is not None:
+        verdict = "positive definite"
+    else:
+        verdict = "indefinite" if lo < -tol else "singular"
+    return Definiteness(verdict, lo, float(lam[-1]), tol)
+
+
+def equilibrated_cholesky(m: np.ndarray) -> Optional[np.ndarray]:
+    """``R`` (upper triangular) with ``m = R^T R``, or None when ``m`` is not numerically positive definite.
+
+    The Cholesky factorisation is of the equilibrated ``D^-1 m D^-1`` (``D = diag(sqrt m_ii)``, unit
+    diagonal), so it does not depend on the units of each row: a diagonal ``m`` spanning 24 orders
+    of magnitude factors exactly.  The factor of ``C_s`` behind the stiffness (Bicchi eq. 11).  A pivot whose square is at or below ``n eps`` (of the unit
+    diagonal) counts as zero: ``m`` is then singular to rounding (or indefinite).
+
+    >>> R = equilibrated_cholesky(np.array([[4.0, 2.0], [2.0, 2.0]]))
+    >>> np.round(R, 12).tolist(), equilibrated_cholesky(np.array([[1.0, 1.0], [1.0, 1.0]])) is None
+    ([[2.0, 1.0], [0.0, 1.0]], True)
+    """
+    n = m.shape[0]
+    if n == 0:
+        return np.zeros((0, 0))
+    diag = np.diag(m)
+    if not np.all(diag > 0) or not np.all(np.isfinite(m)):
+        return None
+    d = np.sqrt(diag)
+    me = m / d[:, None] / d[None, :]
+    u, info = lapack.dpotrf(0.5 * (me + me.T), lower=0, clean=1)
+    if info != 0 or float(np.min(np.abs(np.diag(u)))) ** 2 <= n * EPS:
+        return None
+    return u * d[None, :]
+
+
+def solve_equilibrated(m: np.ndarray, rhs: np.ndarray, refine: int = 2) -> np.ndarray:
+    """``m^-1 rhs`` for a square ``m`` whose rows and columns have very different scales (the
+    equilibrium equations of contact springs and joint servos, Bicchi eq. 11 and 18).
+
+    LU with partial pivoting of the symmetrically equilibrated ``D m D`` (``d_i = max_j |m_ij|^-1/2``),
+    then ``refine`` steps of iterative refinement in working precision, which make the solution
+    accurate entry by entry where the equations' scales differ by many orders of magnitude.
+    Raises :class:`numpy.linalg.LinAlgError` when ``m`` is singular.
+
+    >>> solve_equilibrated(np.array([[1e-12, 1.0], [1.0, 2e12]]), np.array([[1.0], [0.0]])).round(6).tolist()
+    [[2000000000000.0], [-1.0]]
+    """
+    scale = np.abs(m).max(axis=1)
+    if not np.all(scale > 0):
+        raise np.linalg.LinAlgError("singular matrix (a zero row)")
+    d = 1.0 / np.sqrt(scale)
+    lu, piv = sla.lu_factor(d[:, None] * m * d[None, :], check_finite=False)
+    if not np.all(np.diag(lu)):
+        raise np.linalg.LinAlgError("singular matrix")
+    x = d[:, None] * sla.lu_solve((lu, piv), d[:, None] * rhs)
+    for _ in range(refine):
+        x = x + d[:, None] * sla.lu_solve((lu, piv), d[:, None] * (rhs - m @ x))
+    return x
+
+
 def canonical_basis(v: np.ndarray) -> CanonicalBasis:
     """Canonical orthonormal basis of ``range(v)`` for ``v`` with orthonormal columns.
 

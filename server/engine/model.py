@@ -20,7 +20,8 @@ from __future__ import annotations
 
 from typing import Annotated, Literal, Optional, Union
 
-from pydantic import BaseModel, ConfigDict, Field, StringConstraints, model_validator
+from pydantic import AfterValidator, BaseModel, ConfigDict, Discriminator, Field, StringConstraints, Tag, model_validator
+from pydantic_core import PydanticCustomError
 
 from .contacts import ContactModelName
 
@@ -35,7 +36,29 @@ NonNegative = Annotated[float, Field(ge=0, le=MAX_MAGNITUDE, allow_inf_nan=False
 Vec3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
 Name = Annotated[str, StringConstraints(min_length=1, max_length=64, strip_whitespace=True)]
 Row = Annotated[list[Finite], Field(max_length=2000)]
-Matrix = Annotated[list[Row], Field(max_length=2000)]
+
+
+def rectangular(rows: list) -> list:
+    """A matrix's rows must all have the same length (a ragged list of rows is no matrix)."""
+    for i, row in enumerate(rows):
+        if len(row) != len(rows[0]):
+            raise PydanticCustomError(
+                "matrix_shape", "rows of different lengths ({first} and {other}: rows 0 and {row})",
+                {"first": len(rows[0]), "other": len(row), "row": i})
+    return rows
+
+
+#: A matrix as a list of rows of equal length (finite numbers; the engine checks the dimensions).
+Matrix = Annotated[list[Row], Field(max_length=2000), AfterValidator(rectangular)]
+
+
+def _matrix_or_diagonal(value) -> str:
+    return "matrix" if isinstance(value, list) and value and isinstance(value[0], list) else "diagonal"
+
+
+#: A square matrix (a list of rows) or its diagonal (a list of numbers), told apart by the first entry.
+MatrixOrDiagonal = Annotated[Union[Annotated[Matrix, Tag("matrix")], Annotated[Row, Tag("diagonal")]],
+                             Discriminator(_matrix_or_diagonal)]
 
 
 
@@ -161,7 +184,7 @@ class DynamicsSpec(_Strict):
     and R_qd = ``servo_damping`` (default 2 sqrt(R_q M_h), critical for a free joint).
     """
 
-    joint_inertia: Optional[Union[Matrix, Row]] = None
+    joint_inertia: Optional[MatrixOrDiagonal] = None
     object_mass: Optional[Positive] = None
     object_inertia: Optional[Annotated[list[Vec3], Field(min_length=3, max_length=3)]] = None
     damping_ratio: Annotated[float, Field(ge=0, le=MAX_MAGNITUDE, allow_inf_nan=False)] = 0.1
@@ -188,7 +211,7 @@ class Matrices(_Strict):
     K: Optional[Matrix] = None
     Cs: Optional[Matrix] = None
     #: Either a q x q matrix or its diagonal as a list.
-    Cq: Optional[Union[Matrix, Row]] = None
+    Cq: Optional[MatrixOrDiagonal] = None
     layout: Optional[list[LayoutEntry]] = None
 
 

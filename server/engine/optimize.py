@@ -384,7 +384,10 @@ def optimize(
     zv = np.zeros(p) if z is None else _vector(z, p, "z")
     w = system.wrench if wrench is None else _vector(wrench, dec.G.shape[0], "wrench")
     q_joints = dec.J.shape[1]
-    Wm = np.eye(q_joints) if W is None else np.asarray(W, dtype=float)
+    try:
+        Wm = np.eye(q_joints) if W is None else np.asarray(W, dtype=float)
+    except (TypeError, ValueError):  # a ragged list of rows
+        raise ModelError.single(("W",), f"must be a finite {q_joints}x{q_joints} matrix") from None
     if W is not None:
         if Wm.shape != (q_joints, q_joints) or not np.all(np.isfinite(Wm)):
             raise ModelError.single(("W",), f"must be a finite {q_joints}x{q_joints} matrix")

@@ -21,19 +21,26 @@ from pathlib import Path
 from typing import Any, Mapping, NamedTuple, Optional, Union
 
 import numpy as np
+import scipy.linalg as sla
 from pydantic import ValidationError
 
 from .contacts import (PLANAR_ROWS, contact_directions, contact_layout, fits_plane, has_friction, planar_keep,
                        transmits_torsion)
 from .errors import ModelError, PhysicsError, format_loc
+from .linalg import EPS, Definiteness, definiteness, equilibrated_cholesky
 from .model import Model
 
 #: A direction whose norm differs from 1 by more than this is reported when normalised.
 UNIT_TOLERANCE = 1e-6
+#: Why a grasp matrix of rank 0 is refused (:class:`PhysicsError`).
+ZERO_GRASP = ("G has rank 0 (every entry is zero): no contact force acts on the object, so none can balance "
+              "any wrench and there is no grasp to decompose; a contact needs a non-zero column of G")
 #: A direction shorter than this is rejected as zero.
 ZERO_DIRECTION = 1e-9
-#: ``C_s + J C_q J^T`` is singular when its eigenvalues span more than this ratio.
-SINGULAR_COMPLIANCE_RTOL = 1e-13
+#: A compliance or stiffness whose eigenvalues span more than the inverse of this ratio gets an
+#: "ill-conditioned" warning (it is refused only when singular or indefinite to rounding:
+#: :func:`~grasp_explorer.engine.linalg.definiteness`).
+ILL_CONDITIONED = 1e-13
 
 
 @dataclass(frozen=True)
@@ -91,12 +98,26 @@ class System:
     contact_names: list[str]
     Cs: Optional[np.ndarray] = None
     Cq: Optional[np.ndarray] = None
+    #: ``R`` (upper triangular) with ``C_s = R^T R`` when ``C_s`` is positive definite (see
+    #: :func:`structural_stiffness`): the decomposition's ``E`` is computed from it.
+    Cs_factor: Optional[np.ndarray] = field(default=None, repr=False)
     warnings: list[str] = field(default_factory=list)
     model: Optional[Model] = None
     geometry: Optional[Geometry] = None
     units: dict[str, str] = field(default_factory=lambda: {"length": "mm", "force": "N"})
     #: Results that depend only on the system (contact operators, Ferrari–Canny epsilon), computed once.
     cache: dict = field(default_factory=dict, repr=False, compare=False)
+
+    @property
+    def compliance_parts(self) -> Optional[tuple[np.ndarray, np.ndarray]]:
+        """``(C_s, J L)`` with ``K^-1 = C_s + J L (J L)^T`` (``C_q = L L^T``), when the system has ``C_s``
+        and ``C_q`` (else None, a system given by ``K``): the compliance without forming it."""
+        if self.Cs is None or self.Cq is None or self.Cq.shape[0] != self.J.shape[1]:
+            return None
+        jl = self.cache.get("J L")
+        if jl is None:
+            jl = self.cache["J L"] = self.J @ _joint_factor(self.Cq) if self.Cq.size else np.zeros((self.J.shape[0], 0))
+        return self.Cs, jl
 
     @property
     def dims(self) -> SystemDims:
@@ -182,29 +203,151 @@ def compliance_matrix(Cs: np.ndarray, J: np.ndarray, Cq: np.ndarray) -> np.ndarr
     return 0.5 * (C + np.swapaxes(C, -1, -2))
 
 
+def _refuse_compliance(field_name: str, check: Definiteness) -> PhysicsError:
+    what = ("singular (its smallest eigenvalue is zero to rounding)" if check.verdict == "singular"
+            else "not positive definite")
+    return PhysicsError(
+        field_name,
+        f"the compliance C_s + J C_q J^T is {what} ({check.describe()}), so the stiffness K does not exist; "
+        "every contact-force component needs a positive compliance",
+    )
+
+
+def _spread(condition: float) -> tuple[str, str]:
+    """How far a positive definite matrix's eigenvalues spread, and the relative accuracy of its inverse."""
+    if not np.isfinite(condition):  # the smallest eigenvalue is below the eigenvalues' rounding
+        return f"more than {1 / EPS:.0g}", "no better than its own size"
+    return f"{condition:.2g}", f"about {condition * EPS:.1g} of its norm"
+
+
+def _ill_conditioned(condition: float) -> str:
+    spread, accuracy = _spread(condition)
+    return (f"ill-conditioned: the compliance C_s + J C_q J^T (rows scaled to a unit diagonal) spans {spread} (more than "
+            f"{1 / ILL_CONDITIONED:.0g}); the stiffness K is accurate to {accuracy}")
+
+
+def _equilibrated_condition(m: np.ndarray) -> float:
+    """The condition number of the positive definite ``m`` with unit diagonal (``D^-1 m D^-1``): what
+    bounds the accuracy of its inverse (a diagonal ``m`` inverts exactly, however badly scaled)."""
+    d = np.sqrt(np.diag(m))
+    lam = np.linalg.eigvalsh(m / d[:, None] / d[None, :])
+    return float(lam[-1] / lam[0]) if lam[0] > 0 else float("inf")
+
+
+def _inverse_stiffness(compliance: np.ndarray, field_name: str) -> tuple[np.ndarray, list[str]]:
+    """``K = C^-1`` after :func:`~grasp_explorer.engine.linalg.definiteness`, and a warning if ill-conditioned."""
+    check = definiteness(compliance)
+    if check.verdict != "positive definite":
+        raise _refuse_compliance(field_name, check)
+    k = np.linalg.inv(compliance)
+    condition = _equilibrated_condition(compliance)
+    warnings = [_ill_conditioned(condition)] if condition * ILL_CONDITIONED > 1 else []
+    return 0.5 * (k + k.T), warnings
+
+
 def stiffness_matrix(compliance: np.ndarray, field_name: str) -> np.ndarray:
     """``K = C^-1`` for a symmetric positive-definite compliance ``C`` (Bicchi eq. 11).
 
-    Raises :class:`PhysicsError` naming ``field_name`` when ``C`` is singular or
-    not positive definite (then no stiffness exists and no decomposition either).
+    Raises :class:`PhysicsError` naming ``field_name`` when ``C`` is singular or not positive
+    definite (then no stiffness exists and no decomposition either), judged against rounding
+    (:func:`~grasp_explorer.engine.linalg.definiteness`: eigenvalues within ``t eps ||C||`` of 0 are
+    zero).  :func:`structural_stiffness` computes ``K`` from ``C_s`` and ``C_q`` without inverting
+    ``C``, which keeps the accuracy when the joints are far more compliant than the contacts.
 
     >>> stiffness_matrix(np.diag([0.5, 0.25]), "compliance").tolist()
     [[2.0, 0.0], [0.0, 4.0]]
     """
-    t = compliance.shape[0]
-    if t == 0:
+    if compliance.shape[0] == 0:
         return np.zeros((0, 0))
-    lam = np.linalg.eigvalsh(compliance)
-    top = float(max(abs(lam[0]), abs(lam[-1])))
-    if top == 0.0 or lam[0] <= SINGULAR_COMPLIANCE_RTOL * top:
-        raise PhysicsError(
-            field_name,
-            "the compliance C_s + J C_q J^T is singular or not positive definite "
-            f"(eigenvalues from {lam[0]:.3g} to {lam[-1]:.3g}), so the stiffness K does not exist; "
-            "every contact-force component needs a positive compliance",
-        )
-    k = np.linalg.inv(compliance)
-    return 0.5 * (k + k.T)
+    return _inverse_stiffness(compliance, field_name)[0]
+
+
+class Stiffness(NamedTuple):
+    """The compliance ``C = C_s + J C_q J^T`` and the stiffness ``K = C^-1`` (Bicchi eq. 11)."""
+
+    C: np.ndarray
+    K: np.ndarray
+    #: ``R`` with ``C_s = R^T R`` (None when ``C_s`` is not positive definite).
+    Cs_factor: Optional[np.ndarray]
+    warnings: list[str]
+
+
+def _joint_factor(Cq: np.ndarray) -> np.ndarray:
+    """``L`` with ``C_q = L L^T`` for a positive semi-definite ``C_q`` (its square root when diagonal)."""
+    if Cq.size == 0:
+        return np.zeros((0, 0))
+    if np.count_nonzero(Cq - np.diag(np.diag(Cq))) == 0:
+        return np.diag(np.sqrt(np.maximum(np.diag(Cq), 0.0)))
+    lam, vec = np.linalg.eigh(0.5 * (Cq + Cq.T))
+    return vec * np.sqrt(np.maximum(lam, 0.0))
+
+
+def factored_stiffness(R: np.ndarray, W: np.ndarray) -> np.ndarray:
+    """``K = R^-1 (I + W W^T)^-1 R^-T``: the stiffness of ``C = R^T (I + W W^T) R`` (Bicchi eq. 11)
+    without forming ``C`` (see :func:`structural_stiffness`).
+
+    ``(I + W W^T)^-1 = I - X^T X`` with ``X = M^-T W^T``, ``M^T M = I + W^T W`` (an equilibrated
+    Cholesky factorisation: ``I + W^T W >= I`` whatever the scale of ``W``); when ``W``'s columns are
+    dependent to rounding (redundant soft joints) that factorisation is refused and the SVD
+    ``W = U diag(s) V^T`` gives ``(I + W W^T)^-1 = U diag(1 / (1 + s_i^2)) U^T`` instead.
+
+    >>> factored_stiffness(np.eye(2), np.array([[1.0], [0.0]])).round(12).tolist()
+    [[0.5, 0.0], [0.0, 1.0]]
+    """
+    t, q = W.shape
+    r_inv = sla.solve_triangular(R, np.eye(t))
+    M = equilibrated_cholesky(np.eye(q) + W.T @ W) if q else None
+    if M is not None:
+        X = sla.solve_triangular(M, W.T, trans="T")
+        B = r_inv - (r_inv @ X.T) @ X  # R^-1 (I - X^T X)
+        K = B @ r_inv.T
+    else:
+        if q:
+            U, s, _ = np.linalg.svd(W, full_matrices=True)
+        else:
+            U, s = np.eye(t), np.zeros(0)
+        scale = np.ones(t)
+        scale[: s.size] = 1.0 / np.sqrt(1.0 + s * s)
+        F = scale[:, None] * (U.T @ r_inv.T)
+        K = F.T @ F
+    return 0.5 * (K + K.T)
+
+
+def structural_stiffness(Cs: np.ndarray, J: np.ndarray, Cq: np.ndarray, field_name: str) -> Stiffness:
+    """``C = C_s + J C_q J^T`` and ``K = C^-1`` (Bicchi eq. 11), ``K`` computed without inverting ``C``.
+
+    With ``C_s = R^T R`` (:func:`~grasp_explorer.engine.linalg.equilibrated_cholesky`),
+    ``C_q = L L^T`` and ``W = R^-T J L``: ``C = R^T (I + W W^T) R``, and
+    :func:`factored_stiffness` inverts that.  ``C`` is positive definite whenever ``C_s`` is
+    (``C_q`` is positive semi-definite), whatever the ratio of the two: a joint stiffness of 1e-12
+    beside contact compliances of 0.01 makes ``C`` span 18 orders of magnitude, which no eigenvalue
+    test of ``C`` resolves (nor ``inv(C)``), but ``K`` (nearly singular along the soft joints'
+    directions) is accurate to rounding here, with an "ill-conditioned" warning.  When ``C_s`` is not
+    positive definite ``C`` is checked and inverted (:func:`stiffness_matrix`).
+
+    >>> st = structural_stiffness(np.eye(2), np.array([[1.0], [1.0]]), np.array([[1e14]]), "Cs")
+    >>> np.round(st.K * 2, 9).tolist(), st.warnings[0][:16]
+    ([[1.0, -1.0], [-1.0, 1.0]], 'ill-conditioned:')
+    """
+    C = compliance_matrix(Cs, J, Cq)
+    t = C.shape[0]
+    R = equilibrated_cholesky(Cs)
+    if t == 0:
+        return Stiffness(C, np.zeros((0, 0)), R, [])
+    if R is None:
+        K, warnings = _inverse_stiffness(C, field_name)
+        return Stiffness(C, K, None, warnings)
+    W = sla.solve_triangular(R, J @ _joint_factor(Cq), trans="T") if J.shape[1] else np.zeros((t, 0))
+    K = factored_stiffness(R, W)
+    warnings = []
+    ratio = float((W * W).sum(axis=0).max()) if W.size else 0.0
+    if ratio > 1.0 / ILL_CONDITIONED:
+        warnings.append(
+            f"ill-conditioned: the joints are up to {ratio:.2g} times more compliant than the contacts "
+            f"(J C_q J^T against C_s), so the stiffness K is nearly singular along the softest joints' "
+            "directions (K is computed from C_s and C_q without inverting C_s + J C_q J^T); where only those "
+            f"joints hold the object, t_p is sensitive to rounding, at worst to about {ratio * EPS:.1g} of its size")
+    return Stiffness(C, K, R, warnings)
 
 
 def _unit(v, loc, what, errors, warnings):
@@ -441,8 +584,9 @@ def _from_geometry(model: Model, limits: Limits) -> System:
         cs_field = "contacts[*].compliance"
     kp = np.array([jt.stiffness for jt in model.joints], dtype=float)
     Cq = np.diag(1.0 / kp) if q else np.zeros((0, 0))
-    C = compliance_matrix(Cs, J, Cq)
-    K = stiffness_matrix(C, cs_field)
+    stiffness = structural_stiffness(Cs, J, Cq, cs_field)
+    C, K = stiffness.C, stiffness.K
+    warnings.extend(stiffness.warnings)
 
     if q == 0:
         warnings.append("no joints: every contact force is a preload (nothing can be commanded)")
@@ -461,7 +605,7 @@ def _from_geometry(model: Model, limits: Limits) -> System:
     return System(
         name=model.name, G=G, J=J, K=K, compliance=C, wrench=wrench, layout=layout,
         joint_names=[jt.name for jt in model.joints], contact_names=[c.name for c in contacts],
-        Cs=Cs, Cq=Cq, warnings=warnings, model=model, geometry=geometry,
+        Cs=Cs, Cq=Cq, Cs_factor=stiffness.Cs_factor, warnings=warnings, model=model, geometry=geometry,
         units={"length": model.units.length, "force": model.units.force},
     )
 
@@ -502,6 +646,8 @@ def _from_matrices(model: Model, limits: Limits) -> System:
         raise ModelError.single(("matrices", "G"), "must have at least one column (contact-force component)")
     if t > limits.max_components:
         raise ModelError.single(("matrices", "G"), f"too many columns: {t} > {limits.max_components}")
+    if not np.any(G):
+        raise PhysicsError("matrices.G", ZERO_GRASP)
     if mats.J is None or all(len(r) == 0 for r in mats.J):
         if mats.J is not None and len(mats.J) not in (0, t):
             raise ModelError.single(("matrices", "J"), f"must have {t} rows (one per column of G), got {len(mats.J)}")
@@ -513,7 +659,8 @@ def _from_matrices(model: Model, limits: Limits) -> System:
     q = J.shape[1]
     if q > limits.max_joints:
         raise ModelError.single(("matrices", "J"), f"too many joints (columns): {q} > {limits.max_joints}")
-    Cs = Cq = None
+    Cs = Cq = Cs_factor = None
+    warnings: list[str] = []
     if mats.K is not None:
         if mats.Cs is not None or mats.Cq is not None:
             raise ModelError.single(("matrices", "K"), "give K, or Cs and Cq, not both")
@@ -522,9 +669,16 @@ def _from_matrices(model: Model, limits: Limits) -> System:
             raise ModelError(errors)
         _check_symmetric(K, ("matrices", "K"))
         K = 0.5 * (K + K.T)
-        lam = np.linalg.eigvalsh(K)
-        if lam[0] <= SINGULAR_COMPLIANCE_RTOL * max(abs(lam[-1]), np.finfo(float).tiny):
-            raise PhysicsError("matrices.K", f"must be positive definite (eigenvalues from {lam[0]:.3g} to {lam[-1]:.3g})")
+        check = definiteness(K)
+        if check.verdict != "positive definite":
+            what = "singular to rounding" if check.verdict == "singular" else "indefinite"
+            raise PhysicsError("matrices.K", f"must be positive definite ({check.describe()}: {what})")
+        condition = _equilibrated_condition(K)
+        if condition * ILL_CONDITIONED > 1:
+            spread, accuracy = _spread(condition)
+            warnings.append(f"ill-conditioned: matrices.K (rows scaled to a unit diagonal) spans {spread} (more than "
+                            f"{1 / ILL_CONDITIONED:.0g}); "
+                            f"its inverse, the compliance, is accurate to {accuracy}")
         C = np.linalg.inv(K)
         C = 0.5 * (C + C.T)
     else:
@@ -548,10 +702,11 @@ def _from_matrices(model: Model, limits: Limits) -> System:
             if errors:
                 raise ModelError(errors)
             _check_symmetric(Cq, ("matrices", "Cq"))
-        if q and np.linalg.eigvalsh(0.5 * (Cq + Cq.T))[0] < 0:
+        if q and definiteness(Cq).verdict == "indefinite":
             raise ModelError.single(("matrices", "Cq"), "must be positive semi-definite")
-        C = compliance_matrix(Cs, J, Cq)
-        K = stiffness_matrix(C, "matrices.Cs")
+        stiffness = structural_stiffness(Cs, J, Cq, "matrices.Cs")
+        C, K, Cs_factor = stiffness.C, stiffness.K, stiffness.Cs_factor
+        warnings.extend(stiffness.warnings)
     if mats.layout is not None:
         if len(mats.layout) != t:
             raise ModelError.single(("matrices", "layout"), f"must have {t} entries, got {len(mats.layout)}")
@@ -564,13 +719,14 @@ def _from_matrices(model: Model, limits: Limits) -> System:
         wrench = np.asarray(model.load.wrench, dtype=float)
     else:
         wrench = np.zeros(d)
-    warnings = ["no joints: every contact force is a preload (nothing can be commanded)"] if q == 0 else []
+    if q == 0:
+        warnings.append("no joints: every contact force is a preload (nothing can be commanded)")
     for j in range(q):
         if not np.any(J[:, j]):
             warnings.append(f"joint {j + 1} moves no contact (its column of J is zero)")
     return System(
         name=model.name, G=G, J=J, K=K, compliance=C, wrench=wrench, layout=layout,
         joint_names=[f"q{j + 1}" for j in range(q)], contact_names=sorted({e["contact"] for e in layout}),
-        Cs=Cs, Cq=Cq, warnings=warnings, model=model, geometry=None,
+        Cs=Cs, Cq=Cq, Cs_factor=Cs_factor, warnings=warnings, model=model, geometry=None,
         units={"length": model.units.length, "force": model.units.force},
     )

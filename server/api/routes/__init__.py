@@ -5,8 +5,9 @@
 * :mod:`.dynamics`: ``POST /api/dynamics``, ``/api/simulate``;
 * :mod:`.validate`: ``POST /api/validate``.
 
-Routes are plain ``def``: engine calls are synchronous numpy work, so FastAPI runs
-them in its thread pool and the event loop keeps serving others.
+The analysis routes are ``async``: a small system is computed in Starlette's thread pool,
+a large one in a worker process under a deadline (:mod:`grasp_explorer.api.admission`), and
+``GET /api/health`` runs on the event loop, so it never waits behind engine work.
 """
 
 from . import analysis, dynamics, models, validate

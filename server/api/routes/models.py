@@ -1,29 +1,29 @@
-"""The service and its preset models: ``GET /api/health``, ``/api/models``, ``/api/models/{model_id}``."""
+"""The service and its preset models: ``GET /api/health``, ``/api/models``, ``/api/models/{model_id}``.
 
-from typing import Annotated
+All ``async`` and free of thread-pool dependencies: they answer from the event loop, whatever the
+engine is doing."""
 
-from fastapi import APIRouter, Depends, HTTPException
+from fastapi import APIRouter, HTTPException, Request
 from fastapi.responses import JSONResponse
 
-from ..dependencies import Presets, app_presets
+from ..dependencies import app_presets
 from ..schemas import Health, PresetSummary
 from ..settings import __version__
 
 router = APIRouter(prefix="/api")
 
-GivenPresets = Annotated[Presets, Depends(app_presets)]
-
 
 @router.get("/health", response_model=Health, tags=["service"])
-def health(presets: GivenPresets) -> dict:
-    """Liveness: the service answers and has its presets."""
-    return {"status": "ok", "version": __version__, "presets": len(presets.raw)}
+async def health(request: Request) -> dict:
+    """Liveness: the service answers and has its presets.  On the event loop, with no dependency run in
+    the thread pool: it never waits behind engine work."""
+    return {"status": "ok", "version": __version__, "presets": len(app_presets(request).raw)}
 
 
 @router.get("/models", response_model=list[PresetSummary], tags=["models"])
-def list_models(presets: GivenPresets) -> list[PresetSummary]:
+async def list_models(request: Request) -> list[PresetSummary]:
     """The preset models: id, name, source, a one-line summary and the dimensions."""
-    return presets.summaries
+    return app_presets(request).summaries
 
 
 @router.get("/models/{model_id}", tags=["models"],
@@ -31,8 +31,9 @@ def list_models(presets: GivenPresets) -> list[PresetSummary]:
                              "content": {"application/json": {"schema": {"type": "object"}}}},
                        404: {"description": "No such preset", "content": {"application/json": {"schema": {
                            "type": "object", "properties": {"detail": {"type": "string"}}}}}}})
-def get_model(model_id: str, presets: GivenPresets) -> JSONResponse:
+async def get_model(model_id: str, request: Request) -> JSONResponse:
     """One preset's model file. Only the ids listed by ``GET /api/models`` exist."""
+    presets = app_presets(request)
     if model_id not in presets.raw:
         raise HTTPException(status_code=404, detail=f"no preset {model_id!r}")
     return JSONResponse(presets.raw[model_id])
