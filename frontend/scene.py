@@ -150,7 +150,7 @@ def _resend_labels(ref: "weakref.ReferenceType[Scene]", names: frozenset[str]) -
     for at in LABEL_RESEND_S:
         time.sleep(max(0.0, start + at - time.monotonic()))
         scene = ref()
-        if scene is None:
+        if scene is None or scene.closed:
             return
         try:
             for spot in list(scene.labels):
@@ -173,7 +173,7 @@ def _camera_watchdog(ref: "weakref.ReferenceType[Scene]", timeout: float = 15.0)
     while time.monotonic() < deadline:
         time.sleep(0.3)
         scene = ref()
-        if scene is None:
+        if scene is None or scene.closed:
             return
         view = scene.fitted
         try:
@@ -506,6 +506,8 @@ class Scene:
         self._arrow_nodes: dict[str, Any] = {}
         self._force_labels: dict[str, Any] = {}
         self._ready = False
+        #: The tab has closed (set by Tab.close): the scene's own threads send nothing more.
+        self.closed = False
         self._lit = False  # the client's default lights and environment map switched off
         self._label_memo: Optional[tuple] = None  # the last layout (see _layout_labels)
         if getattr(client.camera, "on_update", None) is not None:  # a real client (tests use fakes too)

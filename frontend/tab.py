@@ -73,6 +73,9 @@ class Tab:
     def close(self) -> None:
         """The tab is gone: stop its animation; the Explorer drops the Tab (and with it the session)."""
         self.closed = True
+        scene = getattr(self, "scene", None)
+        if scene is not None:
+            scene.closed = True
 
     # ------------------------------------------------------------ robustness
     def guarded(self, fn: Callable[..., None]) -> Callable[..., None]:
