@@ -362,3 +362,12 @@ def test_model_errors_in_every_analysis_route_are_422_naming_the_field(client, e
     detail = r.json()["detail"]
     assert all(list(e) == ["loc", "msg", "type"] and isinstance(e["msg"], str) for e in detail), detail
     assert loc in [e["loc"] for e in detail], detail
+
+
+def test_a_404_echoes_only_a_short_prefix_of_the_id(client):
+    long_id = "x" * 60_000
+    r = client.get(f"/api/models/{long_id}")
+    assert r.status_code == 404
+    detail = r.json()["detail"]
+    assert "x" * 64 in detail and "x" * 65 not in detail and len(r.content) < 300, len(r.content)
+    assert "'nope'" in client.get("/api/models/nope").json()["detail"]  # a short id is echoed whole

@@ -26,6 +26,10 @@ async def list_models(request: Request) -> list[PresetSummary]:
     return app_presets(request).summaries
 
 
+#: A 404 echoes at most this many characters of an unknown id (an id may be as long as a URL).
+ID_ECHO = 64
+
+
 @router.get("/models/{model_id}", tags=["models"],
             responses={200: {"description": "The model file (version 1 format)",
                              "content": {"application/json": {"schema": {"type": "object"}}}},
@@ -35,5 +39,6 @@ async def get_model(model_id: str, request: Request) -> JSONResponse:
     """One preset's model file. Only the ids listed by ``GET /api/models`` exist."""
     presets = app_presets(request)
     if model_id not in presets.raw:
-        raise HTTPException(status_code=404, detail=f"no preset {model_id!r}")
+        shown = model_id if len(model_id) <= ID_ECHO else model_id[:ID_ECHO] + "…"
+        raise HTTPException(status_code=404, detail=f"no preset {shown!r} (GET /api/models lists them)")
     return JSONResponse(presets.raw[model_id])
