@@ -24,6 +24,7 @@ from __future__ import annotations
 import weakref
 
 from fastapi import FastAPI
+from fastapi_offline import FastAPIOffline
 
 from .admission import BOUND_HANDLERS, Bounds, HeavyGate
 from .dependencies import Presets
@@ -39,7 +40,9 @@ __all__ = ["ApiSettings", "create_app"]
 def create_app(settings: ApiSettings = ApiSettings()) -> FastAPI:
     """The REST API as an ASGI application (mount it, or serve it with uvicorn)."""
     presets = Presets(settings.models_dir, settings.limits)
-    app = FastAPI(
+    # /docs and /redoc with Swagger UI's and ReDoc's files served from the installed fastapi-offline
+    # package (under /static-offline-docs), not from a CDN: they work without internet.
+    app = FastAPIOffline(
         title="Grasp Explorer API",
         version=__version__,
         description=(
