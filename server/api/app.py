@@ -24,7 +24,6 @@ from __future__ import annotations
 import weakref
 
 from fastapi import FastAPI
-from fastapi_offline import FastAPIOffline
 
 from .admission import BOUND_HANDLERS, Bounds, HeavyGate
 from .dependencies import Presets
@@ -40,10 +39,9 @@ __all__ = ["ApiSettings", "create_app"]
 def create_app(settings: ApiSettings = ApiSettings()) -> FastAPI:
     """The REST API as an ASGI application (mount it, or serve it with uvicorn)."""
     presets = Presets(settings.models_dir, settings.limits)
-    # /docs and /redoc with Swagger UI's and ReDoc's files served from the installed fastapi-offline
-    # package (under /static-offline-docs), not from a CDN: they work without internet.
-    app = FastAPIOffline(
+    app = FastAPI(
         title="Grasp Explorer API",
+        docs_url=None, redoc_url=None,  # served offline below (add_offline_docs)
         version=__version__,
         description=(
             "Force decomposition in whole-limb manipulation (Bicchi 1993; Prattichizzo & Bicchi 1996): "
@@ -72,4 +70,40 @@ def create_app(settings: ApiSettings = ApiSettings()) -> FastAPI:
     for router in ROUTERS:
         app.include_router(router)
     add_preset_examples(app, presets)
+    add_offline_docs(app)
     return app
+
+
+#: Where /docs and /redoc load Swagger UI's and ReDoc's scripts and styles from.
+DOCS_STATIC = "/static-offline-docs"
+
+
+def add_offline_docs(app: FastAPI) -> None:
+    """``/docs`` (Swagger UI) and ``/redoc`` with their files served from the installed
+    ``fastapi-offline`` package (under :data:`DOCS_STATIC`), not from a CDN: they work without
+    internet.  The routes capture strings only, not ``app`` (an application dropped without a shutdown
+    is collected, and its workers with it)."""
+    from pathlib import Path
+
+    import fastapi_offline
+    from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html
+    from fastapi.staticfiles import StaticFiles
+    from starlette.responses import HTMLResponse
+
+    static = Path(fastapi_offline.__file__).resolve().parent / "static"
+    app.mount(DOCS_STATIC, StaticFiles(directory=static), name="static-offline-docs")
+    title, openapi_url = app.title, app.openapi_url or "/openapi.json"
+
+    async def swagger_ui() -> HTMLResponse:
+        return get_swagger_ui_html(openapi_url=openapi_url, title=f"{title} - Swagger UI",
+                                   swagger_js_url=f"{DOCS_STATIC}/swagger-ui-bundle.js",
+                                   swagger_css_url=f"{DOCS_STATIC}/swagger-ui.css",
+                                   swagger_favicon_url=f"{DOCS_STATIC}/favicon.png")
+
+    async def redoc() -> HTMLResponse:
+        return get_redoc_html(openapi_url=openapi_url, title=f"{title} - ReDoc",
+                              redoc_js_url=f"{DOCS_STATIC}/redoc.standalone.js",
+                              redoc_favicon_url=f"{DOCS_STATIC}/favicon.png", with_google_fonts=False)
+
+    app.add_api_route("/docs", swagger_ui, methods=["GET"], include_in_schema=False)
+    app.add_api_route("/redoc", redoc, methods=["GET"], include_in_schema=False)
