@@ -111,6 +111,12 @@ def test_cors_allows_exactly_the_configured_origins():
             "Origin": allowed, "Access-Control-Request-Method": "POST",
             "Access-Control-Request-Headers": "content-type"}, timeout=10)
         assert pre.status_code == 200 and pre.headers.get("access-control-allow-origin") == allowed
+        # A page of that origin may send the token beyond loopback as a bearer header.
+        bearer = httpx.options(f"{srv.url}/api/decompose", headers={
+            "Origin": allowed, "Access-Control-Request-Method": "POST",
+            "Access-Control-Request-Headers": "content-type, authorization"}, timeout=10)
+        assert bearer.status_code == 200
+        assert "authorization" in bearer.headers.get("access-control-allow-headers", "").lower()
         other = httpx.get(f"{srv.url}/api/health", headers={"Origin": "https://evil.example"}, timeout=10)
         assert "access-control-allow-origin" not in other.headers
 

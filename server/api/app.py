@@ -61,7 +61,7 @@ def create_app(settings: ApiSettings = ApiSettings()) -> FastAPI:
         from fastapi.middleware.cors import CORSMiddleware
 
         app.add_middleware(CORSMiddleware, allow_origins=list(settings.cors_origins), allow_methods=["GET", "POST"],
-                           allow_headers=["content-type"])
+                           allow_headers=["content-type", "authorization"])  # a bearer token beyond loopback
     app.state.settings = settings
     app.state.presets = presets
     app.state.bounds = bounds

@@ -29,7 +29,7 @@ from typing import Optional
 import numpy as np
 
 from .errors import PhysicsError
-from .linalg import DEFAULT_RTOL, EPS, equilibrate_columns, equilibrated_cholesky
+from .linalg import DEFAULT_RTOL, definiteness, equilibrate_columns, equilibrated_cholesky
 from .contacts import PLANAR_ROWS, contact_directions, planar_keep, transmits_torsion
 from .system import System, compliance_matrix
 
@@ -135,13 +135,12 @@ def _batch_stiffness(mats: BatchMatrices) -> np.ndarray:
     is solved from ``C_s`` and ``C_q`` directly, see :func:`decompose_batch`), with the same
     positive-definiteness test as the one-at-a-time path (Bicchi eq. 11)."""
     C = mats.C
-    t = C.shape[1]
-    lam = np.linalg.eigvalsh(C)
-    top = np.maximum(np.abs(lam[:, 0]), np.abs(lam[:, -1]))
-    bad = np.flatnonzero(lam[:, 0] <= t * EPS * top)
-    if bad.size:
-        raise PhysicsError(f"batch[{int(bad[0])}]", "the compliance C_s + J C_q J^T is singular or not "
-                           "positive definite, so the stiffness K does not exist")
+    for i in range(C.shape[0]):  # the one-at-a-time test (equilibrated Cholesky): independent of row units
+        check = definiteness(C[i])
+        if check.verdict != "positive definite":
+            raise PhysicsError(f"batch[{i}]", "the compliance C_s + J C_q J^T is "
+                               f"{'singular' if check.verdict == 'singular' else 'not positive definite'} "
+                               f"({check.describe()}), so the stiffness K does not exist")
     K = np.linalg.inv(C)
     return 0.5 * (K + np.swapaxes(K, 1, 2))
 
