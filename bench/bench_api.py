@@ -68,39 +68,8 @@ from grasp_explorer.main import build_app
 app = build_app(ApiSettings(**json.loads(sys.argv[2])), explorer=False)
 uvicorn.run(app, host="127.0.0.1", port=int(sys.argv[1]), log_level="warning")
 """
-#: Clients in a process of their own: argv = port, clients, seconds; the body on stdin; each posts it
-#: to /api/optimize until the time is up, honouring Retry-After; prints the statuses (JSON).
-HEAVY_LOAD = """
-import http.client, json, socket, sys, threading, time
-port, n, secs, body = int(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3]), sys.stdin.buffer.read()
-out, lock, go = [], threading.Lock(), threading.Event()
-def client():
-    go.wait()
-    stop = time.monotonic() + secs
-    while time.monotonic() < stop:
-        c = http.client.HTTPConnection("127.0.0.1", port, timeout=max(0.1, stop - time.monotonic()))
-        try:
-            c.request("POST", "/api/optimize", body, {"content-type": "application/json"})
-            r = c.getresponse()
-            r.read()
-            status, after = r.status, r.getheader("retry-after")
-        except (socket.timeout, TimeoutError, OSError):
-            status, after = "gave up", None  # the window ended: the client goes, its work is cancelled
-        finally:
-            c.close()
-        with lock:
-            out.append(status)
-        if status == 429:
-            time.sleep(min(float(after), max(0.0, stop - time.monotonic())))
-threads = [threading.Thread(target=client) for _ in range(n)]
-for t in threads:
-    t.start()
-print("ready", flush=True)
-go.set()
-for t in threads:
-    t.join()
-print(json.dumps(out), flush=True)
-"""
+#: Heavy clients in a process of their own (see its docstring).
+HEAVY_LOAD = ROOT / "bench" / "heavy_clients.py"
 
 
 def free_port() -> int:
@@ -254,8 +223,8 @@ def heavy_load(seconds: float) -> None:
     try:
         time.sleep(1.0)
         before = memory(proc.pid)
-        clients = subprocess.Popen([sys.executable, "-c", HEAVY_LOAD, str(port), str(HEAVY_CLIENTS), str(seconds)],
-                                   stdin=subprocess.PIPE, stdout=subprocess.PIPE, cwd=ROOT)
+        clients = subprocess.Popen([sys.executable, str(HEAVY_LOAD), str(port), str(HEAVY_CLIENTS), str(seconds),
+                                    "--leave"], stdin=subprocess.PIPE, stdout=subprocess.PIPE, cwd=ROOT)
         clients.stdin.write(heavy)
         clients.stdin.close()
         clients.stdout.readline()
@@ -277,7 +246,7 @@ def heavy_load(seconds: float) -> None:
             if len(lat[("GET /api/health", "loaded")]) % 25 == 0:
                 peak = max(peak, memory(proc.pid)[0])
             time.sleep(0.01)
-        statuses = json.loads(clients.stdout.readline())
+        statuses = [a[0] for a in json.loads(clients.stdout.readline())]
         clients.wait(30)
         time.sleep(1.5)  # the cancelled computations' workers replaced, the load over
         after = memory(proc.pid)

@@ -199,32 +199,8 @@ def test_a_client_that_disconnects_stops_its_computation(server):
 
 
 #: 45 clients in a process of their own, each posting HEAVY until the time is up and honouring
-#: Retry-After; prints the (status, Retry-After) of every answer.
-CLIENTS = """
-import http.client, json, sys, threading, time
-port, n, secs, body = int(sys.argv[1]), int(sys.argv[2]), float(sys.argv[3]), sys.stdin.buffer.read()
-out, lock, go = [], threading.Lock(), threading.Event()
-def client():
-    c = http.client.HTTPConnection("127.0.0.1", port, timeout=60)
-    go.wait()
-    stop = time.monotonic() + secs
-    while time.monotonic() < stop:
-        c.request("POST", "/api/optimize", body, {"content-type": "application/json"})
-        r = c.getresponse()
-        r.read()
-        with lock:
-            out.append((r.status, r.getheader("retry-after")))
-        if r.status == 429:
-            time.sleep(min(float(r.getheader("retry-after")), max(0.0, stop - time.monotonic())))
-threads = [threading.Thread(target=client) for _ in range(n)]
-for t in threads:
-    t.start()
-print("ready", flush=True)
-go.set()
-for t in threads:
-    t.join()
-print(json.dumps(out), flush=True)
-"""
+#: Retry-After (bench/heavy_clients.py); it prints the [status, Retry-After] of every answer.
+CLIENTS = ROOT / "bench" / "heavy_clients.py"
 
 
 @pytest.fixture(scope="module")
@@ -255,7 +231,7 @@ def test_45_heavy_requests_neither_stall_health_nor_small_requests(server, refer
 
     proc, url = server
     port = int(url.rsplit(":", 1)[1])
-    clients = subprocess.Popen([sys.executable, "-c", CLIENTS, str(port), "45", "5"], stdin=subprocess.PIPE,
+    clients = subprocess.Popen([sys.executable, str(CLIENTS), str(port), "45", "5"], stdin=subprocess.PIPE,
                                stdout=subprocess.PIPE, cwd=ROOT)
     clients.stdin.write(HEAVY)
     clients.stdin.close()
