@@ -1261,10 +1261,10 @@ class Scene:
 
     def _arrows(self, idx: np.ndarray, p: np.ndarray, fh: np.ndarray, length: np.ndarray, beside: bool
                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """:meth:`_arrow` of many arrows at once, without a Python loop (an animation draws them every
-        frame): contacts ``idx`` (m,), drawn at ``p`` (m, 3), unit directions ``fh`` (m, 3), lengths
-        (m,).  Returns ``(tails, tips, outer ends)``, each (m, 3): arrow by arrow the numbers of
-        :meth:`_arrow` (tests/test_scene_frames.py compares the two)."""
+        """The arrows of forces on the object, many at once, without a Python loop (an animation draws
+        them every frame): contacts ``idx`` (m,), drawn at ``p`` (m, 3), unit directions ``fh`` (m, 3),
+        lengths (m,).  Returns ``(tails, tips, outer ends)``, each (m, 3).  The rule is :meth:`_arrow`'s
+        (tests/test_scene_frames.py checks it against a contact-by-contact reference)."""
         c = self._arrow_constants()
         every = len(idx) == len(c["has_mu"])  # all contacts, in order: no gathering
         n = self._normals if every else self._normals[idx]
@@ -1292,7 +1292,7 @@ class Scene:
                 shift = np.where(hides[:, None], LINK_CLEAR * side, 0.0)
         if beside:  # t_p beside t: the two tell apart when they coincide
             shift = 0.038 * side if shift is None else shift + 0.038 * side
-        # _standoff of -body: outside the friction cone (or the sphere), clear of a fixed link's block.
+        # The standoff: outside the friction cone (or the sphere), clear of a fixed link's block.
         cos = -np.einsum("ij,ij->i", body, n)
         cone = (c["has_mu"] if every else c["has_mu"][idx]) & (cos >= (c["mu_cos"] if every else c["mu_cos"][idx]))
         stand = np.where(cone, np.minimum(1.1 * self._cone_h / np.maximum(cos, 0.2), 3.0 * self._cone_h),
@@ -1342,47 +1342,13 @@ class Scene:
     def _arrow(self, i: int, p: np.ndarray, fh: np.ndarray, length: float, beside: bool
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The arrow of a force along ``fh`` on the object at contact ``i`` (drawn at ``p``), ``length`` long:
-        ``(tail, tip, outer end)``.  A push (into the object) ends at the contact and a pull (out of it)
-        starts there, so that the arrow stays outside the object; either stops short of the friction
-        cone and the fixed block (see :meth:`_standoff`).  An arrow along the contact's own link is
+        ``(tail, tip, outer end)``: :meth:`_arrows` for one arrow.  A push (into the object) ends at the
+        contact and a pull (out of it) starts there, so that the arrow stays outside the object; either
+        stops short of the friction cone and the fixed block.  An arrow along the contact's own link is
         moved beside it; ``beside`` (t_p) moves it beside t."""
-        n = self._normals[i]
-        push = float(fh @ n) >= 0.0
-        body = -fh if push else fh  # from the contact along the arrow
-        side = np.cross(body, self._view_dir)
-        side = side / np.linalg.norm(side) if np.linalg.norm(side) > 1e-6 else _perpendicular(body)
-        shift = np.zeros(3)
-        dirs = self._link_dirs[i]
-        if len(dirs):
-            along = dirs @ body
-            j = int(np.argmax(along))
-            if along[j] > LINK_ALONG_COS:  # the link hides the arrow: beside it, on the side it leans away from
-                if (dirs[j] - along[j] * body) @ side > 0:
-                    side = -side
-                shift = LINK_CLEAR * side
-        if beside:  # t_p beside t: the two tell apart when they coincide
-            shift = shift + 0.038 * side
-        near = p + self._standoff(i, -body, n) * body + shift
-        far = near + length * body
-        return (far, near, far) if push else (near, far, far)
-
-    def _standoff(self, i: int, fh: np.ndarray, n: np.ndarray) -> float:
-        """How far before contact ``i`` an arrow along ``fh`` (its body at the contact minus multiples of
-        ``fh``) stops: just outside its friction cone (or its sphere, without friction) and, on a fixed
-        link, clear of the block behind the contact."""
-        mu = self._friction[i]
-        stand = 1.4 * self._sphere_r
-        if mu is not None:
-            cos = float(fh @ n)
-            if cos >= np.cos(np.arctan(mu)):  # inside the cone: beyond its rim
-                stand = min(1.1 * self._cone_h / max(cos, 0.2), 3.0 * self._cone_h)
-        box = self._contact_box[i]
-        if box is not None:  # the block's bounding sphere, along the arrow's body
-            b = -float(box @ fh)
-            disc = b * b - float(box @ box) + 0.75 * FIXED_BOX ** 2
-            if disc > 0 and b + np.sqrt(disc) > 0:
-                stand = max(stand, b + float(np.sqrt(disc)) + 0.01)
-        return stand
+        tails, tips, outers = self._arrows(np.array([i]), np.asarray(p, float)[None], np.asarray(fh, float)[None],
+                                           np.array([float(length)]), beside)
+        return tails[0], tips[0], outers[0]
 
     def _set_arrows(self, family: str, pts: Any, colors: list, shaft: float) -> None:
         """The arrows of ``family`` (``pts``: (n, 2, 3), an array or a list; ``colors``: n RGB tuples):

@@ -11,6 +11,7 @@ import viser
 
 from grasp_explorer.frontend.app import free_port
 from grasp_explorer.frontend.geometry import LinkKinematics, link_frames, quaternions, rotation
+from grasp_explorer.frontend import scene as scene_module
 from grasp_explorer.frontend.scene import quat
 from grasp_explorer.frontend.tab import Tab
 from grasp_explorer.presets import preset_ids
@@ -61,6 +62,53 @@ def test_batched_quaternions_every_branch():
     np.testing.assert_allclose(quaternions(np.array(mats)), [quat(m) for m in mats], atol=1e-12)
 
 
+def reference_arrow(self, i: int, p: np.ndarray, fh: np.ndarray, length: float, beside: bool
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The scene's arrow rule written contact by contact (``self``: the Scene), the reference for the
+    batched :meth:`Scene._arrows`: the arrow of a force along ``fh`` on the object at contact ``i`` (drawn
+    at ``p``), ``length`` long, as ``(tail, tip, outer end)``.  A push ends at the contact, a pull starts
+    there; either stops short of the friction cone and the fixed block (:func:`reference_standoff`); an
+    arrow along the contact's own link is moved beside it; ``beside`` (t_p) moves it beside t."""
+    n = self._normals[i]
+    push = float(fh @ n) >= 0.0
+    body = -fh if push else fh  # from the contact along the arrow
+    side = np.cross(body, self._view_dir)
+    side = side / np.linalg.norm(side) if np.linalg.norm(side) > 1e-6 else scene_module._perpendicular(body)
+    shift = np.zeros(3)
+    dirs = self._link_dirs[i]
+    if len(dirs):
+        along = dirs @ body
+        j = int(np.argmax(along))
+        if along[j] > scene_module.LINK_ALONG_COS:  # the link hides the arrow: beside it, on the side it leans away from
+            if (dirs[j] - along[j] * body) @ side > 0:
+                side = -side
+            shift = scene_module.LINK_CLEAR * side
+    if beside:  # t_p beside t: the two tell apart when they coincide
+        shift = shift + 0.038 * side
+    near = p + reference_standoff(self, i, -body, n) * body + shift
+    far = near + length * body
+    return (far, near, far) if push else (near, far, far)
+
+
+def reference_standoff(self, i: int, fh: np.ndarray, n: np.ndarray) -> float:
+    """How far before contact ``i`` an arrow along ``fh`` (its body at the contact minus multiples of
+    ``fh``) stops: just outside its friction cone (or its sphere, without friction) and, on a fixed
+    link, clear of the block behind the contact."""
+    mu = self._friction[i]
+    stand = 1.4 * self._sphere_r
+    if mu is not None:
+        cos = float(fh @ n)
+        if cos >= np.cos(np.arctan(mu)):  # inside the cone: beyond its rim
+            stand = min(1.1 * self._cone_h / max(cos, 0.2), 3.0 * self._cone_h)
+    box = self._contact_box[i]
+    if box is not None:  # the block's bounding sphere, along the arrow's body
+        b = -float(box @ fh)
+        disc = b * b - float(box @ box) + 0.75 * scene_module.FIXED_BOX ** 2
+        if disc > 0 and b + np.sqrt(disc) > 0:
+            stand = max(stand, b + float(np.sqrt(disc)) + 0.01)
+    return stand
+
+
 @pytest.mark.parametrize("pid", preset_ids())
 def test_batched_arrows_are_arrow_by_arrow(tab, pid):
     tab.do(lambda: tab.session.load_preset(pid), camera=True)
@@ -81,14 +129,14 @@ def test_batched_arrows_are_arrow_by_arrow(tab, pid):
         for beside in (False, True):
             tails, tips, outers = scene._arrows(idx, at, fh, length, beside)
             for k in range(m):
-                ref = scene._arrow(int(idx[k]), at[k], fh[k], float(length[k]), beside)
+                ref = reference_arrow(scene, int(idx[k]), at[k], fh[k], float(length[k]), beside)
                 for got, want in zip((tails[k], tips[k], outers[k]), ref):
                     np.testing.assert_allclose(got, want, atol=1e-9, err_msg=f"{pid} arrow {k} beside={beside}")
 
 
 @pytest.mark.parametrize("pid", ["bicchi_7_2_two_joint_hand", "three_finger_power_grasp", "two_arm_hug"])
 def test_animation_frame_draws_the_arrows_of_its_pose(tab, pid):
-    """A frame of Play Δq/Δu draws t's arrows where :meth:`Scene._arrow` puts them for the frame's pose and
+    """A frame of Play Δq/Δu draws t's arrows where the reference arrow rule puts them for the frame's pose and
     forces (contact by contact, in contact order), the basis arrows too, and the cones of its contact rows."""
     from grasp_explorer.frontend.scene import ARROW_STUB, COLORS
 
@@ -117,7 +165,7 @@ def test_animation_frame_draws_the_arrows_of_its_pose(tab, pid):
         for i in range(len(scene._contacts)):
             fl = float(np.linalg.norm(F[i]))
             if fl > 1e-9 * (float(np.abs(t).max()) or 1.0):
-                tail, tip, _ = scene._arrow(i, scene._where[i], F[i] / fl, ARROW_STUB + unit * fl, False)
+                tail, tip, _ = reference_arrow(scene, i, scene._where[i], F[i] / fl, ARROW_STUB + unit * fl, False)
                 expected.append([tail, tip])
         np.testing.assert_allclose(np.array(scene._arrow_nodes["t"].points), np.array(expected, np.float32),
                                    atol=1e-5)
