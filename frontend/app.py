@@ -22,6 +22,7 @@ from __future__ import annotations
 import asyncio
 import hmac
 import http
+import re
 import secrets
 import socket
 import threading
@@ -30,11 +31,19 @@ from typing import Any, Callable, Iterable, Optional
 
 import viser
 
+from .model_store import ModelStore
+from .panels.teach import Classroom
+from .state import MAX_QUERY_CHARS
+from .presenter import PresenterRegistry
 from .tab import Tab
 from .uploads import UploadGuard
 
 #: The header by which the relay proves it is the relay (its value: :attr:`Explorer.relay_secret`).
 RELAY_HEADER = "X-Grasp-Explorer-Relay"
+#: The header in which the relay passes on the browser's Origin (the page's scheme, host and port).
+ORIGIN_HEADER = "X-Grasp-Explorer-Origin"
+#: An origin as a browser sends it (what the Teach tab's links start with).
+_ORIGIN = re.compile(r"https?://[A-Za-z0-9.\-\[\]:]{1,255}")
 
 #: ``gate(path, query, headers, method=..., websocket=..., secure=...)``: None to let a request to
 #: Viser's own port through, or ``(status, headers, body)`` to answer instead
@@ -57,6 +66,8 @@ class ExplorerSettings:
     max_upload_bytes: int = 1 << 20
     #: The largest websocket frame Viser's server takes from a client (the relay's limit, 4 MiB).
     max_frame_bytes: int = 4 << 20
+    #: What a tab must give to present (Teach tab; None: presenting is open).
+    presenter_token: Optional[str] = None
 
     @property
     def max_connections(self) -> int:
@@ -234,6 +245,9 @@ class Explorer:
         self._gone: set[int] = set()  # disconnected while their Tab was being built
         self._lock = threading.Lock()
         self.uploads = UploadGuard(settings.max_upload_bytes, self._upload_refused)
+        #: The presenters and the models stored for links, shared by the tabs (Teach tab).
+        self.classroom = Classroom(PresenterRegistry(token=settings.presenter_token),
+                                   ModelStore(max_model_bytes=settings.max_upload_bytes))
         self.uploads.install(self.server._websock_server, self.server.gui)
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)
@@ -264,7 +278,8 @@ class Explorer:
         self.uploads.install(client._websock_connection, client.gui, client_id=cid)
         tab = None
         try:
-            tab = Tab(client)
+            query, origin = self._page_of(cid)
+            tab = Tab(client, query=query, classroom=self.classroom, origin=origin)
         except Exception as exc:  # noqa: BLE001 - this tab shows the error; the server keeps serving
             client.gui.add_markdown(f"**The explorer could not start this session** ({type(exc).__name__}: {exc}). "
                                     "Reload the page.")
@@ -276,6 +291,17 @@ class Explorer:
             self._gone.discard(cid)
         if tab is not None:  # the tab closed while it was being built
             tab.close()
+
+    def _page_of(self, cid: int) -> tuple[str, str]:
+        """The query of the page URL a tab was opened with (the relay passes it on, see
+        :mod:`grasp_explorer.frontend.web`) and the page's origin, from its websocket's request."""
+        connection = getattr(self.server._websock_server, "_live_connections", {}).get(cid)
+        request = getattr(connection, "request", None)
+        if request is None:
+            return "", ""
+        query = request.path.partition("?")[2][:MAX_QUERY_CHARS + 1]
+        origin = request.headers.get(ORIGIN_HEADER) or request.headers.get("Origin") or ""
+        return query, (origin if _ORIGIN.fullmatch(origin) else "")
 
     def _disconnect(self, client: viser.ClientHandle) -> None:
         cid = client.client_id
@@ -294,3 +320,4 @@ class Explorer:
 
     def stop(self) -> None:
         self.server.stop()
+        self.classroom.close()

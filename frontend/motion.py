@@ -96,3 +96,20 @@ def auto_gain(extent: float, motions: Sequence[Displacements], fraction: float =
     if worst > 0:
         gains.append(deformation * extent / worst)
     return min(gains) if gains else 1.0
+
+
+def sample_magnification(model: dict, du6: np.ndarray, dq: np.ndarray, extent: float) -> float:
+    """The magnification of the Dynamics tab's animations (a transient, a rigid-body motion): the
+    largest displacement among the samples shown as about a tenth of the scene's ``extent`` (model
+    units) for a translation, or 0.35 rad for a rotation.  ``du6``: object motions as 6 numbers each
+    (samples, 6); ``dq``: joint displacements (samples, q).  1 when nothing moves."""
+    joints = model.get("joints", [])
+    du6 = np.asarray(du6, float).reshape(-1, 6)
+    dq = np.asarray(dq, float).reshape(-1, len(joints)) if joints else np.zeros((0, 0))
+    lin = [np.abs(du6[:, :3]).max(initial=0.0)] if du6.size else []
+    ang = [np.abs(du6[:, 3:]).max(initial=0.0)] if du6.size else []
+    for j, jt in enumerate(joints):
+        (ang if jt["type"] == "revolute" else lin).append(np.abs(dq[:, j]).max(initial=0.0))
+    gains = [0.1 * extent / v for v in lin if v > 0] + [0.35 / v for v in ang if v > 0]
+    return min(gains) if gains else 1.0
+

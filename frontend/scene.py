@@ -695,7 +695,7 @@ class Scene:
             chain_of[link] = roots.index(root)
         self._chain_color = {link: CHAIN_COLORS[c % len(CHAIN_COLORS)] for link, c in chain_of.items()}
         n = len(self._contacts)
-        T = int(np.asarray(s.decomposition.E).shape[0])
+        T = int(np.asarray(s.decomposition.E).shape[0]) if s.decomposition is not None else 0  # a draft: no t
         self._F = np.zeros((n, 3, T))
         self._M = np.zeros((n, 3, T))
         eye = np.eye(T)
@@ -924,8 +924,11 @@ class Scene:
                 wts.append(1.0)
         normals = np.asarray(geo.contact_normals, float)
         self._normals = normals.copy()  # the rest pose (_pose sets them again)
-        t_now = s.response().t
-        tp = -s.decomposition.GKR @ (s.system.wrench if s.wrench is None else s.wrench)
+        if s.decomposition is None:  # a draft (Build tab): no contacts, no forces
+            t_now = tp = np.zeros(0)
+        else:
+            t_now = s.response().t
+            tp = -s.decomposition.GKR @ (s.system.wrench if s.wrench is None else s.wrench)
         peak = max(float(np.abs(t_now).max(initial=0.0)), float(np.abs(tp).max(initial=0.0)), 1e-12)
         F = np.einsum("nij,j->ni", self._F, t_now)
         for i in range(len(self._contacts)):
@@ -965,6 +968,33 @@ class Scene:
             for key, h in self._force_labels.items():
                 if (key.startswith("mag/") == (group == "magnitudes")) and not h._impl.removed:
                     h.visible = bool(on) and getattr(h, "_wanted", True)
+
+    def label_points(self) -> list[tuple[str, str, np.ndarray]]:
+        """The labels shown now, as ``(group, text, world position)`` (display units; a label on a
+        moving link where the link is now): for drawing them on a figure (frontend/figure.py)."""
+        registry = self.client.scene._handle_from_node_name
+
+        def world(handle: Any) -> np.ndarray:
+            chain, name = [], handle._impl.name
+            while name:
+                h = registry.get(name)
+                if h is not None and not h._impl.removed:
+                    chain.append(h._impl)
+                name = name.rsplit("/", 1)[0]
+            R, p = np.eye(3), np.zeros(3)
+            for impl in reversed(chain):  # from the root down
+                p = p + R @ np.asarray(impl.position, float)
+                R = R @ quaternion_matrix(impl.wxyz)
+            return p
+        out = []
+        for spot in self.labels:
+            h = spot.handle
+            if h is not None and not h._impl.removed and h._impl.visible:
+                out.append((spot.group, spot.text, world(h)))
+        for key, h in self._force_labels.items():
+            if not h._impl.removed and h._impl.visible and h.text:
+                out.append(("magnitudes" if key.startswith("mag/") else "forces", h.text, world(h)))
+        return out
 
     # ---------------------------------------------------------------- camera
     def _cam(self, attr: str, default: float) -> float:

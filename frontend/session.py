@@ -21,7 +21,11 @@ from grasp_explorer.engine.dynamics import (DynamicModel, Reproducible, RigidBod
 from grasp_explorer.engine.optimize import contact_operators, friction_margins
 from grasp_explorer.engine.errors import error_text
 from grasp_explorer.engine.contacts import CONTACT_MODELS, PLANAR_ROWS
+from grasp_explorer.engine.paper_basis import from_paper, paper_basis_usable, to_paper
 from grasp_explorer.presets import DEFAULT_MODEL, preset_ids, read_preset
+
+from .build_tools import EDITED, DraftSystem, draft_system, edited_lesson, edited_name, is_draft
+from .inputs import InputError
 
 #: How many valid states ``undo`` can step back through.
 UNDO_DEPTH = 50
@@ -99,6 +103,12 @@ class Session:
     error: Optional[str] = None
     history: list[dict] = field(default_factory=list)
     _dynamics: Optional[tuple] = field(default=None, repr=False)
+    #: The basis the Explore tab shows y and z in: "engine" or "paper" (see ``y_in``).
+    shown_basis: str = "engine"
+    #: A model without contacts yet (Build tab): drawn, not decomposed (``decomposition`` is None).
+    draft: Optional[DraftSystem] = None
+    #: How the model came: "preset", "upload", "new" (the Build tab's New model) or "loaded" (other).
+    loaded_as: str = "preset"
 
     # ----------------------------------------------------------------- loading
     @classmethod
@@ -112,34 +122,36 @@ class Session:
             raise KeyError(preset_id)
         self.load_model_dict(read_preset(preset_id), preset=preset_id)
 
-    def load_model_dict(self, model: dict, preset: Optional[str] = None) -> bool:
-        """Replace the model (an upload or a preset); ``False`` (and ``error``) if it is invalid."""
-        ok = self._apply(copy.deepcopy(model), remember=self.decomposition is not None)
+    def load_model_dict(self, model: dict, preset: Optional[str] = None, origin: Optional[str] = None) -> bool:
+        """Replace the model (an upload or a preset); ``False`` (and ``error``) if it is invalid.
+        ``origin``: how it came (see ``loaded_as``; default "preset" with a preset, else "loaded")."""
+        ok = self._apply(copy.deepcopy(model), remember=bool(self.model))
         if ok:
             self.preset = preset
-            self.y = np.zeros(self.dims["e"])
-            self.z = np.zeros(self.dims["p"])
+            self.loaded_as = origin or ("preset" if preset else "loaded")
+            self.y = np.zeros(self.y.size)
+            self.z = np.zeros(self.z.size)
             self.wrench = None
         return ok
 
     def _apply(self, model: dict, remember: bool = True) -> bool:
         """Make ``model`` current if it decomposes; otherwise keep everything and set ``error``."""
         try:
-            dec = decompose(load_model(model))
+            dec, draft = self._analyse(model)
         except (ModelError, PhysicsError) as exc:
             self.error = error_text(exc)
             return False
-        if dec.system.geometry is None:
+        if dec is not None and dec.system.geometry is None:
             self.error = ("the explorer draws models with geometry (contacts, joints); this one gives raw "
                           "matrices — analyse it with the REST API or the CLI")
             return False
         if remember and self.model:
             self.history.append({"model": self.model, "y": self.y.copy(), "z": self.z.copy(),
                                  "wrench": None if self.wrench is None else self.wrench.copy(),
-                                 "preset": self.preset})
+                                 "preset": self.preset, "loaded_as": self.loaded_as})
             del self.history[:-UNDO_DEPTH]
-        self.model, self.decomposition, self.error = model, dec, None
-        e, p = dec.dims["e"], dec.dims["p"]
+        self.model, self.decomposition, self.draft, self.error = model, dec, draft, None
+        e, p = (dec.dims["e"], dec.dims["p"]) if dec is not None else (0, 0)
         # New arrays (never views of the saved ones: sliders write into them in place).
         self.y = np.concatenate([self.y[:e], np.zeros(max(e - self.y.size, 0))])
         self.z = np.concatenate([self.z[:p], np.zeros(max(p - self.z.size, 0))])
@@ -151,8 +163,9 @@ class Session:
             return False
         prev = self.history.pop()
         self.model = prev["model"]
-        self.decomposition = decompose(load_model(self.model))
+        self.decomposition, self.draft = self._analyse(self.model)
         self.y, self.z, self.preset, self.error = prev["y"].copy(), prev["z"].copy(), prev["preset"], None
+        self.loaded_as = prev.get("loaded_as", "preset" if self.preset else "loaded")
         self.wrench = prev.get("wrench")
         return True
 
@@ -164,19 +177,102 @@ class Session:
         except (KeyError, IndexError, ValueError, TypeError) as exc:
             self.error = f"edit refused: {exc}"
             return False
+        self._mark_edited(candidate)
         return self._apply(candidate)
 
     # ----------------------------------------------------------------- derived
     @property
     def system(self):
-        return self.decomposition.system
+        """The decomposed system (a draft's :class:`DraftSystem`: its geometry, no matrices)."""
+        return self.decomposition.system if self.decomposition is not None else self.draft
 
     @property
     def dims(self) -> dict[str, int]:
+        if self.decomposition is None:  # a draft: no contact-force components yet
+            return {"t": 0, "q": len(self.model.get("joints", [])), "h": 0, "e": 0, "p": 0}
         return self.decomposition.dims
+
+    # ------------------------------------------------------- the paper's basis
+    #: The coordinates of each basis ("y": E, "z": P).
+    _BASES = {"y": "E", "z": "P"}
+
+    def paper_basis_usable_for(self, kind: str = "y") -> bool:
+        """Whether the model prints a basis for ``kind`` ("y": E, "z": P) that spans the engine's."""
+        return paper_basis_usable(self.decomposition, self._BASES[kind])
+
+    @property
+    def paper_basis_usable(self) -> bool:
+        """Whether y can be read and set in the paper's basis (the model's ``paper_basis.E`` spans E)."""
+        return self.paper_basis_usable_for("y")
+
+    def _check_basis(self, kind: str, basis: str) -> None:
+        if kind not in self._BASES:
+            raise InputError(f"kind: must be 'y' or 'z', not {kind!r}")
+        if basis not in ("engine", "paper"):
+            raise InputError(f"basis: must be 'engine' or 'paper', not {basis!r}")
+        if self.decomposition is None:
+            missing = getattr(getattr(self, "draft", None), "missing", "it has no contacts")
+            raise InputError(f"{kind}: the model is not decomposed yet — {missing}")
+        if basis == "paper" and not self.paper_basis_usable_for(kind):
+            which = self._BASES[kind]
+            pb = self.decomposition.paper_basis
+            printed = None if pb is None else getattr(pb, which)
+            why = ("the model prints no basis for " + which if printed is None else printed.problem)
+            raise InputError(f"basis: {kind} cannot be given in the paper's basis: {why}")
+
+    def _checked(self, kind: str, basis: str, values) -> np.ndarray:
+        self._check_basis(kind, basis)
+        n = self.dims["e" if kind == "y" else "p"]
+        try:
+            v = np.asarray(values, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise InputError(f"{kind}: not a list of numbers ({str(values)[:80]})") from None
+        if v.size != n or not np.all(np.isfinite(v)) or np.any(np.abs(v) > 1e12):
+            raise InputError(f"{kind}: needs {n} finite numbers (|value| ≤ 1e12), got {v.size}: {str(values)[:80]}")
+        return v
+
+    def to_engine(self, kind: str, basis: str, values) -> np.ndarray:
+        """The engine's coordinates (``kind`` "y": in E, "z": in P) of ``values`` given in ``basis``
+        ("engine" or "paper"); the session is not changed.  InputError (a ValueError) when they cannot be."""
+        v = self._checked(kind, basis, values)
+        return v if basis == "engine" else from_paper(self.decomposition, self._BASES[kind], v)
+
+    def from_engine(self, kind: str, basis: str, values) -> np.ndarray:
+        """``values`` (the engine's coordinates of ``kind``) in ``basis``; the inverse of :meth:`to_engine`."""
+        v = self._checked(kind, basis, values)
+        return v if basis == "engine" else to_paper(self.decomposition, self._BASES[kind], v)
+
+    def _coordinates_in(self, kind: str, basis: str) -> np.ndarray:
+        return self.from_engine(kind, basis, self.y if kind == "y" else self.z).copy()
+
+    def _set_in(self, kind: str, basis: str, values) -> None:
+        v = np.array(self.to_engine(kind, basis, values), dtype=float)  # a new array (sliders write into it)
+        if kind == "y":
+            self.y = v
+        else:
+            self.z = v
+
+    def y_in(self, basis: str = "engine") -> np.ndarray:
+        """The active internal force's coordinates in ``basis``: "engine" (``y``, the decomposition's E)
+        or "paper" (``y_paper`` with ``E y = E_paper y_paper``; InputError without a usable paper basis)."""
+        return self._coordinates_in("y", basis)
+
+    def set_y_in(self, basis: str, values) -> None:
+        """Set the active internal force from its coordinates in ``basis`` ("engine" or "paper")."""
+        self._set_in("y", basis, values)
+
+    def z_in(self, basis: str = "engine") -> np.ndarray:
+        """The preload's coordinates in ``basis`` ("engine": ``z``; "paper": in the printed P)."""
+        return self._coordinates_in("z", basis)
+
+    def set_z_in(self, basis: str, values) -> None:
+        """Set the preload from its coordinates in ``basis`` ("engine" or "paper")."""
+        self._set_in("z", basis, values)
 
     def response(self) -> Response:
         """Contact forces and displacements for the current sliders (eq. 26, 31)."""
+        if self.decomposition is None:
+            raise InputError(f"not decomposed yet — {self.draft.missing}")
         return command(self.system, self.decomposition, self.y, self.z, self.wrench)
 
     @property
@@ -209,6 +305,8 @@ class Session:
         Raises the engine's ModelError / PhysicsError (for instance a non-positive-definite
         inertia in the model's ``dynamics`` field); the explorer shows the message.
         """
+        if self.decomposition is None:
+            raise InputError(f"not decomposed yet — {self.draft.missing}")
         if self._dynamics is not None and self._dynamics[0] is self.decomposition:
             return self._dynamics[1]
         dm = dynamic_model(self.system)
@@ -262,7 +360,8 @@ class Session:
 
     # ------------------------------------------------------------------ edits
     def add_contact(self, position, normal, link: str, model: str = "hard_finger",
-                    name: Optional[str] = None) -> bool:
+                    name: Optional[str] = None, friction: float = DEFAULT_FRICTION,
+                    torsional_friction: Optional[float] = None, compliance: Optional[dict] = None) -> bool:
         if model not in CONTACT_MODELS:
             self.error = f"unknown contact model {model!r}"
             return False
@@ -276,11 +375,8 @@ class Session:
                 return False
 
         def change(m):
-            m.setdefault("contacts", []).append({
-                "name": name, "link": link, "position": [float(x) for x in position],
-                "normal": [float(x) for x in normal], "model": model,
-                "compliance": dict(DEFAULT_COMPLIANCE), "friction": DEFAULT_FRICTION,
-            })
+            m.setdefault("contacts", []).append(self._contact_entry(name, link, position, normal, model, friction,
+                                                                    torsional_friction, compliance))
         return self.edit(change)
 
     @staticmethod
@@ -361,3 +457,193 @@ class Session:
     def delete_link(self, name: str) -> bool:
         i = self._index("links", name)
         return self.edit(lambda m: m["links"].pop(i))
+
+    # ------------------------------------------------------------ Build tab (frontend/panels/build.py)
+    @staticmethod
+    def _analyse(model: dict) -> tuple[Optional[Decomposition], Optional[DraftSystem]]:
+        """``(decomposition, None)`` for a model that decomposes, ``(None, draft)`` for a draft (an object
+        and no contacts yet: drawn, not decomposed); raises the engine's errors otherwise."""
+        if is_draft(model) and (model.get("object") or {}).get("shape") is not None:
+            return None, draft_system(model)
+        return decompose(load_model(model)), None
+
+    def _mark_edited(self, model: dict) -> None:
+        """A preset or an uploaded model, once edited, is "<name> (edited)" and its lesson says so."""
+        if self.loaded_as == "new" or str(model.get("name", "")).endswith(EDITED):
+            return
+        name = model.get("name") or "untitled"
+        model["name"] = edited_name(name)
+        model["lesson"] = edited_lesson(name, model.get("lesson"))
+
+    @property
+    def edited(self) -> bool:
+        return str(self.model.get("name", "")).endswith(EDITED)
+
+    def new_model(self, model: dict) -> bool:
+        """Start from a blank model (:func:`~grasp_explorer.frontend.build_tools.blank_model`): a draft until
+        it has a contact; undoable like any load."""
+        return self.load_model_dict(model, origin="new")
+
+    def file_name(self) -> str:
+        """The model's download name: the preset's id, ``<preset>_edited`` once edited, else from its name."""
+        from .build_tools import file_stem
+
+        if self.preset and self.loaded_as == "preset":
+            return f"{self.preset}_edited.json" if self.edited else f"{self.preset}.json"
+        return f"{file_stem(self.model.get('name') or 'model')}.json"
+
+    def source_label(self) -> Optional[str]:
+        """What the preset box shows for a model that is not a preset: ``(uploaded: name)``, ``(new: name)``
+        or ``(loaded: name)`` (None for a preset)."""
+        if self.loaded_as == "preset" and self.preset:
+            return None
+        what = {"upload": "uploaded", "new": "new"}.get(self.loaded_as, "loaded")
+        return f"({what}: {self.model.get('name') or 'untitled'})"
+
+    @staticmethod
+    def _contact_entry(name, link, position, normal, model, friction, torsional_friction, compliance) -> dict:
+        entry = {"name": name, "link": link, "position": [float(x) for x in position],
+                 "normal": [float(x) for x in normal], "model": model,
+                 "compliance": dict(compliance or DEFAULT_COMPLIANCE), "friction": float(friction)}
+        if torsional_friction is not None:
+            entry["torsional_friction"] = float(torsional_friction)
+        return entry
+
+    def _free_name(self, prefix: str, taken) -> str:
+        taken = set(taken)
+        return next(f"{prefix}{k}" for k in range(1, 100_000) if f"{prefix}{k}" not in taken)
+
+    def moving_links(self) -> list[str]:
+        return list(dict.fromkeys(j["child"] for j in self.model.get("joints", [])))
+
+    def fixed_link_names(self) -> list[str]:
+        moving = set(self.moving_links())
+        return [n for n in self.link_names() if n not in moving]
+
+    def base_link(self) -> str:
+        """The link new fingers are mounted on: the first listed fixed link (a new model's palm), else ground."""
+        return next((n for n in self.fixed_link_names() if n != "ground"), "ground")
+
+    def link_points(self, link: str) -> np.ndarray:
+        """The points of ``link`` (model units): its joint's origin, its contacts, its child joints' origins."""
+        pts = [j.get("origin", [0, 0, 0]) for j in self.model.get("joints", []) if j["child"] == link]
+        pts += [c["position"] for c in self.model.get("contacts", []) if c["link"] == link]
+        pts += [j.get("origin", [0, 0, 0]) for j in self.model.get("joints", []) if j["parent"] == link]
+        return np.asarray(pts, float).reshape(-1, 3)
+
+    def nearest_link(self, point) -> str:
+        """The moving link with a joint nearest ``point`` (where a contact added there goes), else the base link."""
+        best, dist = None, np.inf
+        for j in self.model.get("joints", []):
+            d = float(np.linalg.norm(np.subtract(j.get("origin", [0, 0, 0]), point)))
+            # A joint's own origin belongs to its child link, and so does every child joint it carries.
+            if d < dist:
+                best, dist = j["child"], d
+        return best or self.base_link()
+
+    def add_finger(self, point, normal, joints: int, segment: float, base: Optional[str] = None,
+                   contact: Optional[dict] = None, stiffness: float = 100.0) -> bool:
+        """One edit: a contact at ``point`` (inward ``normal``) on the tip of a new finger of ``joints`` revolute
+        joints mounted on ``base`` (default :meth:`base_link`), placed by
+        :func:`~grasp_explorer.frontend.build_tools.finger_joints` (``segment`` apart, outside the object).
+        ``contact``: the new contact's model, friction, torsional_friction, compliance."""
+        from .build_tools import finger_joints
+
+        joints = int(joints)
+        if not 1 <= joints <= 6:
+            self.error = "Joints per finger: 1 to 6"
+            return False
+        if not (np.isfinite(segment) and segment > 0):
+            self.error = "finger segment: a positive length"
+            return False
+        if self.planar:
+            point, normal = self.in_plane(point, normal)
+            if normal is None:
+                self.error = ("a planar model's contacts need an in-plane normal: touch the object's rim, "
+                              "not its top or bottom face")
+                return False
+        opts = dict(contact or {})
+        cmodel = opts.get("model", "hard_finger")
+        if cmodel not in CONTACT_MODELS:
+            self.error = f"unknown contact model {cmodel!r}"
+            return False
+        base = base or self.base_link()
+        links = set(self.link_names())
+        k = next(k for k in range(1, 100_000) if f"f{k}_1" not in links)
+        origins, axis = finger_joints(point, normal, joints, segment, self.planar)
+        jnames = self.joint_names()
+        cname = self._free_name("c", self.contact_names())
+
+        def change(m):
+            if base != "ground" and base not in [l["name"] for l in m.get("links", [])]:
+                m.setdefault("links", []).append({"name": base, "fixed": True})
+            parent = base
+            for i, o in enumerate(origins):
+                name = self._free_name("j", jnames)
+                jnames.append(name)
+                child = f"f{k}_{i + 1}"
+                m.setdefault("joints", []).append({"name": name, "type": "revolute", "axis": axis, "origin": o,
+                                                   "parent": parent, "child": child, "stiffness": float(stiffness)})
+                parent = child
+            m.setdefault("contacts", []).append(self._contact_entry(
+                cname, parent, point, normal, cmodel, opts.get("friction", DEFAULT_FRICTION),
+                opts.get("torsional_friction"), opts.get("compliance")))
+        return self.edit(change)
+
+    def chained_joint_origin(self, parent: str, segment: float, away_from) -> list[float]:
+        """Where a new joint on ``parent`` goes: at the parent link's end (its point farthest from its own
+        joint; for a fixed link, its farthest point from ``away_from``), moved ``segment`` away from
+        ``away_from`` (the object's centre) while it would stack on an existing joint."""
+        from .build_tools import free_origin
+
+        pts = self.link_points(parent)
+        taken = [j.get("origin", [0, 0, 0]) for j in self.model.get("joints", [])]
+        own = [j.get("origin", [0, 0, 0]) for j in self.model.get("joints", []) if j["child"] == parent]
+        ref = np.asarray(own[0], float) if own else np.asarray(away_from, float)
+        if len(pts):
+            end = pts[int(np.argmax(np.linalg.norm(pts - ref, axis=1)))]
+        else:  # a link with nothing on it yet: beside the object
+            end = np.asarray(away_from, float) + np.array([0.0, -2.0 * segment, 0.0])
+        direction = end - np.asarray(away_from, float)
+        if np.linalg.norm(direction) < 1e-12 * max(segment, 1e-300):
+            direction = np.array([0.0, -1.0, 0.0])
+        if self.planar:
+            direction[2] = 0.0
+        return free_origin(end, taken, segment, direction)
+
+    def add_chained_joint(self, parent: str, origin, axis, type_: str = "revolute", stiffness: float = 100.0,
+                          name: Optional[str] = None, child: Optional[str] = None) -> bool:
+        """A joint from ``parent`` to a new link (``child``, default ``link<k>``): see :meth:`add_joint`."""
+        if parent not in self.link_names():
+            self.error = f"Joint parent: no link named {parent!r}"
+            return False
+        if type_ not in ("revolute", "prismatic"):
+            self.error = f"Joint type: revolute or prismatic, not {type_!r}"
+            return False
+        child = child or self._free_name("link", self.link_names())
+        return self.add_joint(parent, child, origin, axis, type_=type_, stiffness=stiffness, name=name)
+
+    def rename_link(self, old: str, new: str) -> bool:
+        """Rename a link everywhere (the joint whose child it is, its contacts, the joints it carries, ``links``)."""
+        new = (new or "").strip()
+        if not new:
+            self.error = "Joint child: a link needs a name"
+            return False
+        if new == old:
+            return True
+        if new in self.link_names():
+            self.error = f"Joint child: a link named {new!r} exists already"
+            return False
+
+        def change(m):
+            for j in m.get("joints", []):
+                for key in ("parent", "child"):
+                    if j[key] == old:
+                        j[key] = new
+            for c in m.get("contacts", []):
+                if c["link"] == old:
+                    c["link"] = new
+            for link in m.get("links", []):
+                if link["name"] == old:
+                    link["name"] = new
+        return self.edit(change)

@@ -23,11 +23,13 @@ from .animation import Animator
 from .inputs import InputError
 from .panels.animate import AnimatePanel
 from .panels.base import Quiet
-from .panels.build import BuildPanel
+from .panels.build import BuildPanel, draft_markdown, show_source
 from .panels.dynamics import DynamicsPanel
 from .panels.explore import ExplorePanel
 from .panels.optimize import OptimizePanel
+from .panels.share import SharePanel
 from .panels.sweep import SweepPanel
+from .panels.teach import Classroom, TeachPanel
 from .panels.view import ViewPanel
 from .scene import Scene
 from .session import Session
@@ -39,8 +41,14 @@ P = TypeVar("P")
 class Tab:
     """One browser tab: session + scene + panel."""
 
-    def __init__(self, client: viser.ClientHandle) -> None:
+    def __init__(self, client: viser.ClientHandle, query: str = "", classroom: Optional[Classroom] = None,
+                 origin: str = "") -> None:
+        """``query``: the page URL's query (a link to a state, see :mod:`grasp_explorer.frontend.state`);
+        ``classroom``: the presenters and stored models the server's tabs share; ``origin``: the page's
+        scheme, host and port (for the links the Teach tab gives)."""
         self.client = client
+        self.classroom = classroom
+        self.origin = origin
         self.session = Session.from_preset(DEFAULT_MODEL)
         self.lock = threading.RLock()
         self.closed = False
@@ -68,6 +76,9 @@ class Tab:
         self.optimize = panel("Optimise", OptimizePanel)
         self.build = panel("Build", BuildPanel)
         self.sweep = panel("Sweep", SweepPanel)
+        self.share = panel("Share", SharePanel)
+        self.teach = panel("Teach", TeachPanel)
+        self.teach.open_link(query)
         self.redraw(camera=True)
 
     def close(self) -> None:
@@ -76,6 +87,9 @@ class Tab:
         scene = getattr(self, "scene", None)
         if scene is not None:
             scene.closed = True
+        teach = getattr(self, "teach", None)
+        if teach is not None:
+            teach.close()
 
     # ------------------------------------------------------------ robustness
     def guarded(self, fn: Callable[..., None]) -> Callable[..., None]:
@@ -95,10 +109,11 @@ class Tab:
                 self.show_error(f"internal error ({type(exc).__name__}): {exc}", edit=False)
         return callback
 
-    def show_error(self, text: Optional[str], edit: bool = True) -> None:
+    def show_error(self, text: Optional[str], edit: bool = True, sticky: bool = False) -> None:
         """Show (or with None hide) a message at the top of the panel: about an edit (``edit``, nothing
-        was changed) or about a callback."""
-        self._error_kind = None if not text else ("edit" if edit else "callback")
+        was changed) or about a callback; a ``sticky`` one (about a link, a presenter) stays until the
+        next edit or message, not only until the next callback."""
+        self._error_kind = None if not text else ("edit" if edit else ("notice" if sticky else "callback"))
         if not text:
             self.error_md.visible = False
             return
@@ -141,9 +156,18 @@ class Tab:
     def _preset_chosen(self, pid: str) -> None:
         if self.quiet.on:  # the panel showing the session's preset (after an undo, a sweep's base)
             return
+        if pid == self.session.source_label():  # the entry naming the uploaded or new model shown
+            return
         if pid not in preset_ids():
             raise InputError(f"Preset: no preset named {pid!r}")
         self.load_new_model(lambda: self.session.load_preset(pid))
+
+    def presented(self, what: str, **info: object) -> None:
+        """An animation was started, stopped or paused (``what``: play, motion, transient, stop, pause):
+        a presenting tab's followers do the same (see :mod:`grasp_explorer.frontend.presenter`)."""
+        teach = getattr(self, "teach", None)
+        if teach is not None:
+            teach.animation(what, **info)
 
     def set_y(self, y: np.ndarray) -> None:
         """Set the active internal forces y (the sliders follow) and redraw the forces."""
@@ -156,6 +180,8 @@ class Tab:
     def redraw(self, camera: bool = False) -> None:
         """Everything, for a new system: the panels, the scene (with ``camera``: aimed again), the forces."""
         with self.lock, self.client.atomic():
+            if getattr(self, "teach", None) is not None:
+                self.teach.changed()  # a presenter's followers start on the new system at once
             self.refresh_panels()
             self.scene.draw_static(camera)
             self.view.refresh()
@@ -165,11 +191,18 @@ class Tab:
     def refresh_panels(self) -> None:
         """The header and every panel show the current system (the sliders rebuilt, no transient)."""
         s = self.session
-        self.analysis_md.content = analysis_markdown(s)
-        with self.quiet():
-            if s.preset is not None and self.preset.value != s.preset:
-                self.preset.value = s.preset
+        self.analysis_md.content = analysis_markdown(s) if s.draft is None else draft_markdown(s)
+        with self.quiet():  # the preset, or "(uploaded: name)" / "(new: name)"
+            show_source(self.preset, s, preset_ids())
         self.build.refresh()
+        drafted = (self.explore, self.animate, self.dynamics, self.optimize)
+        if s.draft is not None:  # a model without contacts (Build tab): no panel shows another's forces
+            line = f"Not decomposed yet — {s.draft.missing}."
+            for panel in drafted:
+                panel.show_draft(line)
+            return
+        for panel in drafted:
+            panel.end_draft()
         self.explore.refresh()
         self.explore.rebuild_sliders()
         self.dynamics.refresh()
@@ -183,23 +216,60 @@ class Tab:
         """Arrows, cones and the table for the sliders' t, or for ``t`` (a transient's sample) with
         the contacts drawn at ``where`` and the arrows scaled to ``peak``."""
         with self.lock:
+            if self.session.decomposition is None:  # a draft: no forces (the panels' show_draft said so)
+                return
             resp = self.session.response()
             if t is not None:
                 resp = dataclasses.replace(resp, t=np.asarray(t, float))
             if where is None and self.dynamics.leave_sample():  # back to rest after a transient
                 self.scene.draw_rest()
             rows = self.scene.draw_forces(resp.t, self.explore.arrows(), where, peak, self.optimize.compare_t)
-            self.explore.show_table(rows)
+            self.explore.show_table(rows, resp.t)
             self.animate.show_response(resp)
+            if t is None and getattr(self, "teach", None) is not None:
+                self.teach.changed()  # a presenter passes the sliders' picture on
+
+
+#: What each count of the header's "dims:" line is (Bicchi 1993; Prattichizzo & Bicchi 1996).
+TERMS = (
+    ("t", "contact-force components: the entries of the contact vector t = H t̃ that the contact models "
+          "transmit (Bicchi §2; a hard finger 3, a soft finger 4: its force and the torque about its normal)"),
+    ("q", "joints: the joint displacements q and torques τ = Jᵀ t (Bicchi §2)"),
+    ("h", "dim ker G: the internal forces, contact forces in equilibrium with no external load, G t = 0 "
+          "(Bicchi eq. 2)"),
+    ("e", "dim E: the active internal forces F_hr, those the joints can change (Bicchi eq. 25); the y sliders"),
+    ("p", "dim P: the preload internal forces F_ho, which no joint command changes (Bicchi eq. 27); "
+          "the z sliders; e + p = h"),
+)
+#: Each property of Definition 1 (Prattichizzo & Bicchi 1996) in one line.
+PROPERTIES = {
+    "defective": "ker Jᵀ ≠ 0: some contact force loads no joint — a link touching the object has fewer "
+                 "degrees of freedom than needed to move its contact in every direction",
+    "indeterminate": "ker Gᵀ ≠ 0: some object motion is resisted by no contact (t_p is then a least-squares "
+                     "solution)",
+    "redundant": "ker J ≠ 0: some joint motion moves no contact",
+    "graspable": "ker G ≠ 0: internal forces exist (the object can be squeezed)",
+    "hyperstatic": "ker Jᵀ ∩ ker G ≠ 0: some internal forces load no joint — the preloads P (p > 0)",
+}
 
 
 def analysis_markdown(s: Session) -> str:
-    """The header's summary of the system: dimensions, properties, units, warnings."""
+    """The header's summary of the system: dimensions, properties, units, warnings, and what they mean."""
     d = s.dims
-    yes = ", ".join(k for k, v in s.decomposition.properties.items() if v) or "—"
+    props = s.decomposition.properties
+    yes = ", ".join(k for k, v in props.items() if v) or "—"
     warnings = "\n".join(f"- {w}" for w in s.decomposition.warnings) or "none"
     units = s.system.units
+    f, length = units["force"], units["length"]
+    terms = "\n".join(f"- **{k}** = {d[k]}: {text}" for k, text in TERMS)
+    holds = "\n".join(f"- {'✓' if props[k] else '✗'} **{k}**: {text}" for k, text in PROPERTIES.items())
     return (f"**{s.system.name}**  \n"
             f"dims: t={d['t']} q={d['q']} h={d['h']} e={d['e']} p={d['p']}  \n"
-            f"properties: {yes}  \nunits: {units['length']}, {units['force']}  \n"
+            f"properties: {yes}  \nunits: {length}, {f}; y and z in the unit of their basis "
+            f"vector's anchor ({f} for a force, {f}·{length} for a torque)  \n"
+            f"<details><summary>what t, q, h, e, p and the properties mean</summary>\n\n{terms}\n\n"
+            f"Properties (Prattichizzo & Bicchi 1996, Definition 1; ✓ holds here):\n\n{holds}\n\n"
+            f"Units: lengths in {length}, forces in {f}, torques in {f}·{length}. Each y_k (z_k) has the unit of "
+            f"the contact component its column of E (P) is anchored to, shown on its slider; in the paper's "
+            f"basis, a printed column with a force entry gives y_k in {f}.\n\n</details>\n"
             f"<details><summary>warnings</summary>\n\n{warnings}\n\n</details>")

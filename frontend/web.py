@@ -11,6 +11,14 @@ past it: HTTP 503), shows Viser's server the explorer's secret (the header
 :data:`~grasp_explorer.frontend.app.RELAY_HEADER`: nothing else gets in there), and
 never goes through a proxy: its connection is to this machine's loopback, whatever
 ``http_proxy``/``all_proxy`` say (``websockets`` honours them by default).
+
+Links to a state (``/?preset=…&y=…``, :mod:`grasp_explorer.frontend.state`): Viser's client opens
+its websocket at the page's address *without* the query (and from a web worker).  The page served
+here has a small script (:data:`PAGE_SCRIPT`, before Viser's own) that adds the page's query to the
+address Viser's client gives its websocket worker; the relay passes the query (at most
+:data:`~grasp_explorer.frontend.state.MAX_QUERY_CHARS` characters) and the browser's ``Origin`` on
+to Viser's server, where :class:`~grasp_explorer.frontend.app.Explorer` reads them from the
+connection's request and gives them to the new tab.
 """
 
 from __future__ import annotations
@@ -19,6 +27,7 @@ import asyncio
 import inspect
 from pathlib import Path
 from typing import TYPE_CHECKING
+from urllib.parse import quote
 
 import viser
 import websockets
@@ -27,7 +36,8 @@ from fastapi import FastAPI, WebSocket, WebSocketDisconnect
 from fastapi.responses import FileResponse, HTMLResponse, PlainTextResponse
 from starlette.websockets import WebSocketState
 
-from .app import FULL_MESSAGE, RELAY_HEADER
+from .app import FULL_MESSAGE, ORIGIN_HEADER, RELAY_HEADER
+from .state import MAX_QUERY_CHARS
 
 if TYPE_CHECKING:
     from .app import Explorer
@@ -52,9 +62,37 @@ except ImportError:  # pragma: no cover
     pass
 
 
+#: Run before Viser's client: the page's query (captured at load, before Viser rewrites the address)
+#: goes on the websocket address the client posts to its websocket worker ("set_server").
+PAGE_SCRIPT = """<script>
+(function () {
+  var search = window.location.search;
+  window.__graspExplorerSearch = search;
+  if (!search || search.length < 2 || typeof Worker === "undefined") return;
+  var post = Worker.prototype.postMessage;
+  Worker.prototype.postMessage = function (data) {
+    if (data && data.type === "set_server" && typeof data.server === "string" && data.server.indexOf("?") < 0) {
+      var server = data.server.replace(/\\/+$/, "") + "/" + search;
+      arguments[0] = Object.assign({}, data, {server: server});
+    }
+    return post.apply(this, arguments);
+  };
+})();
+</script>
+"""
+
+
+def explorer_html(index_html: str) -> str:
+    """Viser's page with :data:`PAGE_SCRIPT` before its first script (RuntimeError if it has none)."""
+    at = index_html.find("<script")
+    if at < 0:
+        raise RuntimeError("viser's index.html has no script: the explorer cannot add its own (viser changed?)")
+    return index_html[:at] + PAGE_SCRIPT + index_html[at:]
+
+
 def mount_explorer(app: FastAPI, explorer: "Explorer") -> None:
     """Add ``GET /`` (the explorer page), its static files and the ``/`` websocket relay to ``app``."""
-    index_html = (CLIENT_BUILD / "index.html").read_text(encoding="utf-8")
+    index_html = explorer_html((CLIENT_BUILD / "index.html").read_text(encoding="utf-8"))
     assets = {p.relative_to(CLIENT_BUILD).as_posix(): p for p in CLIENT_BUILD.rglob("*")
               if p.is_file() and p.name != "index.html"}
     upstream_url = f"ws://127.0.0.1:{explorer.port}"
@@ -84,9 +122,17 @@ def mount_explorer(app: FastAPI, explorer: "Explorer") -> None:
             budget.release()
 
     async def _relay(ws: WebSocket, chosen: str) -> None:
+        # (A longer query is refused by the tab, with a message; anything a URI may not hold is quoted,
+        # so that no query stops the relay's own connection.)
+        query = quote(ws.url.query[:MAX_QUERY_CHARS + 1], safe="=&%+,.-_~:;!*'()/?@$")
+        url = f"{upstream_url}/?{query}" if query else upstream_url
+        headers = dict(proof)
+        origin = ws.headers.get("origin", "")
+        if origin and len(origin) <= 300:
+            headers[ORIGIN_HEADER] = origin
         try:
-            upstream = await _connect(upstream_url, subprotocols=[chosen], max_size=MAX_FRAME, compression=None,
-                                      open_timeout=10, additional_headers=proof, **NO_PROXY)
+            upstream = await _connect(url, subprotocols=[chosen], max_size=MAX_FRAME, compression=None,
+                                      open_timeout=10, additional_headers=headers, **NO_PROXY)
         except (OSError, asyncio.TimeoutError, websockets.WebSocketException):
             await _quietly(ws.close(code=1011))
             return

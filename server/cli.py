@@ -1,4 +1,4 @@
-"""Command line: ``grasp-explorer serve | analyze | command | models``.
+"""Command line: ``grasp-explorer serve | analyze | command | models | sweep | export-html``.
 
 ``grasp-explorer`` with no arguments analyses the default preset.
 """
@@ -21,6 +21,7 @@ from typing import Optional, Sequence  # noqa: E402
 
 from .engine import ModelError, PhysicsError, command, decompose, load_model, respond
 from .engine.errors import error_text  # noqa: E402
+from .engine.paper_basis import from_paper  # noqa: E402
 from .guard import BODY_TIMEOUT, HEADER_TIMEOUT, KEEP_ALIVE_TIMEOUT  # noqa: E402
 from .presets import DEFAULT_MODEL, preset_ids, preset_path  # noqa: E402
 from .report import decomposition_report, response_report
@@ -64,8 +65,23 @@ def _parser() -> argparse.ArgumentParser:
     c.add_argument("--z", help="preload coordinates in P")
     c.add_argument("--wrench", help="external wrench (default: the model's load)")
     c.add_argument("--dq", help="joint set-point change (forward map, eq. 22-23) instead of --y")
+    c.add_argument("--basis", choices=("engine", "paper"), default="engine",
+                   help="the basis of --y and --z: the engine's E and P, or the model's paper_basis (as printed)")
     c.add_argument("--json", action="store_true", help="print the Response JSON")
     sub.add_parser("models", help="list the presets")
+    x = sub.add_parser("export-html", help="write a model's scene and its Δq/Δu animation (and transient) as ONE "
+                                           "self-contained .html file that plays offline")
+    src = x.add_mutually_exclusive_group(required=True)
+    src.add_argument("--preset", help="a preset id (see 'grasp-explorer models')")
+    src.add_argument("--model", help="a model JSON file")
+    x.add_argument("--y", help="active internal forces y, e.g. '1,0.5,0' (default zeros: nothing moves)")
+    x.add_argument("--z", help="preload coordinates z (default zeros)")
+    x.add_argument("--wrench", help="external wrench (default: the model's load)")
+    x.add_argument("--transient", action="store_true",
+                   help="also record the closed loop's step response to the set-point step of y (Dynamics tab)")
+    x.add_argument("--arrows", default="t", help="arrow families drawn, from t, t_p, E, P (default 't')")
+    x.add_argument("--dark", action="store_true", help="Viser's dark page")
+    x.add_argument("-o", "--out", required=True, help="the .html file to write")
     w = sub.add_parser("sweep", help="run a parameter sweep (a sweep JSON file) on Dask and write its table")
     w.add_argument("sweep", help="the sweep file (JSON; see the README)")
     w.add_argument("--out", required=True, help="results table: .parquet (pyarrow) or .csv")
@@ -100,6 +116,9 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument("--token", default=None,
                    help="the access token every request but /api/health must carry (default: $GRASP_EXPLORER_TOKEN; "
                         "none on loopback, a random one printed at start when --host reaches beyond loopback)")
+    g.add_argument("--presenter-token", default=None,
+                   help="what a tab must give to present in the Teach tab (default: $GRASP_EXPLORER_PRESENTER_TOKEN; "
+                        "presenting is open on loopback, and needs a random token printed at start beyond it)")
     g.add_argument("--allow-host", action="append", default=[], metavar="NAME",
                    help="also answer requests whose Host is NAME (repeatable; *.domain: its subdomains; '*': any). "
                         "Served without it: loopback names, and the --host address (0.0.0.0: this machine's names)")
@@ -181,17 +200,61 @@ def _sweep(args) -> int:
     return 0
 
 
+def _export_html(args) -> int:
+    """``export-html``: the explorer's export (grasp_explorer.frontend.export), written to ``--out``."""
+    from .frontend.export import ExportRequest, TransientSpec, arrows_of, export_html
+    from .main import use_exporter
+    from .presets import read_preset
+
+    if args.preset is not None:
+        if args.preset not in preset_ids():
+            raise ModelError.single(("preset",), f"no preset {args.preset!r} (presets: {', '.join(preset_ids())})")
+        model = read_preset(args.preset)
+    else:
+        path = Path(args.model)
+        try:
+            model = json.loads(path.read_text(encoding="utf-8"))
+        except OSError as exc:
+            raise ModelError.single(("model",), f"cannot read {str(path)!r}: {exc.strerror or exc}") from None
+        except (json.JSONDecodeError, UnicodeError) as exc:
+            raise ModelError.single(("model",), f"{str(path)!r} is not JSON: {exc}") from None
+    arrows = arrows_of([a for a in args.arrows.replace(",", " ").split() if a])
+    req = ExportRequest(model=model, preset=args.preset, y=_numbers(args.y), z=_numbers(args.z),
+                        wrench=_numbers(args.wrench), arrows=arrows,
+                        transient=TransientSpec() if args.transient else None, dark=args.dark)
+    exporter = use_exporter()
+    try:
+        result = export_html(req)
+    finally:
+        exporter.stop()
+    out = Path(args.out)
+    try:
+        out.write_text(result.html, encoding="utf-8")
+    except OSError as exc:
+        raise ModelError.single(("out",), f"cannot write {str(out)!r}: {exc.strerror or exc}") from None
+    print(f"{out}: {result.size} bytes, {result.frames} frames in a {result.duration:.1f} s loop "
+          f"(exported in {result.seconds:.2f} s); open it in any browser, no server needed")
+    if args.y is None and not args.transient:
+        print("note: y = 0, so the Δq/Δu animation does not move: give --y", file=sys.stderr)
+    return 0
+
+
 def serve_options(args):
     """The :class:`~grasp_explorer.main.ServeOptions` of ``serve``'s parsed flags (ValueError: a bad token)."""
-    from .guard import check_token_option
+    from .guard import MIN_TOKEN_LENGTH, check_token_option, valid_token
     from .main import ServeOptions
 
     token = check_token_option(args.token if args.token is not None else os.environ.get("GRASP_EXPLORER_TOKEN"))
+    presenter = (args.presenter_token if args.presenter_token is not None
+                 else os.environ.get("GRASP_EXPLORER_PRESENTER_TOKEN")) or None
+    if presenter is not None and not valid_token(presenter):
+        raise ValueError(f"--presenter-token needs at least {MIN_TOKEN_LENGTH} characters out of A-Z a-z 0-9 - _ . ~")
     return ServeOptions(host=args.host, port=args.port, max_body_bytes=args.max_body_bytes,
                         max_contacts=args.max_contacts, max_joints=args.max_joints,
                         cors_origins=tuple(args.cors_origin), viser_port=args.viser_port,
                         max_sessions=args.max_sessions, max_upload_bytes=args.max_upload_bytes,
                         allow_hosts=tuple(args.allow_host), allow_origins=tuple(args.allow_origin), token=token,
+                        presenter_token=presenter,
                         header_timeout=args.header_timeout, body_timeout=args.body_timeout,
                         keep_alive_timeout=args.keep_alive_timeout, max_header_bytes=args.max_header_bytes,
                         max_connections=args.max_connections, deadline_seconds=args.deadline,
@@ -219,6 +282,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             return _sweep(args)
         if args.cmd == "serve":
             return _serve(args)
+        if args.cmd == "export-html":
+            return _export_html(args)
         if args.cmd == "models":
             for pid in preset_ids():
                 dec = decompose(load_model(preset_path(pid)))
@@ -242,7 +307,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                 resp = respond(system, _numbers(args.dq), wrench=_numbers(args.wrench), decomposition=dec)
             else:
                 y = _numbers(args.y) if args.y is not None else [0.0] * dec.dims["e"]
-                resp = command(system, dec, y, z=_numbers(args.z), wrench=_numbers(args.wrench))
+                z = _numbers(args.z)
+                if args.basis == "paper":  # coordinates in the printed E (and P); an error names 'basis'
+                    y = from_paper(dec, "E", y)
+                    z = None if z is None else from_paper(dec, "P", z)
+                resp = command(system, dec, y, z=z, wrench=_numbers(args.wrench))
             print(json.dumps(resp.to_dict(), indent=1) if args.json else response_report(dec, resp))
             return 0
     except ModelError as exc:

@@ -16,11 +16,11 @@ from __future__ import annotations
 import os
 import secrets
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Optional
+from typing import TYPE_CHECKING, Any, Literal, Optional
 
-from fastapi import FastAPI
-from fastapi.responses import RedirectResponse
-from pydantic import BaseModel
+from fastapi import FastAPI, HTTPException, Request
+from fastapi.responses import RedirectResponse, Response
+from pydantic import BaseModel, ConfigDict, Field
 
 from .api import ApiSettings, create_app
 from .engine import Limits
@@ -68,6 +68,7 @@ def build_app(settings: ApiSettings = ApiSettings(), explorer: bool = True,
     access = access if access is not None else Access()
     app = create_app(settings)
     app.state.access = access
+    add_export_route(app, explorer)
     if explorer:
         from .frontend.animation import FRAME_BUDGET
         from .frontend.app import Explorer, ExplorerSettings
@@ -95,6 +96,111 @@ def build_app(settings: ApiSettings = ApiSettings(), explorer: bool = True,
     return app
 
 
+class ExportHtmlOptions(BaseModel):
+    """What ``POST /api/export/html`` draws and records besides the state."""
+
+    model_config = ConfigDict(extra="forbid")
+    #: Also record the closed loop's step response to the set-point step Δq(y) (the Dynamics tab's transient).
+    transient: bool = False
+    #: Its horizon in seconds (None: until the slowest mode has decayed by e^-8) and samples.
+    horizon: Optional[float] = Field(default=None, ge=1e-3, le=1e4)
+    samples: int = Field(default=300, ge=20, le=2000)
+    #: The arrow families drawn: t, t_p, E, P.
+    arrows: list[Literal["t", "t_p", "E", "P"]] = Field(default_factory=lambda: ["t"], max_length=4)
+    #: The Δq/Δu magnification (None: automatic, as the Animate tab).
+    magnification: Optional[float] = Field(default=None, ge=0, le=1e12)
+    #: Viser's dark page.
+    dark: bool = False
+
+
+class ExportHtmlRequest(BaseModel):
+    """A state of the explorer to export: exactly one of ``model`` (a model object) or ``preset``, the
+    active internal forces y, the preloads z and the wrench (default: zeros, zeros, the model's load)."""
+
+    model_config = ConfigDict(extra="forbid")
+    model: Optional[dict[str, Any]] = None
+    preset: Optional[str] = Field(default=None, max_length=200)
+    y: Optional[list[float]] = Field(default=None, max_length=10_000)
+    z: Optional[list[float]] = Field(default=None, max_length=10_000)
+    wrench: Optional[list[float]] = Field(default=None, max_length=6)
+    options: ExportHtmlOptions = Field(default_factory=ExportHtmlOptions)
+
+
+def export_viser_server():
+    """The Viser server that exports are drawn on (:class:`~grasp_explorer.frontend.export.HtmlExporter`):
+    on a free loopback port, guarded as the explorer's own server is, by a door whose secret nobody is
+    told, so that no websocket ever gets in (nothing is served from it; frames limited to 64 KiB)."""
+    from .frontend.app import ConnectionBudget, ViserDoor, free_port, guarded_viser_server
+
+    door = ViserDoor(secrets.token_urlsafe(32), direct=False, gate=None, budget=ConnectionBudget(0),
+                     max_frame_bytes=1 << 16)
+    return guarded_viser_server(door, host="127.0.0.1", port=free_port(), verbose=False)
+
+
+def use_exporter():
+    """The process's exporter, given its server factory (the composition happens here)."""
+    from .frontend.export import EXPORTER
+
+    if EXPORTER.factory is None:
+        EXPORTER.factory = export_viser_server
+    return EXPORTER
+
+
+def add_export_route(app: FastAPI, explorer: bool = True) -> None:
+    """``POST /api/export/html``: the explorer's export (:mod:`grasp_explorer.frontend.export`) over
+    HTTP.  Added here, not in the API package, because it draws with the explorer's scene.  With the
+    ``explorer`` its Share tab exports too: the exporter gets its server factory now."""
+    if explorer:
+        use_exporter()
+    from .api.errors import ERROR_RESPONSES
+    from .engine import ModelError
+
+    @app.post("/api/export/html", tags=["export"], response_class=Response,
+              responses={200: {"description": "One self-contained HTML file (an attachment) that draws the scene "
+                                              "and plays its animation offline, with no server",
+                               "content": {"text/html": {"schema": {"type": "string"}}}},
+                         429: {"description": "Too many exports running or waiting at once (Retry-After)",
+                               "content": {"application/json": {"schema": {
+                                   "type": "object", "properties": {"detail": {"type": "string"}}}}}},
+                         503: {"description": "Another export has held the exporter for too long (Retry-After)",
+                               "content": {"application/json": {"schema": {
+                                   "type": "object", "properties": {"detail": {"type": "string"}}}}}},
+                         **ERROR_RESPONSES})
+    def export_html(body: ExportHtmlRequest, request: Request) -> Response:
+        """The scene of a model at (y, z, wrench) with the Δq/Δu animation (and, with ``options.transient``,
+        the closed loop's step response) as ONE self-contained HTML file that plays offline in any browser
+        (Viser's embedded player and scene recording, with the model's name, the state, what is shown and
+        the legend over it). About 0.85-1 MB for the presets; models of at most 100 contacts and 100 joints;
+        files over the server's response limit get 422."""
+        from .frontend.export import ExportBusy, ExportQueueFull, ExportRequest, TransientSpec, arrows_of
+        from .frontend.export import export_html as export, file_name, session_for
+
+        given = [name for name in ("model", "preset") if getattr(body, name) is not None]
+        if len(given) != 1:
+            raise ModelError.single((), "give exactly one of 'model' or 'preset'"
+                                        + (f" (got {', '.join(given)})" if given else ""))
+        presets = request.app.state.presets
+        if body.preset is not None and body.preset not in presets.raw:
+            raise ModelError.single(("preset",), f"no preset {body.preset!r} (see GET /api/models)")
+        opts = body.options
+        req = ExportRequest(
+            model=body.model if body.model is not None else presets.raw[body.preset], preset=body.preset,
+            y=body.y, z=body.z, wrench=body.wrench, arrows=arrows_of(opts.arrows), magnification=opts.magnification,
+            transient=TransientSpec(horizon=opts.horizon, samples=opts.samples) if opts.transient else None,
+            dark=opts.dark)
+        settings = request.app.state.settings
+        session = session_for(req, settings.limits)
+        use_exporter()
+        try:
+            result = export(req, session, max_bytes=settings.max_response_bytes)
+        except ExportQueueFull as exc:
+            raise HTTPException(429, str(exc), headers={"Retry-After": "2"}) from None
+        except ExportBusy as exc:
+            raise HTTPException(503, str(exc), headers={"Retry-After": "5"}) from None
+        return Response(result.html, media_type="text/html; charset=utf-8",
+                        headers={"Content-Disposition": f'attachment; filename="{file_name(session)}.html"'})
+
+
 @dataclass(frozen=True)
 class ServeOptions:
     """What ``grasp-explorer serve`` takes from its flags (see ``grasp-explorer serve --help``)."""
@@ -115,6 +221,8 @@ class ServeOptions:
     allow_origins: tuple[str, ...] = ()
     #: The access token (None: none on loopback; a random one, see :meth:`with_token`, beyond it).
     token: Optional[str] = None
+    #: What a tab must give to present (Teach tab; None: open on loopback, a random one beyond it).
+    presenter_token: Optional[str] = None
     #: Seconds a connection may take to send a request's headers, and its body.
     header_timeout: float = HEADER_TIMEOUT
     body_timeout: float = BODY_TIMEOUT
@@ -136,10 +244,14 @@ class ServeOptions:
         return self.token is not None or binds_beyond_loopback(self.host)
 
     def with_token(self) -> "ServeOptions":
-        """These options, with a random token if one is needed and none was given."""
-        if self.token is None and self.needs_token:
-            return replace(self, token=secrets.token_urlsafe(24))
-        return self
+        """These options, with a random token if one is needed and none was given (and a random
+        presenter token beyond loopback if none was given)."""
+        options = self
+        if options.token is None and options.needs_token:
+            options = replace(options, token=secrets.token_urlsafe(24))
+        if options.presenter_token is None and binds_beyond_loopback(options.host):
+            options = replace(options, presenter_token=secrets.token_urlsafe(12))
+        return options
 
     def access(self) -> Access:
         if self.token is None and self.needs_token:
@@ -158,7 +270,8 @@ class ServeOptions:
 
         return ExplorerSettings(host=self.host if self.viser_port is not None else "127.0.0.1",
                                 port=self.viser_port, max_sessions=self.max_sessions,
-                                max_upload_bytes=self.max_upload_bytes, max_frame_bytes=MAX_WS_FRAME)
+                                max_upload_bytes=self.max_upload_bytes, max_frame_bytes=MAX_WS_FRAME,
+                                presenter_token=self.presenter_token)
 
     def connection_limit(self) -> int:
         if self.max_connections is not None:
@@ -203,6 +316,9 @@ def serve(options: ServeOptions = ServeOptions()) -> None:
     if options.token:
         print(f"  access token: {options.token}  (the API takes it as 'Authorization: Bearer <token>'; "
               "/api/health needs none)", flush=True)
+    if options.presenter_token:
+        print(f"  presenter token: {options.presenter_token}  (to present in the Teach tab; give it to no student)",
+              flush=True)
     exp = app.state.explorer
     if exp.settings.port is not None:
         print(f"  Viser's own server: http://{local}:{exp.port}/{query} (the same explorer, directly)", flush=True)

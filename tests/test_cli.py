@@ -19,6 +19,9 @@ ROOT = Path(__file__).resolve().parents[1]
 EXE = shutil.which("grasp-explorer", path=str(Path(sys.executable).parent))
 
 DECOMPOSITION_KEYS = {"dims", "layout", "G", "J", "K", "GKR", "A", "E", "P", "t_p", "properties", "warnings"}
+#: The presets that print their basis (``paper_basis``): their Decomposition JSON has that key too.
+PAPER_BASIS_PRESETS = {"bicchi_7_1_simple_gripper", "bicchi_7_2_two_joint_hand", "bicchi_7_3_three_joint_limb",
+                       "bicchi_7_4_limb_and_chest"} | {f"prattichizzo_1996_case_{k}" for k in (1, 2, 3, 4)}
 
 
 def run(*args: str) -> subprocess.CompletedProcess:
@@ -46,7 +49,7 @@ def test_analyze_json_is_the_decomposition_json():
     out = run("analyze", "bicchi_7_2_two_joint_hand", "--json")
     assert out.returncode == 0, out.stderr
     data = json.loads(out.stdout)
-    assert set(data) == DECOMPOSITION_KEYS
+    assert set(data) == DECOMPOSITION_KEYS | {"paper_basis"}
     assert set(data["dims"]) == {"t", "q", "h", "e", "p"}
     assert set(data["properties"]) == {"defective", "indeterminate", "redundant", "graspable", "hyperstatic"}
     ref = decompose(load_model(preset_path("bicchi_7_2_two_joint_hand")))
@@ -62,7 +65,8 @@ def test_analyze_json_is_the_decomposition_json():
 def test_every_preset_json_is_finite(pid):
     data = decompose(load_model(preset_path(pid))).to_dict(extras=True)
     text = json.dumps(data, allow_nan=False)  # raises on NaN or infinity
-    assert set(json.loads(text)) == DECOMPOSITION_KEYS | {"extras"}
+    paper = {"paper_basis"} if pid in PAPER_BASIS_PRESETS else set()
+    assert set(json.loads(text)) == DECOMPOSITION_KEYS | {"extras"} | paper
 
 
 def test_command_subcommand():

@@ -21,7 +21,7 @@ from grasp_explorer.engine.contacts import force_scale, zero_small
 from ..animation import FRAME_DT, FRAMES
 from ..inputs import number
 from ..motion import auto_gain, displacements
-from .base import Quiet, TabContext
+from .base import DraftHold, Quiet, TabContext
 from .playback import PlaybackControls
 
 MOTIONS = ["actual Δq − C_q Jᵀ E y", "set-point Δq (ghost) and actual"]
@@ -40,6 +40,7 @@ class AnimatePanel:
 
     def __init__(self, ctx: TabContext) -> None:
         self.ctx = ctx
+        self._draft = DraftHold()
         self.quiet = Quiet()
         gui = ctx.client.gui
         self.play_button = gui.add_button("Play Δq/Δu")
@@ -102,6 +103,7 @@ class AnimatePanel:
         ctx = self.ctx
         if ctx.animator.busy:
             return
+        ctx.presented("play")
         frame, done, options = self.prepare()
         ctx.animator.start(FRAMES * FRAME_DT, frame, done, **options)
 
@@ -159,3 +161,12 @@ class AnimatePanel:
         lines.append("Plays the actual motion" + (" with the set-point as a ghost" if self.set_point() else "")
                      + "; the arrows grow from t_p to t.")
         self.response_md.content = "  \n".join(lines)
+
+    # ----------------------------------------------------------------- draft
+    def show_draft(self, line: str) -> None:
+        """A draft (no contacts yet): no response; *Play Δq/Δu* waits for a contact."""
+        self.response_md.content = line
+        self._draft.hold(self.play_button)
+
+    def end_draft(self) -> None:
+        self._draft.release()

@@ -60,6 +60,10 @@ class TabContext(Protocol):
     def set_y(self, y: np.ndarray) -> None:
         """Set the active internal forces y (the sliders follow) and redraw the forces."""
 
+    def presented(self, what: str, **info: object) -> None:
+        """An animation started, stopped or paused (play, motion, transient, stop, pause): a presenter's
+        followers do the same."""
+
 
 class Quiet:
     """On while a panel writes its own widgets: viser calls ``on_update`` for those writes too, and
@@ -75,3 +79,23 @@ class Quiet:
             yield
         finally:
             self.on = before
+
+
+class DraftHold:
+    """The buttons a panel disables while the model is a draft (Build tab: no contacts yet, nothing
+    decomposed): :meth:`hold` disables those enabled, :meth:`release` enables again just those."""
+
+    def __init__(self) -> None:
+        self._held: list = []
+
+    def hold(self, *buttons) -> None:
+        for b in buttons:
+            if not b.disabled:
+                b.disabled = True
+                self._held.append(b)
+
+    def release(self) -> None:
+        for b in self._held:
+            b.disabled = False
+        self._held = []
+

@@ -1,5 +1,6 @@
-"""The *Build* tab: edit the model — undo, contacts (added by a click on the object, moved with a gizmo
-or the fields), joints, fixed links, and the model's JSON file (upload, download)."""
+"""The *Build* tab: make a model — a new one (object shape, size, mass, load, units), fingers, contacts
+and joints added by a click on the object (a hover preview shows where a click lands), the selected
+contact's or joint's every field, fixed links, undo, and the model's JSON file (upload, download)."""
 
 from __future__ import annotations
 
@@ -9,75 +10,137 @@ from typing import Any, Callable, Optional
 import numpy as np
 import viser
 
-from grasp_explorer.engine.contacts import CONTACT_MODELS
+from grasp_explorer.engine.contacts import CONTACT_MODELS, has_friction, transmits_torsion
 
+from ..build_hover import HoverPreview
+from ..build_tools import LENGTH_UNITS, LOADS, SHAPES, blank_model, model_size
 from ..geometry import pick_surface
+from ..inputs import InputError, number
+from ..session import DEFAULT_COMPLIANCE, DEFAULT_FRICTION
 from .base import Quiet, TabContext
 
 #: The contact models a dropdown offers, the default first.
 MODEL_OPTIONS = ["hard_finger"] + [m for m in CONTACT_MODELS if m != "hard_finger"]
 NONE = "(none)"
+#: A disabled dropdown's only option (nothing selected: the fields show no stale item).
+BLANK = "—"
+NEAREST = "(nearest link)"
+JOINT_TYPES = ["revolute", "prismatic"]
+HINT = ("**Build a grasp:** *New model* (object, mass, load) → tick *Add finger on click* and click the object: "
+        "each click adds a contact and a finger of *Joints per finger* joints reaching it. The orange dot and "
+        "arrow follow the pointer: where a click lands and the inward normal it uses. Select a contact or "
+        "joint to edit it; *Download model JSON* saves it.")
+#: The click modes (checkboxes: ticking one unticks the others).
+MODES = ("finger", "contact", "joint")
 
 
 class ItemEditor:
-    """The selected contact or joint (``kind`` "contacts" or "joints"): its dropdown, its field
-    widgets (one per model field) and its Delete button; a changed field is one undoable edit."""
+    """The selected contact or joint (``kind`` "contacts" or "joints"): its dropdown, its fields and its
+    Delete button.  A changed field is one undoable edit; with nothing selected the fields are blank and
+    disabled.  ``fields`` maps a field key to ``(widget, read, write, blank)``: ``read(item)`` gives the
+    widget's value for an item, ``write(name, value)`` makes the edit, ``blank`` is the value shown when
+    nothing is selected."""
 
     def __init__(self, ctx: TabContext, quiet: Quiet, kind: str, pick: viser.GuiDropdownHandle,
-                 fields: dict[str, viser.GuiInputHandle], delete_button: viser.GuiButtonHandle,
-                 delete: Callable[[str], bool], on_select: Callable[[], None],
-                 defaults: Optional[dict[str, Any]] = None) -> None:
+                 fields: dict[str, tuple], delete_button: viser.GuiButtonHandle,
+                 delete: Callable[[str], bool], on_select: Callable[[], None]) -> None:
         self.ctx, self.quiet, self.kind = ctx, quiet, kind
-        self.pick, self.fields, self.defaults = pick, fields, defaults or {}
+        self.pick, self.fields = pick, fields
+        self.delete_button = delete_button
         self.delete, self.on_select = delete, on_select
         self.selected: Optional[str] = None
+        self.options: dict[str, list[str]] = {}  # a dropdown field's options while enabled
+        #: Fields that apply only to some items (a hard finger has no torsion): key -> predicate(item).
+        self.applies: dict[str, Callable[[dict], bool]] = {}
         pick.on_update(ctx.guarded(lambda _: self.select()))
-        for key, widget in fields.items():
-            widget.on_update(ctx.guarded(lambda _, key=key, widget=widget: self.field_changed(key, _model_value(widget))))
+        for key, (widget, *_rest) in fields.items():
+            widget.on_update(ctx.guarded(lambda _, key=key: self.field_changed(key)))
         delete_button.on_click(ctx.guarded(lambda _: self.delete_selected()))
 
     def item(self) -> Optional[dict]:
         """The selected item in the current model (None: none selected, or gone)."""
         return self.ctx.session.item(self.kind, self.selected)
 
-    def select(self) -> None:
-        """The dropdown changed: select that item, show its fields."""
-        name = self.pick.value
-        self.selected = None if name == NONE else name
+    def select(self, name: Optional[str] = None) -> None:
+        """Select ``name`` (default: what the dropdown shows) and show its fields."""
+        if self.quiet.on and name is None:
+            return
+        if name is not None:
+            with self.quiet():
+                self.pick.value = name
+        value = self.pick.value
+        self.selected = None if value == NONE else value
         self.sync()
         self.on_select()
 
+    def set_options(self, key: str, options: list[str]) -> None:
+        self.options[key] = list(options)
+
     def sync(self) -> None:
-        """The fields show the selected item."""
+        """The fields show the selected item, or are blank and disabled."""
         item = self.item()
         if item is None:
-            return
+            self.selected = None
         with self.quiet():
-            for key, widget in self.fields.items():
-                value = item.get(key, self.defaults.get(key))
-                widget.value = tuple(value) if isinstance(value, list) else value
+            if item is None and self.pick.value != NONE:
+                self.pick.value = NONE
+            for key, (widget, read, _write, blank) in self.fields.items():
+                is_dropdown = isinstance(widget, viser.GuiDropdownHandle)
+                if item is None:
+                    if is_dropdown:
+                        widget.options = [BLANK]
+                    widget.value = blank
+                    widget.disabled = True
+                    continue
+                value = read(item)
+                if is_dropdown:
+                    options = list(self.options.get(key, []))
+                    if value not in options:
+                        options.append(value)
+                    if list(widget.options) != options:
+                        widget.options = options
+                widget.value = value
+                widget.disabled = not self.applies.get(key, lambda _item: True)(item)
+            self.delete_button.disabled = item is None
 
     def set_names(self, names: list[str]) -> None:
         """The model's items (after an edit): a selection that is gone is dropped."""
         options = [NONE] + names
-        self.pick.options = options
-        if self.selected not in options:
-            self.selected = None
-            self.pick.value = NONE
+        with self.quiet():
+            self.pick.options = options
+            if self.selected not in options:
+                self.selected = None
+                self.pick.value = NONE
 
-    def field_changed(self, key: str, value: Any) -> None:
+    def field_changed(self, key: str) -> None:
         if self.quiet.on or self.selected is None:
             return
         current = self.item()
-        if current is None or current.get(key) == value:
+        widget, read, write, _blank = self.fields[key]
+        value = widget.value
+        if current is None or value == BLANK or read(current) == value:
             return
         name = self.selected
-        self.ctx.do(lambda: self.ctx.session.update_item(self.kind, name, **{key: value}))
+        if key == "name":  # the selection follows the new name
+            new = str(value).strip()
+
+            def rename() -> bool:
+                ok = write(name, new)
+                if ok:
+                    self.selected = new
+                return ok
+            self.ctx.do(rename)
+            return
+        self.ctx.do(lambda: write(name, value))
 
     def delete_selected(self) -> None:
         if self.selected is not None:
             name, self.selected = self.selected, None
             self.ctx.do(lambda: self.delete(name))
+
+
+def _vec(value) -> tuple[float, ...]:
+    return tuple(float(v) for v in value)
 
 
 class BuildPanel:
@@ -86,31 +149,128 @@ class BuildPanel:
     def __init__(self, ctx: TabContext) -> None:
         self.ctx = ctx
         self.quiet = Quiet()
+        self.hover = HoverPreview(ctx.client)
         s = ctx.session
         gui = ctx.client.gui
+        gui.add_markdown(HINT)
         self.undo_button = gui.add_button("Undo last edit")
         self.undo_button.on_click(ctx.guarded(lambda _: ctx.do(s.undo)))
-        with gui.add_folder("Contacts"):
-            self.click_add = gui.add_checkbox("Add contact on click", initial_value=False)
-            self.new_model = gui.add_dropdown("New contact model", MODEL_OPTIONS, initial_value=MODEL_OPTIONS[0])
-            self.new_link = gui.add_dropdown("New contact link", ["ground"], initial_value="ground")
+        self.mode: dict[str, viser.GuiCheckboxHandle] = {
+            "finger": gui.add_checkbox("Add finger on click", initial_value=False,
+                                       hint="A click on the object adds a contact there and a finger of "
+                                            "'Joints per finger' revolute joints reaching it from outside"),
+            "contact": gui.add_checkbox("Add contact on click", initial_value=False,
+                                        hint="A click on the object adds a contact on 'New contact link'"),
+            "joint": gui.add_checkbox("Add joint on click", initial_value=False,
+                                      hint="A click on the object adds a joint outside it, above the point "
+                                           "clicked, as a child of 'New joint parent'"),
+        }
+        self.click_add = self.mode["contact"]
+        for key, box in self.mode.items():
+            box.on_update(ctx.guarded(lambda _, key=key: self._mode_changed(key)))
+
+        # ------------------------------------------------------------- new model
+        with gui.add_folder("New model"):
+            self.nm_name = gui.add_text("Model name", "box grasp")
+            self.nm_shape = gui.add_dropdown("Object shape", list(SHAPES), initial_value="box")
+            self.nm_size = gui.add_vector3("Size (x, y, z)", (100.0, 100.0, 100.0), step=1.0,
+                                           hint="box: its edges; sphere: x is the diameter; cylinder: x the "
+                                                "diameter and z the height (axis z)")
+            self.nm_length = gui.add_dropdown("Length unit", list(LENGTH_UNITS), initial_value="mm")
+            self.nm_mass = gui.add_number("Mass (kg)", 0.5, min=1e-9, max=1e9, step=0.001)
+            self.nm_load = gui.add_dropdown("Load", list(LOADS), initial_value=LOADS[0],
+                                            hint="gravity: the weight m·g (N, g = 9.81 m/s²) along −z through the "
+                                                 "object's centre; the Explore tab's wrench can change it")
+            self.nm_button = gui.add_button("Create new model")
+            self.nm_button.on_click(ctx.guarded(lambda _: self.new_model()))
+
+        # ---------------------------------------------------- new contacts/fingers
+        with gui.add_folder("New contacts and fingers"):
+            self.new_model_pick = gui.add_dropdown("New contact model", MODEL_OPTIONS, initial_value=MODEL_OPTIONS[0])
+            self.new_link = gui.add_dropdown("New contact link", [NEAREST], initial_value=NEAREST,
+                                             hint="(nearest link): the moving link with a joint nearest the click")
+            self.new_mu = gui.add_number("Friction μ (new)", DEFAULT_FRICTION, min=0.0, max=1e6, step=0.01)
+            self.new_torsion = gui.add_number("Torsional friction (new)", 1.0, min=0.0, max=1e12, step=0.01,
+                                              hint="soft fingers: the largest torsion per unit normal force "
+                                                   "(length units)")
+            self.new_cf = gui.add_number("Compliance force (new)", DEFAULT_COMPLIANCE["force"], min=1e-12, max=1e12,
+                                         step=1e-4, hint="length per force of each linear contact spring")
+            self.new_ct = gui.add_number("Compliance torque (new)", DEFAULT_COMPLIANCE["torque"], min=1e-12, max=1e12,
+                                         step=1e-4, hint="rad per (force·length) of each rotational contact spring")
+            self.finger_joints = gui.add_number("Joints per finger", 2, min=1, max=6, step=1)
+            self.finger_base = gui.add_dropdown("Finger base", ["ground"], initial_value="ground",
+                                                hint="the fixed link new fingers are mounted on")
+            self.new_stiffness = gui.add_number("Joint stiffness (new)", 100.0, min=1e-12, max=1e12, step=1.0,
+                                                hint="k_p of each new joint's servo (force·length per rad)")
+
+        # ---------------------------------------------------------- the contact
+        with gui.add_folder("Selected contact"):
             contact_pick = gui.add_dropdown("Selected contact", [NONE], initial_value=NONE)
-            contact_fields = {"model": gui.add_dropdown("Contact model", MODEL_OPTIONS),
-                              "link": gui.add_dropdown("Contact link", ["ground"]),
-                              "position": gui.add_vector3("Contact position", (0.0, 0.0, 0.0), step=0.001),
-                              "normal": gui.add_vector3("Contact normal", (0.0, 0.0, 1.0), step=0.0001)}
-            self.contacts = ItemEditor(ctx, self.quiet, "contacts", contact_pick, contact_fields,
+            upd = lambda name, **f: s.update_item("contacts", name, **f)  # noqa: E731
+            cf = {
+                "name": (gui.add_text("Contact name", ""), lambda c: c["name"],
+                         lambda n, v: upd(n, name=v), ""),
+                "link": (gui.add_dropdown("Contact link", [BLANK]), lambda c: c["link"],
+                         lambda n, v: upd(n, link=v), BLANK),
+                "model": (gui.add_dropdown("Contact model", MODEL_OPTIONS), lambda c: c["model"],
+                          lambda n, v: upd(n, model=v), BLANK),
+                "friction": (gui.add_number("Friction μ", 0.0, min=0.0, max=1e6, step=0.01),
+                             lambda c: float(c.get("friction") or 0.0),
+                             lambda n, v: upd(n, friction=float(number(v, "Friction μ", 0.0))), 0.0),
+                "torsional_friction": (gui.add_number("Torsional friction", 0.0, min=0.0, max=1e12, step=0.01),
+                                       lambda c: float(c.get("torsional_friction") or 0.0),
+                                       lambda n, v: upd(n, torsional_friction=float(number(v, "Torsional friction", 0.0))),
+                                       0.0),
+                "compliance_force": (gui.add_number("Compliance force", 0.0, min=0.0, max=1e12, step=1e-4),
+                                     lambda c: float((c.get("compliance") or {}).get("force") or 0.0),
+                                     lambda n, v: self._set_compliance(n, "force", v), 0.0),
+                "compliance_torque": (gui.add_number("Compliance torque", 0.0, min=0.0, max=1e12, step=1e-4),
+                                      lambda c: float((c.get("compliance") or {}).get("torque") or 0.0),
+                                      lambda n, v: self._set_compliance(n, "torque", v), 0.0),
+                "position": (gui.add_vector3("Contact position", (0.0, 0.0, 0.0), step=0.001),
+                             lambda c: _vec(c["position"]), lambda n, v: self._moved(n, position=list(v)),
+                             (0.0, 0.0, 0.0)),
+                "normal": (gui.add_vector3("Contact normal", (0.0, 0.0, 0.0), step=0.0001),
+                           lambda c: _vec(c["normal"]), lambda n, v: upd(n, normal=list(v)), (0.0, 0.0, 0.0)),
+            }
+            self.contacts = ItemEditor(ctx, self.quiet, "contacts", contact_pick, cf,
                                        gui.add_button("Delete contact"), s.delete_contact, self.draw_gizmo)
-        with gui.add_folder("Joints", expand_by_default=False):
+            self.contacts.set_options("model", MODEL_OPTIONS)
+            self.contacts.applies = {"friction": lambda c: has_friction(c["model"]),
+                                     "torsional_friction": lambda c: transmits_torsion(c["model"]),
+                                     "compliance_torque": lambda c: transmits_torsion(c["model"])}
+
+        # ------------------------------------------------------------ the joints
+        with gui.add_folder("Joints"):
             joint_pick = gui.add_dropdown("Selected joint", [NONE], initial_value=NONE)
-            self.joint_parent = gui.add_dropdown("Joint parent", ["ground"])
-            joint_fields = {"parent": self.joint_parent,
-                            "origin": gui.add_vector3("Joint origin", (0.0, 0.0, 0.0), step=0.001),
-                            "axis": gui.add_vector3("Joint axis", (1.0, 0.0, 0.0), step=0.0001)}
-            self.joints = ItemEditor(ctx, self.quiet, "joints", joint_pick, joint_fields,
-                                     gui.add_button("Delete joint"), s.delete_joint, self.draw_gizmo,
-                                     defaults={"origin": [0, 0, 0]})
-            self.add_joint_button = gui.add_button("Add joint (child of the joint parent)")
+            jupd = lambda name, **f: s.update_item("joints", name, **f)  # noqa: E731
+
+            def child_of(joint: str, new: str) -> bool:
+                item = s.item("joints", joint)
+                return s.rename_link(item["child"], str(new))
+            jf = {
+                "name": (gui.add_text("Joint name", ""), lambda j: j["name"], lambda n, v: jupd(n, name=v), ""),
+                "type": (gui.add_dropdown("Joint type", [BLANK]), lambda j: j.get("type", "revolute"),
+                         lambda n, v: jupd(n, type=v), BLANK),
+                "parent": (gui.add_dropdown("Joint parent", [BLANK]), lambda j: j.get("parent", "ground"),
+                           lambda n, v: jupd(n, parent=v), BLANK),
+                "child": (gui.add_text("Joint child link", ""), lambda j: j["child"], child_of, ""),
+                "origin": (gui.add_vector3("Joint origin", (0.0, 0.0, 0.0), step=0.001),
+                           lambda j: _vec(j.get("origin", [0, 0, 0])), lambda n, v: self._moved(n, origin=list(v)),
+                           (0.0, 0.0, 0.0)),
+                "axis": (gui.add_vector3("Joint axis", (0.0, 0.0, 0.0), step=0.0001), lambda j: _vec(j["axis"]),
+                         lambda n, v: jupd(n, axis=list(v)), (0.0, 0.0, 0.0)),
+                "stiffness": (gui.add_number("Joint stiffness", 0.0, min=0.0, max=1e12, step=1.0),
+                              lambda j: float(j["stiffness"]),
+                              lambda n, v: jupd(n, stiffness=float(number(v, "Joint stiffness", 1e-12))), 0.0),
+            }
+            self.joints = ItemEditor(ctx, self.quiet, "joints", joint_pick, jf, gui.add_button("Delete joint"),
+                                     s.delete_joint, self._joint_selected)
+            self.joints.set_options("type", JOINT_TYPES)
+            self.joint_parent = gui.add_dropdown("New joint parent", ["ground"], initial_value="ground",
+                                                 hint="the link a new joint is added to (after a finger: its tip)")
+            self.new_joint_type = gui.add_dropdown("New joint type", JOINT_TYPES, initial_value="revolute")
+            self.add_joint_button = gui.add_button("Add joint at the parent link's end")
             self.add_joint_button.on_click(ctx.guarded(lambda _: self.add_joint()))
         with gui.add_folder("Links", expand_by_default=False):
             self.link_name = gui.add_text("New fixed link", "palm2")
@@ -125,68 +285,200 @@ class BuildPanel:
             self.download = gui.add_button("Download model JSON")
             self.download.on_click(ctx.guarded(lambda _: self.send_model()))
 
+    # ---------------------------------------------------------------- panel
     def refresh(self) -> None:
-        """The dropdowns list the current model's links, contacts and joints."""
+        """The dropdowns list the current model's links, contacts and joints; the fields show the selection."""
         s = self.ctx.session
         with self.quiet():
             links = s.link_names()
-            self.new_link.options = links
-            self.contacts.fields["link"].options = links
+            self.new_link.options = [NEAREST] + links
+            if self.new_link.value not in self.new_link.options:
+                self.new_link.value = NEAREST
+            base = s.base_link()
+            fixed = [base] + [n for n in s.fixed_link_names() if n != base]
+            if list(self.finger_base.options) != fixed:  # another model: its base link (a new model's palm)
+                self.finger_base.options = fixed
+                self.finger_base.value = base
             self.joint_parent.options = links
+            if self.joint_parent.value not in links:
+                self.joint_parent.value = links[-1]
+            self.contacts.set_options("link", links)
+            self.joints.set_options("parent", links)
             self.contacts.set_names(s.contact_names())
             self.joints.set_names(s.joint_names())
             self.link_pick.options = [NONE] + [link["name"] for link in s.model.get("links", [])]
         self.contacts.sync()
+        self.joints.sync()
+        if self.hover.enabled:  # a planar model's preview keeps to the plane
+            self.hover.configure(True, s.planar)
 
-    # ------------------------------------------------------------- contacts
-    def scene_click(self, event: viser.SceneNodePointerEvent) -> None:
-        """A click on the object: with *Add contact on click*, a contact where the ray meets it."""
+    def _mode_changed(self, key: str) -> None:
+        if self.quiet.on:
+            return
+        on = self.mode[key].value
+        with self.quiet():
+            if on:
+                for other, box in self.mode.items():
+                    if other != key and box.value:
+                        box.value = False
+        self.hover.configure(any(b.value for b in self.mode.values()), self.ctx.session.planar)
+        self.draw_gizmo()
+
+    def _segment(self) -> float:
+        """The length of a new finger's segments: a quarter of the scene's size."""
+        scene = self.ctx.scene
+        return 0.25 * (model_size(self.ctx.session.model, scene.mesh.vertices) if scene.mesh is not None else 1.0)
+
+    def _new_contact(self) -> dict:
+        model = self.new_model_pick.value
+        opts: dict[str, Any] = {"model": model, "friction": float(number(self.new_mu.value, "Friction μ (new)", 0.0))}
+        compliance = {"force": float(number(self.new_cf.value, "Compliance force (new)", 1e-12))}
+        if transmits_torsion(model):
+            compliance["torque"] = float(number(self.new_ct.value, "Compliance torque (new)", 1e-12))
+            opts["torsional_friction"] = float(number(self.new_torsion.value, "Torsional friction (new)", 0.0))
+        opts["compliance"] = compliance
+        if not has_friction(model):
+            opts["friction"] = 0.0
+        return opts
+
+    # ------------------------------------------------------------- new model
+    def new_model(self) -> None:
         ctx = self.ctx
-        if not self.click_add.value or ctx.scene.mesh is None:
+        mass = float(number(self.nm_mass.value, "Mass (kg)", 1e-12))
+        try:
+            model = blank_model(self.nm_name.value, self.nm_shape.value, number(self.nm_size.value, "Size"), mass,
+                                self.nm_load.value, self.nm_length.value)
+        except ValueError as exc:
+            raise InputError(str(exc)) from None
+        ctx.load_new_model(lambda: ctx.session.new_model(model))
+
+    # ---------------------------------------------------------------- clicks
+    def scene_click(self, event: viser.SceneNodePointerEvent) -> None:
+        """A click on the object: a finger, a contact or a joint where the ray meets it (the mode ticked)."""
+        ctx = self.ctx
+        mode = next((k for k, box in self.mode.items() if box.value), None)
+        if mode is None or ctx.scene.mesh is None:
             return
         hit = pick_surface(ctx.scene.mesh, np.asarray(event.ray_origin) / ctx.scene.k, event.ray_direction)
         if hit is None:
             return
         point, normal = hit
-        ctx.do(lambda: ctx.session.add_contact(point, normal, self.new_link.value, self.new_model.value))
+        s = ctx.session
+        before = set(s.link_names())
+        if mode == "finger":
+            joints = int(number(self.finger_joints.value, "Joints per finger", 1, 6))
+            stiffness = float(number(self.new_stiffness.value, "Joint stiffness (new)", 1e-12))
+            ctx.do(lambda: s.add_finger(point, normal, joints, self._segment(), self.finger_base.value,
+                                        self._new_contact(), stiffness))
+        elif mode == "contact":
+            link = s.nearest_link(point) if self.new_link.value == NEAREST else self.new_link.value
+            opts = self._new_contact()
+            ctx.do(lambda: s.add_contact(point, normal, link, opts["model"], friction=opts["friction"],
+                                         torsional_friction=opts.get("torsional_friction"),
+                                         compliance=opts["compliance"]))
+        else:
+            seg = self._segment()
+            origin = np.asarray(point, float) - seg * np.asarray(normal, float)
+            from ..build_tools import free_origin
+
+            taken = [j.get("origin", [0, 0, 0]) for j in s.model.get("joints", [])]
+            origin = free_origin(origin, taken, seg, -np.asarray(normal, float))
+            self._add_joint_at(origin)
+        self._after_add(before)
+
+    def _after_add(self, links_before: set) -> None:
+        """After an addition: the new contact is selected, and new joints chain onto the newest link."""
+        s = self.ctx.session
+        new_links = [n for n in s.link_names() if n not in links_before]
+        if new_links:
+            with self.quiet():
+                self.joint_parent.value = new_links[-1]
+        names = s.contact_names()
+        if names and self.contacts.selected != names[-1] and self.mode["joint"].value is False:
+            self.contacts.select(names[-1])
+
+    # ---------------------------------------------------------------- joints
+    def _new_axis(self, parent: str) -> list[float]:
+        """A new joint's axis: its parent joint's (a chain bends in one plane), else z on a planar model,
+        else perpendicular to the screen (along the camera's view)."""
+        s = self.ctx.session
+        own = [j for j in s.model.get("joints", []) if j["child"] == parent]
+        if own:
+            return list(own[0]["axis"])
+        if s.planar:
+            return [0.0, 0.0, 1.0]
+        try:
+            cam = self.ctx.client.camera
+            d = np.subtract(cam.position, cam.look_at)
+        except Exception:  # noqa: BLE001 - before the client's first camera message
+            d = np.array([1.0, 0.0, 0.0])
+        d = np.asarray(d, float)
+        if np.linalg.norm(d) < 1e-12:
+            d = np.array([1.0, 0.0, 0.0])
+        return (d / np.linalg.norm(d)).tolist()
+
+    def _add_joint_at(self, origin) -> None:
+        s = self.ctx.session
+        parent = self.joint_parent.value
+        stiffness = float(number(self.new_stiffness.value, "Joint stiffness (new)", 1e-12))
+        axis = self._new_axis(parent)
+        self.ctx.do(lambda: s.add_chained_joint(parent, origin, axis, self.new_joint_type.value, stiffness))
+
+    def add_joint(self) -> None:
+        """A joint from *New joint parent* to a new link, at the parent link's end (never on another joint)."""
+        ctx = self.ctx
+        s = ctx.session
+        before = set(s.link_names())
+        center = ctx.scene.mesh.bounds.mean(0) if ctx.scene.mesh is not None else np.zeros(3)
+        origin = s.chained_joint_origin(self.joint_parent.value, self._segment(), center)
+        self._add_joint_at(origin)
+        self._after_add(before)
+
+    def _joint_selected(self) -> None:
+        """A joint was selected: new joints chain onto its child link; its gizmo."""
+        j = self.joints.item()
+        if j is not None and j["child"] in self.joint_parent.options:
+            with self.quiet():
+                self.joint_parent.value = j["child"]
+        self.draw_gizmo()
 
     def draw_gizmo(self) -> None:
         """A gizmo on the selected contact (drag to move; the normal stays) or joint (drag to move the
         origin, rotate to turn the axis)."""
         scene = self.ctx.scene
         scene.remove_gizmo()
+        if any(box.value for box in self.mode.values()):  # adding on click: a gizmo would catch the clicks
+            return
         if self.contacts.selected is not None:
             c = self.contacts.item()
             if c is not None:
                 name = c["name"]
                 scene.show_gizmo(name, np.asarray(c["position"], float), rotations=False,
-                                 on_release=lambda p, _R: self._moved(name, position=p))
+                                 on_release=lambda p, _R: self.ctx.do(lambda: self._moved(name, position=p)))
         elif self.joints.selected is not None:
             j = self.joints.item()
             if j is not None:
                 name, axis0 = j["name"], np.asarray(j["axis"], float)
                 scene.show_gizmo(name, np.asarray(j.get("origin", [0, 0, 0]), float), rotations=True,
-                                 on_release=lambda p, R: self._moved(name, origin=p, axis=(R @ axis0).tolist()))
+                                 on_release=lambda p, R: self.ctx.do(
+                                     lambda: self._moved(name, origin=p, axis=(R @ axis0).tolist())))
 
-    def _moved(self, name: str, **fields: Any) -> None:
-        """The gizmo of contact (``position``) or joint (``origin``, ``axis``) ``name`` was let go."""
+    def _moved(self, name: str, **fields: Any) -> bool:
+        """Contact (``position``) or joint (``origin``, ``axis``) ``name`` moved (gizmo or field)."""
         s = self.ctx.session
-        point = fields.get("position", fields.get("origin"))
+        point = list(fields.get("position", fields.get("origin")))
         if s.planar:  # a planar model's points stay in z = 0
             point[2] = 0.0
         kind = "contacts" if "position" in fields else "joints"
-        self.ctx.do(lambda: s.update_item(kind, name, **fields))
+        fields["position" if kind == "contacts" else "origin"] = point
+        return s.update_item(kind, name, **fields)
 
-    # ---------------------------------------------------------------- joints
-    def add_joint(self) -> None:
-        """A revolute joint from the joint parent to a new link, beside the object."""
-        ctx = self.ctx
-        parent = self.joint_parent.value
-        existing = set(ctx.session.link_names())
-        child = next(f"link{k}" for k in range(1, 10_000) if f"link{k}" not in existing)
-        mesh = ctx.scene.mesh
-        origin = mesh.bounds[0] - 0.2 * ctx.scene.scale if mesh is not None else np.zeros(3)
-        ctx.do(lambda: ctx.session.add_joint(parent, child, origin, (1.0, 0.0, 0.0)))
+    def _set_compliance(self, name: str, which: str, value) -> bool:
+        s = self.ctx.session
+        c = s.item("contacts", name)
+        comp = dict(c.get("compliance") or {})
+        comp[which] = float(number(value, f"Compliance {which}", 1e-12))
+        return s.update_item("contacts", name, compliance=comp)
 
     # ----------------------------------------------------------------- files
     def uploaded(self) -> None:
@@ -201,17 +493,32 @@ class BuildPanel:
         if not isinstance(model, dict):
             ctx.show_error(f"{f.name}: a model must be a JSON object")
             return
-        ctx.load_new_model(lambda: ctx.session.load_model_dict(model))
+        ctx.load_new_model(lambda: ctx.session.load_model_dict(model, origin="upload"))
 
     def send_model(self) -> None:
-        """The current model to the browser, as a JSON file."""
+        """The current model to the browser, as a JSON file under its own name."""
         s = self.ctx.session
-        name = (s.preset or s.model.get("name") or "model").replace(" ", "_")
-        self.ctx.client.send_file_download(f"{name}.json", json.dumps(s.model, indent=2).encode(),
+        self.ctx.client.send_file_download(s.file_name(), json.dumps(s.model, indent=2).encode(),
                                            save_immediately=True)
 
 
-def _model_value(widget: viser.GuiInputHandle) -> Any:
-    """A field widget's value as the model writes it (a list for a vector)."""
-    value = widget.value
-    return list(value) if isinstance(value, tuple) else value
+# ------------------------------------------------------------------ the tab's other parts (frontend/tab.py)
+def draft_markdown(s) -> str:
+    """The header of a draft (a model without contacts): its name, what it has, what is missing."""
+    q = len(s.model.get("joints", []))
+    units = s.system.units
+    return (f"**{s.system.name}** (not decomposed yet)  \n"
+            f"**{s.draft.missing}.**  \n"
+            f"so far: the object, {q} joint{'s' if q != 1 else ''}, no contact — G has no column "
+            f"(rank 0), so there is no t_p, E or P to show  \nunits: {units['length']}, {units['force']}")
+
+
+def show_source(dropdown: viser.GuiDropdownHandle, s, presets: list[str]) -> None:
+    """The preset box names what is shown: the preset, or an extra entry "(uploaded: name)", "(new: name)"."""
+    label = s.source_label()
+    value = s.preset if label is None else label
+    options = list(presets) + ([label] if label is not None else [])
+    if list(dropdown.options) != options:
+        dropdown.options = options
+    if value is not None and dropdown.value != value:
+        dropdown.value = value

@@ -14,8 +14,9 @@ from grasp_explorer.engine.errors import error_text
 
 from ..animation import FRAME_DT, FRAMES, TRANSIENT_FRAMES
 from ..inputs import number
+from ..motion import sample_magnification
 from ..session import DynamicsSummary, Motion, Session, TransientRun
-from .base import TabContext
+from .base import DraftHold, TabContext
 from .playback import PlaybackControls
 
 #: Colours of the plots' series.
@@ -29,6 +30,7 @@ class DynamicsPanel:
 
     def __init__(self, ctx: TabContext) -> None:
         self.ctx = ctx
+        self._draft = DraftHold()
         self.motion_buttons: list[Union[viser.GuiButtonHandle, viser.GuiMarkdownHandle]] = []
         self.plots: list[viser.GuiUplotHandle] = []
         self.run: Optional[TransientRun] = None  # the last transient
@@ -101,6 +103,7 @@ class DynamicsPanel:
         ctx = self.ctx
         if ctx.animator.busy:
             return
+        ctx.presented("motion", label=motion.label)
         with ctx.lock:
             amp = self._amplitude(motion.dq[None, :], motion.du[None, :])
             dq, du = amp * np.asarray(motion.dq, float), amp * np.asarray(motion.du, float)
@@ -125,6 +128,7 @@ class DynamicsPanel:
         ctx = self.ctx
         if ctx.animator.busy:
             return
+        ctx.presented("transient")
         with ctx.lock:
             s = ctx.session
             kind = self.step_kind.value
@@ -203,17 +207,10 @@ class DynamicsPanel:
 
     def _amplitude(self, dq: np.ndarray, du: np.ndarray) -> float:
         """Magnification that shows the largest displacement in ``dq``/``du`` (rows: samples) as about
-        a tenth of the scene (translations) or 0.35 rad (rotations)."""
+        a tenth of the scene (translations) or 0.35 rad (rotations): :func:`~grasp_explorer.frontend.motion.sample_magnification`."""
         s = self.ctx.session
-        joints = s.model.get("joints", [])
         spatial = np.array([s.spatial(row) for row in du]) if du.size else np.zeros((0, 6))
-        lin = [np.abs(spatial[:, :3]).max(initial=0.0)] if spatial.size else []
-        ang = [np.abs(spatial[:, 3:]).max(initial=0.0)] if spatial.size else []
-        for j, jt in enumerate(joints):
-            (ang if jt["type"] == "revolute" else lin).append(np.abs(dq[:, j]).max(initial=0.0))
-        extent = self.ctx.scene.extent / self.ctx.scene.k
-        gains = [0.1 * extent / v for v in lin if v > 0] + [0.35 / v for v in ang if v > 0]
-        return min(gains) if gains else 1.0
+        return sample_magnification(s.model, spatial, dq, self.ctx.scene.extent / self.ctx.scene.k)
 
     def _build_plots(self, run: TransientRun) -> None:
         from viser import uplot
@@ -242,6 +239,19 @@ class DynamicsPanel:
                     (tr.time,) + tuple(np.asarray(c, float) for c in columns), series,
                     title=title, aspect=1.6, scales={"x": uplot.Scale(time=False)},
                     axes=(uplot.Axis(label="time (s)"), uplot.Axis())))
+
+    # ----------------------------------------------------------------- draft
+    def show_draft(self, line: str) -> None:
+        """A draft (no contacts yet): no motions, no transient; *Play transient* waits for a contact."""
+        for handle in self.motion_buttons + self.plots:
+            handle.remove()
+        self.motion_buttons, self.plots, self.run = [], [], None
+        self.summary_md.content = line
+        self.transient_md.content = ""
+        self._draft.hold(self.play_button)
+
+    def end_draft(self) -> None:
+        self._draft.release()
 
 
 def dynamics_markdown(s: Session, dyn: DynamicsSummary) -> str:

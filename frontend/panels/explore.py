@@ -2,14 +2,15 @@
 
 from __future__ import annotations
 
-from typing import Union
+from typing import Optional, Union
 
 import numpy as np
 import viser
 
 from grasp_explorer.engine.contacts import zero_small
+from grasp_explorer.engine.paper_basis import coordinate_units
 
-from ..inputs import number, round_up
+from ..inputs import InputError, number, round_up
 from ..scene import FAMILIES, Arrows
 from ..session import ContactRow
 from .base import Quiet, TabContext
@@ -38,6 +39,14 @@ class ExplorePanel:
         with self.lesson_folder:
             self.lesson_md = gui.add_markdown("")
         self.y_folder = gui.add_folder("Active internal forces y")
+        with self.y_folder:
+            self.basis_in = gui.add_dropdown(
+                "Basis", ["engine", "paper"], initial_value="engine", visible=False,
+                hint="The basis the y (and z) sliders use. engine: the decomposition's orthonormal E, each column "
+                     "anchored to one contact component (y_k has that component's unit). paper: the columns the "
+                     "paper prints (the model's paper_basis), so the paper's y can be typed in as printed; "
+                     "switching keeps the contact forces t.")
+            self.basis_in.on_update(ctx.guarded(lambda _: self._basis_changed()))
         self.z_folder = gui.add_folder("Preload forces z", expand_by_default=False)
         with gui.add_folder("External wrench w", expand_by_default=False):
             self.force_in = gui.add_vector3("Force (fx, fy, fz)", (0.0, 0.0, 0.0), step=0.001)
@@ -57,14 +66,39 @@ class ExplorePanel:
         self.table_md = gui.add_markdown("")
 
     # ------------------------------------------------------------- callbacks
+    def basis(self, kind: str = "y") -> str:
+        """The basis the ``kind`` sliders show: "paper" when chosen and the model's printed basis is usable."""
+        s = self.ctx.session
+        return "paper" if s.shown_basis == "paper" and s.paper_basis_usable_for(kind) else "engine"
+
+    def _basis_changed(self) -> None:
+        if self.quiet.on:
+            return
+        choice = self.basis_in.value
+        if choice not in ("engine", "paper"):
+            raise InputError(f"Basis: must be 'engine' or 'paper', not {choice!r}")
+        with self.ctx.lock:
+            self.ctx.session.shown_basis = choice  # the physical state (y, z, t) stays
+            self.rebuild_sliders()
+            self.ctx.redraw_forces()
+
     def set_slider(self, kind: str, k: int, value: object) -> None:
-        """Slider ``k`` (from 0) of ``kind`` ("y" or "z") moved to ``value``."""
+        """Slider ``k`` (from 0) of ``kind`` ("y" or "z") moved to ``value`` (in the basis shown)."""
         value = float(number(value, f"{kind}{k + 1}"))
         ctx = self.ctx
         with ctx.lock:
-            vec = ctx.session.y if kind == "y" else ctx.session.z
-            if k < vec.size:
-                vec[k] = value
+            s = ctx.session
+            basis = self.basis(kind)
+            if basis == "engine":
+                vec = s.y if kind == "y" else s.z
+                if k < vec.size:
+                    vec[k] = value
+            else:
+                vec = s.y_in(basis) if kind == "y" else s.z_in(basis)
+                if k < vec.size:
+                    vec[k] = value
+                    (s.set_y_in if kind == "y" else s.set_z_in)(basis, vec)
+            self._show_coordinates()
             ctx.redraw_forces()
 
     def wrench_changed(self) -> None:
@@ -91,6 +125,8 @@ class ExplorePanel:
         s = self.ctx.session
         self.lesson_md.content = s.model.get("lesson") or "(this model has no lesson)"
         with self.quiet():
+            self.basis_in.visible = s.paper_basis_usable
+            self.basis_in.value = self.basis("y")
             basis = ["all"] + [f"E{k + 1}" for k in range(s.dims["e"])] + [f"P{k + 1}" for k in range(s.dims["p"])]
             self.basis_pick.options = basis
             if self.basis_pick.value not in basis:
@@ -107,23 +143,73 @@ class ExplorePanel:
         ctx = self.ctx
         s = ctx.session
         dec = s.decomposition
-        span = round_up(max(5.0 * float(np.abs(dec.t_p).max(initial=0.0)), 1.0,
-                            1.2 * float(np.abs(s.y).max(initial=0.0)), 1.2 * float(np.abs(s.z).max(initial=0.0))))
-        for kind, folder, vec, labels in (("y", self.y_folder, s.y, dec.basis_labels("E")),
-                                          ("z", self.z_folder, s.z, dec.basis_labels("P"))):
+        force_span = max(5.0 * float(np.abs(dec.t_p).max(initial=0.0)), 1.0)
+        for kind, folder, which in (("y", self.y_folder, "E"), ("z", self.z_folder, "P")):
+            basis = self.basis(kind)
+            vec = s.y_in(basis) if kind == "y" else s.z_in(basis)
+            if basis == "paper":  # a printed column may be long: the range holds the same forces
+                printed = getattr(dec.paper_basis, which)
+                columns = np.asarray(printed.columns, float)
+                shortest = float(np.linalg.norm(columns, axis=0).min(initial=1.0))
+                units, names = printed.units, [f"paper {which}{k + 1}" for k in range(vec.size)]
+                span = round_up(max(force_span / max(shortest, 1e-300), 1.2 * float(np.abs(vec).max(initial=0.0))))
+            else:
+                columns = dec.E if which == "E" else dec.P
+                units, names = coordinate_units(dec, which), dec.basis_labels(which)
+                span = round_up(max(force_span, 1.2 * float(np.abs(s.y).max(initial=0.0)),
+                                    1.2 * float(np.abs(s.z).max(initial=0.0))))
             with folder:
                 if vec.size == 0:
                     self.sliders.append(ctx.client.gui.add_markdown(
                         "none: " + ("the joints cannot change any internal force" if kind == "y"
                                     else "every internal force is active")))
                 for k in range(vec.size):
-                    sl = ctx.client.gui.add_slider(f"{kind}{k + 1} ({labels[k]})", min=-span, max=span,
-                                                   step=span / 1000, initial_value=float(vec[k]))
+                    unit = units[k] if k < len(units) else ""
+                    label = f"{kind}{k + 1} ({names[k]}{', ' + unit if unit else ''})"
+                    sl = ctx.client.gui.add_slider(label, min=-span, max=span, step=span / 1000,
+                                                   initial_value=zero_small(float(vec[k]), span),
+                                                   hint=self._slider_hint(kind, which, k, basis, columns, unit))
                     sl.on_update(ctx.guarded(lambda ev, kind=kind, k=k: self.set_slider(kind, k, ev.target.value)))
                     self.sliders.append(sl)
+                if kind == "y" and s.paper_basis_usable:
+                    self.coordinates_md = ctx.client.gui.add_markdown("")
+                    self.sliders.append(self.coordinates_md)
+        self._show_coordinates()
 
-    def show_table(self, rows: list[ContactRow]) -> None:
-        """The contact-force table."""
+    def _slider_hint(self, kind: str, which: str, k: int, basis: str, columns: np.ndarray, unit: str) -> str:
+        """The tooltip of slider ``k``: what the coordinate is and its unit."""
+        s = self.ctx.session
+        what = "active internal force (eq. 25: the joints can change it)" if which == "E" else \
+            "preload (eq. 27: no joint command changes it)"
+        col = columns[:, k] if k < columns.shape[1] else np.zeros(0)
+        if basis == "paper":
+            entries = _grouped(col, s.system.layout, max(float(np.abs(col).max(initial=0.0)), 1e-300))
+            why = ("it acts on torques only, so its entries are pure numbers and" if "·" in unit else
+                   "its force entries are pure numbers, so")
+            return (f"{kind}{k + 1}: coordinate along column {k + 1} of {which} as the paper prints it, {entries}; "
+                    f"t = t_p + E y + P z. {why.capitalize()} {kind}{k + 1} is in {unit or 'the unit of t'}.")
+        anchor = s.decomposition.basis_labels(which)[k]
+        kind_of = next((e["kind"] for e in s.system.layout if f"{e['contact']}.{e['component']}" == anchor), "")
+        return (f"{kind}{k + 1}: coordinate of the {what} along column {k + 1} of the engine's {which} "
+                f"(unit length, anchored to {anchor}: a {kind_of} component, so {kind}{k + 1} is in "
+                f"{unit or 'its unit'}); t = t_p + E y + P z.")
+
+    def _show_coordinates(self) -> None:
+        """The line under the y sliders: y (and z) in both bases when the model prints one."""
+        md = getattr(self, "coordinates_md", None)
+        s = self.ctx.session
+        if md is None or not any(h is md for h in self.sliders) or not s.paper_basis_usable:
+            return
+        units = coordinate_units(s.decomposition, "E", paper=True)
+        y_paper = s.y_in("paper")
+        scale = max(float(np.abs(y_paper).max(initial=0.0)), float(np.abs(s.y).max(initial=0.0)), 1e-300)
+        unit = units[0] if units and len(set(units)) == 1 else ""
+        md.content = (f"y in the paper's basis = ({', '.join(f'{zero_small(v, scale) + 0.0:.4g}' for v in y_paper)})"
+                      f"{' ' + unit if unit else ''}; in the engine's = "
+                      f"({', '.join(f'{zero_small(v, scale) + 0.0:.4g}' for v in s.y)})")
+
+    def show_table(self, rows: list[ContactRow], t: Optional[np.ndarray] = None) -> None:
+        """The contact-force table (and, with ``t``, its components in the model's order of t)."""
         units = self.ctx.session.system.units
         f, length = units["force"], units["length"]
         lines = [f"**Contact forces** ({f}; torsion about the normal {f}·{length}; margin: angle to the cone, "
@@ -134,4 +220,41 @@ class ExplorePanel:
             lines.append(f"| {r.name} | {r.model} | {zero_small(r.normal_force, scale):.4g} | "
                          f"{zero_small(r.tangential_force, scale):.4g} | {zero_small(r.torque, scale):.3g} | "
                          f"{zero_small(r.margin, 1.0):.3g} | {'✓' if r.inside else '✗'} |")
+        if t is not None:
+            layout = self.ctx.session.system.layout
+            t = np.asarray(t, float)
+            tscale = float(np.abs(t).max(initial=0.0))
+            order = " ".join(f"{e['contact']}.{e['component']}" for e in layout)
+            lines += ["", f"<span title='components in the model&#39;s order: {order}'>"
+                          f"**t** = {_grouped(t, layout, tscale)}</span>"]
         self.table_md.content = "\n".join(lines)
+
+    # ----------------------------------------------------------------- draft
+    def show_draft(self, line: str) -> None:
+        """A draft (no contacts yet): the lesson, no sliders, no table (no other model's numbers)."""
+        gui = self.ctx.client.gui
+        self.lesson_md.content = self.ctx.session.model.get("lesson") or "(this model has no lesson)"
+        for handle in self.sliders:
+            handle.remove()
+        self.sliders = []
+        for folder in (self.y_folder, self.z_folder):
+            with folder:
+                self.sliders.append(gui.add_markdown("none yet: the model has no contacts"))
+        self.table_md.content = f"**Contact forces:** none yet. {line}"
+
+    def end_draft(self) -> None:
+        """The model decomposes again (:meth:`refresh` and :meth:`rebuild_sliders` draw it)."""
+
+
+def _grouped(v: np.ndarray, layout: list, scale: float) -> str:
+    """``v`` (one entry per component of t) as the paper prints it: groups of one contact's forces, then
+    the torques, separated by │; rounding noise (below 1e-9 of ``scale``) as 0."""
+    groups: list[list[str]] = []
+    previous = None
+    for x, e in zip(v, layout):
+        key = (e["contact"], e["kind"]) if e.get("kind") == "force" else ("torques", e.get("kind"))
+        if key != previous:
+            groups.append([])
+            previous = key
+        groups[-1].append(f"{zero_small(float(x), scale) + 0.0:.3g}")
+    return "(" + " │ ".join(" ".join(g) for g in groups) + ")"

@@ -11,7 +11,7 @@ from grasp_explorer.engine.contacts import force_scale, zero_small
 from grasp_explorer.engine.errors import error_text
 
 from ..inputs import number
-from .base import TabContext
+from .base import DraftHold, TabContext
 
 
 class OptimizePanel:
@@ -19,6 +19,7 @@ class OptimizePanel:
 
     def __init__(self, ctx: TabContext) -> None:
         self.ctx = ctx
+        self._draft = DraftHold()
         #: The optimum over ker G of the last run (drawn in cyan), until the next edit.
         self.compare_t: Optional[np.ndarray] = None
         gui = ctx.client.gui
@@ -74,3 +75,13 @@ class OptimizePanel:
             lines += [f"- {w}" for w in res.warnings]
             self.result_md.content = "  \n".join(lines)
             ctx.set_y(np.array(res.y, dtype=float))
+
+    # ----------------------------------------------------------------- draft
+    def show_draft(self, line: str) -> None:
+        """A draft (no contacts yet): nothing to optimise; *Optimise y* waits for a contact."""
+        self.result_md.content = line
+        self.compare_t = None
+        self._draft.hold(self.button)
+
+    def end_draft(self) -> None:
+        self._draft.release()

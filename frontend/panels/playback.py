@@ -24,7 +24,7 @@ class PlaybackControls:
         self.pause_button = gui.add_button("Pause / resume")
         self.pause_button.on_click(ctx.guarded(lambda _: self.toggle_pause()))
         self.stop_button = gui.add_button("Stop")
-        self.stop_button.on_click(ctx.guarded(lambda _: self.ctx.animator.stop()))
+        self.stop_button.on_click(ctx.guarded(lambda _: self.stop()))
 
     def options(self) -> dict:
         """``loop`` and ``speed`` for :meth:`Animator.start`."""
@@ -37,6 +37,11 @@ class PlaybackControls:
         if self.ctx.animator.busy:
             self.ctx.animator.speed = self.speed_value()
 
+    def stop(self) -> None:
+        """Stop the animation that plays."""
+        self.ctx.animator.stop()
+        self.ctx.presented("stop")
+
     def toggle_pause(self) -> None:
         """Pause a playing animation, or resume a paused one."""
         animator = self.ctx.animator
@@ -44,3 +49,4 @@ class PlaybackControls:
             animator.resume()
         else:
             animator.pause()
+        self.ctx.presented("pause", paused=animator.paused)

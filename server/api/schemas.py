@@ -48,6 +48,13 @@ class DecomposeRequest(SystemSpec):
     extras: bool = Field(default=False, description="Add ranks, null spaces and basis anchors ('extras').")
 
 
+#: The basis of ``y`` and ``z`` in a request.
+Basis = Literal["engine", "paper"]
+BASIS_DESCRIPTION = ("The basis of y and z: 'engine' (the decomposition's E and P) or 'paper' (the columns of "
+                     "the model's paper_basis, as the paper prints them: E y = E_paper y_paper); 'paper' is a 422 "
+                     "naming 'basis' when the model has no paper basis that spans E (for z: P).")
+
+
 class CommandRequest(SystemSpec):
     """Exactly one of ``y``, ``active_force`` or ``dq``."""
 
@@ -57,6 +64,7 @@ class CommandRequest(SystemSpec):
     dq: Optional[Vector] = Field(default=None, description="A joint set-point change (q entries): the forward map.")
     z: Optional[Vector] = Field(default=None, description="Preload coordinates in P (p entries).")
     wrench: Optional[Vector] = Field(default=None, description="External wrench (default: the model's load).")
+    basis: Basis = Field(default="engine", description=BASIS_DESCRIPTION)
 
 
 class OptimizeRequest(SystemSpec):
@@ -87,6 +95,7 @@ class SimulateRequest(SystemSpec):
 
     dq: Optional[Vector] = None
     y: Optional[Vector] = None
+    basis: Basis = Field(default="engine", description=BASIS_DESCRIPTION)
     wrench_step: Optional[Vector] = None
     horizon: Annotated[float, Field(gt=0, le=1e4, allow_inf_nan=False)] = 5.0
     samples: Annotated[int, Field(ge=2, le=5000)] = 500

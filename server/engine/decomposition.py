@@ -59,6 +59,7 @@ from scipy.linalg import lapack
 
 from .documents import Matrix, Vector, to_document
 from .errors import PhysicsError
+from .paper_basis import PaperBasis, paper_basis_of
 from .linalg import (DEFAULT_RTOL, CanonicalBasis, Equilibrated, canonical_basis, definiteness, equilibrate_columns,
                      matrix_norm, pinv, solve_equilibrated, svd_rank, zero_columns)
 from .system import ZERO_GRASP, System
@@ -99,7 +100,7 @@ class Decomposition:
     #: The Decomposition JSON (:meth:`to_dict`): these members in this order, each typed where it
     #: is defined; the ``extras`` section only with ``to_dict(extras=True)``.
     DOCUMENT: ClassVar[tuple] = (
-        "dims", "layout", "G", "J", "K", "GKR", "A", "E", "P", "t_p", "properties", "warnings",
+        "dims", "layout", "G", "J", "K", "GKR", "A", "E", "P", "t_p", "properties", "warnings", "paper_basis?",
         ("extras", ("d", "rank_G", "rank_J", "rtol", "ker_GT", "ker_JT", "ker_J", "residual", "E_anchors",
                     "P_anchors")),
     )
@@ -119,6 +120,8 @@ class Decomposition:
     P_pivots: np.ndarray
     rtol: float
     warnings: list[str] = field(default_factory=list)
+    #: The model's ``paper_basis`` checked against E and P (None when the model gives none).
+    paper_basis: Optional[PaperBasis] = None
     # Factors kept for the bases derived on demand below.
     _ker_G: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
     _u_G: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
@@ -540,4 +543,7 @@ def decompose(system: System, rtol: float = DEFAULT_RTOL) -> Decomposition:
         warnings.append("no active internal forces: the joints cannot change any internal force (E is empty)")
     if rJ < q:
         warnings.append(f"redundant: ker J has dimension {q - rJ} (joint motions that move no contact)")
+    spec = getattr(system.model, "paper_basis", None)
+    if spec is not None:
+        paper_basis_of(dec, spec)
     return dec

@@ -14,7 +14,7 @@ so that each key is named, and typed, once.
 (not those made with :func:`internal` or named ``_...``; a :func:`flattened` field
 contributes its own members), then its public properties.  A class may list its
 members instead, in a ``DOCUMENT`` class attribute: names of fields, properties or
-cached properties (each typed where it is defined), and ``(name, members)`` pairs
+cached properties (each typed where it is defined; ``"name?"``: present only when not None), and ``(name, members)`` pairs
 for an optional section of the same object (see :func:`to_document`).  A TypedDict's
 document is its keys; a ``NotRequired`` key may be absent.
 
@@ -127,6 +127,9 @@ def members(cls: type) -> tuple[Member, ...]:
                 if isinstance(entry, tuple):
                     name, inner = entry
                     out.append(Member(name, None, lambda obj: obj, section=listed(inner)))
+                elif entry.endswith("?"):  # present only when not None
+                    out.append(Member(entry[:-1], _member_type(cls, entry[:-1], hints), _attr(entry[:-1]),
+                                      lambda _obj, value: value is not None))
                 else:
                     out.append(Member(entry, _member_type(cls, entry, hints), _attr(entry)))
             return tuple(out)

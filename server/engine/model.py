@@ -215,6 +215,36 @@ class Matrices(_Strict):
     layout: Optional[list[LayoutEntry]] = None
 
 
+def _independent_columns(columns: list) -> list:
+    """Printed basis columns must be a basis: see :func:`~grasp_explorer.engine.paper_basis.printed_columns_problem`."""
+    from .paper_basis import printed_columns_problem
+
+    problem = printed_columns_problem(columns)
+    if problem is not None:
+        raise PydanticCustomError("paper_basis", problem)
+    return columns
+
+
+#: Basis vectors as printed: a list of columns, each with t entries in the model's order of t.
+PrintedColumns = Annotated[list[Row], Field(min_length=1, max_length=2000), AfterValidator(rectangular),
+                           AfterValidator(_independent_columns)]
+
+
+class PaperBasisSpec(_Strict):
+    """The bases a paper prints for E (and P): columns of t entries each, in the model's order of t.
+
+    The engine checks that they span its own E (and P) and then converts coordinates between the two
+    (see :mod:`grasp_explorer.engine.paper_basis`); a printed basis that no longer spans (after an edit)
+    is reported as unusable.
+    """
+
+    E: PrintedColumns
+    P: Optional[PrintedColumns] = None
+    #: Relative precision of the printed entries (the span check's tolerance, times their condition).
+    precision: Annotated[float, Field(ge=1e-15, le=0.1, allow_inf_nan=False)] = 1e-8
+    source: Optional[str] = Field(default=None, max_length=2000)
+
+
 class Model(_Strict):
     version: Literal[1] = 1
     name: Name = "untitled"
@@ -234,3 +264,5 @@ class Model(_Strict):
     matrices: Optional[Matrices] = None
     #: The explorer's camera for this model (optional; default: fitted, face-on to the system's plane).
     view: Optional[View] = None
+    #: E (and P) as the paper prints them, for coordinates y (and z) in the paper's basis (optional).
+    paper_basis: Optional[PaperBasisSpec] = None

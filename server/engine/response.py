@@ -26,7 +26,17 @@ import numpy as np
 from .decomposition import Decomposition, LayoutEntry, decompose
 from .documents import Vector, optional, to_document
 from .errors import ModelError
+from .paper_basis import paper_basis_usable, to_paper
 from .system import System
+
+
+@dataclass
+class PaperCoordinates:
+    """The command's coordinates in the model's paper basis (``paper_basis``): ``E y = E_paper y`` (Bicchi eq. 31)."""
+
+    y: Vector
+    #: In the printed P (null when the model prints none, or it does not span P).
+    z: Optional[Vector] = None
 
 
 @dataclass
@@ -46,12 +56,14 @@ class Response:
     warnings: list[str] = field(default_factory=list)
     active_force_residual: Optional[Vector] = optional(
         description="With 'active_force': its part outside R(E), which no joint command produces.")
+    in_paper_basis: Optional[PaperCoordinates] = optional(
+        description="y (and z) in the model's paper_basis, when its printed E spans E.")
 
     def to_dict(self) -> dict[str, Any]:
         """``t`` (eq. 31), ``dq`` (eq. 26), ``du``, ``tau = J^T t``,
         ``dq_actual = Δq - C_q J^T E y``, ``dt`` (internal forces ``E y + P z``),
-        the ``y``, ``z``, ``wrench`` used, and ``active_force_residual`` when set
-        (:func:`project_active_force`)."""
+        the ``y``, ``z``, ``wrench`` used, ``active_force_residual`` when set
+        (:func:`project_active_force`) and ``in_paper_basis`` when the model has a usable paper basis."""
         return to_document(self)
 
 
@@ -82,9 +94,13 @@ def _response(system: System, dec: Decomposition, dq, du, active, dt, y, z, w) -
         dq_actual = None
     else:
         dq_actual = dq - system.Cq @ (system.J.T @ active)
+    in_paper = None
+    if paper_basis_usable(dec, "E"):
+        in_paper = PaperCoordinates(y=to_paper(dec, "E", y),
+                                    z=to_paper(dec, "P", z) if paper_basis_usable(dec, "P") else None)
     return Response(
         t=t, dq=dq, du=du, tau=dec.J.T @ t, dq_actual=dq_actual, dt=dt, y=y, z=z,
-        wrench=np.array(w, dtype=float), layout=system.layout, warnings=warnings,
+        wrench=np.array(w, dtype=float), layout=system.layout, warnings=warnings, in_paper_basis=in_paper,
     )
 
 

@@ -5,6 +5,7 @@ from fastapi.responses import Response
 
 from ...engine import ModelError, System, command
 from ...engine.dynamics import dynamic_model, dynamics_analysis, step_response
+from ...engine.paper_basis import check_paper_basis, from_paper
 from ..admission import engine_response
 from ..dependencies import Given
 from ..openapi import preset_examples
@@ -38,7 +39,13 @@ def simulate_json(body: SimulateRequest, system: System, max_bytes: int) -> byte
 
     check_numbers(body.samples * per_sample, max_bytes, ("samples",), what,
                   ask(body.samples * per_sample * TYPICAL_BYTES_PER_NUMBER))
-    dq = body.dq if body.y is None else command(system, Given(body, system).decompose(), body.y).dq
+    dec = Given(body, system).decompose() if body.y is not None or body.basis == "paper" else None
+    if body.basis == "paper":  # a 422 naming 'basis' without a usable paper basis
+        check_paper_basis(dec, "E")
+    if body.y is None:
+        dq = body.dq
+    else:
+        dq = command(system, dec, from_paper(dec, "E", body.y) if body.basis == "paper" else body.y).dq
     tr = step_response(dynamic_model(system), dq, body.wrench_step, body.horizon, body.samples)
     return document_json(tr.to_dict(), tr.t, tr.dq, max_bytes=max_bytes, loc=("samples",), what=what, ask=ask)
 

@@ -1,0 +1,340 @@
+"""A figure to take away: the scene as rendered, with its caption and legend, as one PNG (Pillow + numpy only).
+
+:func:`compose` lays a figure of ``width`` × ``height`` pixels out as a caption panel and the scene:
+the panel (on the left of a landscape figure, at the bottom of a portrait one) gives the model's name
+and preset, the state (y, z and the wrench, with their units), what is shown and the legend (one
+swatch per arrow colour as drawn, and the cone colours); the scene is the browser's render of the
+tab's camera (RGBA with a transparent background, see :func:`scene_box`) laid over the chosen
+background (:data:`BACKGROUNDS`).  The text is sized for a 1920×1080 slide read from the back of a
+room (a 34 px body, 56 px title) and scales with the figure; it shrinks only when the panel cannot
+hold it.  Viser 1.1 draws the scene's labels into the WebGL canvas, so they come with the render, at
+the browser's 24 px; :func:`compose` draws them again, up to a third larger, over viser's (the same
+centres, from :func:`project`), so that they read from the back of a room too.
+
+Nothing here knows about viser or the session: the explorer's Share tab
+(:mod:`grasp_explorer.frontend.panels.share`) renders and fills a :class:`Caption`.
+"""
+
+from __future__ import annotations
+
+import io
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+from typing import Optional, Sequence
+
+import numpy as np
+from PIL import Image, ImageDraw, ImageFont
+
+#: Sizes a figure may have (pixels per side); the default is a 1920×1080 slide.
+MIN_SIDE, MAX_SIDE = 320, 4096
+DEFAULT_SIZE = (1920, 1080)
+#: Background and text colours.
+BACKGROUNDS = {"white": ((255, 255, 255), (25, 25, 25), (95, 95, 95)),
+               "dark": ((22, 24, 28), (238, 238, 238), (170, 170, 170))}
+#: Text sizes (px) of a 1920×1080 figure.
+BODY_PX, TITLE_PX = 34, 56
+#: The smallest body text (px); below it the panel drops sections rather than shrink further.
+MIN_BODY_PX = 10
+#: The scene's labels on a figure: their text size (px) per 1080 px of scene height, at most LABEL_PX and
+#: at least viser's own (VISER_LABEL_PX, what the browser shows); they cover viser's, at the same places.
+LABEL_PX = 32
+VISER_LABEL_PX = 24
+#: The caption panel's share of a landscape figure's width (of a portrait figure's height).
+PANEL_SHARE = 0.3
+
+_FONT_DIRS = ("/usr/share/fonts/truetype/dejavu", "/usr/share/fonts/dejavu", "/usr/share/fonts/TTF",
+              "/usr/local/share/fonts", "/Library/Fonts", "C:/Windows/Fonts")
+
+
+@dataclass(frozen=True)
+class Caption:
+    """What a figure says about its state: title, subtitle, lines of values and of what is shown, and
+    the legend (RGB colour, text) in drawing order."""
+
+    title: str
+    subtitle: str
+    values: tuple[str, ...]
+    shown: tuple[str, ...]
+    legend: tuple[tuple[tuple[int, int, int], str], ...]
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Where a figure's parts go (pixel boxes ``(x0, y0, x1, y1)``, ends exclusive)."""
+
+    width: int
+    height: int
+    scene: tuple[int, int, int, int]
+    panel: tuple[int, int, int, int]
+
+
+@dataclass
+class Figure:
+    """A composed figure: the image, and where its text and swatches were drawn (for checks)."""
+
+    image: Image.Image
+    layout: Layout
+    text_boxes: list[tuple[str, tuple[int, int, int, int]]]
+    swatches: list[tuple[tuple[int, int, int], tuple[int, int, int, int]]]
+    body_px: int
+    labels: list[tuple[str, tuple[int, int, int, int]]] = field(default_factory=list)
+
+    def png(self) -> bytes:
+        buf = io.BytesIO()
+        self.image.save(buf, format="PNG", optimize=False, compress_level=6)
+        return buf.getvalue()
+
+
+def check_size(width: object, height: object) -> tuple[int, int]:
+    """``(width, height)`` as integers in [MIN_SIDE, MAX_SIDE] (ValueError naming the field otherwise)."""
+    out = []
+    for name, v in (("Width", width), ("Height", height)):
+        try:
+            x = float(v)  # type: ignore[arg-type]
+        except (TypeError, ValueError):
+            raise ValueError(f"{name}: not a number ({v!r})") from None
+        if not (x == x and MIN_SIDE <= x <= MAX_SIDE) or x != int(x):
+            raise ValueError(f"{name}: must be a whole number of pixels between {MIN_SIDE} and {MAX_SIDE}, got {v!r}")
+        out.append(int(x))
+    return out[0], out[1]
+
+
+def layout(width: int, height: int) -> Layout:
+    """The caption panel beside the scene (landscape: on the left) or under it (portrait)."""
+    if width >= height:
+        pw = int(round(PANEL_SHARE * width))
+        return Layout(width, height, scene=(pw, 0, width, height), panel=(0, 0, pw, height))
+    ph = int(round(PANEL_SHARE * height))
+    return Layout(width, height, scene=(0, 0, width, height - ph), panel=(0, height - ph, width, height))
+
+
+def scene_box(width: int, height: int) -> tuple[int, int]:
+    """The size (width, height) of the scene's render in a ``width`` × ``height`` figure."""
+    x0, y0, x1, y1 = layout(width, height).scene
+    return x1 - x0, y1 - y0
+
+
+@lru_cache(maxsize=2)
+def _font_path(bold: bool) -> Optional[Path]:
+    name = "DejaVuSans-Bold.ttf" if bold else "DejaVuSans.ttf"
+    return next((Path(d) / name for d in _FONT_DIRS if (Path(d) / name).exists()), None)
+
+
+@lru_cache(maxsize=64)
+def font(px: int, bold: bool = False) -> ImageFont.ImageFont:
+    """A sans-serif font of ``px`` pixels that has Greek letters and maths signs (DejaVu Sans when the
+    system has it, else Pillow's own scalable font, which has not: see :func:`printable`)."""
+    path = _font_path(bold)
+    if path is not None:
+        return ImageFont.truetype(str(path), px)
+    return ImageFont.load_default(size=px)
+
+
+#: What a text becomes in Pillow's own font (Latin only: Δ, −, § … would be boxes).
+_ASCII = str.maketrans({"Δ": "d", "−": "-", "·": "*", "§": "S", "×": "x", "τ": "tau", "μ": "mu", "Γ": "Gamma",
+                        "…": "...", "ᵀ": "^T", "⁻": "^-", "¹": "1", "²": "2"})
+
+
+def printable(text: str) -> str:
+    """``text`` as the figure's font can draw it: as it is with DejaVu Sans, else with its Greek letters
+    and maths signs spelt in ASCII (a machine without fonts, such as a slim container)."""
+    return text if _font_path(False) is not None else text.translate(_ASCII)
+
+
+def _wrap(draw: ImageDraw.ImageDraw, text: str, fnt, width: float) -> list[str]:
+    """``text`` broken at spaces into lines no wider than ``width`` (a word longer than that stays whole)."""
+    words, lines, line = text.split(" "), [], ""
+    for w in words:
+        trial = w if not line else f"{line} {w}"
+        if draw.textlength(trial, font=fnt) <= width or not line:
+            line = trial
+        else:
+            lines.append(line)
+            line = w
+    if line:
+        lines.append(line)
+    return lines
+
+
+def _blocks(cap: Caption, sections: int = 3) -> list[tuple[str, str, Optional[tuple[int, int, int]]]]:
+    """The panel's lines in order (the legend first: it is what a figure cannot do without): (kind, text,
+    swatch colour) with kind title/sub/head/body/legend; ``sections`` < 3 leaves out the last ones
+    (Shown, then State) of a figure too small for them."""
+    out: list[tuple[str, str, Optional[tuple[int, int, int]]]] = [("title", cap.title, None), ("sub", cap.subtitle, None),
+                                                                   ("head", "Legend", None)]
+    out += [("legend", t, c) for c, t in cap.legend]
+    if sections >= 2:
+        out.append(("head", "State", None))
+        out += [("body", v, None) for v in cap.values]
+    if sections >= 3:
+        out.append(("head", "Shown", None))
+        out += [("body", v, None) for v in cap.shown]
+    return [(kind, printable(text), colour) for kind, text, colour in out]
+
+
+def _typeset(draw: ImageDraw.ImageDraw, cap: Caption, box: tuple[int, int, int, int], body: int, sections: int = 3):
+    """Lines placed in ``box`` at body size ``body``: ([(kind, text, colour, x, y, font)], bottom)."""
+    x0, y0, x1, _ = box
+    pad = int(round(0.9 * body))
+    left, right = x0 + pad, x1 - pad
+    y = y0 + pad
+    placed = []
+    sizes = {"title": int(round(body * TITLE_PX / BODY_PX)), "sub": int(round(0.8 * body)), "head": body,
+             "body": int(round(0.88 * body)), "legend": int(round(0.88 * body))}
+    for kind, text, colour in _blocks(cap, sections):
+        px = max(sizes[kind], 8)
+        fnt = font(px, bold=kind in ("title", "head"))
+        if kind == "head":
+            y += int(round(0.55 * body))
+        indent = int(round(1.5 * px)) if kind == "legend" else 0
+        room = right - left - indent
+        for k, line in enumerate(_wrap(draw, text, fnt, room)):
+            lf, lpx = fnt, px
+            wide = draw.textlength(line, font=fnt)
+            if wide > room:  # one word wider than the panel (a small figure): that line smaller
+                lpx = max(4, int(px * room / wide))
+                lf = font(lpx, bold=kind in ("title", "head"))
+            placed.append((kind, line, colour if k == 0 else None, left + indent, y, lf, px))
+            y += int(round(1.28 * px))
+    return placed, y + pad
+
+
+def compose(render: Optional[np.ndarray], width: int, height: int, cap: Caption,
+            background: str = "white", labels: Sequence[tuple[str, float, float]] = ()) -> Figure:
+    """The figure: ``render`` (an (h, w, 4) RGBA or (h, w, 3) RGB array of the scene, or None for
+    none) over the background in the scene box (scaled to fit it, keeping its aspect, if its size
+    differs), the scene's ``labels`` (text and centre in the render's pixels, see :func:`project`)
+    drawn over it, each kept inside the scene box, and the caption panel."""
+    width, height = check_size(width, height)
+    if background not in BACKGROUNDS:
+        raise ValueError(f"Background: choose one of {', '.join(BACKGROUNDS)}, not {background!r}")
+    bg, fg, dim = BACKGROUNDS[background]
+    lay = layout(width, height)
+    img = Image.new("RGB", (width, height), bg)
+    sx0, sy0, sx1, sy1 = lay.scene
+    scale, ox, oy = 1.0, sx0, sy0  # where the render's pixels go
+    if render is not None:
+        arr = np.asarray(render)
+        if arr.ndim != 3 or arr.shape[2] not in (3, 4):
+            raise ValueError(f"the render must be an (h, w, 3 or 4) image, not of shape {arr.shape}")
+        scene = Image.fromarray(arr.astype(np.uint8), "RGBA" if arr.shape[2] == 4 else "RGB").convert("RGBA")
+        bw, bh = sx1 - sx0, sy1 - sy0
+        if scene.size != (bw, bh):
+            scale = min(bw / scene.width, bh / scene.height)
+            scene = scene.resize((max(1, round(scene.width * scale)), max(1, round(scene.height * scale))),
+                                 Image.LANCZOS)
+        ox, oy = sx0 + (bw - scene.width) // 2, sy0 + (bh - scene.height) // 2
+        base = Image.new("RGBA", scene.size, bg + (255,))
+        base.alpha_composite(scene)
+        img.paste(base.convert("RGB"), (ox, oy))
+    draw = ImageDraw.Draw(img)
+    label_boxes = _draw_labels(draw, labels, scale, ox, oy, lay.scene)
+    px0, py0, px1, py1 = lay.panel
+    panel_bg = tuple(int(0.94 * c + 0.06 * (255 - c)) for c in bg)
+    draw.rectangle((px0, py0, px1 - 1, py1 - 1), fill=panel_bg)
+    # The body size of a 1920×1080 figure, scaled with the figure, shrunk until the caption fits; a
+    # figure too small for all of it at MIN_BODY_PX keeps the title and the legend (then the state).
+    start = max(MIN_BODY_PX, int(round(BODY_PX * min(width / 1920, height / 1080))))
+    for sections in (3, 2, 1):
+        body = start
+        while True:
+            placed, bottom = _typeset(draw, cap, lay.panel, body, sections)
+            if bottom <= py1 or body <= MIN_BODY_PX:
+                break
+            body -= 1
+        if bottom <= py1:
+            break
+    placed = [p for p in placed if p[4] + p[6] <= py1]  # (a legend longer than the panel: what fits)
+    text_boxes, swatches = [], []
+    for kind, line, colour, x, y, fnt, px in placed:
+        ink = dim if kind == "sub" else fg
+        draw.text((x, y), line, font=fnt, fill=ink)
+        text_boxes.append((line, tuple(int(v) for v in draw.textbbox((x, y), line, font=fnt))))
+        if kind == "legend" and colour is not None:
+            s = int(round(0.95 * px))
+            top = y + int(round(0.12 * px))
+            sw = (x - int(round(1.5 * px)), top, x - int(round(1.5 * px)) + s, top + s)
+            draw.rectangle(sw, fill=tuple(colour))
+            swatches.append((tuple(colour), sw))
+    return Figure(img, lay, text_boxes, swatches, body, label_boxes)
+
+
+
+def figure_camera(position, look_at, up, fov: float, canvas: tuple[float, float], covered_px: float,
+                  box: tuple[int, int]) -> tuple[np.ndarray, float]:
+    """The camera (position, vertical field of view) that shows in a scene box of ``box`` = (w, h)
+    pixels what the browser shows in the part of its canvas (``canvas`` = (w, h)) that its panel does
+    not cover (``covered_px`` on the right): the camera moved sideways so that that part's centre is
+    the box's centre, and the field of view widened if the box is narrower than that part, so that
+    nothing seen in the browser is cut off.  The camera's orientation is kept."""
+    pos = np.asarray(position, float)
+    f = np.asarray(look_at, float) - pos
+    f = f / max(float(np.linalg.norm(f)), 1e-300)
+    right = np.cross(f, np.asarray(up, float))
+    right = right / max(float(np.linalg.norm(right)), 1e-300)
+    W, H = float(canvas[0]), float(canvas[1])
+    visible = max(W - covered_px, 1.0)
+    dist = float(np.linalg.norm(np.asarray(look_at, float) - pos))
+    tan_half = np.tan(0.5 * fov)
+    # The visible part's centre is covered/2 px left of the canvas centre: move the camera that much left.
+    shift = 0.5 * covered_px * 2.0 * tan_half * dist / H
+    bw, bh = box
+    if bw / bh < visible / H:  # narrower: keep the horizontal extent of the visible part
+        tan_half = tan_half * (visible / H) / (bw / bh)
+    return pos - right * shift, float(2.0 * np.arctan(tan_half))
+
+
+def project(points, position, look_at, up, fov: float, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """Pixel coordinates (x right, y down, from the top-left corner) of ``points`` (n, 3) seen by a
+    pinhole camera at ``position`` looking at ``look_at`` with ``up``, vertical field of view ``fov``
+    (radians), in an image of ``size`` = (w, h); and which points are in front of the camera."""
+    pts = np.asarray(points, float).reshape(-1, 3)
+    pos = np.asarray(position, float)
+    f = np.asarray(look_at, float) - pos
+    f = f / max(float(np.linalg.norm(f)), 1e-300)
+    right = np.cross(f, np.asarray(up, float))
+    right = right / max(float(np.linalg.norm(right)), 1e-300)
+    true_up = np.cross(right, f)
+    rel = pts - pos
+    depth = rel @ f
+    ahead = depth > 1e-9
+    focal = 0.5 * size[1] / np.tan(0.5 * fov)
+    d = np.where(ahead, depth, 1.0)
+    xy = np.stack([0.5 * size[0] + focal * (rel @ right) / d, 0.5 * size[1] - focal * (rel @ true_up) / d], axis=1)
+    return xy, ahead
+
+
+def _draw_labels(draw: ImageDraw.ImageDraw, labels: Sequence[tuple[str, float, float]], scale: float,
+                 ox: float, oy: float, box: tuple[int, int, int, int]) -> list[tuple[str, tuple[int, int, int, int]]]:
+    """The scene's labels as viser draws them (black text on a white box), larger, centred where viser
+    put them so that each covers viser's own (never moved, which would uncover it), kept inside
+    ``box``.  A label that would overlap one drawn before is drawn smaller, down to viser's own size
+    (the scene placed those apart)."""
+    x0, y0, x1, y1 = box
+    unit = (y1 - y0) / 1080
+    sizes = [max(8, int(round(px * unit))) for px in range(LABEL_PX, VISER_LABEL_PX - 1, -2)]
+    placed: list[tuple[str, tuple[int, int, int, int]]] = []
+    for text, x, y in labels:
+        if not text:
+            continue
+        text = printable(text)
+        cx, cy = ox + scale * float(x), oy + scale * float(y)
+        if not (np.isfinite(cx) and np.isfinite(cy)) or not (x0 <= cx < x1 and y0 <= cy < y1):
+            continue  # off the picture
+        for px in sizes:
+            fnt = font(px)
+            half_w, half_h = 0.5 * draw.textlength(text, font=fnt) + 0.3 * px, 0.72 * px
+            bx = min(max(cx, x0 + half_w + 1), x1 - half_w - 1)
+            by = min(max(cy, y0 + half_h + 1), y1 - half_h - 1)
+            rect = (int(bx - half_w), int(by - half_h), int(bx + half_w), int(by + half_h))
+            if not any(_overlaps(rect, r) for _, r in placed):
+                break
+        draw.rounded_rectangle(rect, radius=max(2, px // 6), fill=(255, 255, 255), outline=(200, 200, 200))
+        draw.text((0.5 * (rect[0] + rect[2]), 0.5 * (rect[1] + rect[3])), text, font=fnt, fill=(0, 0, 0), anchor="mm")
+        placed.append((text, rect))
+    return placed
+
+
+def _overlaps(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> bool:
+    return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]

@@ -1,0 +1,183 @@
+"""The *Share* tab: take the picture away — *Save figure* (a PNG with its legend and values) and
+*Export HTML* (one self-contained file with the scene and its animations, that plays offline).
+
+*Save figure* asks the browser for a render of the tab's camera (Viser's ``get_render``, PNG, a
+transparent background; it works at sizes larger than the browser's window, up to 4096 px a side)
+and composes the figure with :func:`grasp_explorer.frontend.figure.compose`: the scene re-centred on
+what the browser shows beside its panel, and a caption panel with the model's name, the preset, y, z
+and the wrench (with units), what is shown and the legend.  The browser must answer within
+:data:`RENDER_TIMEOUT_S`, else the panel says so.  *Export HTML* exports the tab's state with
+:func:`grasp_explorer.frontend.export.export_html`, the code the CLI and the REST API use.
+"""
+
+from __future__ import annotations
+
+import copy
+import threading
+import time
+
+import numpy as np
+
+from grasp_explorer.engine import ModelError, PhysicsError
+from grasp_explorer.engine.errors import error_text
+
+from ..export import ExportBusy, ExportRequest, TransientSpec, caption, export_html, file_name
+from ..figure import (BACKGROUNDS, DEFAULT_SIZE, MAX_SIDE, MIN_SIDE, check_size, compose, figure_camera, project,
+                      scene_box)
+from ..inputs import InputError
+from ..scene import FOV, PANEL_PX, CameraView
+from .base import TabContext
+
+#: Seconds the browser has to send its render of the figure.
+RENDER_TIMEOUT_S = 20.0
+
+
+class SharePanel:
+    """The Share tab of one tab (build it inside the tab's container)."""
+
+    def __init__(self, ctx: TabContext) -> None:
+        self.ctx = ctx
+        self._busy = threading.Lock()  # one figure or export at a time per tab
+        #: The scene's labels on the last figure saved: (text, box in the figure's pixels).
+        self.last_labels: list[tuple[str, tuple[int, int, int, int]]] = []
+        gui = ctx.client.gui
+        with gui.add_folder("Save figure", expand_by_default=True):
+            gui.add_markdown("A PNG of the scene as the camera shows it, with the legend, the model's name and "
+                             f"preset, y, z and the wrench. Up to {MAX_SIDE} px a side.")
+            self.width = gui.add_number("Width (px)", DEFAULT_SIZE[0], min=MIN_SIDE, max=MAX_SIDE, step=1,
+                                        hint=f"{MIN_SIDE} to {MAX_SIDE} pixels")
+            self.height = gui.add_number("Height (px)", DEFAULT_SIZE[1], min=MIN_SIDE, max=MAX_SIDE, step=1,
+                                         hint=f"{MIN_SIDE} to {MAX_SIDE} pixels")
+            self.background = gui.add_dropdown("Background", list(BACKGROUNDS), initial_value="white",
+                                               hint="white for print and slides, dark for a dark slide")
+            self.figure_button = gui.add_button("Save figure", hint="Downloads the PNG")
+            self.figure_button.on_click(ctx.guarded(lambda _: self.save_figure()))
+            self.figure_md = gui.add_markdown("")
+        with gui.add_folder("Export HTML", expand_by_default=True):
+            gui.add_markdown("One .html file with this scene, the Δq/Δu animation and (when played on the Dynamics "
+                             "tab, or ticked) the transient. It plays offline in any browser, no server needed.")
+            self.with_transient = gui.add_checkbox("Include the transient", initial_value=False,
+                                                   hint="The Dynamics tab's step response (included anyway once played)")
+            self.dark_page = gui.add_checkbox("Dark page", initial_value=False)
+            self.export_button = gui.add_button("Export HTML", hint="Downloads the .html file")
+            self.export_button.on_click(ctx.guarded(lambda _: self.export()))
+            self.export_md = gui.add_markdown("")
+
+    # --------------------------------------------------------------- figure
+    def save_figure(self) -> None:
+        """Render the tab's view at the chosen size, compose the figure and send it to the browser."""
+        ctx = self.ctx
+        try:
+            width, height = check_size(self.width.value, self.height.value)
+        except ValueError as exc:
+            raise InputError(str(exc)) from None
+        background = str(self.background.value)
+        if background not in BACKGROUNDS:
+            raise InputError(f"Background: choose one of {', '.join(BACKGROUNDS)}")
+        if not self._busy.acquire(blocking=False):
+            self.figure_md.content = "A figure or an export is being made: wait for it."
+            return
+        try:
+            cam = ctx.client.camera
+            try:
+                canvas = (float(cam.image_width or 1920), float(cam.image_height or 1080))
+                look_at, up = np.asarray(cam.look_at, float), np.asarray(cam.up_direction, float)
+                eye, wxyz, cam_fov = np.asarray(cam.position, float), np.asarray(cam.wxyz, float), float(cam.fov or FOV)
+            except AssertionError:  # viser: the browser has not reported its camera yet
+                raise InputError("Save figure: the browser has not reported its view yet; try again") from None
+            covered = PANEL_PX if canvas[0] > 1000 else 0.0
+            box = scene_box(width, height)
+            position, fov = figure_camera(eye, look_at, up, cam_fov, canvas, covered, box)
+            with ctx.lock:
+                s, scene = ctx.session, ctx.scene
+                if s.decomposition is None:
+                    raise InputError("Save figure: the model is not complete yet (Build tab): nothing to draw")
+                compare = getattr(getattr(ctx, "optimize", None), "compare_t", None)
+                cap = caption(s, ctx.arrows(), dict(scene.label_on), compare=compare is not None)
+                name = file_name(s)
+                spots = scene.label_points()
+            # The labels where the render puts them (the camera moved with the position, so the look-at too).
+            where, ahead = project([p for _, _, p in spots], position, look_at + (position - eye), up, fov, box)
+            labels = [(text, float(x), float(y)) for (_, text, _), (x, y), ok in zip(spots, where, ahead) if ok]
+            self.figure_md.content = f"Rendering {width}×{height} …"
+            t0 = time.monotonic()
+            try:
+                render = ctx.client.get_render(box[1], box[0], wxyz=wxyz, position=position, fov=fov,
+                                               transport_format="png", timeout=RENDER_TIMEOUT_S)
+            except TimeoutError:
+                self.figure_md.content = (f"**No figure:** the browser did not send its render within "
+                                          f"{RENDER_TIMEOUT_S:g} s. Try a smaller size, or again.")
+                return
+            except RuntimeError as exc:  # the tab disconnected meanwhile
+                self.figure_md.content = f"**No figure:** {exc}"
+                return
+            figure = compose(render, width, height, cap, background, labels)
+            self.last_labels = figure.labels
+            data = figure.png()
+            fname = f"{name}_{width}x{height}_{background}.png"
+            ctx.client.send_file_download(fname, data, save_immediately=True)
+            self.figure_md.content = (f"Saved **{fname}** ({width}×{height} px, {len(data) / 1024:.0f} KiB, "
+                                      f"{time.monotonic() - t0:.1f} s).")
+        finally:
+            self._busy.release()
+
+    # --------------------------------------------------------------- export
+    def request(self) -> ExportRequest:
+        """The tab's state as an export: model, y, z, wrench, arrows, labels, camera, magnification, the
+        set-point ghost and the transient (the Dynamics tab's last run, or its settings when ticked)."""
+        ctx = self.ctx
+        with ctx.lock:
+            s, scene = ctx.session, ctx.scene
+            if s.decomposition is None:
+                raise InputError("Export HTML: the model is not complete yet (Build tab): nothing to export")
+            cam = ctx.client.camera
+            try:
+                view = CameraView(tuple(map(float, cam.position)), tuple(map(float, cam.look_at)),
+                                  tuple(map(float, cam.up_direction)))
+            except Exception:  # noqa: BLE001 - no camera report yet: the fitted view
+                view = None
+            animate = getattr(ctx, "animate", None)
+            magnification, ghost = None, False
+            if animate is not None:
+                ghost = animate.set_point()
+                if not animate.auto.value:
+                    magnification = float(animate.gain(s.response()))
+            dynamics = getattr(ctx, "dynamics", None)
+            transient = None
+            run = getattr(dynamics, "run", None)
+            if run is not None:
+                tr = run.transient
+                transient = TransientSpec(set_points=bool(np.any(run.dq_ref)),
+                                          wrench_step=tuple(float(v) for v in run.wrench_step) if np.any(run.wrench_step)
+                                          else None, horizon=float(tr.time[-1]), samples=int(tr.time.size))
+            elif self.with_transient.value:
+                transient = TransientSpec()
+            compare = getattr(getattr(ctx, "optimize", None), "compare_t", None)
+            return ExportRequest(model=copy.deepcopy(s.model), preset=s.preset, y=s.y.tolist(), z=s.z.tolist(),
+                                 wrench=None if s.wrench is None else list(map(float, s.wrench)),
+                                 arrows=ctx.arrows(), labels=dict(scene.label_on), camera=view,
+                                 magnification=magnification, ghost=ghost, transient=transient,
+                                 dark=bool(self.dark_page.value),
+                                 compare_t=None if compare is None else list(map(float, compare)))
+
+    def export(self) -> None:
+        """Export the tab's state as one .html file and send it to the browser."""
+        ctx = self.ctx
+        if not self._busy.acquire(blocking=False):
+            self.export_md.content = "A figure or an export is being made: wait for it."
+            return
+        try:
+            req = self.request()
+            self.export_md.content = "Exporting …"
+            try:
+                result = export_html(req)
+            except (ExportBusy, ModelError, PhysicsError) as exc:
+                self.export_md.content = f"**Not exported:** {error_text(exc)}"
+                return
+            name = f"{file_name(ctx.session)}.html"
+            ctx.client.send_file_download(name, result.html.encode("utf-8"), save_immediately=True)
+            what = "the scene, the Δq/Δu animation" + (" and the transient" if req.transient else "")
+            self.export_md.content = (f"Saved **{name}** ({result.size / 1e6:.2f} MB: {what}, a "
+                                      f"{result.duration:.1f} s loop; made in {result.seconds:.2f} s).")
+        finally:
+            self._busy.release()

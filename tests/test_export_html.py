@@ -1,0 +1,213 @@
+"""Export HTML from the command line and the REST API: one self-contained file, bounded, errors naming fields.
+
+(The file playing offline in a browser is tests/test_gui_share.py.)
+"""
+
+from __future__ import annotations
+
+import base64
+import contextlib
+import json
+import re
+
+import msgspec
+import pytest
+import zstandard
+import httpx
+
+from conftest import LiveServer
+from grasp_explorer.api import ApiSettings
+from grasp_explorer.cli import main
+from grasp_explorer.frontend import export
+from grasp_explorer.main import build_app
+from grasp_explorer.presets import read_preset
+
+PID = "bicchi_7_4_limb_and_chest"
+Y = [1.0, 0.5, 0.5]
+
+
+def recording(page: str) -> dict:
+    """The scene recording embedded in an exported page (Viser's serialisation, decoded)."""
+    data = re.search(r'window\.__VISER_EMBED_DATA__="([A-Za-z0-9+/=]+)"', page)
+    assert data, "no embedded scene"
+    raw = base64.b64decode(data.group(1))
+    inner = zstandard.ZstdDecompressor().decompress(raw[8:], max_output_size=int.from_bytes(raw[:8], "little"))
+    n = int.from_bytes(inner[:8], "little")
+    return msgspec.msgpack.decode(inner[8:8 + n])
+
+
+def assert_self_contained(page: str) -> None:
+    """One HTML document that loads nothing from elsewhere: no src/href/url() to a URL, no import()."""
+    assert page.lstrip().lower().startswith("<!doctype html>")
+    assert page.count("<html") == 1
+    external = re.findall(r"""(?:\bsrc|\bhref)\s*=\s*["']?\s*(?:https?:)?//""", page, re.I)
+    assert not external, external[:5]
+    assert not re.search(r"""url\(\s*["']?(?:https?:)?//""", page, re.I)
+    assert not re.search(r"""<link[^>]+rel=["']?stylesheet""", page, re.I)
+    assert not re.search(r"""<script[^>]+\bsrc\s*=""", page, re.I)
+
+
+def assert_animated(page: str, transient: bool) -> dict:
+    rec = recording(page)
+    times = sorted({t for t, _ in rec["messages"]})
+    kinds = {m["type"] for _, m in rec["messages"]}
+    assert rec["durationSeconds"] > 2.0  # a loop: the still, the swing (and the transient)
+    assert len(times) > (120 if transient else 40)  # frames at many times, not one still
+    assert {"SetCameraPositionMessage", "SetCameraLookAtMessage", "LabelMessage", "ArrowMessage"} <= kinds
+    assert "grasp-caption" in page and "Legend" in page
+    return rec
+
+
+def test_cli_writes_one_self_contained_file(tmp_path, capsys):
+    out = tmp_path / "limb.html"
+    assert main(["export-html", "--preset", PID, "--y", ",".join(map(str, Y)), "--transient", "-o", str(out)]) == 0
+    page = out.read_text(encoding="utf-8")
+    assert_self_contained(page)
+    rec = assert_animated(page, transient=True)
+    assert rec["durationSeconds"] > 6.0
+    assert "§7.4 Three-joint limb and chest" in page and "y1 (c1.fy) = 1 N" in page
+    printed = capsys.readouterr().out
+    assert f"{out}: {len(page.encode())} bytes" in printed
+    # A model file gives the same scene as its preset.
+    model = tmp_path / "model.json"
+    model.write_text(json.dumps(read_preset(PID)), encoding="utf-8")
+    out2 = tmp_path / "file.html"
+    assert main(["export-html", "--model", str(model), "-o", str(out2), "--arrows", "t,t_p"]) == 0
+    page2 = out2.read_text(encoding="utf-8")
+    assert_self_contained(page2)
+    assert "load share t_p" in page2 and "uploaded or edited model" in page2
+    assert "y = 0" in capsys.readouterr().err  # nothing moves without --y: said so
+
+
+@pytest.mark.parametrize("args, field", [
+    (["--preset", PID, "--y", "1,2"], "y"),
+    (["--preset", PID, "--wrench", "1,2,3"], "wrench"),
+    (["--preset", "no_such_preset"], "preset"),
+    (["--model", "/no/such/file.json"], "model"),
+    (["--preset", PID, "--arrows", "t,Q"], "arrows"),
+    (["--preset", PID, "--y", "1,nan,0"], "y"),
+])
+def test_cli_refuses_bad_input_naming_the_field(tmp_path, capsys, args, field):
+    out = tmp_path / "x.html"
+    assert main(["export-html", *args, "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"error: {field}" in err or f"{field}" in err.split(":")[1], err
+    assert not out.exists()
+
+
+@contextlib.contextmanager
+def served(app):
+    """``app`` on a real HTTP server on a free loopback port, and a client of it."""
+    with LiveServer(app) as srv, httpx.Client(base_url=srv.url, timeout=60) as c:
+        yield c
+
+
+@pytest.fixture(scope="module")
+def client():
+    with served(build_app(explorer=False)) as c:
+        yield c
+
+
+def test_rest_returns_a_self_contained_attachment(client):
+    r = client.post("/api/export/html", json={"preset": PID, "y": Y})
+    assert r.status_code == 200, r.text[:500]
+    assert r.headers["content-type"].startswith("text/html")
+    assert r.headers["content-disposition"] == f'attachment; filename="{PID}.html"'
+    assert_self_contained(r.text)
+    assert_animated(r.text, transient=False)
+    with_transient = client.post("/api/export/html", json={"preset": PID, "y": Y, "options": {"transient": True}})
+    assert with_transient.status_code == 200
+    assert_animated(with_transient.text, transient=True)
+    assert len(with_transient.content) > len(r.content)
+    # A model in the body, with the wrench and the arrows chosen, and a dark page.
+    body = {"model": read_preset("two_arm_hug"), "y": [2, 2, 0, 0, 0, 0, 0, 0], "wrench": [0, 0, -30, -2000, 0, 0],
+            "options": {"arrows": ["t", "E"], "dark": True}}
+    hug = client.post("/api/export/html", json=body)
+    assert hug.status_code == 200
+    assert "darkMode:true" in hug.text and "E1 basis" in hug.text and "(0, 0, -30) N" in hug.text
+    assert_self_contained(hug.text)
+
+
+@pytest.mark.parametrize("body, loc", [
+    ({"preset": PID, "y": [1, 2]}, ["body", "y"]),
+    ({"preset": PID, "z": [1]}, ["body", "z"]),
+    ({"preset": PID, "wrench": [0, 0, 1]}, ["body", "wrench"]),
+    ({"preset": "nope"}, ["body", "preset"]),
+    ({}, ["body"]),
+    ({"preset": PID, "model": {}}, ["body"]),
+    ({"model": {"version": 1, "contacts": []}}, ["body", "model", "contacts"]),
+    ({"preset": PID, "options": {"samples": 5}}, ["body", "options", "samples"]),
+    ({"preset": PID, "options": {"horizon": -1}}, ["body", "options", "horizon"]),
+    ({"preset": PID, "options": {"arrows": ["Q"]}}, ["body", "options", "arrows", 0]),
+    ({"preset": PID, "colour": "red"}, ["body", "colour"]),
+    ({"preset": PID, "y": [1e300, 0, 0]}, ["body", "y", 0]),
+])
+def test_rest_refuses_bad_input_with_a_422_naming_the_field(client, body, loc):
+    r = client.post("/api/export/html", json=body)
+    assert r.status_code == 422, r.text[:300]
+    assert loc in [p["loc"] for p in r.json()["detail"]], r.json()
+
+
+def test_rest_requests_are_bounded(monkeypatch):
+    # The response: over the server's response limit, a 422 naming the limit (before anything is sent).
+    with served(build_app(ApiSettings(max_response_bytes=100_000), explorer=False)) as small:
+        r = small.post("/api/export/html", json={"preset": PID})
+        assert r.status_code == 422 and "over the limit of 100000 bytes" in r.text
+        # The body: over the body limit, 413.
+        big = {"model": {**read_preset(PID), "lesson": "x" * (2 << 20)}}
+        assert small.post("/api/export/html", json=big).status_code == 413
+        # The model: more contacts than an export draws, 422 naming the model.
+        with monkeypatch.context() as patch:
+            patch.setattr(export, "MAX_EXPORT_CONTACTS", 2)
+            r = small.post("/api/export/html", json={"preset": PID})
+        assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "model"]
+        assert "at most 2 contacts" in r.text
+    # Time: a second export waits at most LOCK_TIMEOUT_S for the one before (then 503, Retry-After).
+    monkeypatch.setattr(export, "LOCK_TIMEOUT_S", 0.05)
+    assert export.EXPORTER._lock.acquire(timeout=5)
+    try:
+        with served(build_app(explorer=False)) as c:
+            r = c.post("/api/export/html", json={"preset": PID})
+        assert r.status_code == 503 and r.headers["retry-after"] == "5"
+    finally:
+        export.EXPORTER._lock.release()
+
+
+def test_a_crowd_of_exports_is_refused_at_once_not_queued(monkeypatch):
+    """Beyond MAX_QUEUED exports running or waiting, the next is a 429 with Retry-After at once: a crowd
+    parks at most MAX_QUEUED of the server's threads on the exporter."""
+    import threading
+    import time
+
+    monkeypatch.setattr(export, "LOCK_TIMEOUT_S", 20.0)
+    assert export.EXPORTER._lock.acquire(timeout=5)  # an export that takes long
+    waiting = []
+    try:
+        with served(build_app(explorer=False)) as c:
+            def post():
+                waiting.append(c.post("/api/export/html", json={"preset": PID}).status_code)
+            threads = [threading.Thread(target=post) for _ in range(export.MAX_QUEUED)]
+            for th in threads:
+                th.start()
+            deadline = time.monotonic() + 10
+            while export.EXPORTER._queued < export.MAX_QUEUED and time.monotonic() < deadline:
+                time.sleep(0.02)
+            assert export.EXPORTER._queued == export.MAX_QUEUED
+            t0 = time.monotonic()
+            r = c.post("/api/export/html", json={"preset": PID})
+            assert r.status_code == 429 and r.headers["retry-after"] == "2" and "at most" in r.text
+            assert time.monotonic() - t0 < 5  # refused, not parked behind the others
+            export.EXPORTER._lock.release()
+            for th in threads:
+                th.join(60)
+    finally:
+        if export.EXPORTER._lock.locked() and export.EXPORTER._queued == 0:
+            export.EXPORTER._lock.release()
+    assert waiting == [200] * export.MAX_QUEUED and export.EXPORTER._queued == 0
+
+
+def test_the_route_is_documented_in_openapi(client):
+    op = client.get("/openapi.json").json()["paths"]["/api/export/html"]["post"]
+    assert "text/html" in op["responses"]["200"]["content"]
+    assert {"200", "422", "429", "503"} <= set(op["responses"])
+    assert "self-contained" in op["description"]

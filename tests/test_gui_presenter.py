@@ -1,0 +1,229 @@
+"""Follow the presenter in a real browser: with two and then five tabs, followers track the presenter's
+slider and preset within a second (and its camera and animations); a detached tab and a tab that
+never followed are unaffected; a wrong token cannot present; a closed presenter releases its
+followers (screenshots 61_presenter_*.png in tests/artifacts/)."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from conftest import LiveServer
+from grasp_explorer.api import ApiSettings
+from grasp_explorer.frontend.app import ExplorerSettings
+from grasp_explorer.main import MAX_WS_FRAME, build_app
+from grasp_explorer.presets import DEFAULT_MODEL
+from test_gui import choose, dims_text, row_input, row_of, shot, wait_for
+
+TOKEN = "teach-me-1234"
+HAND = "bicchi_7_2_two_joint_hand"
+GRIPPER = "bicchi_7_1_simple_gripper"
+#: The issue's deadline: followers show the presenter's change within a second.
+DEADLINE = 1.0
+
+
+@pytest.fixture(scope="module")
+def app_server():
+    app = build_app(ApiSettings(), explorer_settings=ExplorerSettings(max_frame_bytes=MAX_WS_FRAME,
+                                                                      presenter_token=TOKEN))
+    with LiveServer(app) as srv:
+        yield app, srv
+
+
+#: The pages' size while the test times them (small: less software WebGL to draw on a busy machine);
+#: screenshots are taken at 1920×1080 (:func:`projector_shot`).
+SMALL = (720, 480)
+
+
+def projector_shot(page, name: str) -> None:
+    page.set_viewport_size({"width": 1920, "height": 1080})
+    shot(page, name)
+
+
+def open_page(browser, app, srv, size=SMALL):
+    """A new tab, connected: (page, its server-side Tab)."""
+    tabs = app.state.explorer.tabs
+    before = set(tabs)
+    page = browser.new_page(viewport={"width": size[0], "height": size[1]})
+    page.goto(srv.url)
+    page.get_by_text("Connected").first.wait_for(timeout=30_000)
+    page.get_by_text("dims: t=").first.wait_for(timeout=30_000)
+    notice = page.locator(".mantine-Notification-closeButton")
+    if notice.count():
+        notice.first.click()
+    assert wait_for(lambda: set(tabs) - before, 15)
+    (cid,) = set(tabs) - before
+    return page, tabs[cid]
+
+
+def present(page, name: str, token: str) -> None:
+    page.get_by_role("tab", name="Teach").click()
+    for label, value in (("Presenter name", name), ("Presenter token", token)):
+        box = row_of(page, label).locator("input").first
+        box.fill(value)
+        box.press("Enter")
+    page.get_by_role("button", name="Start presenting").click()
+
+
+def follow(page, tab, presenter_name: str) -> None:
+    page.get_by_role("tab", name="Teach").click()
+    assert wait_for(lambda: presenter_name in tab.teach.presenter_pick.options, 10)
+    choose(page, "Presenter", presenter_name)
+    page.get_by_role("button", name="Follow presenter").click()
+    page.get_by_text(f"Following {presenter_name}").first.wait_for(timeout=10_000)
+    page.get_by_role("tab", name="Explore").click()
+
+
+class Stamp:
+    """The wall-clock time at which ``predicate`` (about the server's state) first held, polled every 2 ms
+    in a thread from now on."""
+
+    def __init__(self, predicate) -> None:
+        self.at = None
+
+        def run() -> None:
+            deadline = time.time() + 20
+            while time.time() < deadline:
+                if predicate():
+                    self.at = time.time()
+                    return
+                time.sleep(0.002)
+        self.thread = threading.Thread(target=run, daemon=True)
+        self.thread.start()
+
+    def time(self) -> float:
+        self.thread.join(25)
+        assert self.at is not None, "the presenter's change never reached its session"
+        return self.at
+
+
+# In a follower's page: the wall-clock time (Date.now()) at which the panel first shows ``needle``
+# (with ``value``: the number field of the row labelled ``needle`` shows ``value``), polled every 10 ms.
+_WATCH = """([needle, value]) => {
+  window.__seenAt = null;
+  const xpath = "//*[contains(text(), " + JSON.stringify(needle) + ")]";
+  const check = () => {
+    const r = document.evaluate(xpath, document, null, XPathResult.ORDERED_NODE_SNAPSHOT_TYPE, null);
+    for (let i = 0; i < r.snapshotLength; i++) {
+      if (value === null) return true;
+      const row = r.snapshotItem(i).closest(".mantine-Flex-root");
+      const input = row && row.querySelector("input.mantine-NumberInput-input");
+      if (input && input.value === value) return true;
+    }
+    return false;
+  };
+  const id = setInterval(() => { if (check()) { window.__seenAt = Date.now(); clearInterval(id); } }, 10);
+}"""
+
+
+def watch(pages, needle: str, value=None) -> None:
+    for page in pages:
+        page.evaluate(_WATCH, [needle, value])
+
+
+def seen_at(page) -> float:
+    """When (wall clock, s) ``page`` showed what it watched."""
+    assert wait_for(lambda: page.evaluate("window.__seenAt") is not None, 20), "a page never showed the change"
+    return page.evaluate("window.__seenAt") / 1000.0
+
+
+def tracked(teacher, followers, needle: str, value, act, holds) -> tuple[float, float]:
+    """Do ``act()`` on the presenter's side (``teacher``: (page, Tab); ``followers``: a list of them).
+    Returns (server lag, screen lag): from the moment the presenter's session has the change to the
+    moment the last follower's session has it (``holds(tab)``), and to the moment the last
+    follower's page shows it (``needle``, ``value``: see _WATCH)."""
+    watch([page for page, _ in followers], needle, value)
+    stamps = [Stamp(lambda tab=tab: holds(tab)) for tab in [teacher[1]] + [tab for _, tab in followers]]
+    act()
+    sessions = [stamp.time() for stamp in stamps]
+    screens = [seen_at(page) for page, _ in followers]
+    return max(sessions[1:]) - sessions[0], max(screens) - sessions[0]
+
+
+def slider_to(page, label: str, value: float):
+    def act() -> None:
+        page.get_by_role("tab", name="Explore").click()
+        box = row_input(page, label)
+        box.fill(str(value))
+        box.press("Enter")
+    return act
+
+
+def within_a_second(what: str, lags: tuple[float, float]) -> None:
+    server, screen = lags
+    print(f"{what}: after the presenter's session has it, the followers' sessions {server:.3f} s, their pages {screen:.3f} s")
+    assert server < DEADLINE, f"{what}: the followers' sessions had it {server:.2f} s after the presenter's"
+    assert screen < DEADLINE, f"{what}: the followers' pages showed it {screen:.2f} s after the presenter's session had it"
+
+
+def test_followers_track_the_presenter_two_then_five_tabs(browser, app_server):
+    app, srv = app_server
+    teacher, t_tab = open_page(browser, app, srv)
+    student, s_tab = open_page(browser, app, srv)
+    # A wrong token cannot present.
+    present(student, "Student", "guess-guess-guess")
+    student.get_by_text("wrong presenter token").first.wait_for(timeout=10_000)
+    assert app.state.explorer.classroom.presenters.presenters() == []
+    projector_shot(student, "61_presenter_wrong_token")
+    student.set_viewport_size({"width": SMALL[0], "height": SMALL[1]})
+    # The teacher presents with the right one.
+    present(teacher, "Teacher", TOKEN)
+    teacher.get_by_text("Presenting to 0 following tabs").first.wait_for(timeout=10_000)
+    follow(student, s_tab, "Teacher")
+    teacher.get_by_text("Presenting to 1 following tab:").first.wait_for(timeout=10_000)
+    # Two tabs: the slider and the preset within a second.
+    pair = [(student, s_tab)]
+    within_a_second("slider, 2 tabs", tracked((teacher, t_tab), pair, "y1 (", "0.4", slider_to(teacher, "y1 (", 0.4),
+                                              lambda tab: tab.session.y[0] == 0.4))
+    within_a_second("preset, 2 tabs", tracked((teacher, t_tab), pair, dims_text(HAND), None,
+                                              lambda: choose(teacher, "Preset", HAND),
+                                              lambda tab: tab.session.preset == HAND))
+    # The camera follows (a view button on the presenter's side).
+    teacher.get_by_role("button", name="Top").click()
+    target = np.asarray(t_tab.scene.named_view("top").position)
+    assert wait_for(lambda: np.linalg.norm(np.asarray(s_tab.client.camera.position) - target) < 1e-3 * np.linalg.norm(target), 10)
+    projector_shot(teacher, "61_presenter_teacher")
+    projector_shot(student, "61_presenter_follower")
+
+    # Five tabs: two more followers (one of which detaches) and one that never follows.
+    for page in (teacher, student):
+        page.set_viewport_size({"width": SMALL[0], "height": SMALL[1]})
+    second, f2 = open_page(browser, app, srv)
+    leaver, d_tab = open_page(browser, app, srv)
+    bystander, n_tab = open_page(browser, app, srv)
+    follow(second, f2, "Teacher")
+    follow(leaver, d_tab, "Teacher")
+    assert wait_for(lambda: f2.session.preset == HAND and d_tab.session.preset == HAND, 10)
+    leaver.get_by_role("tab", name="Teach").click()
+    leaver.get_by_role("button", name="Detach").click()
+    leaver.get_by_text("Not following anyone (detached").first.wait_for(timeout=10_000)
+    d_state = (d_tab.session.preset, d_tab.session.y.copy())
+    n_state = (n_tab.session.preset, n_tab.session.y.copy(), n_tab.session.model)
+    assert n_state[0] == DEFAULT_MODEL
+    followers = [(student, s_tab), (second, f2)]
+    within_a_second("slider, 5 tabs", tracked((teacher, t_tab), followers, "y2 (", "-0.3",
+                                              slider_to(teacher, "y2 (", -0.3),
+                                              lambda tab: tab.session.y.size > 1 and tab.session.y[1] == -0.3))
+    within_a_second("preset, 5 tabs", tracked((teacher, t_tab), followers, dims_text(GRIPPER), None,
+                                              lambda: choose(teacher, "Preset", GRIPPER),
+                                              lambda tab: tab.session.preset == GRIPPER))
+    # An animation: followers play it too.
+    teacher.get_by_role("tab", name="Animate").click()
+    teacher.get_by_role("button", name="Play Δq/Δu").click()
+    assert wait_for(lambda: s_tab.animator.frames_drawn > 0 and f2.animator.frames_drawn > 0, 10)
+    time.sleep(0.5)  # what would have reached the others has by now
+    assert (d_tab.session.preset, list(d_tab.session.y)) == (d_state[0], list(d_state[1]))
+    assert (n_tab.session.preset, list(n_tab.session.y), n_tab.session.model) == (n_state[0], list(n_state[1]), n_state[2])
+    assert d_tab.animator.frames_drawn == 0 and n_tab.animator.frames_drawn == 0
+    assert bystander.get_by_text(dims_text(DEFAULT_MODEL)).count() > 0
+    projector_shot(second, "61_presenter_five_tabs_follower")
+    # The presenter's tab closes: its followers are released with a message.
+    teacher.close()
+    student.get_by_text("the presenter's tab has closed").first.wait_for(timeout=10_000)
+    assert app.state.explorer.classroom.presenters.following(s_tab.client.client_id) is None
+    projector_shot(student, "61_presenter_released")
+    for page in (student, second, leaver, bystander):
+        page.close()
