@@ -1,6 +1,9 @@
-"""Shared test helpers: subspace comparison by principal angles."""
+"""Shared test helpers: subspace comparison by principal angles, polling for a condition."""
 
 from __future__ import annotations
+
+import time
+from typing import Callable
 
 import numpy as np
 from scipy.linalg import subspace_angles
@@ -29,3 +32,14 @@ def assert_in_span(vectors: np.ndarray, basis: np.ndarray, tol: float = 1e-7) ->
     resid = vectors - q @ (q.T @ vectors)
     rel = np.linalg.norm(resid, axis=0) / np.linalg.norm(vectors, axis=0)
     assert np.all(rel < tol), f"relative residuals {rel}"
+
+
+def wait_for(predicate: Callable[[], object], timeout: float = 10.0, interval: float = 0.01) -> bool:
+    """Poll ``predicate`` every ``interval`` seconds until it is true (True) or ``timeout`` passes (False)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(interval)
+    return False
+

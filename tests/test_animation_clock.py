@@ -9,20 +9,12 @@ import threading
 import time
 
 from grasp_explorer.frontend.animation import CLOCK, FRAME_BUDGET, FRAME_DT, Animator
+from helpers import wait_for
 
 
 def animator(lock=None):
     errors: list[str] = []
     return Animator("test", lock or threading.RLock(), contextlib.nullcontext, lambda: False, errors.append), errors
-
-
-def wait_for(predicate, timeout: float = 10.0) -> bool:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.01)
-    return False
 
 
 def test_a_busy_tab_holds_up_no_other_animation_and_gets_its_last_frame():

@@ -16,6 +16,7 @@ from conftest import ARTIFACTS, LiveServer
 from grasp_explorer.engine import decompose, load_model
 from grasp_explorer.main import build_app
 from grasp_explorer.presets import DEFAULT_MODEL, preset_ids, preset_path
+import helpers
 
 
 @pytest.fixture(scope="module")
@@ -28,6 +29,12 @@ def app_server():
 def dims_text(pid: str) -> str:
     d = decompose(load_model(preset_path(pid))).dims
     return f"dims: t={d['t']} q={d['q']} h={d['h']} e={d['e']} p={d['p']}"
+
+
+
+def wait_for(predicate, timeout: float = 15.0) -> bool:
+    """:func:`helpers.wait_for` at the pace of a browser test (polled every 50 ms, 15 s by default)."""
+    return helpers.wait_for(predicate, timeout, interval=0.05)
 
 
 def open_tab(browser, url, size: tuple[int, int] = (1400, 900)):
@@ -75,15 +82,6 @@ def table_cell(page, contact: str, column: int):
 def tab_of(app, page_index: int = -1):
     tabs = list(app.state.explorer.tabs.values())
     return tabs[page_index]
-
-
-def wait_for(predicate, timeout=15.0):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.05)
-    return False
 
 
 def open_on_preset(browser, app, srv, pid: str):

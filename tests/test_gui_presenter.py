@@ -16,7 +16,7 @@ from grasp_explorer.api import ApiSettings
 from grasp_explorer.frontend.app import ExplorerSettings
 from grasp_explorer.main import MAX_WS_FRAME, build_app
 from grasp_explorer.presets import DEFAULT_MODEL
-from test_gui import choose, dims_text, row_input, row_of, shot, wait_for
+from test_gui import choose, dims_text, open_tab, row_input, row_of, shot, wait_for
 
 TOKEN = "teach-me-1234"
 HAND = "bicchi_7_2_two_joint_hand"
@@ -47,13 +47,7 @@ def open_page(browser, app, srv, size=SMALL):
     """A new tab, connected: (page, its server-side Tab)."""
     tabs = app.state.explorer.tabs
     before = set(tabs)
-    page = browser.new_page(viewport={"width": size[0], "height": size[1]})
-    page.goto(srv.url)
-    page.get_by_text("Connected").first.wait_for(timeout=30_000)
-    page.get_by_text("dims: t=").first.wait_for(timeout=30_000)
-    notice = page.locator(".mantine-Notification-closeButton")
-    if notice.count():
-        notice.first.click()
+    page = open_tab(browser, srv.url, size)
     assert wait_for(lambda: set(tabs) - before, 15)
     (cid,) = set(tabs) - before
     return page, tabs[cid]

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from grasp_explorer.frontend.presenter import INTERVALS, PresenterError, PresenterRegistry
+from helpers import wait_for as eventually
 
 
 class Tab:
@@ -37,15 +38,6 @@ class Tab:
     def of(self, kind):
         with self.lock:
             return [p for k, p in self.got if k == kind]
-
-
-def eventually(predicate, timeout=5.0):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.01)
-    return False
 
 
 @pytest.fixture
