@@ -32,7 +32,7 @@ from typing import Any, Callable, Iterable, Optional
 import viser
 
 from .model_store import ModelStore
-from .panels.teach import Classroom
+from .panels.teach import THEME, Classroom
 from .state import MAX_QUERY_CHARS
 from .presenter import PresenterRegistry
 from .tab import Tab
@@ -238,7 +238,7 @@ class Explorer:
         door = ViserDoor(self.relay_secret, direct=settings.port is not None, gate=gate, budget=self.connections,
                          max_frame_bytes=settings.max_frame_bytes)
         self.server = guarded_viser_server(door, host=settings.host, port=settings.port or free_port(), verbose=False)
-        self.server.gui.configure_theme(control_width="large", show_logo=False)
+        self.server.gui.configure_theme(**THEME)
         self.tabs: dict[int, Tab] = {}
         self.refused = 0  # tabs turned away because the server was full
         self._pending: set[int] = set()  # connected, Tab still being built

@@ -20,7 +20,8 @@ import json
 import numpy as np
 import trimesh
 import viser
-from viser import _messages
+
+from .page import run_js
 
 NODE = "/world/build_hover"
 COLOR = (255, 140, 0)
@@ -158,4 +159,4 @@ class HoverPreview:
             self.handle = None
         cfg = {"enabled": bool(enabled), "planar": bool(planar), "object": "/world/object", "node": NODE}
         source = _SCRIPT.replace("__CONFIG__", json.dumps(cfg))
-        self.client._websock_connection.queue_message(_messages.RunJavascriptMessage(source=source))
+        run_js(self.client, source)

@@ -19,8 +19,7 @@ from typing import Optional
 
 import numpy as np
 
-from grasp_explorer.engine import ModelError
-from grasp_explorer.engine.system import Geometry, _check_unique, _parse, _resolve_links, _unit
+from grasp_explorer.engine.system import Geometry, model_geometry
 
 #: Standard gravity (m/s²), for the weight of the object's mass.
 GRAVITY = 9.81
@@ -55,27 +54,12 @@ def is_draft(model: dict) -> bool:
 
 
 def draft_system(model: dict) -> DraftSystem:
-    """Check a draft (everything the engine checks of a model but its contacts) and build what the scene
-    draws.  Raises the engine's :class:`ModelError` naming the field, as ``load_model`` would."""
-    m = _parse(model)
-    errors: list[dict] = []
-    warnings: list[str] = []
-    _check_unique(m.joints, "joints", errors)
-    _check_unique(m.links, "links", errors)
-    _parent_joint, fixed = _resolve_links(m, errors)
-    axes = [_unit(j.axis, ("joints", i, "axis"), "a joint axis", errors, warnings) for i, j in enumerate(m.joints)]
-    d = 3 if m.planar else 6
-    if m.load is not None and len(m.load.wrench) != d:
-        errors.append({"loc": ("load", "wrench"), "msg": f"must have {d} entries, got {len(m.load.wrench)}"})
-    if errors:
-        raise ModelError(errors)
+    """Check a draft (everything the engine checks of a model but its contacts and stiffness,
+    :func:`grasp_explorer.engine.system.model_geometry`) and build what the scene draws.  Raises the
+    engine's :class:`ModelError` naming the field, as ``load_model`` would."""
+    m, geometry, warnings = model_geometry(model, require_contacts=False)
     q = len(m.joints)
-    geometry = Geometry(
-        contact_positions=np.zeros((0, 3)), contact_normals=np.zeros((0, 3)), contact_models=[], contact_links=[],
-        joint_axes=np.array(axes, float).reshape(q, 3),
-        joint_origins=np.array([j.origin for j in m.joints], float).reshape(q, 3),
-        joint_types=[j.type for j in m.joints], joint_parents=[j.parent for j in m.joints],
-        joint_children=[j.child for j in m.joints], fixed_links=fixed, contact_joints=[])
+    d = 3 if m.planar else 6
     wrench = np.asarray(m.load.wrench, float) if m.load else np.zeros(d)
     if q:
         missing = ("add contacts: tick *Add contact on click* (or *Add finger on click*) on the Build tab and click "

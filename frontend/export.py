@@ -41,13 +41,14 @@ from typing import Any, Callable, Optional, Sequence
 import numpy as np
 
 from grasp_explorer.engine import Limits, ModelError, PhysicsError, load_model
-from grasp_explorer.engine.contacts import force_scale
+from grasp_explorer.engine.contacts import force_scale, zero_small
 from grasp_explorer.engine.errors import error_text
+from grasp_explorer.engine.paper_basis import coordinate_units
 
 from .animation import FRAME_DT, FRAMES, TRANSIENT_FRAMES
 from .figure import Caption
 from .motion import auto_gain, displacements, sample_magnification
-from .scene import COLORS, FAMILIES, FOV, Arrows, CameraView, Scene, basis_color
+from .scene import COLORS, FAMILIES, FOV, LABEL_GROUPS, LABELS_OFF, Arrows, CameraView, Scene, basis_color
 from .session import Session
 
 #: The canvas the exported scene is laid out for (labels, fitted view): a 1920×1080 projector.
@@ -186,17 +187,7 @@ def session_for(req: ExportRequest, limits: Optional[Limits] = None) -> Session:
 
 
 # ----------------------------------------------------------------- captions
-def _units_of(s: Session, which: str) -> list[str]:
-    """The unit of each coordinate of y (``which`` "E") or z ("P"): that of the contact component its
-    basis vector is anchored to (a force, or a torque)."""
-    dec, units = s.decomposition, s.system.units
-    piv = dec.E_pivots if which == "E" else dec.P_pivots
-    return [units["force"] if dec.layout[i]["kind"] == "force" else f"{units['force']}·{units['length']}" for i in piv]
-
-
 def _num(x: float, scale: float) -> str:
-    from grasp_explorer.engine.contacts import zero_small
-
     return f"{zero_small(float(x), scale):.3g}"
 
 
@@ -204,13 +195,11 @@ def caption(s: Session, arrows: Arrows, labels: Optional[dict[str, bool]] = None
             motion: Optional[str] = None) -> Caption:
     """The caption of the session's state: model and preset, y, z and the wrench with their units, what
     is shown (arrows, label groups, ``motion``: what plays) and the legend of the arrows as drawn."""
-    from .scene import LABEL_GROUPS
-
     dec, units = s.decomposition, s.system.units
     f, length = units["force"], units["length"]
     values = []
     for key, vec, which in (("y", s.y, "E"), ("z", s.z, "P")):
-        anchors, us = dec.basis_labels(which), _units_of(s, which)
+        anchors, us = dec.basis_labels(which), coordinate_units(dec, which)
         scale = max(force_scale(vec), 1e-300)
         if vec.size == 0:
             values.append(f"{key}: none")
@@ -257,70 +246,21 @@ def caption(s: Session, arrows: Arrows, labels: Optional[dict[str, bool]] = None
 
 
 # ------------------------------------------------------------ the recording
-#: The exported camera is sent as Viser's *initial* camera (the pose "Reset View" returns to, taken by
-#: a camera still at Viser's default): the player replays the recording from its start at every loop,
-#: and a live camera pose would pull a viewer who has orbited back at each one.
-INITIAL = True
-
-
 class _ExportCamera:
-    """The stand-in client's camera: what :class:`Scene` sets on it is recorded as Viser's (initial)
-    camera messages (they are part of a scene serialisation); it reports the export canvas's size."""
+    """The stand-in client's camera: the pose :class:`Scene` sets (nothing is sent from here) and the
+    export canvas's size.  The recording's camera is Viser's *initial* camera, sent by the scene's own
+    ``_set_reset_view`` (``Scene.set_camera(..., reset=True)``): the player replays the recording from
+    its start at every loop, and a live camera pose would pull a viewer who has orbited back each time."""
 
-    def __init__(self, queue) -> None:
-        self._queue = queue
+    def __init__(self) -> None:
         self.image_width, self.image_height = EXPORT_CANVAS
-        self._fov, self._position, self._look_at, self._up = FOV, (3.0, 3.0, 3.0), (0.0, 0.0, 0.0), (0.0, 0.0, 1.0)
-
-    @property
-    def fov(self) -> float:
-        return self._fov
-
-    @fov.setter
-    def fov(self, value: float) -> None:
-        from viser import _messages
-
-        self._fov = float(value)
-        self._queue(_messages.SetCameraFovMessage(self._fov, initial=INITIAL))
-
-    @property
-    def position(self) -> tuple[float, float, float]:
-        return self._position
-
-    @position.setter
-    def position(self, value) -> None:
-        from viser import _messages
-
-        self._position = tuple(float(v) for v in value)
-        self._queue(_messages.SetCameraPositionMessage(self._position, initial=INITIAL))
-
-    @property
-    def look_at(self) -> tuple[float, float, float]:
-        return self._look_at
-
-    @look_at.setter
-    def look_at(self, value) -> None:
-        from viser import _messages
-
-        self._look_at = tuple(float(v) for v in value)
-        self._queue(_messages.SetCameraLookAtMessage(self._look_at, initial=INITIAL))
-
-    @property
-    def up_direction(self) -> tuple[float, float, float]:
-        return self._up
-
-    @up_direction.setter
-    def up_direction(self, value) -> None:
-        from viser import _messages
-
-        self._up = tuple(float(v) for v in value)
-        self._queue(_messages.SetCameraUpDirectionMessage(self._up, initial=INITIAL))
+        self.fov, self.position, self.look_at, self.up_direction = FOV, (3.0, 3.0, 3.0), (0.0, 0.0, 0.0), (0.0, 0.0, 1.0)
 
 
 class _ExportClient:
     """What :class:`Scene` uses of a client, on the exporter's private server: ``scene`` (that
     server's scene API), ``atomic``, ``camera`` (:class:`_ExportCamera`), ``client_id`` and the
-    connection whose ``queue_message`` takes the camera's "Reset View" pose."""
+    connection whose ``queue_message`` takes the camera's "Reset View" pose (the recorded camera)."""
 
     client_id = "export"
 
@@ -328,7 +268,7 @@ class _ExportClient:
         self.scene = server.scene
         self.atomic = server.atomic
         self._websock_connection = server._websock_server
-        self.camera = _ExportCamera(server._websock_server.queue_message)
+        self.camera = _ExportCamera()
 
 
 class HtmlExporter:
@@ -402,8 +342,6 @@ class HtmlExporter:
 
 
 def _labels(req: ExportRequest) -> dict[str, bool]:
-    from .scene import LABEL_GROUPS, LABELS_OFF
-
     labels = {key: key not in LABELS_OFF for key, _ in LABEL_GROUPS}
     labels.update(req.labels or {})
     return labels
@@ -417,7 +355,7 @@ def _record(client: _ExportClient, s: Session, req: ExportRequest, serializer) -
         if scene.label_on.get(group) != on:
             scene.set_labels(group, on)
     if req.camera is not None:
-        scene.set_camera(req.camera)
+        scene.set_camera(req.camera, reset=True)  # recorded as the initial camera (see _ExportCamera)
     resp = s.response()
     arrows = req.arrows
     compare = None if req.compare_t is None else np.asarray(req.compare_t, float)

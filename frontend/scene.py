@@ -45,6 +45,7 @@ from grasp_explorer.engine.contacts import contact_wrench, has_friction
 
 from .geometry import (LinkKinematics, friction_cone, quaternion_matrix, quaternions, rotation_vector,
                        shape_mesh)
+from .page import queue_of
 from .session import ContactRow, Session
 
 COLORS = {
@@ -200,7 +201,7 @@ def _set_reset_view(client: viser.ClientHandle, view: CameraView) -> None:
     connects before the model is drawn still gets the fitted view.  Viser's message buffer keeps one
     message per redundancy key, and the key of a camera message ignores ``initial``: the live pose
     sent right after would cull these, so they get keys of their own."""
-    queue = getattr(getattr(client, "_websock_connection", None), "queue_message", None)
+    queue = queue_of(client)
     if queue is None:  # tests' fake clients
         return
     for message in (_messages.SetCameraFovMessage(FOV, initial=True),

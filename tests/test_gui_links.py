@@ -42,16 +42,14 @@ def open_page(context, url: str, dims: str):
     return page
 
 
-def tabs_now(app) -> set[int]:
-    return set(app.state.explorer.tabs)
-
-
-def tab_for(app, before: set[int]):
-    """The server-side Tab of the page opened since ``before`` (the tabs' ids then)."""
+def open_linked(context, app, url: str, dims: str):
+    """:func:`open_page` on ``url``, and the server-side Tab it opened: ``(page, tab)``."""
     tabs = app.state.explorer.tabs
+    before = set(tabs)
+    page = open_page(context, url, dims)
     assert wait_for(lambda: set(tabs) - before, 15)
     (cid,) = set(tabs) - before
-    return tabs[cid]
+    return page, tabs[cid]
 
 
 def copy_link(page) -> str:
@@ -64,9 +62,7 @@ def copy_link(page) -> str:
 
 def test_a_url_with_preset_and_y_opens_that_state_and_copy_link_round_trips(app_server, context):
     app, srv = app_server
-    n = tabs_now(app)
-    page = open_page(context, f"{srv.url}/?preset={HAND}&y=0.5,0", dims_text(HAND))
-    tab = tab_for(app, n)
+    page, tab = open_linked(context, app, f"{srv.url}/?preset={HAND}&y=0.5,0", dims_text(HAND))
     assert tab.session.preset == HAND
     np.testing.assert_array_equal(tab.session.y, [0.5, 0.0])
     assert wait_for(lambda: row_input(page, "y1 (").input_value() == "0.5", 10), row_input(page, "y1 (").input_value()
@@ -82,9 +78,7 @@ def test_a_url_with_preset_and_y_opens_that_state_and_copy_link_round_trips(app_
     assert page.get_by_text(url).count() >= 1  # shown to copy by hand, too
     assert page.evaluate("location.href") == url  # the address bar shows it
     shot(page, "60_link_copied")
-    n = tabs_now(app)
-    again = open_page(context, url, dims_text(HAND))
-    other = tab_for(app, n)
+    again, other = open_linked(context, app, url, dims_text(HAND))
     assert other is not tab
     np.testing.assert_array_equal(other.session.y, tab.session.y)
     np.testing.assert_allclose(other.session.response().t, tab.session.response().t)
@@ -94,9 +88,7 @@ def test_a_url_with_preset_and_y_opens_that_state_and_copy_link_round_trips(app_
 
 def test_an_edited_model_s_link_round_trips_through_its_hash(app_server, context):
     app, srv = app_server
-    n = tabs_now(app)
-    page = open_page(context, f"{srv.url}/?preset={HAND}", dims_text(HAND))
-    tab = tab_for(app, n)
+    page, tab = open_linked(context, app, f"{srv.url}/?preset={HAND}", dims_text(HAND))
     contact = tab.session.contact_names()[0]
     tab.do(lambda: tab.session.update_contact(contact, friction=0.9))  # an edit, as the Build tab makes it
     tab.set_y(np.array([0.125, 0.0]))
@@ -104,17 +96,13 @@ def test_an_edited_model_s_link_round_trips_through_its_hash(app_server, context
     store = app.state.explorer.classroom.models
     assert "model=" in url and "preset=" not in url and len(store) >= 1
     page.get_by_text("kept by this server in memory").first.wait_for(timeout=5_000)
-    n = tabs_now(app)
-    again = open_page(context, url, dims_text(HAND))
-    other = tab_for(app, n)
+    again, other = open_linked(context, app, url, dims_text(HAND))
     assert other.session.model == tab.session.model
     np.testing.assert_array_equal(other.session.y, [0.125, 0.0])
     shot(again, "60_link_edited_model")
     again.close()
     # A hash the server does not hold: a message naming the parameter, the default model, a working tab.
-    n = tabs_now(app)
-    gone = open_page(context, f"{srv.url}/?model={'0' * 64}&y=1", dims_text(DEFAULT_MODEL))
-    lost = tab_for(app, n)
+    gone, lost = open_linked(context, app, f"{srv.url}/?model={'0' * 64}&y=1", dims_text(DEFAULT_MODEL))
     gone.get_by_text("model: no model 000000000000… is stored on this server").first.wait_for(timeout=10_000)
     assert lost.session.preset == DEFAULT_MODEL
     gone.close()
@@ -123,9 +111,7 @@ def test_an_edited_model_s_link_round_trips_through_its_hash(app_server, context
 
 def test_a_bad_query_shows_a_message_and_the_tab_works(app_server, context):
     app, srv = app_server
-    n = tabs_now(app)
-    page = open_page(context, f"{srv.url}/?preset={HAND}&y=1,2,3&w=1,nan&colour=red", dims_text(HAND))
-    tab = tab_for(app, n)
+    page, tab = open_linked(context, app, f"{srv.url}/?preset={HAND}&y=1,2,3&w=1,nan&colour=red", dims_text(HAND))
     page.get_by_text("y: this model has 2 active internal forces (e); the link gives 3 numbers").first.wait_for(
         timeout=10_000)
     page.get_by_text("w: entry 2 must be finite").first.wait_for(timeout=5_000)
@@ -137,10 +123,9 @@ def test_a_bad_query_shows_a_message_and_the_tab_works(app_server, context):
     box.press("Enter")
     assert wait_for(lambda: tab.session.y[0] == 0.3, 10)
     # A preset that does not exist: the default preset, and the message names it.
-    n = tabs_now(app)
-    other = open_page(context, f"{srv.url}/?preset=no_such_grasp&y=1", dims_text(DEFAULT_MODEL))
+    other, fallback = open_linked(context, app, f"{srv.url}/?preset=no_such_grasp&y=1", dims_text(DEFAULT_MODEL))
     other.get_by_text("preset: no preset named 'no_such_grasp'").first.wait_for(timeout=10_000)
-    assert tab_for(app, n).session.preset == DEFAULT_MODEL
+    assert fallback.session.preset == DEFAULT_MODEL
     other.close()
     page.close()
 

@@ -14,7 +14,6 @@ import pytest
 from scipy.linalg import subspace_angles
 
 from grasp_explorer.engine import ModelError, command, decompose, load_model
-from grasp_explorer.engine.contacts import contact_layout
 from grasp_explorer.engine.paper_basis import (check_paper_basis, check_printed_basis, coordinate_units, from_paper,
                                                paper_basis_usable, printed_columns_problem, to_paper)
 from grasp_explorer.engine.random_systems import random_model

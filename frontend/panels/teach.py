@@ -24,6 +24,7 @@ import numpy as np
 
 from ..inputs import InputError, number
 from ..model_store import ModelStore, ModelStoreError
+from ..page import run_js
 from ..presenter import PresenterError, PresenterRegistry
 from ..scene import CameraView
 from ..state import apply, capture, format_query, link_problems_text, parse_query
@@ -34,7 +35,7 @@ LOG = logging.getLogger("grasp_explorer.explorer")
 #: The tabs presentation mode hides (their labels in the panel).
 ADVANCED = ("Build", "Sweep")
 NO_ONE = "(no one presents)"
-#: The theme outside presentation mode (the Explorer's, see grasp_explorer.frontend.app).
+#: The panel's theme outside presentation mode (every tab's, set by grasp_explorer.frontend.app).
 THEME = {"control_width": "large", "show_logo": False}
 
 # Presentation mode in the page: larger panel text (Mantine sizes are in rem), the ADVANCED tabs
@@ -115,17 +116,6 @@ def _same_wrench(a: Optional[np.ndarray], b: Optional[list]) -> bool:
     if a is None or b is None:
         return a is None and b is None
     return len(a) == len(b) and bool(np.array_equal(np.asarray(a, float), np.asarray(b, float)))
-
-
-def run_js(client: Any, source: str) -> bool:
-    """Run ``source`` in the client's page (False: a client that cannot, e.g. tests' fakes)."""
-    queue = getattr(getattr(client, "_websock_connection", None), "queue_message", None)
-    if queue is None:
-        return False
-    from viser import _messages
-
-    queue(_messages.RunJavascriptMessage(source=source))
-    return True
 
 
 class TeachPanel:

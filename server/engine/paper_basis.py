@@ -168,16 +168,13 @@ def check_printed_basis(basis: np.ndarray, columns: Sequence[Sequence[float]], w
                         "contact-force components")
     if n_cols != k:
         return unusable(f"{name} has {n_cols} columns, but dim {which} = {k}")
-    norms = np.linalg.norm(m, axis=0)
-    if not np.all(norms > 0):
-        return unusable(f"{name}: column {int(np.argmin(norms))} is zero")
-    unit = m / norms  # unit columns: the condition and the angles do not depend on the columns' sizes
+    problem = printed_columns_problem(m.T)  # the model's own check (zero columns, rank on unit columns)
+    if problem is not None:
+        return unusable(f"{name}: {problem}")
+    unit = m / np.linalg.norm(m, axis=0)  # unit columns: the condition and the angles do not depend on their sizes
     s = np.linalg.svd(unit, compute_uv=False)
-    condition = float(s[0] / s[-1]) if s[-1] > 0 else np.inf
-    tol = max(float(precision), 1e3 * EPS) * condition
+    tol = max(float(precision), 1e3 * EPS) * float(s[0] / s[-1])  # s[-1] > 0: the columns are independent
     angle = float(np.max(principal_angles(unit, basis)))
-    if not np.isfinite(tol):
-        return unusable(f"{name}: the columns are not independent", angle, 0.0)
     if not angle <= tol:
         return unusable(f"{name} does not span the engine's {which}: largest principal angle {angle:.3g} rad "
                         f"> tolerance {tol:.3g} rad", angle, tol)
@@ -241,10 +238,6 @@ def check_paper_basis(dec: Decomposition, which: str = "E", field: str = "basis"
     ...
     grasp_explorer.engine.errors.ModelError: basis: the model gives no paper basis for E (paper_basis.E)
     """
-    return _usable(dec, which, field)
-
-
-def _usable(dec: Decomposition, which: str, field: str) -> PrintedBasis:
     printed = _printed(dec, which)
     if printed is None:
         raise ModelError.single((field,), f"the model gives no paper basis for {which} (paper_basis.{which})")
@@ -279,7 +272,7 @@ def from_paper(dec: Decomposition, which: str, coordinates: Sequence[float], fie
         >>> [round(float(x), 2) for x in r.dq], [round(float(x), 2) for x in r.t[[1, 4, 5]]]
         ([1.95, -1.95], [0.22, -0.61, -1.65])
     """
-    printed = _usable(dec, which, field)
+    printed = check_paper_basis(dec, which, field)
     k = np.asarray(printed.from_paper).shape[0]
     return np.asarray(printed.from_paper) @ _coordinates(coordinates, k, COORDINATE[which])
 
@@ -293,6 +286,6 @@ def to_paper(dec: Decomposition, which: str, coordinates: Sequence[float], field
     >>> [round(float(x), 12) + 0.0 for x in to_paper(dec, "E", from_paper(dec, "E", [-0.3, 0]))]
     [-0.3, 0.0]
     """
-    printed = _usable(dec, which, field)
+    printed = check_paper_basis(dec, which, field)
     k = np.asarray(printed.to_paper).shape[0]
     return np.asarray(printed.to_paper) @ _coordinates(coordinates, k, COORDINATE[which])

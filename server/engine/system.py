@@ -489,11 +489,15 @@ def _planar_problems(model: Model, normals, axes) -> list[dict]:
     return out
 
 
-def _from_geometry(model: Model, limits: Limits) -> System:
+def _checked_geometry(model: Model, limits: Limits, require_contacts: bool = True) -> tuple[Geometry, list[str]]:
+    """Every check of a model given by contacts and joints but the stiffness (names, links, cycles, unit
+    axes and normals, compliances given, the load's size, the planar rules, the size limits) and its
+    resolved :class:`Geometry`; ``require_contacts=False`` allows none (a model being built).  Raises
+    :class:`ModelError` listing every problem found."""
     errors: list[dict] = []
     warnings: list[str] = []
     contacts = model.contacts or []
-    if not contacts:
+    if not contacts and require_contacts:
         raise ModelError.single(("contacts",), "a model needs at least one contact (or 'matrices')")
     if len(contacts) > limits.max_contacts:
         raise ModelError.single(("contacts",), f"too many contacts: {len(contacts)} > {limits.max_contacts}")
@@ -549,12 +553,45 @@ def _from_geometry(model: Model, limits: Limits) -> System:
     if errors:
         raise ModelError(errors)
 
-    P = np.array(positions)
-    N = np.array(normals)
     q = len(model.joints)
-    Z = np.array(axes).reshape(q, 3)
-    O = np.array(origins).reshape(q, 3)
-    types = [jt.type for jt in model.joints]
+    geometry = Geometry(
+        contact_positions=np.array(positions, dtype=float).reshape(-1, 3),
+        contact_normals=np.array(normals, dtype=float).reshape(-1, 3), contact_models=models,
+        contact_links=[c.link for c in contacts], joint_axes=np.array(axes, dtype=float).reshape(q, 3),
+        joint_origins=np.array(origins, dtype=float).reshape(q, 3), joint_types=[jt.type for jt in model.joints],
+        joint_parents=[jt.parent for jt in model.joints], joint_children=[jt.child for jt in model.joints],
+        fixed_links=fixed, contact_joints=contact_joints,
+    )
+    return geometry, warnings
+
+
+def model_geometry(source: Union[str, Path, Mapping[str, Any], Model], limits: Limits = Limits(),
+                   require_contacts: bool = True) -> tuple[Model, Geometry, list[str]]:
+    """The validated model, its resolved geometry and the warnings, without building any matrix: what
+    the explorer draws of a model that has no contacts yet (``require_contacts=False``; G would have
+    no column).  The same checks as :func:`load_model` but the stiffness; ModelError naming the field.
+
+    >>> m, geo, warnings = model_geometry({"version": 1, "joints": [{"name": "j1", "axis": [0, 0, 2],
+    ...     "parent": "ground", "child": "f", "stiffness": 10}]}, require_contacts=False)
+    >>> geo.joint_axes.tolist(), geo.fixed_links, len(geo.contact_models)
+    ([[0.0, 0.0, 1.0]], ['ground'], 0)
+    """
+    model = _parse(source)
+    if model.matrices is not None:
+        raise ModelError.single(("matrices",), "a model given by matrices has no geometry")
+    geometry, warnings = _checked_geometry(model, limits, require_contacts)
+    return model, geometry, warnings
+
+
+def _from_geometry(model: Model, limits: Limits) -> System:
+    geometry, warnings = _checked_geometry(model, limits)
+    contacts = model.contacts
+    P, N, models = geometry.contact_positions, geometry.contact_normals, geometry.contact_models
+    Z, O, types = geometry.joint_axes, geometry.joint_origins, geometry.joint_types
+    contact_joints = geometry.contact_joints
+    q = len(model.joints)
+    d = 3 if model.planar else 6
+    errors: list[dict] = []
     G = grasp_matrix(P, N, models)
     J = jacobian(P, N, models, Z, O, types, contact_joints)
 
@@ -596,12 +633,6 @@ def _from_geometry(model: Model, limits: Limits) -> System:
         if not any(j in path for path in contact_joints):
             warnings.append(f"joint '{model.joints[j].name}' moves no contact (its column of J is zero)")
     wrench = np.asarray(model.load.wrench, dtype=float) if model.load else np.zeros(d)
-    geometry = Geometry(
-        contact_positions=P, contact_normals=N, contact_models=models,
-        contact_links=[c.link for c in contacts], joint_axes=Z, joint_origins=O, joint_types=types,
-        joint_parents=[jt.parent for jt in model.joints], joint_children=[jt.child for jt in model.joints],
-        fixed_links=fixed, contact_joints=contact_joints,
-    )
     return System(
         name=model.name, G=G, J=J, K=K, compliance=C, wrench=wrench, layout=layout,
         joint_names=[jt.name for jt in model.joints], contact_names=[c.name for c in contacts],
