@@ -43,3 +43,28 @@ def wait_for(predicate: Callable[[], object], timeout: float = 10.0, interval: f
         time.sleep(interval)
     return False
 
+
+
+def scroll_to(locator, timeout: float = 10.0) -> None:
+    """Scroll the element of a Playwright ``locator`` into view, again if it is re-rendered meanwhile.
+
+    ``Locator.scroll_into_view_if_needed`` resolves the element once and fails with "Element is not
+    attached to the DOM" when React replaces it while Playwright waits for it to be stable (a uPlot
+    chart is rebuilt when its folder opens and when its data changes). The locator is resolved afresh
+    on each try, so a replaced element is simply found again.
+    """
+    deadline = time.monotonic() + timeout
+    while True:
+        left = deadline - time.monotonic()
+        try:
+            locator.scroll_into_view_if_needed(timeout=max(100.0, min(2000.0, 1000.0 * left)))
+            return
+        except Exception as exc:  # playwright's Error and TimeoutError; re-raised once time is up
+            if time.monotonic() >= deadline or not _replaced_or_waiting(exc):
+                raise
+            time.sleep(0.05)
+
+
+def _replaced_or_waiting(exc: Exception) -> bool:
+    text = str(exc)
+    return "not attached" in text or "Timeout" in type(exc).__name__ or "Timeout" in text

@@ -353,7 +353,7 @@ def test_dynamics_tab_plays_a_transient_and_plots_it(browser, app_server):
     page.get_by_text("c1 f_n").first.wait_for(timeout=5_000)
     page.get_by_text("Contact normal forces").first.wait_for(timeout=5_000)
     page.get_by_text("steady state = quasi-static t").first.wait_for(timeout=5_000)
-    page.locator(".uplot").first.scroll_into_view_if_needed()
+    helpers.scroll_to(page.locator(".uplot").first)
     shot(page, "12_dynamics_transient")
     # ... and the final picture is the quasi-static answer: the table shows command(y).
     ref = Session.from_preset(pid)

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from conftest import LiveServer
-from helpers import assert_same_span
+from helpers import assert_same_span, scroll_to
 from test_gui import open_tab, screen_point, shot, tab_of, wait_for
 from grasp_explorer.engine import decompose, load_model
 from grasp_explorer.main import build_app
@@ -148,7 +148,7 @@ def test_build_a_three_finger_grasp_of_a_box_from_a_blank_model(browser, app_ser
     shot(page, "40_build_three_fingers")
     # The last contact is selected: its fields show what it got (μ = 0.8, as the field showed).
     assert tab.build.contacts.selected == "c3"
-    page.get_by_text("Selected contact", exact=True).first.scroll_into_view_if_needed()
+    scroll_to(page.get_by_text("Selected contact", exact=True).first)
     assert wait_for(lambda: number_input(page, "Friction μ").input_value() == "0.8", 10)
     assert number_input(page, "Contact name").input_value() == "c3"
     shot(page, "40_build_selected_contact")
@@ -232,6 +232,6 @@ def test_fields_edited_name_download_name_and_upload(browser, app_server, tmp_pa
     page.locator("input[type=file]").first.set_input_files(str(path))
     box = page.get_by_label("Preset", exact=True).first
     assert wait_for(lambda: box.input_value() == "(uploaded: my uploaded grasp)", 15), box.input_value()
-    box.scroll_into_view_if_needed()
+    scroll_to(box)
     shot(page, "40_build_uploaded")
     page.close()

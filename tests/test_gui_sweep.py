@@ -30,6 +30,7 @@ from conftest import LiveServer
 from grasp_explorer.engine import decompose, load_model
 from grasp_explorer.main import build_app
 from grasp_explorer.sweeps import SweepTable, run_sweep
+from helpers import scroll_to
 from test_gui import choose, open_tab, shot, tab_of, wait_for
 
 NODE = "/world/sweep/points"
@@ -165,7 +166,7 @@ def test_surface_sweep_colour_map_and_click_loads_the_grasp(browser, app_server,
     e = np.array([r["e"] for r in arm.rows])
     assert len({tuple(c) for c in colours[e == 2]}) == 1 and len({tuple(c) for c in colours[e == 3]}) == 1
     assert tuple(colours[e == 2][0]) != tuple(colours[e == 3][0])
-    page.get_by_text("Click a point", exact=False).first.scroll_into_view_if_needed()
+    scroll_to(page.get_by_text("Click a point", exact=False).first)
     shot(page, "31_sweep_dim_E")
 
     # A real click in the page on a sphere that nothing hides loads its point (the camera is the
@@ -283,7 +284,7 @@ def test_sweep_without_a_contact_parameter_is_a_chart(browser, app_server, sweep
     choose(page, "Colour by", "cost")
     page.get_by_text("cost against load.fz").first.wait_for(timeout=10_000)
     page.locator(".uplot").first.wait_for(timeout=10_000)
-    page.locator(".uplot").first.scroll_into_view_if_needed()
+    scroll_to(page.locator(".uplot").first)
     shot(page, "35_sweep_chart")
     box = page.get_by_label("Point", exact=True)
     box.fill("7")

@@ -19,6 +19,7 @@ from grasp_explorer.engine.paper_basis import from_paper
 from grasp_explorer.main import build_app
 from grasp_explorer.presets import preset_path
 from grasp_explorer.frontend.tab import PROPERTIES, TERMS
+from helpers import scroll_to
 from test_gui import choose, dims_text, open_tab, row_input, row_of, shot, tab_of, wait_for
 
 PID = "bicchi_7_2_two_joint_hand"
@@ -91,7 +92,7 @@ def test_terms_units_and_the_paper_basis(browser, app_server):
     page.mouse.move(10, 10)
     for folder in ("Lesson", "Arrows"):
         page.get_by_text(folder, exact=True).first.click()
-    page.get_by_text(re.compile(r"^t = \(")).first.scroll_into_view_if_needed()
+    scroll_to(page.get_by_text(re.compile(r"^t = \(")).first)
     shot(page, "70_paper_basis_7_2")
 
     # Back to the engine's basis: the same forces, the sliders show the engine's coordinates.
