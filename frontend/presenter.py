@@ -1,17 +1,18 @@
 """Follow the presenter: which tabs present, which follow whom, and the presenter's changes passed on.
 
 A tab that presents (:meth:`PresenterRegistry.start`, with the presenter token when the server has
-one) publishes what it shows: its ``model``, its ``state`` (y, z, wrench), its ``arrows`` choice,
-its ``camera`` and its ``animation`` events (Play Δq/Δu, a basis motion, the transient, stop).
-Tabs that follow it (:meth:`~PresenterRegistry.follow`) get each of these through their
-:class:`Listener`; a tab that follows no one gets nothing, and a follower that detaches gets
-nothing more.
+one) publishes what it shows: its ``model``, its ``state`` (y, z, wrench), its ``arrows`` choice
+(with the label groups shown and the basis the sliders use), its ``camera``, its ``animation``
+events (Play Δq/Δu, a basis motion, the transient, stop) and the ``sample`` of the transient its
+*Time* slider shows. Tabs that follow it (:meth:`~PresenterRegistry.follow`) get each of these
+through their :class:`Listener`; a tab that follows no one gets nothing, and a follower that
+detaches gets nothing more.
 
 Bounded and coalesced, so a dragged slider does not flood a class:
 
 - a presenter's changes of one kind are sent at most every :data:`INTERVALS` seconds (camera
-  0.1 s, the rest 0.2 s); a newer change replaces one not yet sent, and the last change is always
-  sent (at the end of its interval);
+  and transient sample 0.1 s, the rest 0.2 s); a newer change replaces one not yet sent, and the
+  last change is always sent (at the end of its interval);
 - an animation event is sent at once, after whatever is still waiting (so a follower plays with
   the presenter's sliders);
 - each follower has a mailbox holding the latest change of each kind: a slow follower skips
@@ -35,11 +36,11 @@ from typing import Any, Optional, Protocol
 LOG = logging.getLogger("grasp_explorer.presenter")
 
 #: What a presenter publishes, in the order a follower applies it (the model before the sliders).
-KINDS = ("model", "state", "arrows", "camera", "animation")
+KINDS = ("model", "state", "arrows", "camera", "sample", "animation")
 #: Kinds a new follower gets at once (the presenter's latest); ``animation`` is an event, not a state.
 SNAPSHOT = ("model", "state", "arrows", "camera")
 #: The least time (s) between two changes of one kind sent to followers.
-INTERVALS = {"model": 0.2, "state": 0.2, "arrows": 0.2, "camera": 0.1, "animation": 0.0}
+INTERVALS = {"model": 0.2, "state": 0.2, "arrows": 0.2, "camera": 0.1, "sample": 0.1, "animation": 0.0}
 MAX_NAME = 40
 
 

@@ -220,6 +220,20 @@ def test_two_tabs_in_one_process_follow_model_sliders_arrows_and_animations():
                           and list(student.session.y) == [0.25, -0.5]
                           and student.session.wrench is not None and student.session.wrench[1] == -1.0
                           and student.explore.show["E"].value)
+        # The label groups shown and the basis the sliders use go too (the physical state stays).
+        teacher.view.boxes["links"].value = True
+        teacher.explore.basis_in.value = "paper"
+        assert eventually(lambda: student.scene.label_on["links"] and student.view.boxes["links"].value
+                          and student.session.shown_basis == "paper" and student.explore.basis("y") == "paper"
+                          and student.explore.basis_in.value == "paper")
+        assert list(student.session.y) == [0.25, -0.5]
+        # Optimise with the comparison over ker G: the follower draws the same cyan arrows.
+        teacher.optimize.compare.value = True
+        teacher.optimize.solve()
+        assert teacher.optimize.compare_t is not None
+        assert eventually(lambda: student.optimize.compare_t is not None
+                          and np.allclose(student.optimize.compare_t, teacher.optimize.compare_t)
+                          and np.allclose(student.session.y, teacher.session.y))
         motion = teacher.session.dynamics().basis_motions()[0]
         teacher.dynamics.play_motion(motion)
         assert eventually(lambda: student.animator.frames_drawn > 0)
@@ -229,11 +243,23 @@ def test_two_tabs_in_one_process_follow_model_sliders_arrows_and_animations():
         teacher.dynamics.play_transient()
         assert eventually(lambda: student.dynamics.run is not None and student.animator.frames_drawn > before)
         teacher.dynamics.playback.stop()
-        assert eventually(lambda: not student.animator.busy)
+        assert eventually(lambda: not student.animator.busy and not teacher.dynamics.playing)
+        # Scrubbing the transient's Time slider: the follower shows the same instant of its transient.
+        times = teacher.dynamics.run.transient.time
+        at = float(times[len(times) // 3])
+        rest = {n: np.array(h.position) for n, h in student.scene.contact_handles.items()}
+        teacher.dynamics.time_slider.value = at
+        assert eventually(lambda: student.dynamics.time_slider.value == at and student.dynamics.at_sample)
+        assert np.allclose(student.dynamics.run.transient.t, teacher.dynamics.run.transient.t)
+        moved = {n: np.array(h.position) for n, h in student.scene.contact_handles.items()}
+        assert moved.keys() == rest.keys() and any(not np.allclose(moved[n], rest[n]) for n in rest)
+        for name, handle in teacher.scene.contact_handles.items():  # the same instant, drawn the same
+            assert np.allclose(handle.position, moved[name])
         student.teach.detach()
+        kept = list(student.session.y)
         teacher.set_y(np.array([1.0, 1.0]))
         time.sleep(0.5)
-        assert list(student.session.y) == [0.25, -0.5]
+        assert list(student.session.y) == kept != [1.0, 1.0]
     finally:
         teacher.close()
         student.close()

@@ -16,7 +16,7 @@ from ..animation import FRAME_DT, FRAMES, TRANSIENT_FRAMES
 from ..inputs import number
 from ..motion import sample_magnification
 from ..session import DynamicsSummary, Motion, Session, TransientRun
-from .base import DraftHold, TabContext
+from .base import DraftHold, Quiet, TabContext
 from .playback import PlaybackControls
 
 #: Colours of the plots' series.
@@ -35,6 +35,7 @@ class DynamicsPanel:
         self.plots: list[viser.GuiUplotHandle] = []
         self.run: Optional[TransientRun] = None  # the last transient
         self.playing = False  # a transient is being played
+        self.quiet = Quiet()
         self.at_sample = False  # the mechanism is drawn at a transient's sample, not at rest
         self._gain, self._peak = 1.0, 1.0  # the displacements' magnification and the arrows' scale of `run`
         gui = ctx.client.gui
@@ -191,12 +192,23 @@ class DynamicsPanel:
         ctx.animator.start(TRANSIENT_FRAMES * FRAME_DT, frame, done, **options)
 
     def _time_changed(self) -> None:
-        if self.playing or self.run is None:
+        if self.playing or self.run is None or self.quiet.on:
             return
+        at = number(self.time_slider.value, "Time (s)")
+        self.show_time(at)
+        self.ctx.presented("sample", time=at)  # a presenter's followers scrub with it
+
+    def show_time(self, at: float, slider: bool = False) -> None:
+        """The transient played last, at time ``at`` (s; the nearest later sample): the mechanism and
+        its forces, and with ``slider`` the *Time* slider too (a follower, scrubbed by its presenter)."""
         with self.ctx.lock:
+            if self.run is None:
+                return
             tr = self.run.transient
-            at = number(self.time_slider.value, "Time (s)")
             k = int(np.clip(np.searchsorted(tr.time, at), 0, tr.time.size - 1))
+            if slider:
+                with self.quiet():
+                    self.time_slider.value = float(at)
             self._show_sample(self.run, k)
 
     def _show_sample(self, run: TransientRun, k: int) -> None:

@@ -225,7 +225,7 @@ class TeachPanel:
         self._published_model = None
         self.present_button.label = "Stop presenting"
         self.present_md.content = ("**Presenting** to 0 following tabs: they see your model, sliders, wrench, "
-                                   "arrows, camera and animations.")
+                                   "arrows, labels, camera and animations.")
         self.changed()
         self._camera_moved(self.tab.client.camera)
 
@@ -244,7 +244,9 @@ class TeachPanel:
             state = {"y": [float(v) for v in s.y], "z": [float(v) for v in s.z],
                      "w": None if s.wrench is None else [float(v) for v in s.wrench]}
             a = tab.explore.arrows()
-            arrows = {"shown": sorted(a.shown), "basis": a.basis, "gain": a.gain}
+            arrows = {"shown": sorted(a.shown), "basis": a.basis, "gain": a.gain,
+                      "coordinates": s.shown_basis, "labels": dict(sorted(tab.scene.label_on.items())),
+                      "compare": None if tab.optimize.compare_t is None else [float(v) for v in tab.optimize.compare_t]}
         for kind, payload in (("state", state), ("arrows", arrows)):
             if self._published.get(kind) != payload:
                 self._published[kind] = payload
@@ -263,6 +265,9 @@ class TeachPanel:
     def animation(self, what: str, **info: Any) -> None:
         """The presenter started (or stopped, paused) an animation: its followers do the same."""
         if not self.presenting:
+            return
+        if what == "sample":  # the transient's Time slider (coalesced like the camera)
+            self.classroom.presenters.publish(self.id, "sample", {"time": float(info["time"])})
             return
         tab = self.tab
         payload: dict[str, Any] = {"what": what, **info}
@@ -299,7 +304,7 @@ class TeachPanel:
         if self.presenting:
             n = next((p.followers for p in reg.presenters() if p.tab == self.id), 0)
             self.present_md.content = (f"**Presenting** to {n} following tab{'s' if n != 1 else ''}: they see your "
-                                       "model, sliders, wrench, arrows, camera and animations.")
+                                       "model, sliders, wrench, arrows, labels, camera and animations.")
 
     def follow(self) -> None:
         reg = self.classroom.presenters
@@ -396,6 +401,18 @@ class TeachPanel:
             if payload["basis"] in ex.basis_pick.options:
                 ex.basis_pick.value = payload["basis"]
             ex.gain.value = float(number(payload["gain"], "Arrow scale", 0.1, 5.0))
+            for group, on in payload.get("labels", {}).items():
+                if group in tab.scene.label_on and tab.scene.label_on[group] != bool(on):
+                    tab.scene.set_labels(group, bool(on))
+            tab.view.refresh()
+            compare = payload.get("compare")  # the Optimise tab's optimum over ker G (cyan arrows)
+            tab.optimize.compare_t = (np.asarray(compare, float) if compare is not None
+                                      and len(compare) == tab.session.dims["t"] else None)
+            coordinates = payload.get("coordinates", "engine")
+            if coordinates in ("engine", "paper") and tab.session.shown_basis != coordinates:
+                tab.session.shown_basis = coordinates  # the sliders in the presenter's basis (t stays)
+                ex.refresh()
+                ex.rebuild_sliders()
         with tab.lock:
             tab.redraw_forces()
 
@@ -439,6 +456,19 @@ class TeachPanel:
             d.samples.value = payload["samples"]
             self._playback(d.playback, payload)
             d.play_transient()
+
+    def _receive_sample(self, payload: dict) -> None:
+        """The presenter scrubbed its transient's *Time* slider: this tab shows the same instant of
+        the transient it played with the presenter (a tab that has none ignores it)."""
+        tab = self.tab
+        d = tab.dynamics
+        if d.run is None:
+            return
+        if d.playing:  # still playing its copy of the presenter's transient: the presenter has stopped
+            tab.animator.stop()
+            if tab.animator.thread is not None:
+                tab.animator.thread.join(timeout=2.0)
+        d.show_time(float(payload["time"]), slider=True)
 
     @staticmethod
     def _playback(controls: Any, payload: dict) -> None:

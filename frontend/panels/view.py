@@ -42,5 +42,4 @@ class ViewPanel:
             if self.ctx.scene.label_on[group] == on:
                 return
             self.ctx.scene.set_labels(group, on)
-            if group in ("forces", "magnitudes"):
-                self.ctx.redraw_forces()
+            self.ctx.redraw_forces()  # the force labels; a presenter passes the labels on
