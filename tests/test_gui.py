@@ -37,7 +37,7 @@ def wait_for(predicate, timeout: float = 15.0) -> bool:
     return helpers.wait_for(predicate, timeout, interval=0.05)
 
 
-def open_tab(browser, url, size: tuple[int, int] = (1400, 900)):
+def open_tab(browser, url, size: tuple[int, int] = (1920, 1080)):
     """A new page on ``url`` (``size``: the viewport; 1920×1080 is a classroom projector), connected,
     with the "software WebGL" notice closed."""
     page = browser.new_page(viewport={"width": size[0], "height": size[1]})
