@@ -1,7 +1,8 @@
 """Follow the presenter in a real browser: with two and then five tabs, followers track the presenter's
 slider and preset within a second (and its camera and animations); a detached tab and a tab that
 never followed are unaffected; a wrong token cannot present; a closed presenter releases its
-followers (screenshots 61_presenter_*.png in tests/artifacts/)."""
+followers (screenshots 61_presenter_*.png in tests/artifacts/); label groups, the paper's basis, the
+cyan comparison and the transient's Time scrub reach a follower too (63_presenter_*.png)."""
 
 from __future__ import annotations
 
@@ -221,3 +222,56 @@ def test_followers_track_the_presenter_two_then_five_tabs(browser, app_server):
     projector_shot(student, "61_presenter_released")
     for page in (student, second, leaver, bystander):
         page.close()
+
+
+def test_a_follower_gets_the_labels_the_paper_s_basis_the_comparison_and_the_transient_scrub(browser, app_server):
+    """What a teacher does beyond the sliders reaches a follower's page: a label group turned on, the
+    sliders switched to the paper's basis, Optimise's cyan comparison over ker G, and the transient's
+    Time slider scrubbed after it played (screenshots 63_presenter_* at 1920×1080)."""
+    app, srv = app_server
+    teacher, t_tab = open_page(browser, app, srv, (1920, 1080))
+    student, s_tab = open_page(browser, app, srv, (1920, 1080))
+    present(teacher, "Lecturer", TOKEN)
+    teacher.get_by_text("Presenting to 0 following tabs").first.wait_for(timeout=10_000)
+    follow(student, s_tab, "Lecturer")
+    choose(teacher, "Preset", HAND)
+    assert wait_for(lambda: s_tab.session.preset == HAND, 10)
+    slider_to(teacher, "y1 (", 0.5)()
+    assert wait_for(lambda: s_tab.session.y.size and s_tab.session.y[0] == 0.5, 10)
+    # A label group and the paper's basis.
+    teacher.get_by_text("Labels", exact=True).first.click()
+    teacher.get_by_label("Label moving links").check()
+    choose(teacher, "Basis", "paper")
+    assert wait_for(lambda: s_tab.scene.label_on["links"] and s_tab.session.shown_basis == "paper", 10)
+    student.get_by_text("Labels", exact=True).first.click()
+    assert wait_for(lambda: student.get_by_label("Label moving links").is_checked(), 10)
+    assert wait_for(lambda: student.get_by_label("Basis", exact=True).first.input_value() == "paper", 10)
+    student.get_by_text("y in the paper's basis").first.wait_for(timeout=10_000)
+    assert np.allclose(s_tab.session.y, t_tab.session.y) and np.allclose(s_tab.session.response().t,
+                                                                         t_tab.session.response().t)
+    # Optimise with the comparison: the follower draws the cyan arrows too.
+    teacher.get_by_role("tab", name="Optimise").click()
+    teacher.get_by_label("Compare with the optimum over ker G (A)").check()
+    teacher.get_by_role("button", name="Optimise y").click()
+    assert wait_for(lambda: t_tab.optimize.compare_t is not None and s_tab.optimize.compare_t is not None
+                    and np.allclose(s_tab.optimize.compare_t, t_tab.optimize.compare_t), 10)
+    projector_shot(student, "63_presenter_follower_paper_basis_labels")
+    # The transient, then a scrub of its Time slider.
+    teacher.get_by_role("tab", name="Dynamics").click()
+    student.get_by_role("tab", name="Dynamics").click()
+    teacher.get_by_role("button", name="Play transient").click()
+    assert wait_for(lambda: s_tab.dynamics.run is not None and t_tab.dynamics.run is not None, 15)
+    assert wait_for(lambda: not t_tab.dynamics.playing and not s_tab.dynamics.playing, 30)
+    end = float(t_tab.dynamics.run.transient.time[-1])
+    at = round(end / 10, 2)
+    box = row_input(teacher, "Time (s)")
+    box.fill(str(at))
+    box.press("Enter")
+    assert wait_for(lambda: s_tab.dynamics.time_slider.value == at and s_tab.dynamics.at_sample, 10)
+    assert wait_for(lambda: float(row_input(student, "Time (s)").input_value()) == at, 10)
+    for name, handle in t_tab.scene.contact_handles.items():  # the same instant of the same transient
+        assert np.allclose(s_tab.scene.contact_handles[name].position, handle.position)
+    shot(teacher, "63_presenter_teacher_scrubbed")
+    shot(student, "63_presenter_follower_scrubbed")
+    teacher.close()
+    student.close()
