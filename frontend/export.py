@@ -43,12 +43,13 @@ import numpy as np
 from grasp_explorer.engine import Limits, ModelError, PhysicsError, load_model
 from grasp_explorer.engine.contacts import force_scale, zero_small
 from grasp_explorer.engine.errors import error_text
-from grasp_explorer.engine.paper_basis import coordinate_units
+from grasp_explorer.engine.paper_basis import check_paper_basis, coordinate_units, from_paper
 
 from .animation import FRAME_DT, FRAMES, TRANSIENT_FRAMES
 from .figure import Caption
 from .motion import auto_gain, displacements, sample_magnification
-from .scene import COLORS, FAMILIES, FOV, LABEL_GROUPS, LABELS_OFF, Arrows, CameraView, Scene, basis_color
+from .scene import (COLORS, FAMILIES, FOV, LABEL_GROUPS, LABELS_OFF, NAMED_VIEWS, Arrows, CameraView, Scene,
+                    basis_color)
 from .session import Session
 
 #: The canvas the exported scene is laid out for (labels, fitted view): a 1920×1080 projector.
@@ -98,10 +99,11 @@ class TransientSpec:
 
 @dataclass(frozen=True)
 class ExportRequest:
-    """A state to export: the model (a model dict; ``preset`` names it when it is a preset), y, z, the
-    wrench (None: the model's load), the arrows and label groups shown, the camera (None: the fitted
-    view), the Δq/Δu magnification (None: automatic), the set-point ghost, the transient (None: none)
-    and the page's dark mode."""
+    """A state to export: the model (a model dict; ``preset`` names it when it is a preset), y, z (in
+    ``basis``: "engine", or "paper" for the model's printed ``paper_basis``), the wrench (None: the
+    model's load), the arrows and label groups shown, the camera (None: ``view``, one of the View
+    panel's named views, or else the fitted view), the Δq/Δu magnification (None: automatic), the
+    set-point ghost, the transient (None: none) and the page's dark mode."""
 
     model: dict
     preset: Optional[str] = None
@@ -111,6 +113,8 @@ class ExportRequest:
     arrows: Arrows = DEFAULT_ARROWS
     labels: Optional[dict[str, bool]] = None
     camera: Optional[CameraView] = None
+    view: Optional[str] = None
+    basis: str = "engine"
     magnification: Optional[float] = None
     ghost: bool = False
     transient: Optional[TransientSpec] = None
@@ -169,6 +173,20 @@ def session_for(req: ExportRequest, limits: Optional[Limits] = None) -> Session:
     y = _vector(req.y, s.dims["e"], "y")
     z = _vector(req.z, s.dims["p"], "z")
     w = _vector(req.wrench, s.system.G.shape[0], "wrench")
+    if req.basis == "paper":  # y and z as the paper prints them (ModelError naming 'basis' without its basis)
+        check_paper_basis(s.decomposition, "E")
+        y = None if y is None else from_paper(s.decomposition, "E", y)
+        z = None if z is None else from_paper(s.decomposition, "P", z)
+        s.shown_basis = "paper"  # the caption gives y in the paper's basis too
+    elif req.basis != "engine":
+        raise ModelError.single(("basis",), f"must be 'engine' or 'paper', not {req.basis!r}")
+    if req.view is not None and req.view not in NAMED_VIEWS:
+        raise ModelError.single(("view",), f"must be one of {', '.join(NAMED_VIEWS)}, not {req.view!r}")
+    if req.labels is not None:
+        bad = sorted(set(req.labels) - {key for key, _ in LABEL_GROUPS})
+        if bad:
+            raise ModelError.single(("labels",), f"unknown label groups {bad}: choose from "
+                                                 f"{[key for key, _ in LABEL_GROUPS]}")
     if y is not None:
         s.y = y
     if z is not None:
@@ -205,6 +223,12 @@ def caption(s: Session, arrows: Arrows, labels: Optional[dict[str, bool]] = None
             values.append(f"{key}: none")
         for k in range(vec.size):
             values.append(f"{key}{k + 1} ({anchors[k]}) = {_num(vec[k], scale)} {us[k]}")
+        paper = "E" if key == "y" else "P"
+        if vec.size and s.shown_basis == "paper" and s.paper_basis_usable_for(key):
+            printed, pus = (s.y_in if key == "y" else s.z_in)("paper"), coordinate_units(dec, paper, paper=True)
+            pscale = max(force_scale(printed), 1e-300)
+            values.append(f"{key} in the paper's basis = (" + ", ".join(
+                f"{_num(v, pscale)}{' ' + u if u else ''}" for v, u in zip(printed, pus)) + ")")
     w = s.spatial(s.system.wrench if s.wrench is None else s.wrench)
     wscale = max(force_scale(w), 1e-300)
     values.append(f"w force = ({', '.join(_num(v, wscale) for v in w[:3])}) {f}")
@@ -354,8 +378,9 @@ def _record(client: _ExportClient, s: Session, req: ExportRequest, serializer) -
     for group, on in _labels(req).items():
         if scene.label_on.get(group) != on:
             scene.set_labels(group, on)
-    if req.camera is not None:
-        scene.set_camera(req.camera, reset=True)  # recorded as the initial camera (see _ExportCamera)
+    view = req.camera if req.camera is not None else (None if req.view is None else scene.named_view(req.view))
+    if view is not None:
+        scene.set_camera(view, reset=True)  # recorded as the initial camera (see _ExportCamera)
     resp = s.response()
     arrows = req.arrows
     compare = None if req.compare_t is None else np.asarray(req.compare_t, float)
@@ -473,6 +498,17 @@ def file_name(s: Session) -> str:
     base = s.preset or s.system.name or "model"
     safe = "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in base).strip("_") or "model"
     return safe[:80]
+
+
+def labels_of(shown: Any) -> dict[str, bool]:
+    """The label groups shown, from a list of group keys (the others hidden): ModelError naming
+    ``options.labels`` for an unknown one."""
+    keys = [key for key, _ in LABEL_GROUPS]
+    chosen = list(shown)
+    bad = [k for k in chosen if k not in keys]
+    if bad:
+        raise ModelError.single(("options", "labels"), f"unknown label groups {bad}: choose from {keys}")
+    return {key: key in chosen for key in keys}
 
 
 def arrows_of(shown: Any) -> Arrows:

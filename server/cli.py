@@ -79,7 +79,14 @@ def _parser() -> argparse.ArgumentParser:
     x.add_argument("--wrench", help="external wrench (default: the model's load)")
     x.add_argument("--transient", action="store_true",
                    help="also record the closed loop's step response to the set-point step of y (Dynamics tab)")
+    x.add_argument("--basis", choices=("engine", "paper"), default="engine",
+                   help="the basis of --y and --z: the engine's E and P, or the model's paper_basis (as printed)")
     x.add_argument("--arrows", default="t", help="arrow families drawn, from t, t_p, E, P (default 't')")
+    x.add_argument("--labels", default=None,
+                   help="the label groups shown, from contacts, joints, fixed, links, forces, magnitudes, or "
+                        "'none' (default: all but links and magnitudes)")
+    x.add_argument("--view", choices=("fit", "front", "side", "top", "model"), default=None,
+                   help="the camera: one of the View panel's views (default: fit, as the explorer opens a model)")
     x.add_argument("--dark", action="store_true", help="Viser's dark page")
     x.add_argument("-o", "--out", required=True, help="the .html file to write")
     w = sub.add_parser("sweep", help="run a parameter sweep (a sweep JSON file) on Dask and write its table")
@@ -202,7 +209,7 @@ def _sweep(args) -> int:
 
 def _export_html(args) -> int:
     """``export-html``: the explorer's export (grasp_explorer.frontend.export), written to ``--out``."""
-    from .frontend.export import ExportRequest, TransientSpec, arrows_of, export_html
+    from .frontend.export import ExportRequest, TransientSpec, arrows_of, export_html, labels_of
     from .main import use_exporter
     from .presets import read_preset
 
@@ -219,8 +226,10 @@ def _export_html(args) -> int:
         except (json.JSONDecodeError, UnicodeError) as exc:
             raise ModelError.single(("model",), f"{str(path)!r} is not JSON: {exc}") from None
     arrows = arrows_of([a for a in args.arrows.replace(",", " ").split() if a])
+    labels = None if args.labels is None else labels_of(
+        [g for g in args.labels.replace(",", " ").split() if g and g != "none"])
     req = ExportRequest(model=model, preset=args.preset, y=_numbers(args.y), z=_numbers(args.z),
-                        wrench=_numbers(args.wrench), arrows=arrows,
+                        wrench=_numbers(args.wrench), basis=args.basis, arrows=arrows, labels=labels, view=args.view,
                         transient=TransientSpec() if args.transient else None, dark=args.dark)
     exporter = use_exporter()
     try:

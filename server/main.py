@@ -109,13 +109,20 @@ class ExportHtmlOptions(BaseModel):
     arrows: list[Literal["t", "t_p", "E", "P"]] = Field(default_factory=lambda: ["t"], max_length=4)
     #: The Δq/Δu magnification (None: automatic, as the Animate tab).
     magnification: Optional[float] = Field(default=None, ge=0, le=1e12)
+    #: The label groups shown (the others hidden); None: the explorer's defaults (all but moving links
+    #: and force magnitudes).
+    labels: Optional[list[Literal["contacts", "joints", "fixed", "links", "forces", "magnitudes"]]] = Field(
+        default=None, max_length=6)
+    #: The camera: one of the View panel's views (None: the fitted view, as the explorer opens a model).
+    view: Optional[Literal["fit", "front", "side", "top", "model"]] = None
     #: Viser's dark page.
     dark: bool = False
 
 
 class ExportHtmlRequest(BaseModel):
     """A state of the explorer to export: exactly one of ``model`` (a model object) or ``preset``, the
-    active internal forces y, the preloads z and the wrench (default: zeros, zeros, the model's load)."""
+    active internal forces y, the preloads z (in ``basis``: the engine's E and P, or the model's printed
+    ``paper_basis``) and the wrench (default: zeros, zeros, the model's load)."""
 
     model_config = ConfigDict(extra="forbid")
     model: Optional[dict[str, Any]] = None
@@ -123,6 +130,7 @@ class ExportHtmlRequest(BaseModel):
     y: Optional[list[float]] = Field(default=None, max_length=10_000)
     z: Optional[list[float]] = Field(default=None, max_length=10_000)
     wrench: Optional[list[float]] = Field(default=None, max_length=6)
+    basis: Literal["engine", "paper"] = "engine"
     options: ExportHtmlOptions = Field(default_factory=ExportHtmlOptions)
 
 
@@ -172,7 +180,7 @@ def add_export_route(app: FastAPI, explorer: bool = True) -> None:
         (Viser's embedded player and scene recording, with the model's name, the state, what is shown and
         the legend over it). About 0.85-1 MB for the presets; models of at most 100 contacts and 100 joints;
         files over the server's response limit get 422."""
-        from .frontend.export import ExportBusy, ExportQueueFull, ExportRequest, TransientSpec, arrows_of
+        from .frontend.export import ExportBusy, ExportQueueFull, ExportRequest, TransientSpec, arrows_of, labels_of
         from .frontend.export import export_html as export, file_name, session_for
 
         given = [name for name in ("model", "preset") if getattr(body, name) is not None]
@@ -185,7 +193,9 @@ def add_export_route(app: FastAPI, explorer: bool = True) -> None:
         opts = body.options
         req = ExportRequest(
             model=body.model if body.model is not None else presets.raw[body.preset], preset=body.preset,
-            y=body.y, z=body.z, wrench=body.wrench, arrows=arrows_of(opts.arrows), magnification=opts.magnification,
+            y=body.y, z=body.z, wrench=body.wrench, basis=body.basis, arrows=arrows_of(opts.arrows),
+            labels=None if opts.labels is None else labels_of(opts.labels), view=opts.view,
+            magnification=opts.magnification,
             transient=TransientSpec(horizon=opts.horizon, samples=opts.samples) if opts.transient else None,
             dark=opts.dark)
         settings = request.app.state.settings

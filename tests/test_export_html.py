@@ -7,10 +7,12 @@ from __future__ import annotations
 
 import base64
 import contextlib
+import html
 import json
 import re
 
 import msgspec
+import numpy as np
 import pytest
 import zstandard
 import httpx
@@ -211,3 +213,98 @@ def test_the_route_is_documented_in_openapi(client):
     assert "text/html" in op["responses"]["200"]["content"]
     assert {"200", "422", "429", "503"} <= set(op["responses"])
     assert "self-contained" in op["description"]
+
+
+def _camera(rec: dict) -> np.ndarray:
+    """The unit vector from the recorded camera's target to its position (the last initial camera sent)."""
+    last = {m["type"]: m for _, m in rec["messages"] if m["type"].startswith("SetCamera")}
+    d = np.subtract(last["SetCameraPositionMessage"]["position"], last["SetCameraLookAtMessage"]["look_at"])
+    return d / np.linalg.norm(d)
+
+
+def test_rest_takes_the_basis_labels_and_view(client):
+    """``basis: paper`` takes y as the paper prints it (the caption gives both); ``options.labels`` are the
+    label groups shown; ``options.view`` is the recorded camera (one of the View panel's views)."""
+    from grasp_explorer.engine import decompose, load_model
+    from grasp_explorer.engine.paper_basis import from_paper
+    from grasp_explorer.frontend.scene import LABEL_GROUPS, NAMED_VIEWS
+    from grasp_explorer.main import ExportHtmlOptions
+
+    hand = "bicchi_7_2_two_joint_hand"
+    r = client.post("/api/export/html", json={"preset": hand, "y": [-0.3, 0], "basis": "paper",
+                                              "options": {"labels": ["contacts"], "view": "top"}})
+    assert r.status_code == 200, r.text[:500]
+    y = from_paper(decompose(load_model(read_preset(hand))), "E", [-0.3, 0])
+    text = html.unescape(r.text)
+    assert "y in the paper's basis = (-0.3 N, 0 N)" in text
+    assert re.search(rf"y1 \([^)]*\) = {re.escape(f'{y[0]:.3g}')} N", text), re.findall(r"y1 \([^<]*", text)
+    assert re.findall(r"labels: [^<]*", text) == ["labels: contacts"]
+    d = _camera(recording(r.text))
+    assert d[2] > 0.999, d  # looking down from +z
+    d0 = _camera(recording(client.post("/api/export/html", json={"preset": hand, "y": [-0.3, 0]}).text))
+    assert d0[2] < 0.99, d0  # the fitted view (the default) is another one
+    side = _camera(recording(client.post("/api/export/html", json={"preset": hand, "options": {"view": "side"}}).text))
+    assert side[0] > 0.999, side  # from +x
+    # The same state given in the engine's basis: the same engine coordinates in the caption.
+    same = client.post("/api/export/html", json={"preset": hand, "y": list(map(float, y))})
+    engine_lines = lambda page: re.findall(r"[yz]\d \([^)]*\) = [^<]*", html.unescape(page))
+    assert engine_lines(same.text) == engine_lines(r.text) and len(engine_lines(r.text)) == 2 + 4
+    # The REST schema offers exactly the explorer's label groups and views.
+    fields = ExportHtmlOptions.model_json_schema()["properties"]
+    assert set(fields["labels"]["anyOf"][0]["items"]["enum"]) == {key for key, _ in LABEL_GROUPS}
+    assert set(fields["view"]["anyOf"][0]["enum"]) == set(NAMED_VIEWS)
+
+
+@pytest.mark.parametrize("body, loc", [
+    ({"preset": PID, "options": {"labels": ["colour"]}}, ["body", "options", "labels", 0]),
+    ({"preset": PID, "options": {"view": "back"}}, ["body", "options", "view"]),
+    ({"preset": PID, "basis": "both"}, ["body", "basis"]),
+    ({"preset": "two_arm_hug", "basis": "paper", "y": [1, 0, 0, 0, 0, 0, 0, 0]}, ["body", "basis"]),
+    ({"preset": PID, "basis": "paper", "z": [1, 0, 0]}, ["body", "basis"]),  # no P printed for §7.4
+])
+def test_rest_refuses_a_bad_basis_label_or_view(client, body, loc):
+    r = client.post("/api/export/html", json=body)
+    assert r.status_code == 422, r.text[:300]
+    assert loc in [p["loc"] for p in r.json()["detail"]], r.json()
+
+
+def test_cli_takes_the_basis_labels_and_view(tmp_path, capsys):
+    out = tmp_path / "hand.html"
+    assert main(["export-html", "--preset", "bicchi_7_2_two_joint_hand", "--y=-0.3,0", "--basis", "paper",
+                 "--labels", "none", "--view", "side", "-o", str(out)]) == 0
+    page = html.unescape(out.read_text(encoding="utf-8"))
+    assert "y in the paper's basis = (-0.3 N, 0 N)" in page and re.findall(r"labels: [^<]*", page) == ["labels: none"]
+    assert main(["export-html", "--preset", PID, "--labels", "contacts,elbows", "-o", str(tmp_path / "x.html")]) == 2
+    assert "labels" in capsys.readouterr().err
+
+
+def test_the_share_tab_exports_in_the_basis_its_sliders_show():
+    """A tab that shows §7.2's sliders in the paper's basis exports y as the paper prints it (the caption
+    gives both bases); with a preload, which §7.2 prints no basis for, it exports in the engine's."""
+    import viser
+
+    from grasp_explorer.frontend.app import free_port
+    from grasp_explorer.frontend.export import caption, session_for
+    from grasp_explorer.frontend.tab import Tab
+    from test_scene_frames import FakeClient
+
+    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    tab = Tab(FakeClient(server))
+    try:
+        tab.do(lambda: tab.session.load_preset("bicchi_7_2_two_joint_hand"), camera=True)
+        s = tab.session
+        s.shown_basis = "paper"
+        s.set_y_in("paper", [-0.3, 0.0])
+        req = tab.share.request()
+        assert req.basis == "paper" and np.allclose(req.y, [-0.3, 0.0]) and req.z is None
+        again = session_for(req)
+        assert np.allclose(again.y, s.y) and again.shown_basis == "paper"
+        values = caption(again, req.arrows).values
+        assert "y in the paper's basis = (-0.3 N, 0 N)" in values, values
+        s.z = np.array([0.0, 0.5, 0.0, 0.0])
+        req = tab.share.request()
+        assert req.basis == "engine" and np.allclose(req.y, s.y) and np.allclose(req.z, s.z)
+        assert np.allclose(session_for(req).response().t, s.response().t)
+    finally:
+        tab.close()
+        server.stop()

@@ -153,7 +153,13 @@ class SharePanel:
             elif self.with_transient.value:
                 transient = TransientSpec()
             compare = getattr(getattr(ctx, "optimize", None), "compare_t", None)
-            return ExportRequest(model=copy.deepcopy(s.model), preset=s.preset, y=s.y.tolist(), z=s.z.tolist(),
+            # y and z in the basis the Explore tab shows (the caption shows it too); the paper's only
+            # where it prints a basis for each nonzero one.
+            paper = (s.shown_basis == "paper" and s.paper_basis_usable_for("y")
+                     and (not s.z.any() or s.paper_basis_usable_for("z")))
+            basis = "paper" if paper else "engine"
+            return ExportRequest(model=copy.deepcopy(s.model), preset=s.preset, y=s.y_in(basis).tolist(),
+                                 z=s.z_in(basis).tolist() if s.z.any() else None, basis=basis,
                                  wrench=None if s.wrench is None else list(map(float, s.wrench)),
                                  arrows=ctx.arrows(), labels=dict(scene.label_on), camera=view,
                                  magnification=magnification, ghost=ghost, transient=transient,

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from ..scene import LABEL_GROUPS
+from ..scene import LABEL_GROUPS, NAMED_VIEWS
 from .base import TabContext
 
-VIEWS = ("Fit", "Front", "Side", "Top", "Model")
+VIEWS = tuple(name.capitalize() for name in NAMED_VIEWS)
 
 
 class ViewPanel:
