@@ -59,9 +59,9 @@ CHAIN_COLORS = ((84, 110, 160), (60, 140, 130), (140, 100, 160), (160, 130, 70),
                 (90, 130, 180), (120, 120, 80))
 #: The arrow families, in drawing order, with their panel names.
 FAMILIES = (("t_p", "load share t_p"), ("t", "total force t"), ("E", "active basis E"), ("P", "preload basis P"))
-#: Label groups the user can switch on and off (Labels folder).
 #: The camera's named views (:meth:`Scene.named_view`; the View panel's buttons).
 NAMED_VIEWS = ("fit", "front", "side", "top", "model")
+#: Label groups the user can switch on and off (Labels folder).
 LABEL_GROUPS = (("contacts", "contacts"), ("joints", "joints"), ("fixed", "fixed links"), ("links", "moving links"),
                 ("forces", "basis forces E/P"), ("magnitudes", "force magnitudes"))
 #: Label groups hidden until the user asks (the joints already name the moving links' places).

@@ -276,6 +276,12 @@ def test_cli_takes_the_basis_labels_and_view(tmp_path, capsys):
     assert "y in the paper's basis = (-0.3 N, 0 N)" in page and re.findall(r"labels: [^<]*", page) == ["labels: none"]
     assert main(["export-html", "--preset", PID, "--labels", "contacts,elbows", "-o", str(tmp_path / "x.html")]) == 2
     assert "labels" in capsys.readouterr().err
+    # The flags offer exactly the explorer's views.
+    from grasp_explorer.cli import _parser
+    from grasp_explorer.frontend.scene import NAMED_VIEWS
+
+    sub = next(a for a in _parser()._actions if a.dest == "cmd").choices["export-html"]
+    assert tuple(next(a for a in sub._actions if a.dest == "view").choices) == NAMED_VIEWS
 
 
 def test_the_share_tab_exports_in_the_basis_its_sliders_show():
