@@ -227,6 +227,7 @@ class WorkerPool:
         self._ctx: Any = None
         self._idle: list[_Worker] = []
         self._all: list[_Worker] = []
+        self._leaving: set[_Worker] = set()  # killed or retired, not reaped yet (close() waits for them too)
         self._io: Optional[ThreadPoolExecutor] = None
         self._jobs: Optional[queue.SimpleQueue] = None
         self._lifeline: Optional[tuple[Any, Any]] = None  # (read end for the workers, write end kept here)
@@ -256,18 +257,21 @@ class WorkerPool:
             self._add_worker()
 
     def close(self) -> None:
-        """Kill every worker and wait for them (idempotent)."""
+        """Kill every worker and wait for them, those being replaced too (idempotent)."""
         with self._lock:
             io, self._io = self._io, None
             jobs, self._jobs = self._jobs, None
             lifeline, self._lifeline = self._lifeline, None
             workers, self._all, self._idle = self._all, [], []
+            leaving = list(self._leaving)
         if jobs is not None:
             jobs.put(None)
-        for w in workers:
+        for w in workers + leaving:
             w.kill()
         for w in workers:
             _reap(w)
+        for w in leaving:  # their pipes are closed once their readers are done (_replace); the process ends now
+            _wait(w)
         if lifeline is not None:  # (workers being started now see its end and exit)
             for end in lifeline:
                 end.close()
@@ -386,17 +390,24 @@ class WorkerPool:
             replace = worker in self._all and self._io is not None
             if worker in self._all:
                 self._all.remove(worker)
+            self._leaving.add(worker)
             jobs = self._jobs
+
+        def reap() -> None:
+            _reap(worker)
+            with self._lock:
+                self._leaving.discard(worker)
 
         def done(f: asyncio.Future) -> None:
             if not f.cancelled():
                 f.exception()  # the end of the pipe (EOFError) is expected here: retrieved, not logged
-            if jobs is None:
-                threading.Thread(target=_reap, args=(worker,), daemon=True).start()
-                return
-            if replace:
-                jobs.put(self._add_worker)
-            jobs.put(lambda: _reap(worker))
+            with self._lock:  # the keeper of this pool's generation still runs: it replaces and reaps
+                if jobs is not None and self._jobs is jobs:
+                    if replace:
+                        jobs.put(self._add_worker)
+                    jobs.put(reap)
+                    return
+            threading.Thread(target=reap, daemon=True).start()  # closed meanwhile
 
         future.add_done_callback(done)
 
@@ -405,4 +416,12 @@ def _reap(worker: _Worker) -> None:
     try:
         worker.reap()
     except Exception:  # pragma: no cover - already reaped
+        pass
+
+
+def _wait(worker: _Worker, timeout: float = 5.0) -> None:
+    """Wait for a killed worker's process to end, leaving its pipe to :func:`_reap`."""
+    try:
+        worker.process.join(timeout)
+    except Exception:  # pragma: no cover - reaped meanwhile (the process object is closed)
         pass
