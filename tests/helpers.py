@@ -44,7 +44,6 @@ def wait_for(predicate: Callable[[], object], timeout: float = 10.0, interval: f
     return False
 
 
-
 def scroll_to(locator, timeout: float = 10.0) -> None:
     """Scroll the element of a Playwright ``locator`` into view, again if it is re-rendered meanwhile.
 

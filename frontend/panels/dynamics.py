@@ -206,10 +206,10 @@ class DynamicsPanel:
                 return
             tr = self.run.transient
             k = int(np.clip(np.searchsorted(tr.time, at), 0, tr.time.size - 1))
-            if slider:
+            self._show_sample(self.run, k)
+            if slider:  # after the drawing: a slider that shows the time shows its picture
                 with self.quiet():
                     self.time_slider.value = float(at)
-            self._show_sample(self.run, k)
 
     def _show_sample(self, run: TransientRun, k: int) -> None:
         tr = run.transient
