@@ -13,7 +13,7 @@ from conftest import LiveServer
 from grasp_explorer.api import ApiSettings
 from grasp_explorer.main import build_app
 from grasp_explorer.presets import preset_path
-from test_gui import dims_text, open_tab, row_input, shot, wait_for
+from test_gui import dims_text, open_tab, opened_tab, row_input, shot, wait_for
 
 MAX_SESSIONS = 3
 MAX_UPLOAD = 64 * 1024
@@ -35,17 +35,9 @@ def sessions(srv) -> dict:
     return httpx.get(f"{srv.url}/api/sessions", timeout=10).json()
 
 
-def newest_tab(app, before: set):
-    ids = set(app.state.explorer.tabs) - before
-    assert len(ids) == 1, ids
-    return app.state.explorer.tabs[ids.pop()]
-
-
 def open_session(browser, app, srv):
     """A new browser tab on ``srv`` and its server-side Tab."""
-    before = set(app.state.explorer.tabs)
-    page = open_tab(browser, srv.url)
-    return page, newest_tab(app, before)
+    return opened_tab(app, lambda: open_tab(browser, srv.url))
 
 
 def test_a_full_server_turns_a_tab_away_and_takes_it_after_one_closes(browser, small_server):

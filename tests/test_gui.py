@@ -37,18 +37,32 @@ def wait_for(predicate, timeout: float = 15.0) -> bool:
     return helpers.wait_for(predicate, timeout, interval=0.05)
 
 
-def open_tab(browser, url, size: tuple[int, int] = (1920, 1080)):
-    """A new page on ``url`` (``size``: the viewport; 1920×1080 is a classroom projector), connected,
-    with the "software WebGL" notice closed."""
-    page = browser.new_page(viewport={"width": size[0], "height": size[1]})
+def open_tab(browser, url, size: tuple[int, int] = (1920, 1080), shows: str = "dims: t="):
+    """A new page on ``url``, connected and showing ``shows``, with the "software WebGL" notice closed.
+    ``browser``: a Browser (``size`` is the viewport; 1920×1080 is a classroom projector) or a
+    BrowserContext (its own viewport)."""
+    if hasattr(browser, "new_context"):
+        page = browser.new_page(viewport={"width": size[0], "height": size[1]})
+    else:
+        page = browser.new_page()
     page.goto(url)
     page.get_by_text("Connected").first.wait_for(timeout=30_000)
-    page.get_by_text("dims: t=").first.wait_for(timeout=30_000)
+    page.get_by_text(shows).first.wait_for(timeout=30_000)
     # Close the "software WebGL" notice headless Chromium gets, so the screenshots show the scene.
     notice = page.locator(".mantine-Notification-closeButton")
     if notice.count():
         notice.first.click()
     return page
+
+
+def opened_tab(app, open_page):
+    """``open_page()`` (a page that opens a tab) and the server-side Tab it opened: ``(page, tab)``."""
+    tabs = app.state.explorer.tabs
+    before = set(tabs)
+    page = open_page()
+    assert wait_for(lambda: set(tabs) - before, 15)
+    (cid,) = set(tabs) - before
+    return page, tabs[cid]
 
 
 def shot(page, name: str) -> None:

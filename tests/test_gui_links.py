@@ -11,7 +11,7 @@ import pytest
 from conftest import LiveServer
 from grasp_explorer.main import build_app
 from grasp_explorer.presets import DEFAULT_MODEL
-from test_gui import dims_text, row_input, shot, wait_for
+from test_gui import dims_text, open_tab, opened_tab, row_input, shot, wait_for
 
 HAND = "bicchi_7_2_two_joint_hand"
 SIZE = {"width": 1920, "height": 1080}
@@ -31,25 +31,17 @@ def context(browser):
     ctx.close()
 
 
-def open_page(context, url: str, dims: str):
-    page = context.new_page()
-    page.goto(url)
-    page.get_by_text("Connected").first.wait_for(timeout=30_000)
-    page.get_by_text(dims).first.wait_for(timeout=30_000)
-    notice = page.locator(".mantine-Notification-closeButton")
-    if notice.count():
-        notice.first.click()
-    return page
-
-
 def open_linked(context, app, url: str, dims: str):
-    """:func:`open_page` on ``url``, and the server-side Tab it opened: ``(page, tab)``."""
-    tabs = app.state.explorer.tabs
-    before = set(tabs)
-    page = open_page(context, url, dims)
-    assert wait_for(lambda: set(tabs) - before, 15)
-    (cid,) = set(tabs) - before
-    return page, tabs[cid]
+    """A tab opened on ``url`` (showing ``dims``), and its server-side Tab: ``(page, tab)``."""
+    return opened_tab(app, lambda: open_tab(context, url, shows=dims))
+
+
+def opens_the_default(context, app, url: str, message: str) -> None:
+    """A link the tab cannot use: it opens the default preset, working, and says ``message``."""
+    page, tab = open_linked(context, app, url, dims_text(DEFAULT_MODEL))
+    page.get_by_text(message).first.wait_for(timeout=10_000)
+    assert tab.session.preset == DEFAULT_MODEL
+    page.close()
 
 
 def copy_link(page) -> str:
@@ -102,10 +94,8 @@ def test_an_edited_model_s_link_round_trips_through_its_hash(app_server, context
     shot(again, "60_link_edited_model")
     again.close()
     # A hash the server does not hold: a message naming the parameter, the default model, a working tab.
-    gone, lost = open_linked(context, app, f"{srv.url}/?model={'0' * 64}&y=1", dims_text(DEFAULT_MODEL))
-    gone.get_by_text("model: no model 000000000000… is stored on this server").first.wait_for(timeout=10_000)
-    assert lost.session.preset == DEFAULT_MODEL
-    gone.close()
+    opens_the_default(context, app, f"{srv.url}/?model={'0' * 64}&y=1",
+                      "model: no model 000000000000… is stored on this server")
     page.close()
 
 
@@ -123,16 +113,13 @@ def test_a_bad_query_shows_a_message_and_the_tab_works(app_server, context):
     box.press("Enter")
     assert wait_for(lambda: tab.session.y[0] == 0.3, 10)
     # A preset that does not exist: the default preset, and the message names it.
-    other, fallback = open_linked(context, app, f"{srv.url}/?preset=no_such_grasp&y=1", dims_text(DEFAULT_MODEL))
-    other.get_by_text("preset: no preset named 'no_such_grasp'").first.wait_for(timeout=10_000)
-    assert fallback.session.preset == DEFAULT_MODEL
-    other.close()
+    opens_the_default(context, app, f"{srv.url}/?preset=no_such_grasp&y=1", "preset: no preset named 'no_such_grasp'")
     page.close()
 
 
 def test_presentation_mode_and_back(app_server, context):
     app, srv = app_server
-    page = open_page(context, f"{srv.url}/?preset={HAND}&y=0.5,0", dims_text(HAND))
+    page = open_tab(context, f"{srv.url}/?preset={HAND}&y=0.5,0", shows=dims_text(HAND))
     page.get_by_role("tab", name="Teach").click()
     size_before = page.evaluate("getComputedStyle(document.documentElement).fontSize")
     assert page.get_by_role("tab", name="Build").is_visible() and page.get_by_role("tab", name="Sweep").is_visible()

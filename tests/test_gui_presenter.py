@@ -17,7 +17,7 @@ from grasp_explorer.api import ApiSettings
 from grasp_explorer.frontend.app import ExplorerSettings
 from grasp_explorer.main import MAX_WS_FRAME, build_app
 from grasp_explorer.presets import DEFAULT_MODEL
-from test_gui import choose, dims_text, open_tab, row_input, row_of, shot, wait_for
+from test_gui import choose, dims_text, open_tab, opened_tab, row_input, row_of, shot, wait_for
 
 TOKEN = "teach-me-1234"
 HAND = "bicchi_7_2_two_joint_hand"
@@ -46,12 +46,7 @@ def projector_shot(page, name: str) -> None:
 
 def open_page(browser, app, srv, size=SMALL):
     """A new tab, connected: (page, its server-side Tab)."""
-    tabs = app.state.explorer.tabs
-    before = set(tabs)
-    page = open_tab(browser, srv.url, size)
-    assert wait_for(lambda: set(tabs) - before, 15)
-    (cid,) = set(tabs) - before
-    return page, tabs[cid]
+    return opened_tab(app, lambda: open_tab(browser, srv.url, size))
 
 
 def present(page, name: str, token: str) -> None:
