@@ -16,6 +16,7 @@ sent to the server while the pointer moves.  The last preview is kept in ``windo
 from __future__ import annotations
 
 import json
+from typing import Optional
 
 import numpy as np
 import trimesh
@@ -81,7 +82,7 @@ _SCRIPT = r"""
         const e1 = [p1[0] - p0[0], p1[1] - p0[1], p1[2] - p0[2]], e2 = [p2[0] - p0[0], p2[1] - p0[1], p2[2] - p0[2]];
         const p = [d.y * e2[2] - d.z * e2[1], d.z * e2[0] - d.x * e2[2], d.x * e2[1] - d.y * e2[0]];
         const det = e1[0] * p[0] + e1[1] * p[1] + e1[2] * p[2];
-        if (Math.abs(det) < 1e-12) continue;
+        if (Math.abs(det) <= 1e-12 * (Math.hypot(e1[0], e1[1], e1[2]) * Math.hypot(e2[0], e2[1], e2[2]) + 1e-300)) continue;
         const inv_ = 1 / det, s = [a.x - p0[0], a.y - p0[1], a.z - p0[2]];
         const u = (s[0] * p[0] + s[1] * p[1] + s[2] * p[2]) * inv_;
         if (u < -1e-9 || u > 1 + 1e-9) continue;
@@ -138,6 +139,8 @@ class HoverPreview:
         self.client = client
         self.handle = None
         self.enabled = False
+        #: The (enabled, planar) the page's script was last sent (it keeps them until told otherwise).
+        self.sent: Optional[tuple[bool, bool]] = None
 
     def _ensure_node(self) -> None:
         if self.handle is not None and not self.handle._impl.removed:
@@ -157,6 +160,9 @@ class HoverPreview:
             if not self.handle._impl.removed:
                 self.handle.remove()
             self.handle = None
+        if self.sent == (bool(enabled), bool(planar)):
+            return
         cfg = {"enabled": bool(enabled), "planar": bool(planar), "object": "/world/object", "node": NODE}
         source = _SCRIPT.replace("__CONFIG__", json.dumps(cfg))
-        run_js(self.client, source)
+        if run_js(self.client, source):
+            self.sent = (bool(enabled), bool(planar))

@@ -118,13 +118,6 @@ def blank_model(name: str, shape: str, size, mass: Optional[float], load: str = 
 
 
 # ------------------------------------------------------------------------------------------ placing
-def model_size(model: dict, points: np.ndarray) -> float:
-    """A length typical of the model (the bounding-box diagonal of ``points``: the object's vertices,
-    contacts and joints), for placing new joints."""
-    pts = np.asarray(points, float).reshape(-1, 3)
-    return float(np.linalg.norm(pts.max(0) - pts.min(0))) if len(pts) else 1.0
-
-
 def _tangent(n: np.ndarray, planar: bool) -> np.ndarray:
     """A unit direction perpendicular to ``n`` (in the x-y plane for a planar model), preferring up (+z)."""
     for c in ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0), (1.0, 0.0, 0.0)):

@@ -43,11 +43,12 @@ import numpy as np
 from grasp_explorer.engine import Limits, ModelError, PhysicsError, load_model
 from grasp_explorer.engine.contacts import force_scale, zero_small
 from grasp_explorer.engine.errors import error_text
-from grasp_explorer.engine.paper_basis import check_paper_basis, coordinate_units, from_paper
+from grasp_explorer.engine.paper_basis import coordinate_units, engine_coordinates
 
 from .animation import FRAME_DT, FRAMES, TRANSIENT_FRAMES
 from .figure import Caption
-from .motion import auto_gain, displacements, sample_magnification
+from .inputs import MAX_MAGNITUDE
+from .motion import session_sample_magnification, swing_gain
 from .scene import (COLORS, FAMILIES, FOV, LABEL_GROUPS, LABELS_OFF, NAMED_VIEWS, Arrows, CameraView, Scene,
                     basis_color)
 from .session import Session
@@ -69,8 +70,6 @@ LOCK_TIMEOUT_S = 30.0
 #: Exports running or waiting at once; one more is refused at once (ExportQueueFull), so that a crowd
 #: of exports parks no more than this many of the server's threads.
 MAX_QUEUED = 3
-#: Largest |value| of a y, z or wrench component (as the panel's fields).
-MAX_MAGNITUDE = 1e12
 #: Samples of a transient, at most.
 MAX_SAMPLES = 2000
 
@@ -173,20 +172,15 @@ def session_for(req: ExportRequest, limits: Optional[Limits] = None) -> Session:
     y = _vector(req.y, s.dims["e"], "y")
     z = _vector(req.z, s.dims["p"], "z")
     w = _vector(req.wrench, s.system.G.shape[0], "wrench")
-    if req.basis == "paper":  # y and z as the paper prints them (ModelError naming 'basis' without its basis)
-        check_paper_basis(s.decomposition, "E")
-        y = None if y is None else from_paper(s.decomposition, "E", y)
-        z = None if z is None else from_paper(s.decomposition, "P", z)
-        s.shown_basis = "paper"  # the caption gives y in the paper's basis too
-    elif req.basis != "engine":
+    if req.basis not in ("engine", "paper"):
         raise ModelError.single(("basis",), f"must be 'engine' or 'paper', not {req.basis!r}")
+    y, z = engine_coordinates(s.decomposition, req.basis, y, z)  # ModelError naming 'basis' without its basis
+    if req.basis == "paper":
+        s.shown_basis = "paper"  # the caption gives y in the paper's basis too
     if req.view is not None and req.view not in NAMED_VIEWS:
         raise ModelError.single(("view",), f"must be one of {', '.join(NAMED_VIEWS)}, not {req.view!r}")
     if req.labels is not None:
-        bad = sorted(set(req.labels) - {key for key, _ in LABEL_GROUPS})
-        if bad:
-            raise ModelError.single(("labels",), f"unknown label groups {bad}: choose from "
-                                                 f"{[key for key, _ in LABEL_GROUPS]}")
+        _check_label_groups(req.labels, ("labels",))
     if y is not None:
         s.y = y
     if z is not None:
@@ -392,12 +386,8 @@ def _record(client: _ExportClient, s: Session, req: ExportRequest, serializer) -
     du = np.asarray(resp.du, float)
     ghost = np.asarray(resp.dq, float) if req.ghost else None
     if req.magnification is None:
-        geo = s.system.geometry
-        du6 = s.spatial(du)
-        motions = [displacements(s.model, geo, du6, dq, scene.mesh.vertices)]
-        if ghost is not None:
-            motions.append(displacements(s.model, geo, du6, ghost, scene.mesh.vertices))
-        gain = auto_gain(scene.extent / scene.k, motions)
+        gain = swing_gain(s.model, s.system.geometry, s.spatial(du), dq, ghost, scene.mesh.vertices,
+                          scene.extent / scene.k)
     else:
         gain = float(req.magnification)
     w = s.system.wrench if s.wrench is None else s.wrench
@@ -424,7 +414,7 @@ def _record(client: _ExportClient, s: Session, req: ExportRequest, serializer) -
         except (ModelError, PhysicsError) as exc:
             raise PhysicsError(f"no transient: {error_text(exc)}") from None
         tr = run.transient
-        amp = _amplitude(s, scene, tr.dq, tr.du) if (np.any(run.dq_ref) or np.any(run.wrench_step)) else 1.0
+        amp = session_sample_magnification(s, tr.dq, tr.du, scene.extent / scene.k) if (np.any(run.dq_ref) or np.any(run.wrench_step)) else 1.0
         tpeak = max(float(np.abs(tr.t).max(initial=0.0)), 1e-12)
         n = tr.time.size
         for i in range(TRANSIENT_FRAMES + 1):
@@ -436,12 +426,6 @@ def _record(client: _ExportClient, s: Session, req: ExportRequest, serializer) -
         elapsed += HOLD_S
         motion += f", then the transient over {tr.time[-1]:.3g} s (×{amp:.3g})"
     return frames, elapsed, motion + "; loops"
-
-
-def _amplitude(s: Session, scene: Scene, dq: np.ndarray, du: np.ndarray) -> float:
-    """The Dynamics tab's magnification of the samples ``dq``/``du`` (:func:`~grasp_explorer.frontend.motion.sample_magnification`)."""
-    spatial = np.array([s.spatial(row) for row in du]) if du.size else np.zeros((0, 6))
-    return sample_magnification(s.model, spatial, dq, scene.extent / scene.k)
 
 
 # -------------------------------------------------------------- the overlay
@@ -500,15 +484,20 @@ def file_name(s: Session) -> str:
     return safe[:80]
 
 
+def _check_label_groups(groups: Any, field: tuple) -> None:
+    """ModelError naming ``field`` when ``groups`` holds a key that is no label group."""
+    keys = [key for key, _ in LABEL_GROUPS]
+    bad = [k for k in groups if k not in keys]
+    if bad:
+        raise ModelError.single(field, f"unknown label groups {bad}: choose from {keys}")
+
+
 def labels_of(shown: Any) -> dict[str, bool]:
     """The label groups shown, from a list of group keys (the others hidden): ModelError naming
     ``options.labels`` for an unknown one."""
-    keys = [key for key, _ in LABEL_GROUPS]
     chosen = list(shown)
-    bad = [k for k in chosen if k not in keys]
-    if bad:
-        raise ModelError.single(("options", "labels"), f"unknown label groups {bad}: choose from {keys}")
-    return {key: key in chosen for key in keys}
+    _check_label_groups(chosen, ("options", "labels"))
+    return {key: key in chosen for key, _ in LABEL_GROUPS}
 
 
 def arrows_of(shown: Any) -> Arrows:

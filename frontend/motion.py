@@ -98,6 +98,16 @@ def auto_gain(extent: float, motions: Sequence[Displacements], fraction: float =
     return min(gains) if gains else 1.0
 
 
+def swing_gain(model: dict, geometry, du6: np.ndarray, dq: np.ndarray, ghost: Optional[np.ndarray],
+               object_points: Optional[np.ndarray], extent: float) -> float:
+    """The Animate tab's automatic magnification of the Δq/Δu swing (:func:`auto_gain` of the motion
+    (``dq``, ``du6``) and, when drawn, of the set-point ``ghost``'s, with the object's points)."""
+    motions = [displacements(model, geometry, du6, dq, object_points)]
+    if ghost is not None:
+        motions.append(displacements(model, geometry, du6, ghost, object_points))
+    return auto_gain(extent, motions)
+
+
 def sample_magnification(model: dict, du6: np.ndarray, dq: np.ndarray, extent: float) -> float:
     """The magnification of the Dynamics tab's animations (a transient, a rigid-body motion): the
     largest displacement among the samples shown as about a tenth of the scene's ``extent`` (model
@@ -113,3 +123,10 @@ def sample_magnification(model: dict, du6: np.ndarray, dq: np.ndarray, extent: f
     gains = [0.1 * extent / v for v in lin if v > 0] + [0.35 / v for v in ang if v > 0]
     return min(gains) if gains else 1.0
 
+
+def session_sample_magnification(session, dq: np.ndarray, du: np.ndarray, extent: float) -> float:
+    """:func:`sample_magnification` of the samples ``dq`` (samples, q) and ``du`` (samples, the
+    session's object coordinates: 3 for a planar model, else 6), converted by ``session.spatial``."""
+    du = np.asarray(du, float)
+    du6 = np.array([session.spatial(row) for row in du]) if du.size else np.zeros((0, 6))
+    return sample_magnification(session.model, du6, dq, extent)

@@ -95,6 +95,12 @@ LIGHTS = {"key": 1.9, "fill": 0.6, "back": 0.5, "sky": 0.5, "ambient": 0.2}
 Guard = Callable[[Callable[..., None]], Callable[..., None]]
 
 
+def panel_cover(width: float) -> float:
+    """How many pixels, on the right of a canvas ``width`` pixels wide, viser's panel covers
+    (:data:`PANEL_PX` on a wide canvas, none on a narrow one, where the panel folds away)."""
+    return PANEL_PX if width > 1000 else 0.0
+
+
 def basis_color(key: str, k: int, n: int) -> tuple[int, int, int]:
     """The hue of basis vector k (of n) of family ``key`` ("E": greens to cyans, "P": oranges to magentas)."""
     if key == "E":
@@ -1014,7 +1020,7 @@ class Scene:
         """The part of the canvas the scene is seen in (pixels): the panel covers the right of a wide one."""
         W = self._cam("image_width", 1920.0)
         H = self._cam("image_height", 1080.0)
-        return (W - PANEL_PX if W > 1000 else W), H
+        return W - panel_cover(W), H
 
     def _default_direction(self) -> tuple[np.ndarray, np.ndarray]:
         """From where the fitted view looks (camera minus target) and its up: the model's view, else
@@ -1250,14 +1256,15 @@ class Scene:
             torque_pts = np.concatenate(torque_pts) if torque_pts else []
             self._set_arrows(key, np.concatenate(force_pts) if force_pts else [], force_cols, shafts[key])
             self._set_arrows(f"torque_{key}", torque_pts, [COLORS["torque"]] * len(torque_pts), 0.012)
-        compare_pts = []
+        compare_pts: Any = []
         if compare_t is not None and np.shape(compare_t) == t.shape:
             F = np.einsum("nij,j->ni", self._F, np.asarray(compare_t, float))
-            for i in range(len(self._contacts)):
-                fl = float(np.linalg.norm(F[i]))
-                if fl > 1e-12 * peak:
-                    tail, tip, _ = self._arrow(i, at[i], F[i] / fl, ARROW_STUB + unit * fl, False)
-                    compare_pts.append([tail, tip])
+            fls = np.sqrt(np.einsum("ij,ij->i", F, F))
+            drawn = np.flatnonzero(fls > 1e-12 * peak)
+            if drawn.size:  # batched, as the families above (draw_forces runs every frame)
+                fl = fls[drawn]
+                tails, tips, _ = self._arrows(drawn, at[drawn], F[drawn] / fl[:, None], ARROW_STUB + unit * fl, False)
+                compare_pts = np.stack([tails, tips], axis=1)
         self._set_arrows("A", compare_pts, [COLORS["A"]] * len(compare_pts), 0.012)
         if labels_wanted or self._force_labels:
             self._set_force_labels(labels_wanted)

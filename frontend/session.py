@@ -24,7 +24,8 @@ from grasp_explorer.engine.contacts import CONTACT_MODELS, PLANAR_ROWS
 from grasp_explorer.engine.paper_basis import from_paper, paper_basis_usable, to_paper
 from grasp_explorer.presets import DEFAULT_MODEL, preset_ids, read_preset
 
-from .build_tools import EDITED, DraftSystem, draft_system, edited_lesson, edited_name, is_draft
+from .build_tools import (EDITED, DraftSystem, draft_system, edited_lesson, edited_name, file_stem, finger_joints,
+                          free_origin, is_draft)
 from .inputs import InputError
 
 #: How many valid states ``undo`` can step back through.
@@ -211,7 +212,7 @@ class Session:
         if basis not in ("engine", "paper"):
             raise InputError(f"basis: must be 'engine' or 'paper', not {basis!r}")
         if self.decomposition is None:
-            missing = getattr(getattr(self, "draft", None), "missing", "it has no contacts")
+            missing = getattr(self.draft, "missing", "it has no contacts")
             raise InputError(f"{kind}: the model is not decomposed yet — {missing}")
         if basis == "paper" and not self.paper_basis_usable_for(kind):
             which = self._BASES[kind]
@@ -362,22 +363,30 @@ class Session:
     def add_contact(self, position, normal, link: str, model: str = "hard_finger",
                     name: Optional[str] = None, friction: float = DEFAULT_FRICTION,
                     torsional_friction: Optional[float] = None, compliance: Optional[dict] = None) -> bool:
-        if model not in CONTACT_MODELS:
-            self.error = f"unknown contact model {model!r}"
+        placed = self._contact_placement(position, normal, model)
+        if placed is None:
             return False
-        existing = set(self.contact_names())
-        name = name or next(f"c{k}" for k in range(1, 10_000) if f"c{k}" not in existing)
-        if self.planar:  # a planar contact lies in z = 0 with an in-plane normal
-            position, normal = self.in_plane(position, normal)
-            if normal is None:
-                self.error = ("a planar model's contacts need an in-plane normal: touch the object's rim, "
-                              "not its top or bottom face")
-                return False
+        position, normal = placed
+        name = name or self._free_name("c", self.contact_names())
 
         def change(m):
             m.setdefault("contacts", []).append(self._contact_entry(name, link, position, normal, model, friction,
                                                                     torsional_friction, compliance))
         return self.edit(change)
+
+    def _contact_placement(self, position, normal, model: str):
+        """``(position, normal)`` of a new contact of ``model`` (a planar model's: in z = 0 with an in-plane
+        normal), or None (and ``error``) when the contact model is unknown or the normal has no in-plane part."""
+        if model not in CONTACT_MODELS:
+            self.error = f"unknown contact model {model!r}"
+            return None
+        if self.planar:  # a planar contact lies in z = 0 with an in-plane normal
+            position, normal = self.in_plane(position, normal)
+            if normal is None:
+                self.error = ("a planar model's contacts need an in-plane normal: touch the object's rim, "
+                              "not its top or bottom face")
+                return None
+        return position, normal
 
     @staticmethod
     def in_plane(position, normal=None):
@@ -423,8 +432,7 @@ class Session:
 
     def add_joint(self, parent: str, child: str, origin, axis, type_: str = "revolute",
                   stiffness: float = 100.0, name: Optional[str] = None) -> bool:
-        existing = set(self.joint_names())
-        name = name or next(f"j{k}" for k in range(1, 10_000) if f"j{k}" not in existing)
+        name = name or self._free_name("j", self.joint_names())
 
         def change(m):
             m.setdefault("joints", []).append({
@@ -486,8 +494,6 @@ class Session:
 
     def file_name(self) -> str:
         """The model's download name: the preset's id, ``<preset>_edited`` once edited, else from its name."""
-        from .build_tools import file_stem
-
         if self.preset and self.loaded_as == "preset":
             return f"{self.preset}_edited.json" if self.edited else f"{self.preset}.json"
         return f"{file_stem(self.model.get('name') or 'model')}.json"
@@ -509,16 +515,13 @@ class Session:
             entry["torsional_friction"] = float(torsional_friction)
         return entry
 
-    def _free_name(self, prefix: str, taken) -> str:
+    @staticmethod
+    def _free_name(prefix: str, taken) -> str:
         taken = set(taken)
         return next(f"{prefix}{k}" for k in range(1, 100_000) if f"{prefix}{k}" not in taken)
 
-    def moving_links(self) -> list[str]:
-        return list(dict.fromkeys(j["child"] for j in self.model.get("joints", [])))
-
     def fixed_link_names(self) -> list[str]:
-        moving = set(self.moving_links())
-        return [n for n in self.link_names() if n not in moving]
+        return list(self.system.geometry.fixed_links)
 
     def base_link(self) -> str:
         """The link new fingers are mounted on: the first listed fixed link (a new model's palm), else ground."""
@@ -547,8 +550,6 @@ class Session:
         joints mounted on ``base`` (default :meth:`base_link`), placed by
         :func:`~grasp_explorer.frontend.build_tools.finger_joints` (``segment`` apart, outside the object).
         ``contact``: the new contact's model, friction, torsional_friction, compliance."""
-        from .build_tools import finger_joints
-
         joints = int(joints)
         if not 1 <= joints <= 6:
             self.error = "Joints per finger: 1 to 6"
@@ -556,17 +557,12 @@ class Session:
         if not (np.isfinite(segment) and segment > 0):
             self.error = "finger segment: a positive length"
             return False
-        if self.planar:
-            point, normal = self.in_plane(point, normal)
-            if normal is None:
-                self.error = ("a planar model's contacts need an in-plane normal: touch the object's rim, "
-                              "not its top or bottom face")
-                return False
         opts = dict(contact or {})
         cmodel = opts.get("model", "hard_finger")
-        if cmodel not in CONTACT_MODELS:
-            self.error = f"unknown contact model {cmodel!r}"
+        placed = self._contact_placement(point, normal, cmodel)
+        if placed is None:
             return False
+        point, normal = placed
         base = base or self.base_link()
         links = set(self.link_names())
         k = next(k for k in range(1, 100_000) if f"f{k}_1" not in links)
@@ -594,8 +590,6 @@ class Session:
         """Where a new joint on ``parent`` goes: at the parent link's end (its point farthest from its own
         joint; for a fixed link, its farthest point from ``away_from``), moved ``segment`` away from
         ``away_from`` (the object's centre) while it would stack on an existing joint."""
-        from .build_tools import free_origin
-
         pts = self.link_points(parent)
         taken = [j.get("origin", [0, 0, 0]) for j in self.model.get("joints", [])]
         own = [j.get("origin", [0, 0, 0]) for j in self.model.get("joints", []) if j["child"] == parent]

@@ -105,9 +105,9 @@ BASES: dict[str, Basis] = {
 def link_basis(session: Session) -> str:
     """The basis a link of ``session`` gives y and z in: the one its Explore tab shows (``shown_basis``)
     when that can express every nonzero y and z of it (a paper may print E but no P), else the engine's."""
-    basis = getattr(session, "shown_basis", "engine")
-    if basis == "engine" or session.decomposition is None:
-        return "engine"
+    basis = session.shown_basis
+    if basis == "engine" or session.decomposition is None or not session.paper_basis_usable_for("y"):
+        return "engine"  # (the sliders show the engine's basis when the printed E is not usable)
     for kind, vec in (("y", session.y), ("z", session.z)):
         if np.any(vec) and not session.paper_basis_usable_for(kind):
             return "engine"
@@ -293,7 +293,7 @@ def apply(session: Session, state: LinkState, store: ModelStore) -> list[str]:
             session.y = vec.copy()
         else:
             session.z = vec.copy()
-    if state.basis != "engine" and hasattr(session, "shown_basis") and session.paper_basis_usable_for("y"):
+    if state.basis != "engine" and session.paper_basis_usable_for("y"):
         session.shown_basis = state.basis  # the panel shows the sliders in the link's basis
     if state.w is not None:
         d = 3 if session.planar else 6

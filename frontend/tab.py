@@ -23,7 +23,7 @@ from .animation import Animator
 from .inputs import InputError
 from .panels.animate import AnimatePanel
 from .panels.base import Quiet
-from .panels.build import BuildPanel, draft_markdown, show_source
+from .panels.build import BuildPanel
 from .panels.dynamics import DynamicsPanel
 from .panels.explore import ExplorePanel
 from .panels.optimize import OptimizePanel
@@ -273,3 +273,24 @@ def analysis_markdown(s: Session) -> str:
             f"the contact component its column of E (P) is anchored to, shown on its slider; in the paper's "
             f"basis, a printed column with a force entry gives y_k in {f}.\n\n</details>\n"
             f"<details><summary>warnings</summary>\n\n{warnings}\n\n</details>")
+
+
+def draft_markdown(s) -> str:
+    """The header of a draft (a model without contacts): its name, what it has, what is missing."""
+    q = len(s.model.get("joints", []))
+    units = s.system.units
+    return (f"**{s.system.name}** (not decomposed yet)  \n"
+            f"**{s.draft.missing}.**  \n"
+            f"so far: the object, {q} joint{'s' if q != 1 else ''}, no contact — G has no column "
+            f"(rank 0), so there is no t_p, E or P to show  \nunits: {units['length']}, {units['force']}")
+
+
+def show_source(dropdown: viser.GuiDropdownHandle, s, presets: list[str]) -> None:
+    """The preset box names what is shown: the preset, or an extra entry "(uploaded: name)", "(new: name)"."""
+    label = s.source_label()
+    value = s.preset if label is None else label
+    options = list(presets) + ([label] if label is not None else [])
+    if list(dropdown.options) != options:
+        dropdown.options = options
+    if value is not None and dropdown.value != value:
+        dropdown.value = value

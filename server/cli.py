@@ -17,11 +17,11 @@ import argparse  # noqa: E402
 import json  # noqa: E402
 import sys  # noqa: E402
 from pathlib import Path  # noqa: E402
-from typing import Optional, Sequence  # noqa: E402
+from typing import Any, Optional, Sequence  # noqa: E402
 
 from .engine import ModelError, PhysicsError, command, decompose, load_model, respond
 from .engine.errors import error_text  # noqa: E402
-from .engine.paper_basis import from_paper  # noqa: E402
+from .engine.paper_basis import engine_coordinates  # noqa: E402
 from .guard import BODY_TIMEOUT, HEADER_TIMEOUT, KEEP_ALIVE_TIMEOUT  # noqa: E402
 from .presets import DEFAULT_MODEL, preset_ids, preset_path  # noqa: E402
 from .report import decomposition_report, response_report
@@ -186,16 +186,23 @@ def _positive(text: str) -> int:
     return value
 
 
+def _read_json(path: Path, field: str) -> Any:
+    """The JSON document in the file ``path``, or a :class:`ModelError` naming ``field``."""
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ModelError.single((field,), f"cannot read {str(path)!r}: {exc.strerror or exc}") from None
+    except json.JSONDecodeError as exc:
+        raise ModelError.single((field,), f"{str(path)!r} is not valid JSON: {exc.msg} at line {exc.lineno} "
+                                f"column {exc.colno}") from None
+    except UnicodeError as exc:
+        raise ModelError.single((field,), f"{str(path)!r} is not JSON: {exc}") from None
+
+
 def _sweep(args) -> int:
     from .sweeps import run_sweep
 
-    path = Path(args.sweep)
-    try:
-        spec = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ModelError.single(("sweep",), f"cannot read sweep file {str(path)!r}: {exc.strerror or exc}") from None
-    except json.JSONDecodeError as exc:
-        raise ModelError.single(("sweep",), f"not valid JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
+    spec = _read_json(Path(args.sweep), "sweep")
     if not isinstance(spec, dict):
         raise ModelError.single(("sweep",), "a sweep must be a JSON object")
     table = run_sweep(spec, scheduler=args.scheduler, workers=args.workers, chunk_size=args.chunk_size,
@@ -218,13 +225,7 @@ def _export_html(args) -> int:
             raise ModelError.single(("preset",), f"no preset {args.preset!r} (presets: {', '.join(preset_ids())})")
         model = read_preset(args.preset)
     else:
-        path = Path(args.model)
-        try:
-            model = json.loads(path.read_text(encoding="utf-8"))
-        except OSError as exc:
-            raise ModelError.single(("model",), f"cannot read {str(path)!r}: {exc.strerror or exc}") from None
-        except (json.JSONDecodeError, UnicodeError) as exc:
-            raise ModelError.single(("model",), f"{str(path)!r} is not JSON: {exc}") from None
+        model = _read_json(Path(args.model), "model")
     arrows = arrows_of([a for a in args.arrows.replace(",", " ").split() if a])
     labels = None if args.labels is None else labels_of(
         [g for g in args.labels.replace(",", " ").split() if g and g != "none"])
@@ -250,14 +251,12 @@ def _export_html(args) -> int:
 
 def serve_options(args):
     """The :class:`~grasp_explorer.main.ServeOptions` of ``serve``'s parsed flags (ValueError: a bad token)."""
-    from .guard import MIN_TOKEN_LENGTH, check_token_option, valid_token
+    from .guard import check_token_option
     from .main import ServeOptions
 
     token = check_token_option(args.token if args.token is not None else os.environ.get("GRASP_EXPLORER_TOKEN"))
-    presenter = (args.presenter_token if args.presenter_token is not None
-                 else os.environ.get("GRASP_EXPLORER_PRESENTER_TOKEN")) or None
-    if presenter is not None and not valid_token(presenter):
-        raise ValueError(f"--presenter-token needs at least {MIN_TOKEN_LENGTH} characters out of A-Z a-z 0-9 - _ . ~")
+    presenter = check_token_option(args.presenter_token if args.presenter_token is not None
+                                   else os.environ.get("GRASP_EXPLORER_PRESENTER_TOKEN"), "--presenter-token")
     return ServeOptions(host=args.host, port=args.port, max_body_bytes=args.max_body_bytes,
                         max_contacts=args.max_contacts, max_joints=args.max_joints,
                         cors_origins=tuple(args.cors_origin), viser_port=args.viser_port,
@@ -316,10 +315,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                 resp = respond(system, _numbers(args.dq), wrench=_numbers(args.wrench), decomposition=dec)
             else:
                 y = _numbers(args.y) if args.y is not None else [0.0] * dec.dims["e"]
-                z = _numbers(args.z)
-                if args.basis == "paper":  # coordinates in the printed E (and P); an error names 'basis'
-                    y = from_paper(dec, "E", y)
-                    z = None if z is None else from_paper(dec, "P", z)
+                # Coordinates in the printed E (and P) with --basis paper; an error names 'basis'.
+                y, z = engine_coordinates(dec, args.basis, y, _numbers(args.z))
                 resp = command(system, dec, y, z=z, wrench=_numbers(args.wrench))
             print(json.dumps(resp.to_dict(), indent=1) if args.json else response_report(dec, resp))
             return 0

@@ -469,12 +469,13 @@ def guarded_h11(header_timeout: float = HEADER_TIMEOUT, body_timeout: float = BO
     return GuardedH11Protocol
 
 
-def check_token_option(token: Optional[str]) -> Optional[str]:
-    """The token of ``--token`` / ``$GRASP_EXPLORER_TOKEN`` (None or empty: none given), or ValueError."""
+def check_token_option(token: Optional[str], flag: str = "--token") -> Optional[str]:
+    """The token of ``--token`` / ``$GRASP_EXPLORER_TOKEN`` (None or empty: none given), or ValueError
+    naming ``flag``."""
     if not token:
         return None
     if not valid_token(token):
-        raise ValueError(f"--token needs at least {MIN_TOKEN_LENGTH} characters out of A-Z a-z 0-9 - _ . ~")
+        raise ValueError(f"{flag} needs at least {MIN_TOKEN_LENGTH} characters out of A-Z a-z 0-9 - _ . ~")
     return token
 
 

@@ -23,6 +23,8 @@ from fastapi.responses import RedirectResponse, Response
 from pydantic import BaseModel, ConfigDict, Field
 
 from .api import ApiSettings, create_app
+from .api.responses import BOUNDED_RESPONSES, _MESSAGE
+from .api.schemas import Basis, PresetId, Vector
 from .engine import Limits
 from .guard import (BODY_TIMEOUT, HEADER_TIMEOUT, KEEP_ALIVE_TIMEOUT, Access, AccessGuard, binds_beyond_loopback,
                     guarded_h11, hosts_and_names, is_wildcard, machine_names)
@@ -126,11 +128,11 @@ class ExportHtmlRequest(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
     model: Optional[dict[str, Any]] = None
-    preset: Optional[str] = Field(default=None, max_length=200)
-    y: Optional[list[float]] = Field(default=None, max_length=10_000)
-    z: Optional[list[float]] = Field(default=None, max_length=10_000)
-    wrench: Optional[list[float]] = Field(default=None, max_length=6)
-    basis: Literal["engine", "paper"] = "engine"
+    preset: Optional[PresetId] = None
+    y: Optional[Vector] = None
+    z: Optional[Vector] = None
+    wrench: Optional[Vector] = Field(default=None, max_length=6)
+    basis: Basis = "engine"
     options: ExportHtmlOptions = Field(default_factory=ExportHtmlOptions)
 
 
@@ -168,11 +170,9 @@ def add_export_route(app: FastAPI, explorer: bool = True) -> None:
                                               "and plays its animation offline, with no server",
                                "content": {"text/html": {"schema": {"type": "string"}}}},
                          429: {"description": "Too many exports running or waiting at once (Retry-After)",
-                               "content": {"application/json": {"schema": {
-                                   "type": "object", "properties": {"detail": {"type": "string"}}}}}},
+                               "content": _MESSAGE, "headers": BOUNDED_RESPONSES[429]["headers"]},
                          503: {"description": "Another export has held the exporter for too long (Retry-After)",
-                               "content": {"application/json": {"schema": {
-                                   "type": "object", "properties": {"detail": {"type": "string"}}}}}},
+                               "content": _MESSAGE, "headers": BOUNDED_RESPONSES[429]["headers"]},
                          **ERROR_RESPONSES})
     def export_html(body: ExportHtmlRequest, request: Request) -> Response:
         """The scene of a model at (y, z, wrench) with the Δq/Δu animation (and, with ``options.transient``,

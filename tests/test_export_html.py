@@ -93,7 +93,7 @@ def test_cli_refuses_bad_input_naming_the_field(tmp_path, capsys, args, field):
     out = tmp_path / "x.html"
     assert main(["export-html", *args, "-o", str(out)]) == 2
     err = capsys.readouterr().err
-    assert f"error: {field}" in err or f"{field}" in err.split(":")[1], err
+    assert re.match(rf"error: (options\.)?{field}\b", err), err
     assert not out.exists()
 
 

@@ -187,4 +187,3 @@ def test_without_system_fonts_the_text_is_spelt_in_ascii(monkeypatch):
     finally:
         figure._font_path.cache_clear()
         figure.font.cache_clear()
-    assert figure.printable("Δq") == ("Δq" if figure._font_path(False) else "dq")

@@ -167,6 +167,7 @@ def test_build_a_three_finger_grasp_of_a_box_from_a_blank_model(browser, app_ser
     assert n.total < 20
 
     # Every new contact got the μ the field showed; the explorer's decomposition is the engine's.
+    assert model == s.model  # the download is the session's model
     assert [c["friction"] for c in model["contacts"]] == [0.8, 0.8, 0.8]
     ref = decompose(load_model(model))
     dec = s.decomposition

@@ -14,8 +14,8 @@ import pytest
 from scipy.linalg import subspace_angles
 
 from grasp_explorer.engine import ModelError, command, decompose, load_model
-from grasp_explorer.engine.paper_basis import (check_paper_basis, check_printed_basis, coordinate_units, from_paper,
-                                               paper_basis_usable, printed_columns_problem, to_paper)
+from grasp_explorer.engine.paper_basis import (MAX_TOLERANCE, check_paper_basis, check_printed_basis, coordinate_units,
+                                               from_paper, paper_basis_usable, printed_columns_problem, to_paper)
 from grasp_explorer.engine.random_systems import random_model
 from grasp_explorer.frontend.inputs import InputError
 from grasp_explorer.frontend.session import Session
@@ -164,6 +164,18 @@ def test_span_check_by_principal_angles_with_the_precision():
     rounded = np.round(E @ np.array([[1.0, 0.3, 0.2], [0.1, 1.0, -0.4], [0.7, 0.5, 1.0]]), 2)
     assert not check_printed_basis(E, rounded.T.tolist(), "E").usable
     assert check_printed_basis(E, rounded.T.tolist(), "E", 5e-2).usable
+
+
+def test_an_ill_conditioned_basis_with_a_coarse_precision_is_unusable():
+    """The tolerance (precision x condition) is bounded: a principal angle is at most pi/2, so with
+    precision 0.1 and condition ~100 a printed basis of the wrong span must not count as spanning."""
+    E = np.eye(4)[:, :2]  # the engine's E: span(e1, e2)
+    cols = [[0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 1.0, 0.02]]  # span(e3, e4), condition ~100
+    unit = np.array(cols).T / np.linalg.norm(cols, axis=1)
+    assert 50 < np.linalg.cond(unit) < 200
+    got = check_printed_basis(E, cols, "E", 0.1)
+    assert not got.usable and got.from_paper is None
+    assert got.tolerance >= MAX_TOLERANCE and "too ill-conditioned for its precision" in got.problem, got.problem
 
 
 # ------------------------------------------------------------ conversions

@@ -83,7 +83,7 @@ def test_three_fingers_make_the_engines_decomposition():
     assert [c["link"] for c in s.model["contacts"]] == ["f1_2", "f2_2", "f3_2"]
     assert all(c["friction"] == 0.8 for c in s.model["contacts"])
     ref = decompose(load_model(json.loads(json.dumps(s.model))))
-    assert s.dims == ref.dims and ref.dims["e"] > 0
+    assert s.dims == {"t": 9, "q": 6, "h": 3, "e": 2, "p": 1} and ref.dims["e"] > 0
     assert_same_span(s.decomposition.E, ref.E)
     origins = np.array([j["origin"] for j in s.model["joints"]])
     gaps = np.linalg.norm(origins[:, None] - origins[None], axis=2) + 1e9 * np.eye(6)
@@ -100,7 +100,7 @@ def test_finger_joints_bend_so_the_contact_moves_along_and_across_the_normal():
     assert abs(np.dot(axis, [1, 0, 0])) < 1e-12
     # The two joints' contact velocities (axis × lever) span the plane of the normal and the face direction.
     v = np.array([np.cross(axis, np.subtract([50, 0, 0], o)) for o in origins])
-    assert np.linalg.matrix_rank(v, tol=1e-9) == 2
+    assert np.linalg.matrix_rank(v, tol=1e-9 * np.linalg.norm(v, 2)) == 2
     planar_origins, planar_axis = finger_joints([50, 0, 0], [-1, 0, 0], 3, 10.0, planar=True)
     assert planar_axis in ([0.0, 0.0, 1.0], [0.0, 0.0, -1.0]) and all(o[2] == 0 for o in planar_origins)
 

@@ -195,7 +195,7 @@ def test_the_page_carries_the_query_to_the_websocket_before_viser_s_script():
 
     original = (CLIENT_BUILD / "index.html").read_text(encoding="utf-8")
     page = explorer_html(original)
-    assert page.index(PAGE_SCRIPT) < page.index("<script", page.index(PAGE_SCRIPT) + len(PAGE_SCRIPT))
+    assert page.find("<script") == page.index(PAGE_SCRIPT)  # the first script of the page: before viser's
     assert page.replace(PAGE_SCRIPT, "") == original
     assert '"set_server"' in PAGE_SCRIPT and "window.location.search" in PAGE_SCRIPT
     with pytest.raises(RuntimeError, match="no script"):

@@ -20,7 +20,7 @@ from grasp_explorer.engine.contacts import force_scale, zero_small
 
 from ..animation import FRAME_DT, FRAMES
 from ..inputs import number
-from ..motion import auto_gain, displacements
+from ..motion import swing_gain
 from .base import DraftHold, Quiet, TabContext
 from .playback import PlaybackControls
 
@@ -83,14 +83,9 @@ class AnimatePanel:
         set-point ghost's too, when shown) with the contacts' deformation small."""
         s, scene = self.ctx.session, self.ctx.scene
         dq, du, ghost = self.motion(resp)
-        geo = s.system.geometry
         mesh = getattr(scene, "mesh", None)
-        pts = None if mesh is None else mesh.vertices
-        du6 = s.spatial(du)
-        motions = [displacements(s.model, geo, du6, dq, pts)]
-        if ghost is not None:
-            motions.append(displacements(s.model, geo, du6, ghost, pts))
-        return auto_gain(scene.extent / scene.k, motions)
+        return swing_gain(s.model, s.system.geometry, s.spatial(du), dq, ghost,
+                          None if mesh is None else mesh.vertices, scene.extent / scene.k)
 
     def gain(self, resp: Response) -> float:
         if self.auto.value:

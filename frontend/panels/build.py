@@ -13,7 +13,7 @@ import viser
 from grasp_explorer.engine.contacts import CONTACT_MODELS, has_friction, transmits_torsion
 
 from ..build_hover import HoverPreview
-from ..build_tools import LENGTH_UNITS, LOADS, SHAPES, blank_model, model_size
+from ..build_tools import LENGTH_UNITS, LOADS, SHAPES, blank_model, free_origin
 from ..geometry import pick_surface
 from ..inputs import InputError, number
 from ..session import DEFAULT_COMPLIANCE, DEFAULT_FRICTION
@@ -327,7 +327,7 @@ class BuildPanel:
     def _segment(self) -> float:
         """The length of a new finger's segments: a quarter of the scene's size."""
         scene = self.ctx.scene
-        return 0.25 * (model_size(self.ctx.session.model, scene.mesh.vertices) if scene.mesh is not None else 1.0)
+        return 0.25 * (float(np.linalg.norm(scene.mesh.extents)) if scene.mesh is not None else 1.0)
 
     def _new_contact(self) -> dict:
         model = self.new_model_pick.value
@@ -379,8 +379,6 @@ class BuildPanel:
         else:
             seg = self._segment()
             origin = np.asarray(point, float) - seg * np.asarray(normal, float)
-            from ..build_tools import free_origin
-
             taken = [j.get("origin", [0, 0, 0]) for j in s.model.get("joints", [])]
             origin = free_origin(origin, taken, seg, -np.asarray(normal, float))
             self._add_joint_at(origin)
@@ -501,24 +499,3 @@ class BuildPanel:
         self.ctx.client.send_file_download(s.file_name(), json.dumps(s.model, indent=2).encode(),
                                            save_immediately=True)
 
-
-# ------------------------------------------------------------------ the tab's other parts (frontend/tab.py)
-def draft_markdown(s) -> str:
-    """The header of a draft (a model without contacts): its name, what it has, what is missing."""
-    q = len(s.model.get("joints", []))
-    units = s.system.units
-    return (f"**{s.system.name}** (not decomposed yet)  \n"
-            f"**{s.draft.missing}.**  \n"
-            f"so far: the object, {q} joint{'s' if q != 1 else ''}, no contact — G has no column "
-            f"(rank 0), so there is no t_p, E or P to show  \nunits: {units['length']}, {units['force']}")
-
-
-def show_source(dropdown: viser.GuiDropdownHandle, s, presets: list[str]) -> None:
-    """The preset box names what is shown: the preset, or an extra entry "(uploaded: name)", "(new: name)"."""
-    label = s.source_label()
-    value = s.preset if label is None else label
-    options = list(presets) + ([label] if label is not None else [])
-    if list(dropdown.options) != options:
-        dropdown.options = options
-    if value is not None and dropdown.value != value:
-        dropdown.value = value

@@ -14,7 +14,7 @@ from grasp_explorer.engine.errors import error_text
 
 from ..animation import FRAME_DT, FRAMES, TRANSIENT_FRAMES
 from ..inputs import number
-from ..motion import sample_magnification
+from ..motion import session_sample_magnification
 from ..session import DynamicsSummary, Motion, Session, TransientRun
 from .base import DraftHold, Quiet, TabContext
 from .playback import PlaybackControls
@@ -220,9 +220,7 @@ class DynamicsPanel:
     def _amplitude(self, dq: np.ndarray, du: np.ndarray) -> float:
         """Magnification that shows the largest displacement in ``dq``/``du`` (rows: samples) as about
         a tenth of the scene (translations) or 0.35 rad (rotations): :func:`~grasp_explorer.frontend.motion.sample_magnification`."""
-        s = self.ctx.session
-        spatial = np.array([s.spatial(row) for row in du]) if du.size else np.zeros((0, 6))
-        return sample_magnification(s.model, spatial, dq, self.ctx.scene.extent / self.ctx.scene.k)
+        return session_sample_magnification(self.ctx.session, dq, du, self.ctx.scene.extent / self.ctx.scene.k)
 
     def _build_plots(self, run: TransientRun) -> None:
         from viser import uplot

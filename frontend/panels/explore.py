@@ -188,8 +188,9 @@ class ExplorePanel:
                    "its force entries are pure numbers, so")
             return (f"{kind}{k + 1}: coordinate along column {k + 1} of {which} as the paper prints it, {entries}; "
                     f"t = t_p + E y + P z. {why.capitalize()} {kind}{k + 1} is in {unit or 'the unit of t'}.")
-        anchor = s.decomposition.basis_labels(which)[k]
-        kind_of = next((e["kind"] for e in s.system.layout if f"{e['contact']}.{e['component']}" == anchor), "")
+        dec = s.decomposition
+        anchor = dec.basis_labels(which)[k]
+        kind_of = dec.layout[(dec.E_pivots if which == "E" else dec.P_pivots)[k]]["kind"]
         return (f"{kind}{k + 1}: coordinate of the {what} along column {k + 1} of the engine's {which} "
                 f"(unit length, anchored to {anchor}: a {kind_of} component, so {kind}{k + 1} is in "
                 f"{unit or 'its unit'}); t = t_p + E y + P z.")
@@ -200,7 +201,7 @@ class ExplorePanel:
         s = self.ctx.session
         if md is None or not any(h is md for h in self.sliders) or not s.paper_basis_usable:
             return
-        units = coordinate_units(s.decomposition, "E", paper=True)
+        units = s.decomposition.paper_basis.E.units
         y_paper = s.y_in("paper")
         scale = max(float(np.abs(y_paper).max(initial=0.0)), float(np.abs(s.y).max(initial=0.0)), 1e-300)
         unit = units[0] if units and len(set(units)) == 1 else ""

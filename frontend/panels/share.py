@@ -25,7 +25,8 @@ from ..export import ExportBusy, ExportRequest, TransientSpec, caption, export_h
 from ..figure import (BACKGROUNDS, DEFAULT_SIZE, MAX_SIDE, MIN_SIDE, check_size, compose, figure_camera, project,
                       scene_box)
 from ..inputs import InputError
-from ..scene import FOV, PANEL_PX, CameraView
+from ..scene import FOV, CameraView, panel_cover
+from ..state import link_basis
 from .base import TabContext
 
 #: Seconds the browser has to send its render of the figure.
@@ -85,7 +86,7 @@ class SharePanel:
                 eye, wxyz, cam_fov = np.asarray(cam.position, float), np.asarray(cam.wxyz, float), float(cam.fov or FOV)
             except AssertionError:  # viser: the browser has not reported its camera yet
                 raise InputError("Save figure: the browser has not reported its view yet; try again") from None
-            covered = PANEL_PX if canvas[0] > 1000 else 0.0
+            covered = panel_cover(canvas[0])
             box = scene_box(width, height)
             position, fov = figure_camera(eye, look_at, up, cam_fov, canvas, covered, box)
             with ctx.lock:
@@ -153,11 +154,7 @@ class SharePanel:
             elif self.with_transient.value:
                 transient = TransientSpec()
             compare = getattr(getattr(ctx, "optimize", None), "compare_t", None)
-            # y and z in the basis the Explore tab shows (the caption shows it too); the paper's only
-            # where it prints a basis for each nonzero one.
-            paper = (s.shown_basis == "paper" and s.paper_basis_usable_for("y")
-                     and (not s.z.any() or s.paper_basis_usable_for("z")))
-            basis = "paper" if paper else "engine"
+            basis = link_basis(s)  # y and z as the sliders show them, as a link gives them (the caption too)
             return ExportRequest(model=copy.deepcopy(s.model), preset=s.preset, y=s.y_in(basis).tolist(),
                                  z=s.z_in(basis).tolist() if s.z.any() else None, basis=basis,
                                  wrench=None if s.wrench is None else list(map(float, s.wrench)),

@@ -2,7 +2,7 @@
 
 - **Copy link** puts the URL of the tab's state on the clipboard (and shows it): the preset (or the
   hash of an edited model, stored by the server, :mod:`grasp_explorer.frontend.model_store`),
-  y and z in the engine's basis of E and P, and the wrench (:mod:`grasp_explorer.frontend.state`).  A tab
+  y and z in the basis the sliders show (see :func:`~grasp_explorer.frontend.state.link_basis`), and the wrench (:mod:`grasp_explorer.frontend.state`).  A tab
   opened on such a URL starts in that state (:meth:`TeachPanel.open_link`).
 - **Present / Follow / Detach**: a presenting tab passes its model, sliders, wrench, arrows,
   camera and animations to the tabs that follow it, through the server's
@@ -140,7 +140,7 @@ class TeachPanel:
                                               hint="The URL of this tab's state: preset (or edited model), y, z, w")
             self.copy_button.on_click(tab.guarded(lambda _: self.copy_link()))
             self.link_md = gui.add_markdown(
-                "*Copy link* gives the URL of what this tab shows: the preset, y and z (in the engine's basis of E and P) "
+                "*Copy link* gives the URL of what this tab shows: the preset, y and z (in the basis the sliders show) "
                 "and the wrench w. An edited or uploaded model is kept by the server under its hash "
                 f"(at most {self.classroom.models.max_models} models, {self.classroom.models.max_bytes >> 20} MiB; "
                 "in memory only: a restart forgets them).")
@@ -203,7 +203,8 @@ class TeachPanel:
         copied = run_js(self.tab.client, _COPY_JS % json.dumps(query))
         shown = html.escape(url, quote=True)
         self.link_md.content = (("Copied to the clipboard" if copied else "The link") +
-                                " (y, z in the engine's basis of E and P):\n\n"
+                                (" (y, z in the paper's basis)" if "basis=paper" in query
+                                 else " (y, z in the engine's basis of E and P)") + ":\n\n"
                                 f"<div style='font-family:monospace;word-break:break-all'>{shown}</div>" + stored)
 
     # ------------------------------------------------------------ presenting
@@ -288,7 +289,8 @@ class TeachPanel:
     def presenters_changed(self) -> None:
         """The list of presenters changed: the Presenter box shows who presents."""
         reg = self.classroom.presenters
-        others = [p for p in reg.presenters() if p.tab != self.id]
+        everyone = reg.presenters()
+        others = [p for p in everyone if p.tab != self.id]
         names = [p.name for p in others] or [NO_ONE]
         self._by_name = {p.name: p.tab for p in others}
         current = self.presenter_pick.value
@@ -302,14 +304,14 @@ class TeachPanel:
             if button.disabled != off:
                 button.disabled = off
         if self.presenting:
-            n = next((p.followers for p in reg.presenters() if p.tab == self.id), 0)
+            n = next((p.followers for p in everyone if p.tab == self.id), 0)
             self.present_md.content = (f"**Presenting** to {n} following tab{'s' if n != 1 else ''}: they see your "
                                        "model, sliders, wrench, arrows, labels, camera and animations.")
 
     def follow(self) -> None:
         reg = self.classroom.presenters
         name = str(self.presenter_pick.value)
-        target = getattr(self, "_by_name", {}).get(name)
+        target = self._by_name.get(name)
         if target is None:
             raise InputError("Follow: no one presents at the moment")
         try:
@@ -428,11 +430,10 @@ class TeachPanel:
         if what == "pause":
             (animator.pause if payload.get("paused") else animator.resume)()
             return
-        animator.stop()
         if what == "stop":
+            animator.stop()
             return
-        if animator.thread is not None:
-            animator.thread.join(timeout=2.0)
+        self._stop_animation()
         if what == "play":
             a = tab.animate
             with a.quiet():
@@ -465,10 +466,15 @@ class TeachPanel:
         if d.run is None:
             return
         if d.playing:  # still playing its copy of the presenter's transient: the presenter has stopped
-            tab.animator.stop()
-            if tab.animator.thread is not None:
-                tab.animator.thread.join(timeout=2.0)
+            self._stop_animation()
         d.show_time(float(payload["time"]), slider=True)
+
+    def _stop_animation(self) -> None:
+        """Stop this tab's animation and wait (at most 2 s) until its last frame is drawn."""
+        animator = self.tab.animator
+        animator.stop()
+        if animator.thread is not None:
+            animator.thread.join(timeout=2.0)
 
     @staticmethod
     def _playback(controls: Any, payload: dict) -> None:

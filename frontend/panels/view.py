@@ -42,4 +42,9 @@ class ViewPanel:
             if self.ctx.scene.label_on[group] == on:
                 return
             self.ctx.scene.set_labels(group, on)
-            self.ctx.redraw_forces()  # the force labels; a presenter passes the labels on
+            if group in ("forces", "magnitudes"):
+                self.ctx.redraw_forces()  # the force labels (a presenter passes them on from there)
+                return
+        teach = getattr(self.ctx, "teach", None)
+        if teach is not None:
+            teach.changed()  # a presenter passes the labels on

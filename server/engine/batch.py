@@ -136,8 +136,8 @@ def _batch_stiffness(mats: BatchMatrices) -> np.ndarray:
     positive-definiteness test as the one-at-a-time path (Bicchi eq. 11)."""
     C = mats.C
     for i in range(C.shape[0]):  # the one-at-a-time test (equilibrated Cholesky): independent of row units
-        check = definiteness(C[i])
-        if check.verdict != "positive definite":
+        if equilibrated_cholesky(0.5 * (C[i] + C[i].T)) is None:  # definiteness()'s verdict, without eigenvalues
+            check = definiteness(C[i])  # the eigenvalues, for the message only
             raise PhysicsError(f"batch[{i}]", "the compliance C_s + J C_q J^T is "
                                f"{'singular' if check.verdict == 'singular' else 'not positive definite'} "
                                f"({check.describe()}), so the stiffness K does not exist")

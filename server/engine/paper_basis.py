@@ -35,7 +35,7 @@ import numpy as np
 
 from .documents import Matrix, optional
 from .errors import ModelError
-from .linalg import DEFAULT_RTOL, EPS, principal_angles, svd_rank
+from .linalg import DEFAULT_RTOL, EPS, matrix_norm, numerical_rank, principal_angles
 
 #: A :class:`~grasp_explorer.engine.decomposition.Decomposition` (not imported: it imports this module).
 Decomposition = Any
@@ -45,6 +45,10 @@ Decomposition = Any
 DEFAULT_PRECISION = 1e-8
 #: What each coordinate is called, by basis.
 COORDINATE = {"E": "y", "P": "z"}
+#: The largest tolerance (rad) on the principal angles: a principal angle is at most pi/2, so a printed
+#: basis too ill-conditioned for its precision would count as spanning whatever it spans.  (A basis
+#: printed to two decimals, precision 5e-2, condition ~3, needs 0.14 rad.)
+MAX_TOLERANCE = 0.2
 
 
 @dataclass
@@ -101,7 +105,7 @@ def printed_columns_problem(columns: Sequence[Sequence[float]], rtol: float = DE
     if k > n:
         return f"{k} columns of {n} entries cannot be independent"
     scaled = m / norms  # unit columns: no column is "small" beside another
-    rank = svd_rank(scaled, float(np.sqrt(k)), rtol, full=False).info.rank
+    rank = numerical_rank(scaled, matrix_norm(scaled), rtol)
     if rank < k:
         return f"the columns are not independent (rank {rank} of {k} columns)"
     return None
@@ -137,11 +141,12 @@ def coordinate_units(dec: Decomposition, which: str, paper: bool = False) -> lis
 
 
 def check_printed_basis(basis: np.ndarray, columns: Sequence[Sequence[float]], which: str,
-                        precision: float = DEFAULT_PRECISION, units: Optional[list[str]] = None) -> PrintedBasis:
+                        precision: float = DEFAULT_PRECISION) -> PrintedBasis:
     """Check printed ``columns`` (lists of ``t`` numbers) against the engine's ``basis`` (``t x k``) of
     ``which`` (``"E"``, Bicchi eq. 25, or ``"P"``, eq. 27): usable when the entries and columns are as
     many as the basis has and the largest principal angle between the spans is below
-    ``precision`` times the condition number of the unit-scaled columns (at least 1e3 rounding units).
+    ``precision`` times the condition number of the unit-scaled columns (at least 1e3 rounding units);
+    unusable when that tolerance reaches :data:`MAX_TOLERANCE`.
 
     >>> E = np.array([[1.0], [0.0], [-1.0], [0.0]]) / 2 ** 0.5
     >>> ok = check_printed_basis(E, [[2, 0, -2, 0]], "E")
@@ -156,7 +161,7 @@ def check_printed_basis(basis: np.ndarray, columns: Sequence[Sequence[float]], w
     m = np.asarray(columns, dtype=float).T
     t, k = basis.shape
     n_entries, n_cols = m.shape
-    units = units if units is not None else [""] * n_cols
+    units = [""] * n_cols
     name = f"paper_basis.{which}"
 
     def unusable(problem: str, angle: Optional[float] = None, tol: float = 0.0) -> PrintedBasis:
@@ -175,6 +180,9 @@ def check_printed_basis(basis: np.ndarray, columns: Sequence[Sequence[float]], w
     s = np.linalg.svd(unit, compute_uv=False)
     tol = max(float(precision), 1e3 * EPS) * float(s[0] / s[-1])  # s[-1] > 0: the columns are independent
     angle = float(np.max(principal_angles(unit, basis)))
+    if not tol < MAX_TOLERANCE:
+        return unusable(f"{name} is too ill-conditioned for its precision (tolerance {tol:.3g} rad "
+                        f">= {MAX_TOLERANCE:g} rad)", angle, tol)
     if not angle <= tol:
         return unusable(f"{name} does not span the engine's {which}: largest principal angle {angle:.3g} rad "
                         f"> tolerance {tol:.3g} rad", angle, tol)
@@ -192,9 +200,9 @@ def paper_basis_of(dec: Decomposition, spec: Any) -> PaperBasis:
     >>> dec.paper_basis.E.usable, dec.paper_basis.P is None
     (True, True)
     """
-    pb = PaperBasis(E=check_printed_basis(dec.E, spec.E, "E", spec.precision, None), source=spec.source)
+    pb = PaperBasis(E=check_printed_basis(dec.E, spec.E, "E", spec.precision), source=spec.source)
     if spec.P is not None:
-        pb.P = check_printed_basis(dec.P, spec.P, "P", spec.precision, None)
+        pb.P = check_printed_basis(dec.P, spec.P, "P", spec.precision)
     dec.paper_basis = pb
     for which in ("E", "P"):
         printed = getattr(pb, which)
@@ -246,13 +254,16 @@ def check_paper_basis(dec: Decomposition, which: str = "E", field: str = "basis"
     return printed
 
 
-def _coordinates(values: Any, n: int, name: str) -> np.ndarray:
+def _vector(value: Any, n: int, name: str) -> np.ndarray:
+    """``value`` as a vector of ``n`` finite numbers, or a :class:`ModelError` naming ``name``."""
     try:
-        v = np.asarray(values, dtype=float).reshape(-1)
+        v = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
         raise ModelError.single((name,), f"must be a list of {n} numbers") from None
-    if v.size != n:
-        raise ModelError.single((name,), f"must have {n} entries, got {v.size}")
+    if v.ndim == 0 and n == 1:
+        v = v.reshape(1)
+    if v.ndim != 1 or v.size != n:
+        raise ModelError.single((name,), f"must have {n} entries, got {v.size if v.ndim == 1 else v.shape}")
     if not np.all(np.isfinite(v)):
         raise ModelError.single((name,), "must contain finite numbers only (no NaN or infinity)")
     return v
@@ -274,7 +285,7 @@ def from_paper(dec: Decomposition, which: str, coordinates: Sequence[float], fie
     """
     printed = check_paper_basis(dec, which, field)
     k = np.asarray(printed.from_paper).shape[0]
-    return np.asarray(printed.from_paper) @ _coordinates(coordinates, k, COORDINATE[which])
+    return np.asarray(printed.from_paper) @ _vector(coordinates, k, COORDINATE[which])
 
 
 def to_paper(dec: Decomposition, which: str, coordinates: Sequence[float], field: str = "basis") -> np.ndarray:
@@ -288,4 +299,24 @@ def to_paper(dec: Decomposition, which: str, coordinates: Sequence[float], field
     """
     printed = check_paper_basis(dec, which, field)
     k = np.asarray(printed.to_paper).shape[0]
-    return np.asarray(printed.to_paper) @ _coordinates(coordinates, k, COORDINATE[which])
+    return np.asarray(printed.to_paper) @ _vector(coordinates, k, COORDINATE[which])
+
+
+def engine_coordinates(dec: Decomposition, basis: str, y: Optional[Sequence[float]] = None,
+                       z: Optional[Sequence[float]] = None, field: str = "basis"
+                       ) -> tuple[Optional[np.ndarray], Optional[np.ndarray]]:
+    """``(y, z)`` in the engine's bases, given in ``basis``: ``"engine"`` (returned as given) or ``"paper"``
+    (the model's printed E and P, Bicchi eq. 25 and 27; converted by :func:`from_paper`).  With
+    ``"paper"`` the printed E must be usable even without ``y`` (a :class:`ModelError` naming ``field``).
+
+    >>> from grasp_explorer import load_model, decompose
+    >>> dec = decompose(load_model("models/bicchi_7_2_two_joint_hand.json"))
+    >>> y, z = engine_coordinates(dec, "paper", [-0.3, 0])
+    >>> [round(float(x), 12) + 0.0 for x in to_paper(dec, "E", y)], z
+    ([-0.3, 0.0], None)
+    """
+    if basis != "paper":
+        return y, z
+    check_paper_basis(dec, "E", field)
+    return (None if y is None else from_paper(dec, "E", y, field),
+            None if z is None else from_paper(dec, "P", z, field))

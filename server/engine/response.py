@@ -25,8 +25,7 @@ import numpy as np
 
 from .decomposition import Decomposition, LayoutEntry, decompose
 from .documents import Vector, optional, to_document
-from .errors import ModelError
-from .paper_basis import paper_basis_usable, to_paper
+from .paper_basis import _vector, paper_basis_usable, to_paper
 from .system import System
 
 
@@ -65,20 +64,6 @@ class Response:
         the ``y``, ``z``, ``wrench`` used, ``active_force_residual`` when set
         (:func:`project_active_force`) and ``in_paper_basis`` when the model has a usable paper basis."""
         return to_document(self)
-
-
-def _vector(value, n: int, name: str) -> np.ndarray:
-    try:
-        v = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ModelError.single((name,), f"must be a list of {n} numbers") from None
-    if v.ndim == 0 and n == 1:
-        v = v.reshape(1)
-    if v.ndim != 1 or v.size != n:
-        raise ModelError.single((name,), f"must have {n} entries, got {v.size if v.ndim == 1 else v.shape}")
-    if not np.all(np.isfinite(v)):
-        raise ModelError.single((name,), "must contain finite numbers only (no NaN or infinity)")
-    return v
 
 
 def _response(system: System, dec: Decomposition, dq, du, active, dt, y, z, w) -> Response:

@@ -13,7 +13,7 @@ from fastapi.responses import Response
 
 from ...engine import ModelError, System, command, project_active_force, respond
 from ...engine.optimize import optimize
-from ...engine.paper_basis import check_paper_basis, from_paper
+from ...engine.paper_basis import engine_coordinates
 from ..admission import engine_response
 from ..dependencies import Given
 from ..openapi import preset_examples
@@ -56,14 +56,11 @@ def command_json(body: CommandRequest, system: System, max_bytes: int) -> bytes:
     chosen = [name for name in ("y", "active_force", "dq") if getattr(body, name) is not None]
     if len(chosen) > 1:
         raise ModelError.single((), f"give one of 'y', 'active_force' or 'dq', not {' and '.join(chosen)}")
-    z = body.z
-    if body.basis == "paper":  # a 422 naming 'basis' without a usable paper basis
-        check_paper_basis(dec, "E")
-        if z is not None:
-            z = from_paper(dec, "P", z)
+    if body.dq is not None and body.z is not None:
+        raise ModelError.single(("z",), "'z' goes with 'y' or 'active_force', not with 'dq'")
+    # In the paper's basis: a 422 naming 'basis' without a usable paper basis.
+    y, z = engine_coordinates(dec, body.basis, body.y, body.z)
     if body.dq is not None:
-        if body.z is not None:
-            raise ModelError.single(("z",), "'z' goes with 'y' or 'active_force', not with 'dq'")
         resp = respond(system, body.dq, wrench=body.wrench, decomposition=dec)
     elif body.active_force is not None:
         projection = project_active_force(dec, body.active_force)
@@ -72,9 +69,7 @@ def command_json(body: CommandRequest, system: System, max_bytes: int) -> bytes:
         if projection.warning is not None:
             resp.warnings.append(projection.warning)
     else:
-        y = body.y if body.y is not None else np.zeros(dec.dims["e"])
-        if body.basis == "paper" and body.y is not None:
-            y = from_paper(dec, "E", body.y)
+        y = y if y is not None else np.zeros(dec.dims["e"])
         resp = command(system, dec, y, z=z, wrench=body.wrench)
     return document_json(resp.to_dict(), resp.t, resp.dq, resp.du, resp.tau, max_bytes=max_bytes,
                          loc=system_field(body), ask=ASK_SMALLER)

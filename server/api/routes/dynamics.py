@@ -5,7 +5,7 @@ from fastapi.responses import Response
 
 from ...engine import ModelError, System, command
 from ...engine.dynamics import dynamic_model, dynamics_analysis, step_response
-from ...engine.paper_basis import check_paper_basis, from_paper
+from ...engine.paper_basis import engine_coordinates
 from ..admission import engine_response
 from ..dependencies import Given
 from ..openapi import preset_examples
@@ -40,12 +40,8 @@ def simulate_json(body: SimulateRequest, system: System, max_bytes: int) -> byte
     check_numbers(body.samples * per_sample, max_bytes, ("samples",), what,
                   ask(body.samples * per_sample * TYPICAL_BYTES_PER_NUMBER))
     dec = Given(body, system).decompose() if body.y is not None or body.basis == "paper" else None
-    if body.basis == "paper":  # a 422 naming 'basis' without a usable paper basis
-        check_paper_basis(dec, "E")
-    if body.y is None:
-        dq = body.dq
-    else:
-        dq = command(system, dec, from_paper(dec, "E", body.y) if body.basis == "paper" else body.y).dq
+    y, _ = engine_coordinates(dec, body.basis, body.y)  # a 422 naming 'basis' without a usable paper basis
+    dq = body.dq if y is None else command(system, dec, y).dq
     tr = step_response(dynamic_model(system), dq, body.wrench_step, body.horizon, body.samples)
     return document_json(tr.to_dict(), tr.t, tr.dq, max_bytes=max_bytes, loc=("samples",), what=what, ask=ask)
 
