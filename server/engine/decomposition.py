@@ -161,8 +161,9 @@ class Decomposition:
 
     @cached_property
     def ker_GT(self) -> Matrix:
-        """Orthonormal basis of ``ker G^T`` (object motions no contact resists), ``d x (d - rank G)``."""
-        return self._u_G[:, self.rank_G:].copy()
+        """Canonical basis of ``ker G^T`` (object motions no contact resists), ``d x (d - rank G)``."""
+        k = self._u_G[:, self.rank_G:]
+        return canonical_basis(k)[0] if k.shape[1] else k.copy()
 
     @cached_property
     def _svd_J(self):

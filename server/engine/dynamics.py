@@ -302,6 +302,7 @@ def rigid_body_motions(system: System, rtol: float = DEFAULT_RTOL) -> RigidBodyM
     rest = N - embed @ (embed.T @ N)
     comp = range_space(rest, 1.0, rtol).basis
     comp = canonical_basis(comp)[0] if comp.shape[1] else comp
+    N = canonical_basis(N)[0] if N.shape[1] else N  # as reported: anchored, not as the SVD left it
     return RigidBodyMotions(Gamma=N, Gamma_r=Gr, Gamma_qc=comp[:q], Gamma_uc=comp[q:])
 
 
@@ -344,6 +345,7 @@ def reproducible(dm: DynamicModel, rtol: float = DEFAULT_RTOL) -> Reproducible:
         F_hr = active_internal_forces_direct(GKR, G, Kbar, J, rtol).basis
     Zu0 = GKR.T @ J  # (G K̄ G^T)^-1 G K̄ J
     U_r = range_space(Zu0, matrix_norm(GKR) * matrix_norm(J), rtol).basis if q else np.zeros((d, 0))
+    U_r = canonical_basis(U_r)[0] if U_r.shape[1] else U_r
     rb = rigid_body_motions(system, rtol)
     n = q + d
     Cu = np.hstack([np.zeros((d, q)), np.eye(d), np.zeros((d, n))])

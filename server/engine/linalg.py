@@ -11,8 +11,10 @@ product that is zero up to rounding must come out with rank 0, not with a
 Bases are returned *canonicalised*: orthonormal columns that depend only on the
 subspace (not on the algorithm or the LAPACK build that found it).  Column ``k``
 is the normalised projection onto the subspace of the coordinate axis with the
-largest remaining projection (pivoted QR of the orthogonal projector), with the
-sign that makes that coordinate positive.  So the same model always gives the
+largest remaining projection (a greedy pivoted Gram-Schmidt of the orthogonal
+projector), with the sign that makes that coordinate positive; projections
+within ``PIVOT_RTOL`` of the largest are a tie, won by the first coordinate in
+the model's order, so rounding never picks a pivot.  So the same model always gives the
 same basis, and each basis vector is "anchored" to one entry of the vector it
 lives in (reported as ``pivots``).
 
@@ -306,35 +308,87 @@ def solve_equilibrated(m: np.ndarray, rhs: np.ndarray, refine: int = 2) -> np.nd
     return x
 
 
-def canonical_basis(v: np.ndarray) -> CanonicalBasis:
+#: Relative tolerance of the pivot rule of :func:`canonical_basis`: coordinates whose remaining
+#: projection is within this fraction of the largest count as tied, and the first of them in the
+#: model's order wins.  Far above rounding (a symmetric grasp's tied projections agree to ~1e-15,
+#: a model perturbed by 1e-13 moves them by ~1e-12) and far below any printed digit.
+PIVOT_RTOL = 1e-6
+
+
+def canonical_pivots(v: np.ndarray, tie_rtol: float = PIVOT_RTOL) -> tuple[np.ndarray, np.ndarray]:
+    """The pivots of :func:`canonical_basis` and the orthonormal ``Q`` (``r x r``, rows ``q_k``) with
+    ``basis = v Q^T``.
+
+    Greedy, one coordinate at a time: the remaining projection of axis ``i`` onto the subspace,
+    after the directions already chosen, is ``rho_i = ||v_i - sum_l (v_i . q_l) q_l||`` (``v_i``
+    the ``i``-th row of ``v``).  Among the free coordinates with ``rho_i >= (1 - tie_rtol) max rho``
+    the **first** (lowest index) is the pivot ``k``, and ``q_k`` is its normalised residual (twice
+    orthogonalised).  So a tie, exact or within the tolerance, is decided by the order of the
+    coordinates, never by rounding.  The squared norms are downdated (``rho_i^2 -= (v_i . q_k)^2``):
+    their absolute error is ``O(r eps)`` while the largest is at least ``(r - k) / n`` (the trace of
+    the remaining projector), far inside the tolerance.  It picks the anchors of the bases of
+    Bicchi eq. (2), (25) and (27).
+
+    >>> piv, Q = canonical_pivots(np.array([[0.6, 0.0], [0.0, 1.0], [0.8, 0.0]]))
+    >>> piv.tolist(), np.abs(Q).round(12).tolist()
+    ([1, 2], [[0.0, 1.0], [1.0, 0.0]])
+    """
+    n, r = v.shape
+    norms2 = np.einsum("ij,ij->i", v, v)
+    Q = np.zeros((r, r))
+    piv = np.zeros(r, dtype=int)
+    free = np.ones(n, dtype=bool)
+    keep = (1.0 - tie_rtol) ** 2
+    for k in range(r):
+        cand = np.where(free, norms2, -1.0)
+        j = int(np.argmax(cand >= keep * cand.max()))  # the first of the tied
+        q = v[j].copy()
+        for _ in range(2):  # classical Gram-Schmidt, twice, against the chosen directions
+            q -= Q[:k].T @ (Q[:k] @ q)
+        q /= np.sqrt(q @ q)
+        Q[k], piv[k], free[j] = q, j, False
+        norms2 -= np.square(v @ q)
+    return piv, Q
+
+
+def first_minimum(values: np.ndarray, atol: float) -> int:
+    """Index of the first entry of ``values`` within ``atol`` of their minimum: the tie rule wherever the
+    least of several computed costs is chosen (the order of the entries decides a tie, never rounding).
+    E.g. which candidate place a label takes, or which face a click on an edge touches (no equation).
+
+    >>> first_minimum(np.array([2.0, 1.0 + 1e-15, 1.0, 3.0]), 1e-9), first_minimum(np.array([2.0, 1.1, 1.0]), 1e-9)
+    (1, 2)
+    """
+    values = np.asarray(values, dtype=float)
+    return int(np.argmax(values <= values.min() + atol))
+
+
+def canonical_basis(v: np.ndarray, tie_rtol: float = PIVOT_RTOL) -> CanonicalBasis:
     """Canonical orthonormal basis of ``range(v)`` for ``v`` with orthonormal columns.
 
-    Pivoted QR of ``v.T`` picks, one after another, the coordinate axes whose
-    projections onto the subspace are largest (pivots ``k_1, k_2, ...``); the
-    basis is the Gram-Schmidt orthonormalisation of those projections
-    ``W = Pi [e_k1, e_k2, ...]`` with ``Pi = v v^T``, so each vector's pivot
-    entry is positive.  The result depends only on the subspace (and, for
-    exactly tied pivots, on the order of the coordinates).  Computed as
-    ``v (L^-1 v[piv])^T`` with ``L L^T = v[piv] v[piv]^T = W^T W``.
-    The form in which the engine reports the bases of Bicchi eq. (2), (25), (27).
+    One after another, the coordinate axes whose remaining projections onto the
+    subspace are largest are picked as pivots ``k_1, k_2, ...``
+    (:func:`canonical_pivots`); the basis is the Gram-Schmidt orthonormalisation
+    of those projections ``W = Pi [e_k1, e_k2, ...]`` with ``Pi = v v^T``, so each
+    vector's pivot entry is positive.  Projections within ``tie_rtol`` (relative)
+    of the largest are tied, and the first coordinate in the model's order wins:
+    the result depends only on the subspace and the order of the coordinates,
+    for exact and near ties alike, never on rounding (the LAPACK build, the BLAS
+    kernel or its thread count).  The form in which the engine reports the bases
+    of Bicchi eq. (2), (25), (27).
 
     >>> cb = canonical_basis(np.array([[0.0], [-1.0]]))
     >>> cb.basis.tolist(), cb.pivots.tolist()
     ([[0.0], [1.0]], [1])
+    >>> cb = canonical_basis(np.array([[1.0], [0.0], [-1.0]]) / np.sqrt(2))  # a tie: the first wins
+    >>> cb.pivots.tolist(), bool(cb.basis[0, 0] > 0)
+    ([0], True)
     """
     n, r = v.shape
     if r == 0:
         return CanonicalBasis(np.zeros((n, 0)), np.zeros(0, dtype=int))
-    _, jpvt, _, _, _ = lapack.dgeqp3(v.T)
-    piv = jpvt[:r] - 1
-    m = v[piv]
-    chol, info = lapack.dpotrf(m @ m.T, lower=1, clean=1)
-    if info == 0:
-        x, info = lapack.dtrtrs(chol, m, lower=1)
-    if info != 0:  # pragma: no cover - only for a v without orthonormal columns
-        q, rr = np.linalg.qr(v @ m.T)
-        return CanonicalBasis(q * np.where(np.diag(rr) < 0, -1.0, 1.0), piv)
-    return CanonicalBasis(v @ x.T, piv)
+    piv, Q = canonical_pivots(v, tie_rtol)
+    return CanonicalBasis(v @ Q.T, piv)
 
 
 def pinv(m: np.ndarray, scale: float, rtol: float = DEFAULT_RTOL) -> np.ndarray:
