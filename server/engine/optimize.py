@@ -27,6 +27,16 @@ result says so (its part outside ``R(E)`` for the given ``z``).
 An infeasible grasp is a result: the least-violating ``y`` (the smallest common
 violation ``s >= 0`` of all constraints; among those, the one of least cost) and the
 contacts that cannot be satisfied.
+
+**Equal optima** (the tie rule).  Where the optimum is not unique (``max_margin`` and
+the least violation are linear programs, and a quadratic cost may be flat along some
+``y``), the reported ``y`` is the one of least norm ``|y|`` among the choices within
+``TIE_RTOL`` (relative) of the optimal cost, margin or violation: a second QP with the
+objective held in that band and cost ``|y|^2``, strictly convex, so its answer depends on
+the problem and not on the vertex an active-set solver happened to meet first (an
+interior-point solve where the active-set one stalls in the thin band).  A cost whose
+Hessian is positive definite has one optimum and needs no second solve.  daqp's primal
+tolerance is set relative to the constraints' right-hand sides (``DAQP_PRIMAL_RTOL``).
 """
 
 from __future__ import annotations
@@ -307,6 +317,11 @@ class OptimizationResult:
 def _solve_qp(P, q, G, h, solver: str):
     import qpsolvers
 
+    if solver == "daqp":
+        # daqp's primal tolerance is absolute (1e-6 by default): on the scale of the right-hand sides
+        # (forces), so that its optimum is accurate to DAQP_PRIMAL_RTOL of them, whatever their units.
+        tol = DAQP_PRIMAL_RTOL * max(float(np.abs(h).max(initial=0.0)), 1e-6)
+        return qpsolvers.solve_qp(P, q, G, h, solver=solver, primal_tol=tol)
     return qpsolvers.solve_qp(P, q, G, h, solver=solver)
 
 
@@ -334,6 +349,25 @@ def _solve_socp(P, q, G, h, cones, extra_rows, solver_time_limit: float = 10.0):
     if str(sol.status) not in ("Solved", "AlmostSolved"):
         return None
     return np.asarray(sol.x)
+
+
+#: daqp's primal tolerance, relative to the constraints' right-hand sides (see _solve_qp).
+DAQP_PRIMAL_RTOL = 1e-10
+#: Equal optima: choices whose cost (or margin, or violation) is within this fraction of the optimum
+#: tie, and the one of least norm ``|y|`` is reported (far above the solvers' accuracy, below CONE_RTOL).
+TIE_RTOL = 1e-7
+
+
+def _eig_split(P_obj: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvectors of the symmetric cost Hessian ``P_obj`` with eigenvalues above / at or below
+    ``n eps_tie max |lambda|`` (``eps_tie = 1e-9``): the directions the cost rises along, and the flat ones."""
+    n = P_obj.shape[0]
+    if n == 0:
+        return np.zeros((0, 0)), np.zeros((0, 0))
+    lam, V = np.linalg.eigh(0.5 * (P_obj + P_obj.T))
+    top = float(np.abs(lam).max(initial=0.0))
+    steep = lam > 1e-9 * n * top if top > 0 else np.zeros(n, bool)
+    return V[:, steep], V[:, ~steep]
 
 
 def optimize(
@@ -428,15 +462,30 @@ def optimize(
         P_obj, q_obj = np.zeros((n_var, n_var)), np.zeros(n_var)
     scale = max(float(np.abs(P_obj).max(initial=0.0)), 1.0)
     reg = 1e-9 * scale
+    # Equal optima (a flat objective along some y: max_margin always, a quadratic cost whose Hessian is
+    # singular to its tolerance, the least-violating choice) are decided by a rule, not by the solver's
+    # path: among the choices within TIE_RTOL of the optimum, the one of least norm |y| (a second,
+    # strictly convex QP). See "Equal optima" in the module docstring.
+    steep, flat = _eig_split(P_obj) if objective != "max_margin" else (np.zeros((n_var, 0)), np.eye(n_var))
 
-    def solve(with_margin: bool, phase_one: bool, relax: float = 0.0):
-        """Solve in x (and s), every constraint loosened by ``relax``: returns (solution or None, seconds)."""
+    violation = [0.0]  # how far the last optimum's linear rows were outside (the solver's own tolerance)
+
+    def solve(with_margin: bool, phase_one: bool, relax: float = 0.0, least_norm: Optional[tuple] = None,
+              interior: bool = False):
+        """Solve in x (and s), every constraint loosened by ``relax``: returns (solution or None, seconds).
+
+        ``least_norm``: instead, the least-norm x among the (near-)optima of that problem, given as
+        ``("margin", s)``, the margin (or, in phase one, the violation) held at ``s``, or ``("hold", R, r)``,
+        extra rows ``R x <= r`` that keep the objective at its optimum; ``interior``: by clarabel's
+        interior-point method whatever the cone."""
         C = cons.C @ basis
         h = cons.b - cons.C @ t0 + relax
         nv = n_var + (1 if with_margin else 0)
         P = np.zeros((nv, nv))
         q = np.zeros(nv)
-        if not phase_one:
+        if least_norm is not None:
+            P[:n_var, :n_var] = np.eye(n_var)
+        elif not phase_one:
             P[:n_var, :n_var] = P_obj
             q[:n_var] = q_obj
         P += reg * np.eye(nv)
@@ -446,10 +495,19 @@ def optimize(
             wcol = np.ones(len(h)) if phase_one else cons.margin_weight
             # max_margin: rows + s * w <= h; phase one: rows - s <= h with s >= 0 (minimise s).
             G = np.hstack([C, (-wcol if phase_one else wcol)[:, None]])
-            q[-1] = 1.0 if phase_one else -1.0
+            q[-1] = 0.0 if least_norm is not None else 1.0 if phase_one else -1.0
             if phase_one:
                 G = np.vstack([G, np.concatenate([np.zeros(n_var), [-1.0]])])
                 hh = np.concatenate([h, [0.0]])
+        if least_norm is not None and least_norm[0] == "margin":
+            # s held: s <= held (phase one's violation) or s >= held (max_margin's margin).
+            held = least_norm[1]
+            G = np.vstack([G, np.concatenate([np.zeros(n_var), [1.0 if phase_one else -1.0]])])
+            hh = np.concatenate([hh, [held if phase_one else -held]])
+        elif least_norm is not None:
+            _, R, r = least_norm
+            G = np.vstack([G, np.hstack([R, np.zeros((len(R), nv - n_var))])])
+            hh = np.concatenate([hh, r])
         for i, nF, U, mu in cons.cones:
             a = mu * (nF @ basis)
             a0 = mu * float(nF @ t0) + relax
@@ -459,17 +517,55 @@ def optimize(
                 B = np.hstack([B, np.zeros((2, 1))])
             socs.append((a, a0, B, c0))
         start = time.perf_counter()
-        if cone == "exact":
+        if cone == "exact" or (least_norm is not None and interior):
             sol = _solve_socp(P, q, G, hh, cones=None, extra_rows=socs)
         else:
             sol = _solve_qp(P, q, G, hh, solver)
         elapsed = time.perf_counter() - start
+        if sol is not None:
+            sol = np.asarray(sol, dtype=float)
+            violation[0] = float(max(0.0, (G @ sol - hh).max(initial=0.0)))
         return sol, elapsed
+
+    def least_norm_optimum(x_opt: np.ndarray, with_margin: bool, phase_one: bool, relax: float = 0.0):
+        """The tie rule: the least-norm x among the choices within TIE_RTOL of the optimum ``x_opt`` of
+        ``solve(with_margin, phase_one, relax)``; ``x_opt`` itself when the optimum is unique (no flat
+        direction) or the second problem fails (then the solver's choice stands)."""
+        if with_margin:
+            s_opt = float(x_opt[n_var])
+            # The band: TIE_RTOL of the scale, and twice what the solver's optimum itself was outside by.
+            band = TIE_RTOL * max(abs(s_opt), force_scale(t0 + basis @ x_opt[:n_var]), 1e-300) + 2 * violation[0]
+            spec = ("margin", s_opt + band if phase_one else s_opt - band)
+        else:
+            if flat.shape[1] == 0:
+                return x_opt, 0.0
+            # A convex quadratic's optima share their components along the directions the cost rises
+            # (it is strictly convex there) and q.x (it is linear along the flat ones): both are held.
+            band = TIE_RTOL * max(float(np.abs(x_opt).max(initial=0.0)), 1e-300) + 2 * violation[0]
+            lin = q_obj @ x_opt
+            R = np.vstack([steep.T, -steep.T, q_obj[None, :]])
+            r = np.concatenate([steep.T @ x_opt + band, -(steep.T @ x_opt) + band,
+                                [lin + max(TIE_RTOL * abs(lin), float(np.abs(q_obj).sum()) * band, 1e-300)]])
+            spec = ("hold", R, r)
+        first = violation[0]
+        sol, more = solve(with_margin, phase_one, relax, least_norm=spec)
+        # An active-set solver can stall in the thin band of near-optima (degenerate vertices): then the
+        # interior-point method, which does not; then the first optimum stands.
+        allowed = 2 * first + TIE_RTOL * max(force_scale(cons.b - cons.C @ t0), 1e-300)
+        if cone != "exact" and (sol is None or violation[0] > allowed):
+            sol, again = solve(with_margin, phase_one, relax, least_norm=spec, interior=True)
+            more += again
+        if sol is None or violation[0] > allowed:
+            return x_opt, more
+        return sol, more
 
     if n_var == 0:
         x, elapsed = np.zeros(0), 0.0
     else:
         x, elapsed = solve(objective == "max_margin", phase_one=False)
+        if x is not None:
+            x, more = least_norm_optimum(x, objective == "max_margin", phase_one=False)
+            elapsed += more
         if x is not None and objective == "max_margin":
             x = x[:n_var]
     t = t0 + basis @ x if x is not None else None
@@ -493,6 +589,9 @@ def optimize(
         if n_var:
             sol, more = solve(True, phase_one=True)
             elapsed += more
+            if sol is not None:
+                sol, more = least_norm_optimum(sol, True, phase_one=True)  # phase one's is not unique
+                elapsed += more
             x = sol[:n_var] if sol is not None else np.zeros(n_var)
         else:
             x = np.zeros(0)
@@ -500,9 +599,13 @@ def optimize(
         least = max_violation(t)
         feasible = within(t)  # the solver's first answer may only have missed by rounding
         if not feasible and objective != "max_margin":
-            # Among the least-violating choices, the one of least cost (phase one's is not unique).
-            sol, more = solve(False, phase_one=False, relax=least * (1 + 1e-6) + tol)
+            # Among the least-violating choices, the one of least cost.
+            relax = least * (1 + 1e-6) + tol
+            sol, more = solve(False, phase_one=False, relax=relax)
             elapsed += more
+            if sol is not None:
+                sol, more = least_norm_optimum(sol, False, phase_one=False, relax=relax)
+                elapsed += more
             if sol is not None and max_violation(t0 + basis @ sol) <= least * (1 + 1e-5) + 2 * tol:
                 x = sol
                 t = t0 + basis @ x
