@@ -90,7 +90,9 @@ _SCRIPT = r"""
         const vv = (d.x * q[0] + d.y * q[1] + d.z * q[2]) * inv_;
         if (vv < -1e-9 || u + vv > 1 + 1e-9) continue;
         const t = (e2[0] * q[0] + e2[1] * q[1] + e2[2] * q[2]) * inv_;
-        if (t > 0 && t < bestT) {
+        // A tie (an edge or a vertex: equal t to 1e-9) keeps the first face, as pick_surface's first_minimum.
+        const tieTol = 1e-9 * Math.max(t, Math.abs(a.x), Math.abs(a.y), Math.abs(a.z));
+        if (t > 0 && t < bestT - tieTol) {
           bestT = t;
           const nn = [e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]];
           const l = Math.hypot(nn[0], nn[1], nn[2]) || 1;

@@ -17,6 +17,7 @@ from typing import Optional
 import numpy as np
 import trimesh
 
+from grasp_explorer.engine.linalg import first_minimum
 from grasp_explorer.presets import models_dir
 
 MESH_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]{0,63}\.(stl|obj|ply|glb)$")
@@ -141,7 +142,10 @@ def pick_surface(mesh: trimesh.Trimesh, origin, direction):
     hit = ok & (u >= -1e-9) & (v >= -1e-9) & (u + v <= 1 + 1e-9) & (dist > 0)
     if not hit.any():
         return None
-    k = int(np.argmin(np.where(hit, dist, np.inf)))
+    # A ray through an edge or a vertex hits several faces at one distance: the first face (in the mesh's
+    # order) among those within a rounding tolerance of the nearest decides the normal, not the rounding.
+    near = np.where(hit, dist, np.inf)
+    k = first_minimum(near, 1e-9 * max(float(near[hit].min()), float(np.abs(o).max(initial=0.0)), 1e-300))
     return o + dist[k] * d, -mesh.face_normals[k]
 
 

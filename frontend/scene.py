@@ -42,6 +42,7 @@ import viser
 from viser import _messages
 
 from grasp_explorer.engine.contacts import contact_wrench, has_friction
+from grasp_explorer.engine.linalg import first_minimum
 
 from .geometry import (LinkKinematics, friction_cone, quaternion_matrix, quaternions, rotation_vector,
                        shape_mesh)
@@ -75,6 +76,8 @@ PANEL_PX = 360
 #: from its element gets a leader line to it.
 LABEL_MARGIN_PX = 8.0
 LEADER_PX = 44.0
+#: Label placement costs (in pixel-like units) within this of each other tie; the first candidate wins.
+COST_TIE = 1e-6
 #: The order labels are placed in (first placed, nearest their elements).
 LABEL_ORDER = {"contacts": 0, "fixed": 1, "joints": 2, "links": 3}
 DEFAULT_FOV = 75.0 * np.pi / 180.0
@@ -354,23 +357,25 @@ def _place_labels(anchors: np.ndarray, halves: np.ndarray, radii: np.ndarray, sh
         near = np.all((obs_p >= c.min(0) - h - obs_r[:, None]) & (obs_p <= c.max(0) + h + obs_r[:, None]), axis=1)
         op, orad = obs_p[near], obs_r[near]
         w = np.where(own[a], 2.0 * obs_w, obs_w)[near]
-        rank = np.argsort(total, kind="stable")
+        # Ties (costs within COST_TIE of the least: a symmetric picture) go to the first candidate in the
+        # candidates' own order (nearest ring first, then direction), never to rounding.
         if not shown[a]:  # a hidden label: near its element, clear of the other labels (obstacles not weighed)
-            return c[rank[0]]
-        found, found_cost = rank[0], np.inf
+            return c[first_minimum(total, COST_TIE)]
+        rank = np.argsort(total, kind="stable")
+        cost = np.full(len(c), np.inf)
+        found_cost = np.inf
         for start in range(0, len(rank), 16):
             chunk = rank[start:start + 16]
-            if total[chunk[0]] >= found_cost:
+            if total[chunk[0]] > found_cost + COST_TIE:
                 break
             extra = np.zeros(len(chunk))
             if len(op):
                 reach = np.abs(c[chunk, None] - op[None]) - h  # (m, K, 2)
                 inside = (reach[..., 0] < orad) & (reach[..., 1] < orad)
                 extra = inside @ w
-            j = int(np.argmin(total[chunk] + extra))
-            if total[chunk[j]] + extra[j] < found_cost:
-                found, found_cost = chunk[j], total[chunk[j]] + extra[j]
-        return c[found]
+            cost[chunk] = total[chunk] + extra
+            found_cost = min(found_cost, float(cost[chunk].min()))
+        return c[first_minimum(cost, COST_TIE)]
 
     placed: list[int] = []
     for sweep in range(2):
@@ -392,7 +397,7 @@ def _place_labels(anchors: np.ndarray, halves: np.ndarray, radii: np.ndarray, sh
                 d = out[b] - out[a]
                 over = halves[a] + halves[b] + 4.0 - np.abs(d)
                 if over[0] > 0 and over[1] > 0:
-                    axis = 1 if over[1] < over[0] else 0
+                    axis = 1 if over[1] < over[0] - COST_TIE else 0  # a tie: along x
                     sign = 1.0 if d[axis] > 1e-6 else -1.0 if d[axis] < -1e-6 else (1.0 if (a + b) % 2 else -1.0)
                     step = np.zeros(2)
                     step[axis] = 0.5 * over[axis] + 0.5
@@ -1236,8 +1241,8 @@ class Scene:
                         force_pts.append(np.stack([tails, tips], axis=1))
                         force_cols.extend([color] * drawn.size)
                         lengths = gain * fl
-                        longest = int(np.argmax(lengths))
-                        if lengths[longest] > best_len:
+                        longest = first_minimum(-lengths, 1e-9 * float(lengths.max()))  # first of the tied
+                        if lengths[longest] > best_len * (1.0 + 1e-9):  # a tie keeps the earlier family
                             best, best_len = outers[longest], float(lengths[longest])
                         if key == "t" and mags:
                             for i, f, outer in zip(drawn.tolist(), fl.tolist(), outers):
@@ -1322,7 +1327,7 @@ class Scene:
             dirs = c["dirs"] if every else c["dirs"][idx]  # (m, k, 3), padded
             along = np.where(c["has_dir"] if every else c["has_dir"][idx], np.einsum("mkj,mj->mk", dirs, body),
                              -np.inf)
-            j = np.argmax(along, axis=1)
+            j = np.argmax(along >= along.max(axis=1, keepdims=True) - 1e-9, axis=1)  # the first of tied directions
             rows = np.arange(len(idx))
             top = along[rows, j]
             hides = top > LINK_ALONG_COS  # the link hides the arrow: beside it, on the side it leans away from

@@ -21,6 +21,7 @@ from grasp_explorer.engine.dynamics import (DynamicModel, Reproducible, RigidBod
 from grasp_explorer.engine.optimize import contact_operators, friction_margins
 from grasp_explorer.engine.errors import error_text
 from grasp_explorer.engine.contacts import CONTACT_MODELS, PLANAR_ROWS
+from grasp_explorer.engine.linalg import first_minimum
 from grasp_explorer.engine.paper_basis import from_paper, paper_basis_usable, to_paper
 from grasp_explorer.presets import DEFAULT_MODEL, preset_ids, read_preset
 
@@ -595,7 +596,8 @@ class Session:
         own = [j.get("origin", [0, 0, 0]) for j in self.model.get("joints", []) if j["child"] == parent]
         ref = np.asarray(own[0], float) if own else np.asarray(away_from, float)
         if len(pts):
-            end = pts[int(np.argmax(np.linalg.norm(pts - ref, axis=1)))]
+            far = np.linalg.norm(pts - ref, axis=1)
+            end = pts[first_minimum(-far, 1e-9 * float(far.max()))]  # the first of equally far points
         else:  # a link with nothing on it yet: beside the object
             end = np.asarray(away_from, float) + np.array([0.0, -2.0 * segment, 0.0])
         direction = end - np.asarray(away_from, float)

@@ -199,7 +199,9 @@ def _split(n: int, weights: np.ndarray) -> np.ndarray:
     """``n`` points shared out in proportion to ``weights`` (largest remainders)."""
     raw = n * weights / weights.sum()
     out = np.floor(raw).astype(int)
-    out[np.argsort(raw - out)[::-1][: n - out.sum()]] += 1
+    # Largest remainders first; remainders equal to 1e-9 (equal weights) go to the first, not to rounding.
+    order = np.lexsort((np.arange(len(raw)), -np.round(raw - out, 9)))
+    out[order[: n - out.sum()]] += 1
     return out
 
 
