@@ -19,13 +19,16 @@ RUN groupadd --gid 10001 grasp \
  && useradd --uid 10001 --gid 10001 --create-home --shell /usr/sbin/nologin grasp
 
 # The package and its presets (models/ is installed as package data). The sources stay
-# root-owned and read-only to the server's user.
+# root-owned and read-only to the server's user. Every package, pip and setuptools included, at
+# the exact version of the lock that `make test` installs and tests (constraints.txt; README,
+# "Reproducible installs"); the package builds with that setuptools (no build isolation).
 WORKDIR /app
-COPY pyproject.toml README.md ./
+COPY pyproject.toml README.md constraints.txt ./
 COPY server/ server/
 COPY frontend/ frontend/
 COPY models/ models/
-RUN pip install --no-cache-dir .
+RUN pip install --no-cache-dir -c constraints.txt pip setuptools \
+ && pip install --no-cache-dir --no-build-isolation -c constraints.txt .
 
 # One BLAS thread per process (the engine's matrices are small; threads only contend),
 # and logs straight to `docker logs`.

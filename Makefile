@@ -6,12 +6,17 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test bench clean
+.PHONY: run test bench clean lock upgrade
 
-$(STAMP): pyproject.toml
+# Installs are reproducible: every package (pip and setuptools too) at the exact version in $(LOCK).
+# The editable install builds with the venv's locked setuptools (no build isolation, which would
+# fetch the newest). pyproject.toml keeps its ranges for library users; `make upgrade` moves the lock.
+LOCK := constraints.txt
+
+$(STAMP): pyproject.toml $(LOCK)
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e ".[test]"
+	$(BIN)/python -m pip install --quiet -c $(LOCK) pip setuptools
+	$(BIN)/python -m pip install --quiet --no-build-isolation -c $(LOCK) -e ".[test]"
 	touch $(STAMP)
 
 run: $(STAMP)
@@ -24,7 +29,27 @@ $(CHROMIUM):
 	apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium
 
 test: $(STAMP) $(CHROMIUM)
-	$(BIN)/python -m pytest -q
+	GRASP_EXPLORER_LOCK=$(LOCK) $(BIN)/python -m pytest -q
+
+# `make lock` resolves the newest versions that pyproject.toml allows into $(LOCK), in a scratch venv;
+# `make upgrade` does that and then installs the new lock and runs the whole suite. Run it as a
+# deliberate step (a new numpy, scipy or viser), on its own commit, and commit the lock only when
+# the tests pass.
+LOCK_VENV := $(VENV)-lock
+
+lock:
+	rm -rf $(LOCK_VENV)
+	$(PYTHON) -m venv $(LOCK_VENV)
+	$(LOCK_VENV)/bin/python -m pip install --quiet --upgrade pip setuptools
+	$(LOCK_VENV)/bin/python -m pip install --quiet --no-build-isolation -e ".[test]"
+	{ echo "# The exact versions \`make test\` and the Dockerfile install (pip -c). Made by \`make lock\` on $$(date -u +%F)"; \
+	  echo "# with $$($(LOCK_VENV)/bin/python -V) on $$(uname -sm); refresh with \`make upgrade\` (README, \"Reproducible installs\")."; \
+	  $(LOCK_VENV)/bin/python -m pip freeze --all --exclude-editable; } > $(LOCK).new
+	mv $(LOCK).new $(LOCK)
+	rm -rf $(LOCK_VENV)
+
+upgrade: lock
+	$(MAKE) test
 
 bench: $(STAMP)
 	$(BIN)/python bench/bench_decompose.py
@@ -36,4 +61,4 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_classroom.py
 
 clean:
-	rm -rf $(VENV) .pytest_cache
+	rm -rf $(VENV) $(LOCK_VENV) .pytest_cache

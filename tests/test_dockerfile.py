@@ -51,7 +51,7 @@ DOCKERFILE = ROOT / "Dockerfile"
 HADOLINT = Path(sys.executable).parent / "hadolint"
 
 EXPECTED_CMD = ["grasp-explorer", "serve", "--host", "0.0.0.0", "--viser-port", "8080"]
-COPIED = {"pyproject.toml", "README.md", "server", "frontend", "models"}
+COPIED = {"pyproject.toml", "README.md", "constraints.txt", "server", "frontend", "models"}
 #: RUN steps the replay skips (user creation: see the module docstring).
 SKIPPED_RUN = re.compile(r"^\s*(groupadd|useradd)\b")
 HEALTH_URL = "http://127.0.0.1:8000/api/health"
@@ -416,7 +416,21 @@ def test_the_server_runs_as_the_non_root_user_created_for_it():
     assert not gid or (gid.isdigit() and int(gid) != 0)
     create = [s.args for s in image.all("RUN") if SKIPPED_RUN.match(s.args)]
     assert len(create) == 1 and re.search(rf"useradd\b.*--uid {uid}\b", create[0]), create
-    assert re.search(r"\bpip install\b.*\s\.$", next(s.args for s in image.all("RUN") if "pip" in s.args))
+    install = next(s.args for s in image.all("RUN") if "pip" in s.args)
+    assert re.search(r"\bpip install\b.*\s\.$", install)
+
+
+def test_the_image_installs_the_lock():
+    """Every pip install in the image takes the lock that `make test` tests (constraints.txt), and the
+    package is built with the locked setuptools, not the newest one a build-isolation venv would fetch."""
+    image = load_image()
+    installs = [part for s in image.all("RUN") for part in s.args.split("&&") if "pip install" in part]
+    assert installs and all("-c constraints.txt" in part for part in installs), installs
+    assert "--no-build-isolation" in installs[-1] and re.search(r"\spip setuptools$", installs[0].strip())
+    lock = (ROOT / "constraints.txt").read_text().splitlines()
+    pinned = {line.split("==")[0].lower() for line in lock if line and not line.startswith("#")}
+    assert all("==" in line for line in lock if line and not line.startswith("#")), "the lock pins exact versions"
+    assert {"pip", "setuptools", "numpy", "scipy", "viser", "fastapi"} <= pinned
 
 
 def test_ports_healthcheck_env_and_cmd():

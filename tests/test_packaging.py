@@ -358,3 +358,55 @@ def test_the_wheel_installed_outside_the_repository_imports_and_serves(wheel, tm
             proc.wait(timeout=20)
         except subprocess.TimeoutExpired:
             proc.kill()
+
+
+# --- reproducible installs ---------------------------------------------------------------------
+
+LOCK = ROOT / "constraints.txt"
+
+
+def locked_versions(text: str) -> dict[str, str]:
+    """``name -> version`` of a pip constraints file of exact pins (names normalised as PEP 503 does)."""
+    import re
+
+    out = {}
+    for line in text.splitlines():
+        line = line.split("#", 1)[0].strip()
+        if line:
+            name, sep, version = line.partition("==")
+            assert sep and version and not any(c in version for c in "<>=!~*, "), f"not an exact pin: {line!r}"
+            out[re.sub(r"[-_.]+", "-", name).lower()] = version
+    return out
+
+
+def test_the_lock_pins_every_dependency_exactly():
+    """constraints.txt pins, exactly, every distribution that pyproject.toml requires (with the test
+    extra), pip and setuptools included; `make test` installs it (and so .ci/run)."""
+    import re
+
+    locked = locked_versions(LOCK.read_text())
+    wanted = PYPROJECT["project"]["dependencies"] + PYPROJECT["project"]["optional-dependencies"]["test"]
+    names = {re.sub(r"[-_.]+", "-", re.match(r"[A-Za-z0-9._-]+", r).group()).lower() for r in wanted}
+    assert names | {"pip", "setuptools"} <= set(locked), sorted(names - set(locked))
+    makefile = (ROOT / "Makefile").read_text()
+    assert "LOCK := constraints.txt" in makefile and makefile.count("-c $(LOCK)") == 2
+
+
+def test_the_installed_versions_are_the_locked_ones():
+    """Under `make test` (which sets GRASP_EXPLORER_LOCK) every locked distribution is installed at its
+    locked version: the run tests what the lock promises."""
+    from importlib import metadata
+
+    lock = os.environ.get("GRASP_EXPLORER_LOCK")
+    if not lock:
+        pytest.skip("not run by `make test` (GRASP_EXPLORER_LOCK unset): this environment is not the locked one")
+    locked = locked_versions((ROOT / lock).read_text())
+    wrong = {}
+    for name, version in locked.items():
+        try:
+            got = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            got = None
+        if got != version:
+            wrong[name] = (version, got)
+    assert not wrong, f"installed versions differ from {lock} (locked, installed): {wrong}"
