@@ -43,6 +43,14 @@ PRINTED = {
         du=([0, -1.4, -0.1, -0.01, 0, 0], 5e-3)),
 }
 PRATTICHIZZO = [f"prattichizzo_1996_case_{k}" for k in (1, 2, 3, 4)]
+EPS = np.finfo(float).eps
+
+
+def conversion_rounding(dec, scale: float, which: str = "E") -> float:
+    """The rounding of a round trip through the printed basis (its matrix ``R``, paper -> engine, and
+    ``R^-1``) of coordinates of size ``scale``: a few eps times cond(R) times the scale."""
+    R = np.asarray(getattr(dec.paper_basis, which).from_paper)
+    return 100 * EPS * float(np.linalg.cond(R)) * scale
 
 
 def raw(pid: str) -> dict:
@@ -107,7 +115,12 @@ def test_presets_that_print_E_have_a_usable_paper_basis():
         dec = decompose(load_model(preset_path(pid)))
         assert paper_basis_usable(dec, "E"), (pid, dec.paper_basis.E.problem)
         assert not paper_basis_usable(dec, "P") and dec.paper_basis.P is None  # none printed
-        assert dec.paper_basis.E.angle < 1e-12
+        # The printed columns span E exactly: the angle is rounding, that of the unit columns and of E
+        # (computed from ker G and H = A^T K^-1 A, eq. 25), far below the check's 1e-8 (x cond) tolerance.
+        A = dec.A
+        rounding = (np.linalg.cond(dec.G) + np.linalg.cond(A.T @ dec.system.compliance @ A)) * EPS
+        unit = dec.paper_basis.E.columns / np.linalg.norm(dec.paper_basis.E.columns, axis=0)
+        assert dec.paper_basis.E.angle < 100 * rounding * np.linalg.cond(unit)
         assert not any("paper_basis" in w for w in dec.warnings)
     for pid in set(preset_ids()) - set(PRINTED) - set(PRATTICHIZZO):
         dec = decompose(load_model(preset_path(pid)))
@@ -159,7 +172,11 @@ def test_span_check_by_principal_angles_with_the_precision():
         cols[:, 0] += eps * np.linalg.norm(cols[:, 0]) * outside
         got = check_printed_basis(E, cols.T.tolist(), "E", precision)
         assert got.usable is usable, (eps, precision, got.angle, got.tolerance)
-        assert got.angle == pytest.approx(float(np.max(subspace_angles(cols, E))), rel=1e-6, abs=1e-15)
+        # The angle agrees with scipy's to its rounding: eps times the condition of the unit columns
+        # (an angle of 0 comes out as rounding noise of that size, whatever the BLAS build).
+        unit = cols / np.linalg.norm(cols, axis=0)
+        noise = 100 * np.finfo(float).eps * np.linalg.cond(unit)
+        assert got.angle == pytest.approx(float(np.max(subspace_angles(cols, E))), rel=1e-6, abs=noise)
     # A basis printed to two decimals is usable with a matching precision only.
     rounded = np.round(E @ np.array([[1.0, 0.3, 0.2], [0.1, 1.0, -0.4], [0.7, 0.5, 1.0]]), 2)
     assert not check_printed_basis(E, rounded.T.tolist(), "E").usable
@@ -209,7 +226,7 @@ def test_conversions_round_trip_on_random_systems(seed):
 
 def test_coordinate_units():
     dec = decompose(load_model(preset_path("bicchi_7_4_limb_and_chest")))
-    assert coordinate_units(dec, "E") == ["N", "N", "N"]  # anchored to c1.fy, c3.fz, c1.fz
+    assert coordinate_units(dec, "E") == ["N", "N", "N"]  # anchored to c1.fy, c2.fz, c1.fz
     assert coordinate_units(dec, "P") == ["N·mm"] * 3  # anchored to the torsions mn
     assert coordinate_units(dec, "E", paper=True) == ["N", "N", "N"]
     # A printed column acting on torques only has its coordinate in force·length: Kerr and Roth's
@@ -239,8 +256,11 @@ def test_printed_rows_reproduced_through_the_paper_basis(pid):
     for key in ("t", "dq", "du"):
         want, tol = spec[key]
         np.testing.assert_allclose(getattr(resp, key), want, atol=tol, err_msg=f"{pid} {key}")
-    np.testing.assert_allclose(resp.in_paper_basis.y, spec["y"], atol=1e-12)
-    np.testing.assert_allclose(dec.E @ y, np.array(spec["E"], float).T @ spec["y"], atol=1e-12)
+    y_scale = np.abs(spec["y"]).max()
+    np.testing.assert_allclose(resp.in_paper_basis.y, spec["y"], rtol=0, atol=conversion_rounding(dec, y_scale))
+    # E y = E_paper y_paper: mathematically equal, to 1e-9 of the size of the printed sum.
+    M = np.array(spec["E"], float).T
+    np.testing.assert_allclose(dec.E @ y, M @ spec["y"], rtol=0, atol=1e-9 * (np.abs(M) @ np.abs(spec["y"])).max())
 
 
 def _numbers(text: str) -> list[float]:
@@ -281,14 +301,17 @@ def test_7_2_lesson_optimum_in_the_paper_basis():
 
 
 def test_prattichizzo_lessons_sign_of_the_squeeze():
-    """Case 1's lesson: y1 < 0 squeezes in the engine's basis, y1 > 0 in the paper's."""
+    """Cases 1 and 2: y1 > 0 squeezes in both bases.  The engine's E is anchored to c1.fx, the first
+    in the model's order of the two tied components (|E[c1.fx]| = |E[c2.fx]|), whatever the rounding."""
     for pid in PRATTICHIZZO[:2]:
         assert "paper's" in raw(pid)["lesson"]
         system = load_model(preset_path(pid))
         dec = decompose(system)
         normals = lambda t: np.array([t[0], -t[2]])  # c1 at (-1, 0) pushes along +x, c2 along -x
         base = normals(command(system, dec, [0.0]).t)
-        assert np.all(normals(command(system, dec, [-1.0]).t) > base)
+        assert dec.E_anchors == ["c1.fx"]
+        assert "anchored to c1.fx" in raw(pid)["lesson"] and "y1 > 0" in raw(pid)["lesson"]
+        assert np.all(normals(command(system, dec, [1.0]).t) > base)
         assert np.all(normals(command(system, dec, from_paper(dec, "E", [1.0])).t) > base)
 
 
@@ -297,12 +320,12 @@ def test_session_reads_and_sets_y_in_either_basis():
     s = Session.from_preset("bicchi_7_2_two_joint_hand")
     assert s.paper_basis_usable and not s.paper_basis_usable_for("z")
     s.set_y_in("paper", [-0.3, 0])
-    np.testing.assert_allclose(s.y_in("paper"), [-0.3, 0], atol=1e-12)
+    np.testing.assert_allclose(s.y_in("paper"), [-0.3, 0], rtol=0, atol=conversion_rounding(s.decomposition, 0.3))
     t = s.response().t
     np.testing.assert_allclose(t[[1, 4, 5, 7, 8]], [0.22, -0.61, -1.646, -0.61, 1.646], atol=6e-3)
     y = s.y_in("engine")
     s.set_y_in("engine", y)
-    np.testing.assert_allclose(s.response().t, t, atol=1e-12)
+    np.testing.assert_array_equal(s.response().t, t)  # y_in("engine") is a copy of y: the same command
     with pytest.raises(InputError, match="basis: z cannot be given in the paper's basis"):
         s.set_z_in("paper", [0, 0, 0, 0])
     with pytest.raises(InputError, match="y: needs 2 finite numbers"):
@@ -313,8 +336,9 @@ def test_session_reads_and_sets_y_in_either_basis():
         s.y_in("printed")
     # The pure conversions (for a link's ?basis=paper): the session is not changed.
     before = s.y.copy()
-    np.testing.assert_allclose(s.to_engine("y", "paper", [-0.3, 0]), s.y, atol=1e-12)
-    np.testing.assert_allclose(s.from_engine("y", "paper", s.y), [-0.3, 0], atol=1e-12)
+    np.testing.assert_array_equal(s.to_engine("y", "paper", [-0.3, 0]), s.y)  # what set_y_in("paper") computed
+    np.testing.assert_allclose(s.from_engine("y", "paper", s.y), [-0.3, 0], rtol=0,
+                               atol=conversion_rounding(s.decomposition, 0.3))
     np.testing.assert_array_equal(s.to_engine("z", "engine", [1, 2, 3, 4]), [1, 2, 3, 4])
     np.testing.assert_array_equal(s.y, before)
     with pytest.raises(ValueError, match="kind: must be"):
@@ -340,18 +364,20 @@ def test_rest_command_in_the_paper_basis(client):
     doc = r.json()
     np.testing.assert_allclose(doc["t"], spec["t"][0], atol=spec["t"][1])
     np.testing.assert_allclose(doc["dq"], spec["dq"][0], atol=spec["dq"][1])
-    np.testing.assert_allclose(doc["in_paper_basis"]["y"], spec["y"], atol=1e-12)
+    dec = decompose(load_model(preset_path("bicchi_7_2_two_joint_hand")))
+    np.testing.assert_allclose(doc["in_paper_basis"]["y"], spec["y"], rtol=0,
+                               atol=conversion_rounding(dec, np.abs(spec["y"]).max()))
     assert doc["in_paper_basis"]["z"] is None
     # The same command in the engine's basis gives the same forces.
     r2 = client.post("/api/command", json={"preset": "bicchi_7_2_two_joint_hand", "y": doc["y"]})
-    np.testing.assert_allclose(r2.json()["t"], doc["t"], atol=1e-12)
+    np.testing.assert_allclose(r2.json()["t"], doc["t"], rtol=0, atol=1e-9 * np.abs(doc["t"]).max())
     # The simulation's set-point step is the same Δq.
     r3 = client.post("/api/simulate", json={"preset": "bicchi_7_2_two_joint_hand", "y": spec["y"], "basis": "paper",
                                             "samples": 2, "horizon": 1})
     assert r3.status_code == 200, r3.text
     r4 = client.post("/api/simulate", json={"preset": "bicchi_7_2_two_joint_hand", "y": doc["y"], "samples": 2,
                                             "horizon": 1})
-    np.testing.assert_allclose(r3.json()["dq"], r4.json()["dq"], atol=1e-12)
+    np.testing.assert_allclose(r3.json()["dq"], r4.json()["dq"], rtol=0, atol=1e-9 * np.abs(r4.json()["dq"]).max())
 
 
 @pytest.mark.parametrize("body, loc, text", [
@@ -390,8 +416,10 @@ def test_rest_decomposition_carries_the_paper_basis(client):
     cols = np.array(pb["E"]["columns"])  # t x e, basis vectors as columns (like E)
     np.testing.assert_array_equal(cols, np.array(PRINTED["bicchi_7_4_limb_and_chest"]["E"]).T)
     E = np.array(doc["E"])
-    np.testing.assert_allclose(E @ np.array(pb["E"]["from_paper"]), cols, atol=1e-12)
-    np.testing.assert_allclose(np.array(pb["E"]["from_paper"]) @ np.array(pb["E"]["to_paper"]), np.eye(3), atol=1e-12)
+    R = np.array(pb["E"]["from_paper"])
+    np.testing.assert_allclose(E @ R, cols, rtol=0, atol=1e-9 * np.abs(cols).max())  # E R = E_paper: equal spans
+    # to_paper = R^-1, to the rounding of an inverse: eps cond(R).
+    np.testing.assert_allclose(R @ np.array(pb["E"]["to_paper"]), np.eye(3), atol=100 * EPS * np.linalg.cond(R))
     assert pb["E"]["units"] == ["N", "N", "N"] and pb["P"] is None
     assert "paper_basis" not in client.post("/api/decompose", json={"preset": "two_arm_hug"}).json()
 
@@ -405,6 +433,8 @@ def test_cli_command_in_the_paper_basis():
     doc = json.loads(out.stdout)
     spec = PRINTED["bicchi_7_2_two_joint_hand"]
     np.testing.assert_allclose(doc["t"], spec["t"][0], atol=spec["t"][1])
-    np.testing.assert_allclose(doc["in_paper_basis"]["y"], spec["y"], atol=1e-12)
+    dec = decompose(load_model(preset_path("bicchi_7_2_two_joint_hand")))
+    np.testing.assert_allclose(doc["in_paper_basis"]["y"], spec["y"], rtol=0,
+                               atol=conversion_rounding(dec, np.abs(spec["y"]).max()))
     out = run("command", "two_arm_hug", "--y=0", "--basis", "paper")
     assert out.returncode == 2 and "error: basis: the model gives no paper basis for E" in out.stderr
