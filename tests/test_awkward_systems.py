@@ -9,10 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from helpers import assert_same_span
+from helpers import assert_same_span, max_angle
 from grasp_explorer.engine import command, decompose, load_model
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
+EPS = np.finfo(float).eps
 BASE = json.loads((MODELS / "bicchi_7_3_three_joint_limb.json").read_text())
 
 
@@ -81,7 +82,10 @@ def test_indeterminate_system_gets_pseudo_inverse_solution_and_residual():
     s = dec.system
     assert dec.properties["indeterminate"] and dec.rank_G == 5 and dec.dims["h"] == 4
     assert dec.ker_GT.shape == (6, 1)
-    np.testing.assert_allclose(np.abs(dec.ker_GT[:, 0]), [0, 0, 0, 0, 0, 1], atol=1e-12)
+    # ker G^T is the rotation about the line (the z axis), compared as subspaces: a null vector of
+    # G^T computed by the SVD is off by about eps * sigma_max / sigma_rank (here ~5e-14 rad).
+    sv = np.linalg.svd(s.G, compute_uv=False)
+    assert max_angle(dec.ker_GT, np.eye(6)[:, [5]]) < 100 * EPS * sv[0] / sv[dec.rank_G - 1]
     # The residual is the part of w along ker G^T, and t_p balances the rest.
     np.testing.assert_allclose(dec.residual, [0, 0, 0, 0, 0, 30.0], atol=1e-9)
     np.testing.assert_allclose(s.G @ dec.t_p, -(s.wrench - dec.residual), atol=1e-9)
@@ -145,7 +149,8 @@ def test_planar_sized_raw_matrices():
     dec = decompose(load_model({"matrices": {"G": G.tolist(), "J": [[1.0], [0], [0], [0]], "K": np.eye(4).tolist()},
                                 "load": {"wrench": [0, 1, 0]}}))
     assert dec.dims["h"] == 1 and dec.dims["e"] == 1
-    np.testing.assert_allclose(G @ dec.t_p, [0, -1, 0], atol=1e-12)
+    # G t_p = -w to rounding: a backward-stable solve leaves a residual of order eps ||G|| ||t_p||.
+    np.testing.assert_allclose(G @ dec.t_p, [0, -1, 0], atol=100 * EPS * np.linalg.norm(G, 2) * np.linalg.norm(dec.t_p))
 
 
 @pytest.mark.parametrize("model", ["frictionless", "hard_finger", "soft_finger", "complete"])

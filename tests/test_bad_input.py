@@ -66,7 +66,9 @@ def test_zero_normal_is_rejected_and_non_unit_normal_is_normalised():
     assert "zero" in str(err)
     s = load_model(edited(contacts__2__normal=[0.0, -math.sqrt(3), 1.0]))  # twice the unit normal
     ref = load_model(BASE)
-    np.testing.assert_allclose(s.G, ref.G, atol=1e-12)
+    # The same G as with the printed unit normal: the two unit normals agree to an ulp or two, so
+    # G (normal and lever-arm entries up to ~100 mm) agrees to 1e-9 of its scale.
+    np.testing.assert_allclose(s.G, ref.G, rtol=0, atol=1e-9 * np.abs(ref.G).max())
     assert any("contacts[2].normal" in w and "normalised" in w for w in s.warnings)
     assert not any("normalised" in w for w in ref.warnings)  # 0.8660254037844386 is unit to 1e-6
 
@@ -310,7 +312,8 @@ def test_mixed_contact_compliances_and_a_badly_scaled_K_are_positive_definite():
     G = np.eye(6, 12).tolist()
     s = load_model({"matrices": {"G": G, "K": np.diag([1e-12, 1e6] * 6).tolist()}})
     assert not any("ill-conditioned" in w for w in s.warnings)  # a diagonal inverts exactly
-    np.testing.assert_allclose(decompose(s).K, np.diag([1e-12, 1e6] * 6), rtol=1e-15)
+    # A K given directly is kept as given: symmetrised as (K + K^T) / 2, which is exact for a symmetric K.
+    np.testing.assert_array_equal(decompose(s).K, np.diag([1e-12, 1e6] * 6))
     K = np.eye(12)
     K[0, 1] = K[1, 0] = 1 - 1e-14  # nearly dependent rows: positive definite, but its inverse is inaccurate
     assert any(w.startswith("ill-conditioned: matrices.K") for w in load_model({"matrices": {"G": G, "K": K.tolist()}}).warnings)

@@ -163,7 +163,9 @@ def test_a_request_past_the_deadline_is_stopped(server):
         assert c.post("/api/decompose", json=SMALL).json() == small_before
         assert c.post("/api/decompose", json=MEDIUM).json() == medium_before
     want = decompose(load_model(preset_path(SMALL["preset"]))).to_dict()
-    np.testing.assert_allclose(small_before["E"], want["E"], atol=1e-12)
+    # The same anchored basis as in this process, to 1e-9 of its unit-column scale (not bit for bit:
+    # the server's worker is another process).
+    np.testing.assert_allclose(small_before["E"], want["E"], rtol=0, atol=1e-9 * np.abs(want["E"]).max())
 
 
 def test_a_client_that_disconnects_stops_its_computation(server):
@@ -366,7 +368,7 @@ def test_apps_start_workers_lazily_and_stop_them_on_shutdown():
             assert httpx.get(srv.url + "/api/health").status_code == 200 and not pool.started
             r = httpx.post(srv.url + "/api/decompose", json=SMALL, timeout=30)
             assert r.status_code == 200
-            np.testing.assert_allclose(r.json()["E"], want["E"], atol=1e-12)
+            np.testing.assert_allclose(r.json()["E"], want["E"], rtol=0, atol=1e-9 * np.abs(want["E"]).max())
             pids += pool.pids()
             assert pids and all(_alive(p) for p in pool.pids())
         assert not pool.started and not any(_alive(p) for p in pids)

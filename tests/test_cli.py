@@ -53,9 +53,11 @@ def test_analyze_json_is_the_decomposition_json():
     assert set(data["dims"]) == {"t", "q", "h", "e", "p"}
     assert set(data["properties"]) == {"defective", "indeterminate", "redundant", "graspable", "hyperstatic"}
     ref = decompose(load_model(preset_path("bicchi_7_2_two_joint_hand")))
-    np.testing.assert_allclose(np.array(data["E"]), ref.E)  # columns are basis vectors, rows are t entries
+    # Another process: E's entries that are 0 in theory are rounding (~1e-17), so compare to 1e-9 of the
+    # scale (E: unit columns; t_p: the largest load share), not relative to each entry.
+    np.testing.assert_allclose(np.array(data["E"]), ref.E, rtol=0, atol=1e-9)  # columns are basis vectors
     assert len(data["E"]) == 12 and len(data["E"][0]) == 2
-    np.testing.assert_allclose(data["t_p"], ref.t_p)
+    np.testing.assert_allclose(data["t_p"], ref.t_p, rtol=0, atol=1e-9 * np.abs(ref.t_p).max())
     assert data["layout"][0] == {"contact": "c1", "component": "fx", "kind": "force"}
     extras = json.loads(run("analyze", "bicchi_7_2_two_joint_hand", "--json", "--extras").stdout)["extras"]
     assert extras["rank_G"] == 6 and len(extras["E_anchors"]) == 2

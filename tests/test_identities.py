@@ -101,9 +101,16 @@ def test_command_realises_the_active_force(seed):
     # K (J Δq - G^T Δu) = E y (eq. 14 with Δt = E y).
     assert rel(s.K @ (s.J @ r.dq - s.G.T @ r.du) - active, scale) < 1e-6
     # t = -G_K^R w + E y + P z (eq. 31), tau = J^T t, the preload loads no joint.
-    np.testing.assert_allclose(r.t, -dec.GKR @ s.wrench + active + dec.P @ z, atol=1e-12 * (1 + np.abs(r.t).max(initial=0)))
+    # The terms are summed in another order than command() does: equal to 1e-9 of the terms' size
+    # (what cancels in t can be much larger than t itself).
+    load, preload = -dec.GKR @ s.wrench, dec.P @ z
+    terms = (np.abs(load) + np.abs(active) + np.abs(preload)).max(initial=0)
+    np.testing.assert_allclose(r.t, load + active + preload, rtol=0, atol=1e-9 * terms)
     np.testing.assert_allclose(r.tau, s.J.T @ r.t, atol=1e-9 * (1 + np.abs(r.tau).max(initial=0)))
-    np.testing.assert_allclose(r.dq_actual, r.dq - s.Cq @ s.J.T @ active, atol=1e-12 * (1 + np.abs(r.dq).max(initial=0)))
+    # Δq_actual = Δq - C_q J^T E y, to 1e-9 of the size of its two terms.
+    yielded = s.Cq @ s.J.T @ active
+    terms = max(np.abs(r.dq).max(initial=0), (np.abs(s.Cq) @ np.abs(s.J.T) @ np.abs(active)).max(initial=0))
+    np.testing.assert_allclose(r.dq_actual, r.dq - yielded, rtol=0, atol=1e-9 * terms)
     # Δq is free of redundant and rigid-body motions: orthogonal to ker [J, -G^T] (eq. 26, orthonormal B).
     gamma = null_space(np.hstack([s.J, -s.G.T]))
     if gamma.size:

@@ -234,7 +234,12 @@ def test_feasible_result_satisfies_constraints(pid, objective, cone):
         assert r.cost == pytest.approx(common, abs=1e-6 * scale)
         assert r.cost > 0
     else:
-        assert r.cost == pytest.approx(cost_of(system, dec, r.t, objective), rel=1e-9, abs=1e-12)
+        # The cost is |v|^2 (v: the torques or normal forces), which may be ~0 (§7.1's torque optimum):
+        # v to 1e-9 of its scale, d = 1e-9 |scale|, puts |v|^2 within d (2 |v| + d).
+        want = cost_of(system, dec, r.t, objective)
+        scale = np.abs(dec.J.T) @ np.abs(r.t) if objective == "torque" else np.abs(r.t)
+        d = 1e-9 * float(np.linalg.norm(scale))
+        assert r.cost == pytest.approx(want, rel=0, abs=d * (2 * math.sqrt(max(want, 0.0)) + d))
 
 
 @pytest.mark.parametrize("pid", PRESETS)
@@ -812,7 +817,8 @@ def test_rotation_about_x_changes_nothing():
             continue
         s1, d1 = preset(pid)
         s2, d2 = build(rotate_model(model, R))
-        assert fc(s2) == pytest.approx(fc(s1), rel=1e-9, abs=1e-12)
+        # epsilon is 0.0 exactly when there is no force closure (a rank decision, in any frame), else relative.
+        assert fc(s2) == pytest.approx(fc(s1), rel=1e-9, abs=0)
         r1, r2 = optimize(s1, d1), optimize(s2, d2)
         assert r2.cost == pytest.approx(r1.cost, rel=1e-6, abs=1e-9)
         assert r2.quality["sigma_min_G"] == pytest.approx(r1.quality["sigma_min_G"], rel=1e-9)
@@ -833,7 +839,7 @@ def test_frame_independent_quantities_under_any_rotation(seed):
             assert c2 == pytest.approx(c1, rel=1e-6, abs=1e-8)
         # The pyramid is oriented by the grasp, so even the linearised epsilon is frame independent.
         e1, e2 = fc(s1), fc(s2)
-        assert e2 == pytest.approx(e1, rel=1e-6, abs=1e-12)
+        assert e2 == pytest.approx(e1, rel=1e-6, abs=0)  # 0.0 exactly without force closure (kerr_roth_7_5)
 
 
 @pytest.mark.parametrize("seed", range(4))

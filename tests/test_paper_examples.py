@@ -18,6 +18,7 @@ from grasp_explorer.engine import command, decompose, load_model
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
 a = 50.0
+EPS = np.finfo(float).eps
 r2, r3 = math.sqrt(2), math.sqrt(3)
 
 FILES = {
@@ -162,7 +163,8 @@ def test_jacobians_as_printed():
     s71 = load_model(MODELS / f"{FILES['7.1']}.json")
     want = np.zeros(12)
     want[1] = -2 * a
-    np.testing.assert_allclose(s71.J[:, 0], want, atol=1e-12)
+    # J's entries are lever arms (mm) from a few products: equal to 1e-9 of their scale, the printed integers.
+    np.testing.assert_allclose(s71.J[:, 0], want, rtol=0, atol=1e-9 * np.abs(want).max())
     s73 = load_model(MODELS / f"{FILES['7.3']}.json")
     J73 = np.zeros((12, 3))
     J73[1] = [-100, 0, 0]
@@ -170,18 +172,19 @@ def test_jacobians_as_printed():
     J73[5] = [100, 100, 0]
     J73[7] = [-50, 100, 100]
     J73[8] = [100, 100, -50]
-    np.testing.assert_allclose(s73.J, J73, atol=1e-12)
+    np.testing.assert_allclose(s73.J, J73, rtol=0, atol=1e-9 * np.abs(J73).max())
     s72 = load_model(MODELS / f"{FILES['7.2']}.json")
     J72 = np.zeros((12, 2))
     J72[4, 1], J72[5, 1], J72[7, 0], J72[8, 0] = 50, 100, -50, 100
-    np.testing.assert_allclose(s72.J, J72, atol=1e-12)
+    np.testing.assert_allclose(s72.J, J72, rtol=0, atol=1e-9 * np.abs(J72).max())
 
 
 def test_stiffness_matrices_as_printed():
     K71 = load_model(MODELS / f"{FILES['7.1']}.json").K
     want = np.diag([20.0] * 9 + [100.0] * 3)
     want[1, 1] = 1 / (0.05 + 0.04 * a**2)
-    np.testing.assert_allclose(K71, want, rtol=1e-12, atol=1e-12)
+    # K = (C_s + J C_q J^T)^-1 is computed by a factorisation: accurate to eps cond(C) relative to ||K||.
+    np.testing.assert_allclose(K71, want, rtol=0, atol=100 * EPS * np.linalg.cond(want) * np.abs(want).max())
     K72 = load_model(MODELS / f"{FILES['7.2']}.json").K
     np.testing.assert_allclose(K72[4:6, 4:6], [[16, -8], [-8, 4]], atol=0.05)
     np.testing.assert_allclose(K72[7:9, 7:9], [[16, 8], [8, 4]], atol=0.05)

@@ -131,10 +131,13 @@ def test_1996_presets_classification(case, gamma, gamma_r, gamma_uc):
     assert (rb.Gamma.shape[1], rb.Gamma_r.shape[1], rb.Gamma_uc.shape[1]) == (gamma, gamma_r, gamma_uc)
     if gamma_uc:
         assert np.linalg.matrix_rank(rb.Gamma_uc) == gamma_uc
+    # Null to the rank tolerance (relative 1e-9 of the matrix's norm; rounding is ~1e-16 of it).
     if gamma:  # Γ really is rigid: [J, -G^T] Γ = 0, and Γ_r moves no contact
-        np.testing.assert_allclose(np.hstack([s.J, -s.G.T]) @ rb.Gamma, 0, atol=1e-12)
+        S = np.hstack([s.J, -s.G.T])
+        np.testing.assert_allclose(S @ rb.Gamma, 0, atol=1e-9 * np.linalg.norm(S, 2) * np.linalg.norm(rb.Gamma, 2))
     if gamma_r:
-        np.testing.assert_allclose(s.J @ rb.Gamma_r, 0, atol=1e-12)
+        np.testing.assert_allclose(s.J @ rb.Gamma_r, 0,
+                                   atol=1e-9 * np.linalg.norm(s.J, 2) * np.linalg.norm(rb.Gamma_r, 2))
     rp = reproducible(dynamic_model(s))
     assert rp.checks["count"]["holds"] and rp.checks["Z_C0_full_row_rank"]
     assert rp.C.shape[0] == s.J.shape[1] == gamma_uc + 1 + gamma_r
@@ -163,7 +166,8 @@ def test_1996_presets_transients_settle_on_the_quasi_static_squeeze(case):
     r = command(s, dec, y)
     dm = dynamic_model(s)
     tr = step_response(dm, r.dq, horizon=float(dynamic_settling(dm)), samples=400)
-    np.testing.assert_allclose(tr.final["t"], r.t, atol=1e-12)
+    # The steady state (A x = -B u, cond(A) < 100 here) is the quasi-static t: to 1e-9 of its scale.
+    np.testing.assert_allclose(tr.final["t"], r.t, rtol=0, atol=1e-9 * np.abs(r.t).max())
     np.testing.assert_allclose(tr.t[-1], r.t, atol=1e-3 * np.abs(r.t).max())
     np.testing.assert_allclose(tr.final["du"], r.du, atol=1e-9)
 

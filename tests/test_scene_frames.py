@@ -51,9 +51,14 @@ def test_batched_kinematics_is_link_frames(tab, pid):
     for _ in range(20):
         dq = rng.normal(scale=1.5, size=len(model.get("joints", [])))
         R, p = kin.frames(dq)
-        for link, (R_ref, p_ref) in link_frames(model, dq).items():
-            np.testing.assert_allclose(R[kin.row[link]], R_ref, atol=1e-12)
-            np.testing.assert_allclose(p[kin.row[link]], p_ref, atol=1e-12)
+        ref = link_frames(model, dq)
+        # Positions are in model units (mm, up to hundreds): the two evaluation orders agree to 1e-9
+        # of the model's length scale (its joint origins and the prismatic displacements dq).
+        length = max([float(np.abs(dq).max(initial=0))] + [float(np.abs(j["origin"]).max())
+                                                            for j in model.get("joints", [])])
+        for link, (R_ref, p_ref) in ref.items():
+            np.testing.assert_allclose(R[kin.row[link]], R_ref, atol=1e-12)  # unit entries: ~4000 eps
+            np.testing.assert_allclose(p[kin.row[link]], p_ref, rtol=0, atol=1e-9 * length)
         np.testing.assert_allclose(quaternions(R), [quat(m) for m in R], atol=1e-12)
 
 

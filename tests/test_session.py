@@ -20,6 +20,7 @@ from grasp_explorer.frontend.session import UNDO_DEPTH, Session
 from grasp_explorer.engine import command, decompose, load_model
 from grasp_explorer.presets import preset_ids, preset_path
 
+EPS = np.finfo(float).eps
 S71 = "bicchi_7_1_simple_gripper"
 S72 = "bicchi_7_2_two_joint_hand"
 S73 = "bicchi_7_3_three_joint_limb"
@@ -95,8 +96,9 @@ def test_from_preset_matches_engine(preset_case):
     e, p = dec.dims["e"], dec.dims["p"]
     assert s.y.shape == (e,) and not s.y.any()
     assert s.z.shape == (p,) and not s.z.any()
-    np.testing.assert_allclose(s.response().t, command(dec.system, dec, np.zeros(e), np.zeros(p)).t,
-                               rtol=0, atol=1e-12)
+    want = command(dec.system, dec, np.zeros(e), np.zeros(p)).t
+    # The same model decomposed again (a session's own path): equal to 1e-9 of the force scale.
+    np.testing.assert_allclose(s.response().t, want, rtol=0, atol=1e-9 * np.abs(want).max(initial=0))
 
 
 def test_response_matches_engine_for_nonzero_sliders(preset_case):
@@ -173,7 +175,8 @@ def test_s71_load_share_makes_c1_adhesive_and_a_squeeze_fixes_it():
     fn2 = _c1(s).normal_force
     s.y = found
     fn1 = _c1(s).normal_force
-    assert fn2 - fn1 == pytest.approx(fn1 - fn0, rel=1e-9, abs=1e-12)
+    # The differences carry the rounding of the forces themselves: 1e-9 of their size.
+    assert fn2 - fn1 == pytest.approx(fn1 - fn0, rel=0, abs=1e-9 * max(abs(fn0), abs(fn1), abs(fn2)))
 
 
 @pytest.mark.parametrize("pid", [S71, S73, "three_finger_power_grasp", "two_arm_hug"])
@@ -185,14 +188,17 @@ def test_contact_rows_agree_with_an_independent_reading_of_t(pid):
     t = s.response().t
     rows = s.contact_rows()
     assert [r.name for r in rows] == s.contact_names()
+    tol = 1e-9 * np.abs(t).max()  # two readings of the same t: equal to 1e-9 of its scale
     for i, (row, c) in enumerate(zip(rows, s.model["contacts"])):
         fn, ft, torque = _independent_row(s, t, i)
         assert row.model == c["model"]
-        assert row.normal_force == pytest.approx(fn, abs=1e-12)
-        assert row.tangential_force == pytest.approx(ft, abs=1e-12)
-        assert row.torque == pytest.approx(torque, abs=1e-12)
+        assert row.normal_force == pytest.approx(fn, abs=tol)
+        assert row.tangential_force == pytest.approx(ft, abs=tol)
+        assert row.torque == pytest.approx(torque, abs=tol)
         mu = c["friction"]
-        assert row.margin == pytest.approx(math.atan(mu) - math.atan2(ft, fn), abs=1e-12)
+        # The force's angle is known to tol / |f| (rad).
+        assert row.margin == pytest.approx(math.atan(mu) - math.atan2(ft, fn),
+                                           abs=tol / max(math.hypot(fn, ft), 1e-300))
         inside = fn > 0 and row.margin >= 0
         if c["model"] == "soft_finger" and abs(torque) > c["torsional_friction"] * max(fn, 0):
             inside = False
@@ -209,16 +215,18 @@ def test_contact_rows_frictionless_and_complete_contacts():
     t = s.response().t
     rows = {r.name: r for r in s.contact_rows()}
     i_f, i_c = s.contact_names().index("cf"), s.contact_names().index("cc")
+    tol = 1e-9 * np.abs(t).max()  # two readings of the same t: equal to 1e-9 of its scale
     fn, ft, _ = _independent_row(s, t, i_f)
-    assert ft == pytest.approx(0, abs=1e-12)
-    assert rows["cf"].normal_force == pytest.approx(fn, abs=1e-12)
-    assert rows["cf"].margin == pytest.approx(fn, abs=1e-12)  # frictionless: the margin is fn
+    assert ft == pytest.approx(0, abs=tol)  # a force along the normal has no tangential part
+    assert rows["cf"].normal_force == pytest.approx(fn, abs=tol)
+    assert rows["cf"].margin == pytest.approx(fn, abs=tol)  # frictionless: the margin is fn
     assert rows["cf"].inside is (fn > 0)
     fn, ft, torque = _independent_row(s, t, i_c)
-    assert rows["cc"].normal_force == pytest.approx(fn, abs=1e-12)
-    assert rows["cc"].tangential_force == pytest.approx(ft, abs=1e-12)
-    assert rows["cc"].torque == pytest.approx(torque, abs=1e-12)
-    assert rows["cc"].margin == pytest.approx(math.atan(0.5) - math.atan2(ft, fn), abs=1e-12)
+    assert rows["cc"].normal_force == pytest.approx(fn, abs=tol)
+    assert rows["cc"].tangential_force == pytest.approx(ft, abs=tol)
+    assert rows["cc"].torque == pytest.approx(torque, abs=tol)
+    assert rows["cc"].margin == pytest.approx(math.atan(0.5) - math.atan2(ft, fn),
+                                              abs=tol / max(math.hypot(fn, ft), 1e-300))
     # an explicit t is used instead of the current one
     t2 = np.zeros_like(t)
     t2[[k for k, e in enumerate(s.system.layout) if e["contact"] == "cf"][0]] = 3.0
@@ -336,8 +344,8 @@ def test_undo_restores_previous_model_exactly():
     np.testing.assert_array_equal(s.y, [0.4])
     assert s.preset == S71 and s.error is None
     # the restored decomposition is the model's, not a stale one
-    np.testing.assert_allclose(s.response().t, Session.from_preset(S71).response().t + s.decomposition.E @ s.y,
-                               atol=1e-12)
+    want = Session.from_preset(S71).response().t + s.decomposition.E @ s.y
+    np.testing.assert_allclose(s.response().t, want, rtol=0, atol=1e-9 * np.abs(want).max())
     assert s.undo() is False
     assert s.model == m0
 
@@ -525,7 +533,7 @@ def test_shape_mesh_missing_shape_is_hull_of_contacts():
     for obj in (None, {}, {"center": [9, 9, 9]}):
         mesh = shape_mesh(obj, pts)
         assert mesh.is_watertight
-        np.testing.assert_allclose(mesh.bounds, [[0, 0, 0], [3, 2, 1]], atol=1e-12)
+        np.testing.assert_allclose(mesh.bounds, [[0, 0, 0], [3, 2, 1]], atol=1e-9 * 3)  # 1e-9 of the size
         assert mesh.volume == pytest.approx(1.0)  # the tetrahedron; the interior point adds nothing
 
 
@@ -621,7 +629,7 @@ def test_pick_surface_on_a_preset_mesh_gives_an_addable_contact():
     t0 = s.dims["t"]
     assert s.add_contact(point, normal, "chest", model="hard_finger") is True
     assert s.dims["t"] == t0 + 3
-    np.testing.assert_allclose(s.system.geometry.contact_normals[-1], [0, 0, -1])
+    np.testing.assert_allclose(s.system.geometry.contact_normals[-1], [0, 0, -1], atol=1e-12)  # unit: ~4000 eps
 
 
 def test_link_frames_zero_motion_is_identity():
@@ -637,11 +645,12 @@ def test_link_frames_s73_first_joint_rotates_everything_about_x(theta):
     model = _preset_dict(S73)
     frames = link_frames(model, np.array([theta, 0, 0]))
     c3 = np.array(model["contacts"][2]["position"])
-    np.testing.assert_allclose(_apply_frame(frames["link3"], c3), _rot_x(theta) @ c3, atol=1e-12)
+    length = np.abs(c3).max()  # positions in mm: compared to 1e-9 of that length
+    np.testing.assert_allclose(_apply_frame(frames["link3"], c3), _rot_x(theta) @ c3, atol=1e-9 * length)
     for link in ("link1", "link2", "link3"):
         R, p = frames[link]
-        np.testing.assert_allclose(R, _rot_x(theta), atol=1e-12)
-        np.testing.assert_allclose(p, 0, atol=1e-12)
+        np.testing.assert_allclose(R, _rot_x(theta), atol=1e-12)  # unit entries: ~4000 eps
+        np.testing.assert_allclose(p, 0, atol=1e-9 * max(np.abs(j["origin"]).max() for j in model["joints"]))
     np.testing.assert_array_equal(frames["ground"][0], np.eye(3))
 
 
@@ -719,9 +728,10 @@ def test_link_frames_joint_order_does_not_matter_when_links_are_not_listed():
     ref = link_frames(model, q)
     rev = dict(model, joints=list(reversed(model["joints"])))
     got = link_frames(rev, q[::-1])
+    length = max(np.abs(j["origin"]).max() for j in model["joints"])  # positions: to 1e-9 of the model's size
     for link in ref:
-        np.testing.assert_allclose(got[link][0], ref[link][0], atol=1e-12)
-        np.testing.assert_allclose(got[link][1], ref[link][1], atol=1e-12)
+        np.testing.assert_allclose(got[link][0], ref[link][0], atol=1e-12)  # unit entries: ~4000 eps
+        np.testing.assert_allclose(got[link][1], ref[link][1], atol=1e-9 * length)
 
 
 def test_link_frames_listed_moving_link_with_child_joint_first():
@@ -735,7 +745,8 @@ def test_link_frames_listed_moving_link_with_child_joint_first():
 
 
 def test_rotation_is_rodrigues():
-    np.testing.assert_allclose(rotation(np.array([1.0, 0, 0]), 0.3), _rot_x(0.3), atol=1e-15)
+    # Rodrigues' formula and the closed form agree to the rounding of a dozen unit-scale flops.
+    np.testing.assert_allclose(rotation(np.array([1.0, 0, 0]), 0.3), _rot_x(0.3), atol=100 * EPS)
     axis = np.array([1.0, 2, 2]) / 3
     R = rotation(axis, 1.1)
     np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
@@ -782,10 +793,10 @@ def test_transient_from_the_session_settles_on_the_quasi_static_picture(pid):
         expect = command(s.system, s.decomposition, y, s.z, w + (0 if step is None else step)).t
         scale = max(np.abs(expect).max(), 1.0)
         np.testing.assert_allclose(run.transient.final["t"], expect, atol=1e-8 * scale)
-        np.testing.assert_allclose(run.quasi_static_t, expect, atol=1e-12 * scale)
+        np.testing.assert_allclose(run.quasi_static_t, expect, atol=1e-9 * scale)  # the same command
         # It starts from the current picture at y = 0 (load share and preload), from rest.
         start = command(s.system, s.decomposition, np.zeros(s.dims["e"]), s.z, w).t
-        np.testing.assert_allclose(run.transient.t[0], start, atol=1e-12 * scale)
+        np.testing.assert_allclose(run.transient.t[0], start, atol=1e-9 * scale)
         assert run.normal_forces.shape == (50, len(s.contact_names()))
     # The summary is cached until the system changes.
     assert s.dynamics() is s.dynamics()

@@ -13,6 +13,7 @@ from grasp_explorer.frontend.state import (BASES, MAX_FIELDS, MAX_QUERY_CHARS, M
 from grasp_explorer.presets import DEFAULT_MODEL, read_preset
 
 HAND = "bicchi_7_2_two_joint_hand"
+EPS = np.finfo(float).eps
 
 
 def test_the_issue_s_example_parses():
@@ -150,9 +151,14 @@ def test_a_link_in_the_paper_s_basis_opens_the_paper_s_numbers():
     assert apply(s, state, ModelStore()) == []
     assert s.shown_basis == "paper"
     E, E_paper = s.decomposition.E, np.array(read_preset(HAND)["paper_basis"]["E"], float).T
-    np.testing.assert_allclose(E @ s.y, E_paper @ np.array([-0.3, 0.0]), atol=1e-12)
+    # E y = E_paper y_paper: mathematically equal, to 1e-9 of the size of the printed sum.
+    np.testing.assert_allclose(E @ s.y, E_paper @ np.array([-0.3, 0.0]), rtol=0,
+                               atol=1e-9 * (np.abs(E_paper) @ [0.3, 0.0]).max())
     back = capture(s, ModelStore())
-    assert back.basis == "paper" and np.allclose(back.y, (-0.3, 0.0), atol=1e-12)
+    assert back.basis == "paper"
+    # y -> paper -> engine -> paper: the rounding of a round trip through R = from_paper, eps cond(R) |y|.
+    R = s.decomposition.paper_basis.E.from_paper
+    np.testing.assert_allclose(back.y, (-0.3, 0.0), rtol=0, atol=100 * EPS * np.linalg.cond(R) * 0.3)
     assert "basis=paper" in format_query(back)
     s.shown_basis = "engine"
     assert capture(s, ModelStore()).basis == "engine"

@@ -53,6 +53,7 @@ ROOT = Path(__file__).resolve().parents[1]
 GRIPPER = "bicchi_7_1_simple_gripper"  # 3 soft fingers, 1 joint, convex-hull object
 PLANAR = "prattichizzo_1996_case_2"  # planar, 2 hard fingers, 2 joints, cylinder object
 TP_RTOL = 1e-7
+EPS = np.finfo(float).eps
 
 
 def preset_model(pid: str) -> dict:
@@ -127,8 +128,13 @@ def _assert_batch_matches(mats, bd, b: int, system, label: str) -> None:
     dec = decompose(system)
     np.testing.assert_allclose(mats.G[b], system.G, rtol=1e-12, atol=1e-12 * _amax(system.G), err_msg=f"{label}: G")
     np.testing.assert_allclose(mats.J[b], system.J, rtol=1e-12, atol=1e-12 * _amax(system.J), err_msg=f"{label}: J")
-    np.testing.assert_allclose(mats.C[b], system.compliance, rtol=1e-10,
-                               atol=1e-13 * np.abs(system.compliance).max(), err_msg=f"{label}: compliance")
+    # C = C_s + J C_q J^T summed in another order (from a J equal to rounding): entry (i, j) sums q + 1
+    # terms, each at most sqrt(C_ii C_jj) (C is positive definite), so the two agree to a few (q + 1) eps
+    # of that, entry by entry (a tolerance on max |C| would hide a C_s lost beside very soft joints).
+    d = np.sqrt(np.diag(system.compliance))
+    bound = 100 * (system.J.shape[1] + 1) * EPS * np.outer(d, d)
+    excess = np.abs(mats.C[b] - system.compliance) / bound
+    assert excess.max(initial=0) <= 1, f"{label}: compliance off by {excess.max():.3g} x its rounding bound"
     np.testing.assert_allclose(mats.w[b], system.wrench, rtol=0, atol=0, err_msg=f"{label}: wrench")
     got = {"h": int(bd.h[b]), "e": int(bd.e[b]), "p": int(bd.p[b]), "rank_G": int(bd.rank_G[b]),
            "rank_J": int(bd.rank_J[b]), "t": bd.t, "q": bd.q}
