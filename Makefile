@@ -28,6 +28,11 @@ CHROMIUM ?= /usr/bin/chromium
 $(CHROMIUM):
 	apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium
 
+# The browser tests' waits (timeouts only, never an asserted duration) are this many times Playwright's
+# defaults: 2 keeps a busy CI machine green at no cost to a quiet one (README, "Tests and benchmark").
+GRASP_EXPLORER_TEST_WAIT_FACTOR ?= 2
+export GRASP_EXPLORER_TEST_WAIT_FACTOR
+
 test: $(STAMP) $(CHROMIUM)
 	GRASP_EXPLORER_LOCK=$(LOCK) $(BIN)/python -m pytest -q
 

@@ -12,6 +12,20 @@ import time
 
 import pytest
 
+import helpers
+
+
+def pytest_configure(config):
+    """A bad $GRASP_EXPLORER_TEST_WAIT_FACTOR stops the session before any test runs."""
+    try:
+        helpers.wait_factor()
+    except ValueError as exc:
+        raise pytest.UsageError(str(exc)) from None
+
+
+def pytest_report_header(config):
+    return f"waits: x{helpers.wait_factor():g} (${helpers.WAIT_FACTOR_ENV}, default 1)"
+
 
 class LiveServer:
     """The composed application served by uvicorn on a free loopback port, in a thread."""
@@ -28,7 +42,7 @@ class LiveServer:
 
     def __enter__(self):
         self.thread.start()
-        deadline = time.monotonic() + 20
+        deadline = time.monotonic() + helpers.wait_s(20)
         while not self.server.started:
             if time.monotonic() > deadline or not self.thread.is_alive():
                 raise RuntimeError("the test server did not start")
@@ -37,7 +51,7 @@ class LiveServer:
 
     def __exit__(self, *exc):
         self.server.should_exit = True
-        self.thread.join(timeout=10)
+        self.thread.join(timeout=helpers.wait_s(10))
         self.sock.close()
 
 
@@ -54,9 +68,33 @@ CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-
 ARTIFACTS = Path(__file__).resolve().parents[1] / "tests" / "artifacts"
 
 
+class ScaledBrowser:
+    """A Playwright Browser whose new contexts and pages wait ``helpers.wait_ms(30 s)`` by default
+    (Playwright's 30 s times the wait factor) for actions and navigations; everything else is the
+    Browser's."""
+
+    def __init__(self, browser) -> None:
+        self._browser = browser
+
+    def __getattr__(self, name):
+        return getattr(self._browser, name)
+
+    def new_context(self, *args, **kwargs):
+        context = self._browser.new_context(*args, **kwargs)
+        helpers.scale_default_timeouts(context)
+        return context
+
+    def new_page(self, *args, **kwargs):
+        page = self._browser.new_page(*args, **kwargs)
+        helpers.scale_default_timeouts(page.context)
+        helpers.scale_default_timeouts(page)
+        return page
+
+
 @pytest.fixture(scope="session")
 def browser():
-    """Debian's Chromium driven by Playwright, headless ($GRASP_EXPLORER_CHROMIUM overrides the path)."""
+    """Debian's Chromium driven by Playwright, headless ($GRASP_EXPLORER_CHROMIUM overrides the path),
+    as a :class:`ScaledBrowser`."""
     import os
 
     from playwright.sync_api import sync_playwright
@@ -64,7 +102,7 @@ def browser():
     path = os.environ.get("GRASP_EXPLORER_CHROMIUM", "/usr/bin/chromium")
     with sync_playwright() as p:
         b = p.chromium.launch(executable_path=path, args=CHROMIUM_ARGS, headless=True)
-        yield b
+        yield ScaledBrowser(b)
         b.close()
 
 

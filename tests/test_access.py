@@ -28,6 +28,7 @@ import websockets
 from websockets.exceptions import InvalidStatus
 from websockets.sync.client import connect as ws_connect
 
+from helpers import wait_connected, wait_ms, wait_s
 from viser_wire import SUBPROTOCOL, WireClient, camera_message, encode_message
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -86,7 +87,7 @@ class ServerProcess:
         t0 = time.monotonic()
         while True:
             assert self.proc.poll() is None, f"the server exited ({self.proc.returncode}):\n{self.log()}"
-            assert time.monotonic() - t0 < 90, f"the server did not answer in 90 s:\n{self.log()}"
+            assert time.monotonic() - t0 < wait_s(90), f"the server did not answer in {wait_s(90):g} s:\n{self.log()}"
             try:
                 if self.health() == 200 and "Uvicorn running" in self.log():
                     return self
@@ -485,15 +486,15 @@ def test_the_explorer_opens_from_the_printed_url_in_a_browser(browser, network):
     try:
         page = context.new_page()
         page.goto(f"{network.url}/?token={token}")
-        page.get_by_text("Connected").first.wait_for(timeout=30_000)
-        page.get_by_text("dims: t=").first.wait_for(timeout=30_000)
+        wait_connected(page)
+        page.get_by_text("dims: t=").first.wait_for(timeout=wait_ms(30_000))
         assert "token" not in page.url
         cookies = {c["name"]: c for c in context.cookies()}
         c = cookies[f"grasp_explorer_token_{network.port}"]
         assert c["httpOnly"] and c["sameSite"] == "Strict" and c["value"] == token
         # A reload needs no token in the URL.
         page.reload()
-        page.get_by_text("dims: t=").first.wait_for(timeout=30_000)
+        page.get_by_text("dims: t=").first.wait_for(timeout=wait_ms(30_000))
         page.close()
     finally:
         context.close()
@@ -518,8 +519,8 @@ def test_the_printed_url_works_as_a_link_on_another_site(browser, network):
             status=200, content_type="text/html", body=f'<a id="go" href="{network.url}/?token={token}">explorer</a>'))
         page.goto("http://course.example/")
         page.click("#go")
-        page.get_by_text("Connected").first.wait_for(timeout=30_000)
-        page.get_by_text("dims: t=").first.wait_for(timeout=30_000)
+        wait_connected(page)
+        page.get_by_text("dims: t=").first.wait_for(timeout=wait_ms(30_000))
         assert page.url == f"{network.url}/"
     finally:
         context.close()

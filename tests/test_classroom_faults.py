@@ -13,6 +13,7 @@ from conftest import LiveServer
 from grasp_explorer.api import ApiSettings
 from grasp_explorer.main import build_app
 from grasp_explorer.presets import preset_path
+from helpers import wait_ms, wait_s
 from test_gui import dims_text, open_tab, opened_tab, row_input, shot, wait_for
 
 MAX_SESSIONS = 3
@@ -50,7 +51,7 @@ def test_a_full_server_turns_a_tab_away_and_takes_it_after_one_closes(browser, s
     refused = exp.refused
     extra = browser.new_page(viewport={"width": 1400, "height": 900})
     extra.goto(srv.url)
-    extra.get_by_text("This server is full").first.wait_for(timeout=30_000)
+    extra.get_by_text("This server is full").first.wait_for(timeout=wait_ms(30_000))
     shot(extra, "20_server_full")
     assert exp.refused == refused + 1 and len(exp.tabs) == MAX_SESSIONS
     # The sessions that are in keep working.
@@ -62,7 +63,7 @@ def test_a_full_server_turns_a_tab_away_and_takes_it_after_one_closes(browser, s
     pages.pop().close()
     assert wait_for(lambda: exp.sessions == MAX_SESSIONS - 1, 10)
     extra.reload()
-    extra.get_by_text("dims: t=").first.wait_for(timeout=30_000)
+    extra.get_by_text("dims: t=").first.wait_for(timeout=wait_ms(30_000))
     assert wait_for(lambda: exp.sessions == MAX_SESSIONS, 10)
     for p in pages + [extra]:
         p.close()
@@ -81,8 +82,8 @@ def test_a_huge_upload_is_refused_and_changes_nothing(browser, small_server, tmp
     big = tmp_path / "big.json"
     big.write_text(json.dumps(model))
     page.locator("input[type=file]").first.set_input_files(str(big))
-    page.get_by_text("refused").first.wait_for(timeout=15_000)
-    page.get_by_text(f"more than the {MAX_UPLOAD} bytes").first.wait_for(timeout=5_000)
+    page.get_by_text("refused").first.wait_for(timeout=wait_ms(15_000))
+    page.get_by_text(f"more than the {MAX_UPLOAD} bytes").first.wait_for(timeout=wait_ms(5_000))
     shot(page, "21_upload_too_big")
     assert json.dumps(tab.session.model, sort_keys=True) == model_before
     # A model under the limit still uploads.
@@ -91,7 +92,7 @@ def test_a_huge_upload_is_refused_and_changes_nothing(browser, small_server, tmp
     ok = tmp_path / "ok.json"
     ok.write_text(json.dumps(model))
     page.locator("input[type=file]").first.set_input_files(str(ok))
-    page.get_by_text("uploaded after a refusal").first.wait_for(timeout=15_000)
+    page.get_by_text("uploaded after a refusal").first.wait_for(timeout=wait_ms(15_000))
     page.close()
 
 
@@ -110,7 +111,7 @@ def test_an_engine_error_inside_a_callback_is_shown_and_the_tab_recovers(browser
         box = row_input(page, "y1 (")
         box.fill("0.3")
         box.press("Enter")
-        page.get_by_text("internal error (RuntimeError): simulated engine failure").first.wait_for(timeout=10_000)
+        page.get_by_text("internal error (RuntimeError): simulated engine failure").first.wait_for(timeout=wait_ms(10_000))
         shot(page, "22_callback_error")
         # The other session is untouched and keeps working meanwhile.
         obox = row_input(other_page, "y1 (")
@@ -137,11 +138,11 @@ def test_bad_numbers_from_a_client_are_refused_with_a_message(browser, small_ser
         tab.guarded(lambda: tab.explore.set_slider("y", 0, bad))()
         assert tab.error_md.visible and "y1" in tab.error_md.content
         np.testing.assert_array_equal(tab.session.y, y)
-    page.get_by_text("y1: not a number").first.wait_for(timeout=10_000)
+    page.get_by_text("y1: not a number").first.wait_for(timeout=wait_ms(10_000))
     tab.dynamics.horizon.value = -5.0
     tab.guarded(tab.dynamics.play_transient)()
     assert "Horizon (s)" in tab.error_md.content and tab.dynamics.run is None
-    page.get_by_text("Horizon (s): must be a finite number between 0.001 and 10000").first.wait_for(timeout=10_000)
+    page.get_by_text("Horizon (s): must be a finite number between 0.001 and 10000").first.wait_for(timeout=wait_ms(10_000))
     page.close()
 
 
@@ -163,7 +164,7 @@ def test_closing_a_tab_mid_animation_frees_it_and_disturbs_no_one(browser, small
     assert wait_for(lambda: tab.client.client_id not in exp.tabs, 10)
     assert wait_for(lambda: not tab.animator.busy, 10), "the animation must stop with its tab"
     # Every frame slot is free again, and the other session still answers.
-    acquired = [FRAME_SLOTS.acquire(timeout=1) for _ in range(2)]
+    acquired = [FRAME_SLOTS.acquire(timeout=wait_s(1)) for _ in range(2)]
     assert all(acquired)
     for ok in acquired:
         FRAME_SLOTS.release()
@@ -171,7 +172,7 @@ def test_closing_a_tab_mid_animation_frees_it_and_disturbs_no_one(browser, small
     sbox.fill("0.125")
     sbox.press("Enter")
     assert wait_for(lambda: stay.session.y[0] == 0.125, 10)
-    stay_page.get_by_text(dims_text("bicchi_7_4_limb_and_chest")).first.wait_for(timeout=5_000)
+    stay_page.get_by_text(dims_text("bicchi_7_4_limb_and_chest")).first.wait_for(timeout=wait_ms(5_000))
     stay_page.close()
     assert wait_for(lambda: exp.sessions == 0, 10)
     time.sleep(0.1)

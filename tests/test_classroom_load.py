@@ -51,6 +51,7 @@ from conftest import LiveServer
 from grasp_explorer.engine import decompose, load_model
 from grasp_explorer.main import build_app
 from grasp_explorer.presets import DEFAULT_MODEL, preset_path
+from helpers import wait_connected, wait_ms, wait_s
 from viser_wire import WireClient, WireError, camera_message, close_all, rss_kib
 
 #: Sessions open at once: real Chromium pages + scripted clients.  Three pages: with software WebGL
@@ -118,7 +119,7 @@ def _dq_head(pid: str, y1: float) -> str:
 
 
 def _wait_for(predicate, timeout: float, step: float = 0.02) -> bool:
-    deadline = time.monotonic() + timeout
+    deadline = time.monotonic() + wait_s(timeout)
     while time.monotonic() < deadline:
         if predicate():
             return True
@@ -270,8 +271,8 @@ def _open_pages(browser, url: str, n: int) -> list:
         page.goto(url, wait_until="commit")
         pages.append(page)
     for page in pages:
-        page.get_by_text("Connected").first.wait_for(timeout=60_000)
-        page.get_by_text("dims: t=").first.wait_for(timeout=60_000)
+        wait_connected(page, 60, wait_until="commit")
+        page.get_by_text("dims: t=").first.wait_for(timeout=wait_ms(60_000))
     return pages
 
 
@@ -429,7 +430,7 @@ def _classroom(browser, app, srv) -> list[weakref.ref]:
             assert c.error is None and not c.closed, (i, c.error, c.close_reason)
         # ... and each Chromium page shows its own Δq line.
         for k, page in enumerate(pages):
-            page.get_by_text(_dq_head(DEFAULT_MODEL, page_y[k])).first.wait_for(timeout=10_000)
+            page.get_by_text(_dq_head(DEFAULT_MODEL, page_y[k])).first.wait_for(timeout=wait_ms(10_000))
     finally:
         close_all(clients)
         for page in pages:
@@ -450,7 +451,7 @@ def _assert_all_freed(app, refs: list[weakref.ref], timeout: float = 5.0) -> Non
         handle = o.__dict__.get("client") if type(o) is Tab else o
         return type(handle) is ClientHandle and handle.__dict__.get("_viser_server") is server
 
-    deadline = time.monotonic() + timeout
+    deadline = time.monotonic() + wait_s(timeout)
     while True:
         gc.collect()
         alive = [r() for r in refs if r() is not None]

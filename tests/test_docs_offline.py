@@ -8,6 +8,7 @@ from urllib.parse import urlparse
 
 from conftest import ARTIFACTS, LiveServer
 from grasp_explorer.main import build_app
+from helpers import wait_ms
 
 
 def _block_all_but_loopback(page, blocked: list[tuple[str, str]]) -> None:
@@ -27,11 +28,11 @@ def test_docs_and_redoc_render_with_the_network_blocked(browser):
         blocked: list[tuple[str, str]] = []
         _block_all_but_loopback(page, blocked)
         page.goto(f"{srv.url}/docs")
-        page.locator(".opblock-summary-path", has_text="/api/decompose").first.wait_for(timeout=30_000)
+        page.locator(".opblock-summary-path", has_text="/api/decompose").first.wait_for(timeout=wait_ms(30_000))
         assert page.locator(".opblock").count() >= 8
         page.screenshot(path=str(ARTIFACTS / "docs_offline.png"))
         page.goto(f"{srv.url}/redoc")
-        page.get_by_text("/api/decompose").first.wait_for(timeout=30_000)
+        page.get_by_text("/api/decompose").first.wait_for(timeout=wait_ms(30_000))
         page.close()
         # Nothing the pages need came from outside (ReDoc still asks for its own logo from its CDN: an
         # image that is not shown blocked, harmless).

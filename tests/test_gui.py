@@ -33,21 +33,23 @@ def dims_text(pid: str) -> str:
 
 
 def wait_for(predicate, timeout: float = 15.0) -> bool:
-    """:func:`helpers.wait_for` at the pace of a browser test (polled every 50 ms, 15 s by default)."""
+    """:func:`helpers.wait_for` at the pace of a browser test (polled every 50 ms, 15 s by default,
+    scaled by the wait factor)."""
     return helpers.wait_for(predicate, timeout, interval=0.05)
 
 
 def open_tab(browser, url, size: tuple[int, int] = (1920, 1080), shows: str = "dims: t="):
     """A new page on ``url``, connected and showing ``shows``, with the "software WebGL" notice closed.
     ``browser``: a Browser (``size`` is the viewport; 1920×1080 is a classroom projector) or a
-    BrowserContext (its own viewport)."""
+    BrowserContext (its own viewport).  A page slow to connect is reloaded once
+    (:func:`helpers.wait_connected`)."""
     if hasattr(browser, "new_context"):
         page = browser.new_page(viewport={"width": size[0], "height": size[1]})
     else:
         page = browser.new_page()
     page.goto(url)
-    page.get_by_text("Connected").first.wait_for(timeout=30_000)
-    page.get_by_text(shows).first.wait_for(timeout=30_000)
+    helpers.wait_connected(page)
+    page.get_by_text(shows).first.wait_for(timeout=helpers.wait_ms(30_000))
     # Close the "software WebGL" notice headless Chromium gets, so the screenshots show the scene.
     notice = page.locator(".mantine-Notification-closeButton")
     if notice.count():
@@ -60,7 +62,8 @@ def opened_tab(app, open_page):
     tabs = app.state.explorer.tabs
     before = set(tabs)
     page = open_page()
-    assert wait_for(lambda: set(tabs) - before, 15)
+    # One new Tab (the session of a first load that was reloaded by open_tab is freed meanwhile).
+    assert wait_for(lambda: len(set(tabs) - before) == 1, 15), set(tabs) - before
     (cid,) = set(tabs) - before
     return page, tabs[cid]
 
@@ -103,18 +106,45 @@ def open_on_preset(browser, app, srv, pid: str):
     page = open_tab(browser, srv.url)
     tab = tab_of(app)
     choose(page, "Preset", pid)
-    page.get_by_text(dims_text(pid)).first.wait_for(timeout=15_000)
+    page.get_by_text(dims_text(pid)).first.wait_for(timeout=helpers.wait_ms(15_000))
     return page, tab
+
+
+def test_a_page_slow_to_connect_is_reloaded_once_then_fails_saying_so(browser, app_server):
+    """helpers.wait_connected: a first load that never connects (served blank here) is reported and
+    reloaded once; a page that does not connect after the reload either fails, saying it was retried."""
+    app, srv = app_server
+    page = browser.new_page()
+    loads = []
+
+    def blank_first(route):
+        loads.append(route.request.url)
+        if len(loads) == 1:
+            route.fulfill(status=200, content_type="text/html", body="<p>slow</p>")
+        else:
+            route.continue_()
+
+    page.route(srv.url + "/", blank_first)
+    page.goto(srv.url + "/")
+    with pytest.warns(helpers.SlowPageWarning, match=r"not connected after .* s; reloading once"):
+        helpers.wait_connected(page, timeout=5)
+    assert len(loads) == 2
+    page.unroute(srv.url + "/")
+    page.route(srv.url + "/", lambda route: route.fulfill(status=200, content_type="text/html", body="<p>never</p>"))
+    page.reload()
+    with pytest.warns(helpers.SlowPageWarning), pytest.raises(AssertionError, match="nor within .* of one reload"):
+        helpers.wait_connected(page, timeout=0.5)
+    page.close()
 
 
 def test_every_preset_shows_its_dims(browser, app_server):
     app, srv = app_server
     page = open_tab(browser, srv.url)
-    page.get_by_text(dims_text(DEFAULT_MODEL)).first.wait_for(timeout=15_000)
+    page.get_by_text(dims_text(DEFAULT_MODEL)).first.wait_for(timeout=helpers.wait_ms(15_000))
     shot(page, "01_default_model")
     for pid in preset_ids():
         choose(page, "Preset", pid)
-        page.get_by_text(dims_text(pid)).first.wait_for(timeout=15_000)
+        page.get_by_text(dims_text(pid)).first.wait_for(timeout=helpers.wait_ms(15_000))
         shot(page, f"02_preset_{pid}")
     page.close()
 
@@ -124,7 +154,7 @@ def test_slider_changes_the_contact_table_as_the_engine_predicts(browser, app_se
     page = open_tab(browser, srv.url)
     pid = "bicchi_7_1_simple_gripper"
     choose(page, "Preset", pid)
-    page.get_by_text(dims_text(pid)).first.wait_for(timeout=15_000)
+    page.get_by_text(dims_text(pid)).first.wait_for(timeout=helpers.wait_ms(15_000))
     system = load_model(preset_path(pid))
     dec = decompose(system)
     from grasp_explorer.engine import command
@@ -141,7 +171,8 @@ def test_slider_changes_the_contact_table_as_the_engine_predicts(browser, app_se
     after = s.contact_rows()[0].normal_force
     assert after > 0 > before  # the squeeze makes c1 compressive
     assert wait_for(lambda: cell.inner_text().strip() == f"{after:.4g}", 10), cell.inner_text()
-    np.testing.assert_allclose(command(system, dec, [0.05]).t, s.response().t)
+    t = command(system, dec, [0.05]).t  # the same command on the same y: equal to its rounding
+    np.testing.assert_allclose(s.response().t, t, rtol=1e-9, atol=1e-9 * float(np.abs(t).max()))
     shot(page, "03_slider_y1")
     page.close()
 
@@ -164,7 +195,7 @@ def test_play_animation(browser, app_server):
     scale = max(np.abs(v).max() for v in (resp.dq, resp.du, resp.dq_actual))
     shown = fmt_vector(dq, scale)
     assert "e-16" not in shown and "e-17" not in shown  # rounding noise is shown as 0
-    page.get_by_text("Δq (set-point) = (" + shown + ")").first.wait_for(timeout=5_000)
+    page.get_by_text("Δq (set-point) = (" + shown + ")").first.wait_for(timeout=helpers.wait_ms(5_000))
     page.get_by_role("button", name="Play Δq/Δu").click()
     assert wait_for(lambda: tab.animator.busy, 10)
     # c3 sits on the last link of the arm: it moves while the animation plays ...
@@ -210,11 +241,11 @@ def test_add_contact_by_clicking_the_object(browser, app_server):
     page.mouse.click(x, y)
     assert wait_for(lambda: tab.session.dims["t"] > before["t"], 10), "no contact was added"
     d = tab.session.dims
-    page.get_by_text(f"dims: t={d['t']} q={d['q']} h={d['h']} e={d['e']} p={d['p']}").first.wait_for(timeout=10_000)
+    page.get_by_text(f"dims: t={d['t']} q={d['q']} h={d['h']} e={d['e']} p={d['p']}").first.wait_for(timeout=helpers.wait_ms(10_000))
     shot(page, "05_contact_added")
     # Undo restores the previous system.
     page.get_by_role("button", name="Undo last edit").click()
-    page.get_by_text(dims_text(DEFAULT_MODEL)).first.wait_for(timeout=10_000)
+    page.get_by_text(dims_text(DEFAULT_MODEL)).first.wait_for(timeout=helpers.wait_ms(10_000))
     page.close()
 
 
@@ -229,10 +260,10 @@ def test_invalid_edit_shows_the_engine_message_and_keeps_the_picture(browser, ap
     box.fill("chest")
     box.press("Enter")
     page.get_by_role("button", name="Add fixed link").click()
-    page.get_by_text("Invalid edit").first.wait_for(timeout=10_000)
-    page.get_by_text(re.compile(r"duplicate name 'chest'")).first.wait_for(timeout=5_000)
+    page.get_by_text("Invalid edit").first.wait_for(timeout=helpers.wait_ms(10_000))
+    page.get_by_text(re.compile(r"duplicate name 'chest'")).first.wait_for(timeout=helpers.wait_ms(5_000))
     assert tab.session.model is before
-    page.get_by_text(dims_text(DEFAULT_MODEL)).first.wait_for(timeout=5_000)
+    page.get_by_text(dims_text(DEFAULT_MODEL)).first.wait_for(timeout=helpers.wait_ms(5_000))
     shot(page, "06_invalid_edit")
     page.close()
 
@@ -242,8 +273,8 @@ def test_two_tabs_keep_independent_state(browser, app_server):
     one = open_tab(browser, srv.url)
     two = open_tab(browser, srv.url)
     choose(one, "Preset", "bicchi_7_1_simple_gripper")
-    one.get_by_text(dims_text("bicchi_7_1_simple_gripper")).first.wait_for(timeout=15_000)
-    two.get_by_text(dims_text(DEFAULT_MODEL)).first.wait_for(timeout=5_000)
+    one.get_by_text(dims_text("bicchi_7_1_simple_gripper")).first.wait_for(timeout=helpers.wait_ms(15_000))
+    two.get_by_text(dims_text(DEFAULT_MODEL)).first.wait_for(timeout=helpers.wait_ms(5_000))
     assert two.get_by_text(dims_text("bicchi_7_1_simple_gripper")).count() == 0
     shot(one, "07_tab_one")
     shot(two, "07_tab_two")
@@ -266,16 +297,16 @@ def test_upload_and_download_model_json(browser, app_server, tmp_path):
     path = tmp_path / "mine.json"
     path.write_text(json.dumps(model))
     page.locator("input[type=file]").first.set_input_files(str(path))
-    page.get_by_text("my uploaded grasp").first.wait_for(timeout=15_000)
-    page.get_by_text(dims_text("kerr_roth_7_5")).first.wait_for(timeout=5_000)
-    with page.expect_download(timeout=15_000) as dl:
+    page.get_by_text("my uploaded grasp").first.wait_for(timeout=helpers.wait_ms(15_000))
+    page.get_by_text(dims_text("kerr_roth_7_5")).first.wait_for(timeout=helpers.wait_ms(5_000))
+    with page.expect_download(timeout=helpers.wait_ms(15_000)) as dl:
         page.get_by_role("button", name="Download model JSON").click()
     assert json.loads(open(dl.value.path()).read()) == tab.session.model == model
     # A broken upload is refused with a message; the uploaded model stays.
     bad = tmp_path / "bad.json"
     bad.write_text('{"contacts": [')
     page.locator("input[type=file]").first.set_input_files(str(bad))
-    page.get_by_text("not a JSON file").first.wait_for(timeout=10_000)
+    page.get_by_text("not a JSON file").first.wait_for(timeout=helpers.wait_ms(10_000))
     assert tab.session.model == model
     shot(page, "08_upload_refused")
     page.close()
@@ -292,7 +323,7 @@ def test_select_and_move_a_contact(browser, app_server):
     # Change the contact's model from the panel: t changes (soft finger 4 -> hard finger 3 components).
     choose(page, "Contact model", "hard_finger")
     assert wait_for(lambda: tab.session.dims["t"] == 11, 10)
-    page.get_by_text("dims: t=11").first.wait_for(timeout=10_000)
+    page.get_by_text("dims: t=11").first.wait_for(timeout=helpers.wait_ms(10_000))
     # Move it along x with the position field.
     x = row_of(page, "Contact position").locator("input").first
     x.fill("5")
@@ -300,7 +331,7 @@ def test_select_and_move_a_contact(browser, app_server):
     assert wait_for(lambda: tab.session.model["contacts"][1]["position"][0] == 5.0, 10)
     page.get_by_role("button", name="Delete contact").click()
     assert wait_for(lambda: len(tab.session.model["contacts"]) == 2, 10)
-    page.get_by_text("dims: t=8").first.wait_for(timeout=10_000)
+    page.get_by_text("dims: t=8").first.wait_for(timeout=helpers.wait_ms(10_000))
     page.close()
 
 
@@ -315,7 +346,7 @@ def test_optimize_sets_the_sliders_and_compares_with_ker_G(browser, app_server):
     page.get_by_label("Compare with the optimum over ker G (A)").check()
     assert wait_for(lambda: tab.optimize.compare.value and tab.optimize.objective.value == "max_margin")
     page.get_by_role("button", name="Optimise y").click()
-    page.get_by_text("Feasible").first.wait_for(timeout=15_000)
+    page.get_by_text("Feasible").first.wait_for(timeout=helpers.wait_ms(15_000))
     system = load_model(preset_path(pid))
     ref = optimize(system, decompose(system), objective="max_margin")
     assert wait_for(lambda: np.allclose(tab.session.y, ref.y, atol=1e-6), 10)
@@ -341,8 +372,8 @@ def test_dynamics_tab_plays_a_transient_and_plots_it(browser, app_server):
     box.press("Enter")
     assert wait_for(lambda: tab.session.y[0] == -0.1, 10)
     page.get_by_role("tab", name="Dynamics").click()
-    page.get_by_text("#Γ_uc + #E + #Γ_r = 2 + 1 + 1 = 4").first.wait_for(timeout=10_000)
-    page.get_by_text("closed loop asymptotically stable").first.wait_for(timeout=5_000)
+    page.get_by_text("#Γ_uc + #E + #Γ_r = 2 + 1 + 1 = 4").first.wait_for(timeout=helpers.wait_ms(10_000))
+    page.get_by_text("closed loop asymptotically stable").first.wait_for(timeout=helpers.wait_ms(5_000))
     # The redundant motion folds finger 1 while its fingertip stays on the disk (to first order: the
     # joints turn by up to 0.35 rad, the tip drifts by the second-order term only).
     tip = np.array(tab.scene.contact_handles["c1"].position)
@@ -362,11 +393,11 @@ def test_dynamics_tab_plays_a_transient_and_plots_it(browser, app_server):
                                                        tab.scene.k * np.array([1.0, 0.0, 0.0]))) > 1e-3, 10)
     assert wait_for(lambda: not tab.animator.busy, 30)
     # ... the plots are drawn in the panel (uPlot canvases with one legend entry per series) ...
-    page.locator(".uplot").first.wait_for(timeout=10_000)
+    page.locator(".uplot").first.wait_for(timeout=helpers.wait_ms(10_000))
     assert page.locator(".uplot").count() == 3
-    page.get_by_text("c1 f_n").first.wait_for(timeout=5_000)
-    page.get_by_text("Contact normal forces").first.wait_for(timeout=5_000)
-    page.get_by_text("steady state = quasi-static t").first.wait_for(timeout=5_000)
+    page.get_by_text("c1 f_n").first.wait_for(timeout=helpers.wait_ms(5_000))
+    page.get_by_text("Contact normal forces").first.wait_for(timeout=helpers.wait_ms(5_000))
+    page.get_by_text("steady state = quasi-static t").first.wait_for(timeout=helpers.wait_ms(5_000))
     helpers.scroll_to(page.locator(".uplot").first)
     shot(page, "12_dynamics_transient")
     # ... and the final picture is the quasi-static answer: the table shows command(y).

@@ -16,6 +16,7 @@ from grasp_explorer.frontend.geometry import link_frames, quaternion_matrix
 from grasp_explorer.main import build_app
 from grasp_explorer.presets import preset_ids
 
+from helpers import wait_ms
 from test_gui import choose, dims_text, open_tab, row_input, shot, tab_of, wait_for
 
 
@@ -100,7 +101,7 @@ def test_play_shows_the_actual_motion_on_every_preset(browser, app_server):
     worst = {}
     for pid in preset_ids():
         choose(page, "Preset", pid)
-        page.get_by_text(dims_text(pid)).first.wait_for(timeout=15_000)
+        page.get_by_text(dims_text(pid)).first.wait_for(timeout=wait_ms(15_000))
         if tab.session.dims["e"] == 0:
             continue
         set_y(tab, 0.5)
@@ -150,7 +151,7 @@ def test_loop_pause_speed_and_stop(browser, app_server):
     tab = tab_of(app)
     pid = "bicchi_7_1_simple_gripper"
     choose(page, "Preset", pid)
-    page.get_by_text(dims_text(pid)).first.wait_for(timeout=15_000)
+    page.get_by_text(dims_text(pid)).first.wait_for(timeout=wait_ms(15_000))
     set_y(tab, 0.5)
     page.get_by_role("tab", name="Animate").click()
     page.get_by_text("Loop", exact=True).first.click()
@@ -178,7 +179,7 @@ def test_loop_pause_speed_and_stop(browser, app_server):
     # The same controls on the Dynamics tab: a looping transient, stopped.
     pid = "prattichizzo_1996_case_4"
     choose(page, "Preset", pid)
-    page.get_by_text(dims_text(pid)).first.wait_for(timeout=15_000)
+    page.get_by_text(dims_text(pid)).first.wait_for(timeout=wait_ms(15_000))
     set_y(tab, -0.1)
     page.get_by_role("tab", name="Dynamics").click()
     tab.dynamics.playback.loop.value = True
@@ -201,7 +202,7 @@ def test_feasible_optimum_table_cones_and_optimiser_agree(browser, app_server):
     tab = tab_of(app)
     for pid in ("bicchi_7_1_simple_gripper", "bicchi_7_4_limb_and_chest", "two_arm_hug"):
         choose(page, "Preset", pid)
-        page.get_by_text(dims_text(pid)).first.wait_for(timeout=15_000)
+        page.get_by_text(dims_text(pid)).first.wait_for(timeout=wait_ms(15_000))
         page.get_by_role("tab", name="Optimise").click()
         tab.optimize.result_md.content = ""
         page.get_by_role("button", name="Optimise y").click()
@@ -210,7 +211,7 @@ def test_feasible_optimum_table_cones_and_optimiser_agree(browser, app_server):
             assert tab.optimize.result_md.content.startswith("**Feasible**")
         if not tab.optimize.result_md.content.startswith("**Feasible**"):
             continue
-        page.get_by_text("Feasible", exact=False).first.wait_for(timeout=5_000)
+        page.get_by_text("Feasible", exact=False).first.wait_for(timeout=wait_ms(5_000))
         rows = tab.session.contact_rows()
         assert all(r.inside for r in rows), [(r.name, r.margin) for r in rows]
         from grasp_explorer.frontend.scene import COLORS
@@ -219,7 +220,7 @@ def test_feasible_optimum_table_cones_and_optimiser_agree(browser, app_server):
             assert tuple(h.color) == COLORS["inside"], (pid, name)
         page.get_by_role("tab", name="Explore").click()
         table = page.get_by_role("table").first
-        table.wait_for(timeout=5_000)
+        table.wait_for(timeout=wait_ms(5_000))
         text = table.inner_text()
         assert "✗" not in text and "e-1" not in text, text
         if pid == "bicchi_7_1_simple_gripper":
@@ -234,7 +235,7 @@ def test_screenshot_mid_animation(browser, app_server, pid, name):
     page = open_big(browser, srv.url)
     tab = tab_of(app)
     choose(page, "Preset", pid)
-    page.get_by_text(dims_text(pid)).first.wait_for(timeout=15_000)
+    page.get_by_text(dims_text(pid)).first.wait_for(timeout=wait_ms(15_000))
     box = row_input(page, "y1 (")  # y set with the slider's field, as a teacher would
     box.fill("0.5")
     box.press("Enter")

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from conftest import LiveServer
-from helpers import assert_same_span, scroll_to
+from helpers import assert_same_span, scroll_to, wait_ms
 from test_gui import open_tab, screen_point, shot, tab_of, wait_for
 from grasp_explorer.engine import decompose, load_model
 from grasp_explorer.main import build_app
@@ -89,8 +89,8 @@ def test_build_a_three_finger_grasp_of_a_box_from_a_blank_model(browser, app_ser
     n = Counter(page)
     n.click(page.get_by_role("tab", name="Build"))
     n.click(page.get_by_role("button", name="Create new model"))
-    page.get_by_text("(not decomposed yet)").first.wait_for(timeout=15_000)
-    page.get_by_text("add contacts:").first.wait_for(timeout=5_000)
+    page.get_by_text("(not decomposed yet)").first.wait_for(timeout=wait_ms(15_000))
+    page.get_by_text("add contacts:").first.wait_for(timeout=wait_ms(5_000))
     assert tab.session.draft is not None and tab.session.decomposition is None
     # The blank model is drawn (the box), with no force of the previous model left.
     assert "/world/object" in tab.scene.nodes
@@ -142,7 +142,7 @@ def test_build_a_three_finger_grasp_of_a_box_from_a_blank_model(browser, app_ser
     s = tab.session
     assert len(s.model["contacts"]) == 3 and len(s.model["joints"]) == 6
     d = s.dims
-    page.get_by_text(f"dims: t={d['t']} q={d['q']} h={d['h']} e={d['e']} p={d['p']}").first.wait_for(timeout=10_000)
+    page.get_by_text(f"dims: t={d['t']} q={d['q']} h={d['h']} e={d['e']} p={d['p']}").first.wait_for(timeout=wait_ms(10_000))
     n.click(page.get_by_role("button", name="Fit", exact=True))
     assert wait_for(lambda: settled(tab, tab.scene.fitted), 20)
     shot(page, "40_build_three_fingers")
@@ -159,7 +159,7 @@ def test_build_a_three_finger_grasp_of_a_box_from_a_blank_model(browser, app_ser
     assert gaps.min() > 5.0, gaps.min()  # mm; the fingers' segments are 43 mm
 
     n.click(page.get_by_text("Files", exact=True).first)
-    with page.expect_download(timeout=15_000) as dl:
+    with page.expect_download(timeout=wait_ms(15_000)) as dl:
         n.click(page.get_by_role("button", name="Download model JSON"))
     assert dl.value.suggested_filename == "box_grasp.json"
     model = json.loads(open(dl.value.path()).read())
@@ -214,13 +214,13 @@ def test_fields_edited_name_download_name_and_upload(browser, app_server, tmp_pa
     assert mu_box.is_disabled()
     # The edited preset is named so, its lesson says what it was edited from, and it downloads as its own file.
     preset_name = json.loads(preset_path(DEFAULT_MODEL).read_text())["name"]
-    page.get_by_text(f"{preset_name} (edited)").first.wait_for(timeout=10_000)
+    page.get_by_text(f"{preset_name} (edited)").first.wait_for(timeout=wait_ms(10_000))
     page.get_by_role("tab", name="Explore").click()
-    page.get_by_text("Edited from").first.wait_for(timeout=5_000)
+    page.get_by_text("Edited from").first.wait_for(timeout=wait_ms(5_000))
     shot(page, "40_build_edited_preset")
     page.get_by_role("tab", name="Build").click()
     page.get_by_text("Files", exact=True).first.click()
-    with page.expect_download(timeout=15_000) as dl:
+    with page.expect_download(timeout=wait_ms(15_000)) as dl:
         page.get_by_role("button", name="Download model JSON").click()
     assert dl.value.suggested_filename == f"{DEFAULT_MODEL}_edited.json"
     assert json.loads(open(dl.value.path()).read())["name"] == f"{preset_name} (edited)"

@@ -11,6 +11,7 @@ import pytest
 from conftest import LiveServer
 from grasp_explorer.main import build_app
 from grasp_explorer.presets import DEFAULT_MODEL
+from helpers import wait_ms
 from test_gui import dims_text, open_tab, opened_tab, row_input, shot, wait_for
 
 HAND = "bicchi_7_2_two_joint_hand"
@@ -39,7 +40,7 @@ def open_linked(context, app, url: str, dims: str):
 def opens_the_default(context, app, url: str, message: str) -> None:
     """A link the tab cannot use: it opens the default preset, working, and says ``message``."""
     page, tab = open_linked(context, app, url, dims_text(DEFAULT_MODEL))
-    page.get_by_text(message).first.wait_for(timeout=10_000)
+    page.get_by_text(message).first.wait_for(timeout=wait_ms(10_000))
     assert tab.session.preset == DEFAULT_MODEL
     page.close()
 
@@ -73,7 +74,8 @@ def test_a_url_with_preset_and_y_opens_that_state_and_copy_link_round_trips(app_
     again, other = open_linked(context, app, url, dims_text(HAND))
     assert other is not tab
     np.testing.assert_array_equal(other.session.y, tab.session.y)
-    np.testing.assert_allclose(other.session.response().t, tab.session.response().t)
+    t = tab.session.response().t  # the same model and y in another tab: t equal to its rounding
+    np.testing.assert_allclose(other.session.response().t, t, rtol=1e-9, atol=1e-9 * float(np.abs(t).max()))
     again.close()
     page.close()
 
@@ -87,7 +89,7 @@ def test_an_edited_model_s_link_round_trips_through_its_hash(app_server, context
     url = copy_link(page)
     store = app.state.explorer.classroom.models
     assert "model=" in url and "preset=" not in url and len(store) >= 1
-    page.get_by_text("kept by this server in memory").first.wait_for(timeout=5_000)
+    page.get_by_text("kept by this server in memory").first.wait_for(timeout=wait_ms(5_000))
     again, other = open_linked(context, app, url, dims_text(HAND))
     assert other.session.model == tab.session.model
     np.testing.assert_array_equal(other.session.y, [0.125, 0.0])
@@ -103,9 +105,9 @@ def test_a_bad_query_shows_a_message_and_the_tab_works(app_server, context):
     app, srv = app_server
     page, tab = open_linked(context, app, f"{srv.url}/?preset={HAND}&y=1,2,3&w=1,nan&colour=red", dims_text(HAND))
     page.get_by_text("y: this model has 2 active internal forces (e); the link gives 3 numbers").first.wait_for(
-        timeout=10_000)
-    page.get_by_text("w: entry 2 must be finite").first.wait_for(timeout=5_000)
-    page.get_by_text("'colour': unknown parameter").first.wait_for(timeout=5_000)
+        timeout=wait_ms(10_000))
+    page.get_by_text("w: entry 2 must be finite").first.wait_for(timeout=wait_ms(5_000))
+    page.get_by_text("'colour': unknown parameter").first.wait_for(timeout=wait_ms(5_000))
     assert tab.session.preset == HAND and not np.any(tab.session.y)
     shot(page, "60_link_bad_query")
     box = row_input(page, "y1 (")  # the tab works

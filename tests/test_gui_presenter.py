@@ -17,6 +17,7 @@ from grasp_explorer.api import ApiSettings
 from grasp_explorer.frontend.app import ExplorerSettings
 from grasp_explorer.main import MAX_WS_FRAME, build_app
 from grasp_explorer.presets import DEFAULT_MODEL
+from helpers import wait_ms, wait_s
 from test_gui import choose, dims_text, open_tab, opened_tab, row_input, row_of, shot, wait_for
 
 TOKEN = "teach-me-1234"
@@ -63,7 +64,7 @@ def follow(page, tab, presenter_name: str) -> None:
     assert wait_for(lambda: presenter_name in tab.teach.presenter_pick.options, 10)
     choose(page, "Presenter", presenter_name)
     page.get_by_role("button", name="Follow presenter").click()
-    page.get_by_text(f"Following {presenter_name}").first.wait_for(timeout=10_000)
+    page.get_by_text(f"Following {presenter_name}").first.wait_for(timeout=wait_ms(10_000))
     page.get_by_role("tab", name="Explore").click()
 
 
@@ -75,7 +76,7 @@ class Stamp:
         self.at = None
 
         def run() -> None:
-            deadline = time.time() + 20
+            deadline = time.time() + wait_s(20)
             while time.time() < deadline:
                 if predicate():
                     self.at = time.time()
@@ -85,7 +86,7 @@ class Stamp:
         self.thread.start()
 
     def time(self) -> float:
-        self.thread.join(25)
+        self.thread.join(wait_s(25))
         assert self.at is not None, "the presenter's change never reached its session"
         return self.at
 
@@ -155,15 +156,15 @@ def test_followers_track_the_presenter_two_then_five_tabs(browser, app_server):
     student, s_tab = open_page(browser, app, srv)
     # A wrong token cannot present.
     present(student, "Student", "guess-guess-guess")
-    student.get_by_text("wrong presenter token").first.wait_for(timeout=10_000)
+    student.get_by_text("wrong presenter token").first.wait_for(timeout=wait_ms(10_000))
     assert app.state.explorer.classroom.presenters.presenters() == []
     projector_shot(student, "61_presenter_wrong_token")
     student.set_viewport_size({"width": SMALL[0], "height": SMALL[1]})
     # The teacher presents with the right one.
     present(teacher, "Teacher", TOKEN)
-    teacher.get_by_text("Presenting to 0 following tabs").first.wait_for(timeout=10_000)
+    teacher.get_by_text("Presenting to 0 following tabs").first.wait_for(timeout=wait_ms(10_000))
     follow(student, s_tab, "Teacher")
-    teacher.get_by_text("Presenting to 1 following tab:").first.wait_for(timeout=10_000)
+    teacher.get_by_text("Presenting to 1 following tab:").first.wait_for(timeout=wait_ms(10_000))
     # Two tabs: the slider and the preset within a second.
     pair = [(student, s_tab)]
     within_a_second("slider, 2 tabs", tracked((teacher, t_tab), pair, "y1 (", "0.4", slider_to(teacher, "y1 (", 0.4),
@@ -189,7 +190,7 @@ def test_followers_track_the_presenter_two_then_five_tabs(browser, app_server):
     assert wait_for(lambda: f2.session.preset == HAND and d_tab.session.preset == HAND, 10)
     leaver.get_by_role("tab", name="Teach").click()
     leaver.get_by_role("button", name="Detach").click()
-    leaver.get_by_text("Not following anyone (detached").first.wait_for(timeout=10_000)
+    leaver.get_by_text("Not following anyone (detached").first.wait_for(timeout=wait_ms(10_000))
     d_state = (d_tab.session.preset, d_tab.session.y.copy())
     n_state = (n_tab.session.preset, n_tab.session.y.copy(), n_tab.session.model)
     assert n_state[0] == DEFAULT_MODEL
@@ -212,7 +213,7 @@ def test_followers_track_the_presenter_two_then_five_tabs(browser, app_server):
     projector_shot(second, "61_presenter_five_tabs_follower")
     # The presenter's tab closes: its followers are released with a message.
     teacher.close()
-    student.get_by_text("the presenter's tab has closed").first.wait_for(timeout=10_000)
+    student.get_by_text("the presenter's tab has closed").first.wait_for(timeout=wait_ms(10_000))
     assert app.state.explorer.classroom.presenters.following(s_tab.client.client_id) is None
     projector_shot(student, "61_presenter_released")
     for page in (student, second, leaver, bystander):
@@ -227,7 +228,7 @@ def test_a_follower_gets_the_labels_the_paper_s_basis_the_comparison_and_the_tra
     teacher, t_tab = open_page(browser, app, srv, (1920, 1080))
     student, s_tab = open_page(browser, app, srv, (1920, 1080))
     present(teacher, "Lecturer", TOKEN)
-    teacher.get_by_text("Presenting to 0 following tabs").first.wait_for(timeout=10_000)
+    teacher.get_by_text("Presenting to 0 following tabs").first.wait_for(timeout=wait_ms(10_000))
     follow(student, s_tab, "Lecturer")
     choose(teacher, "Preset", HAND)
     assert wait_for(lambda: s_tab.session.preset == HAND, 10)
@@ -241,7 +242,7 @@ def test_a_follower_gets_the_labels_the_paper_s_basis_the_comparison_and_the_tra
     student.get_by_text("Labels", exact=True).first.click()
     assert wait_for(lambda: student.get_by_label("Label moving links").is_checked(), 10)
     assert wait_for(lambda: student.get_by_label("Basis", exact=True).first.input_value() == "paper", 10)
-    student.get_by_text("y in the paper's basis").first.wait_for(timeout=10_000)
+    student.get_by_text("y in the paper's basis").first.wait_for(timeout=wait_ms(10_000))
     assert np.allclose(s_tab.session.y, t_tab.session.y) and np.allclose(s_tab.session.response().t,
                                                                          t_tab.session.response().t)
     # Optimise with the comparison: the follower draws the cyan arrows too.

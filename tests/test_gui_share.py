@@ -23,6 +23,7 @@ from conftest import ARTIFACTS, LiveServer
 from grasp_explorer.frontend.figure import BACKGROUNDS, layout
 from grasp_explorer.frontend.scene import COLORS
 from grasp_explorer.main import build_app
+from helpers import wait_ms
 from test_gui import choose, dims_text, open_tab, row_input, tab_of, wait_for
 
 
@@ -55,7 +56,7 @@ def save_figure(page, tab, size, background) -> Image.Image:
     choose(page, "Background", background)
     assert wait_for(lambda: (int(tab.share.width.value), int(tab.share.height.value), tab.share.background.value)
                     == (size[0], size[1], background), 10)
-    with page.expect_download(timeout=60_000) as download:
+    with page.expect_download(timeout=wait_ms(60_000)) as download:
         page.get_by_role("button", name="Save figure").click()
     d = download.value
     assert d.suggested_filename == f"bicchi_7_1_simple_gripper_{size[0]}x{size[1]}_{background}.png"
@@ -68,7 +69,7 @@ def test_save_figure_downloads_the_png_asked_for(browser, app_server):
     tab = tab_of(app)
     pid = "bicchi_7_1_simple_gripper"
     choose(page, "Preset", pid)
-    page.get_by_text(dims_text(pid)).first.wait_for(timeout=15_000)
+    page.get_by_text(dims_text(pid)).first.wait_for(timeout=wait_ms(15_000))
     set_number(page, "y1 (", 1.0)
     assert wait_for(lambda: tab.session.y[0] == 1.0, 10)
     page.get_by_label("Show load share t_p").check()
@@ -102,7 +103,7 @@ def test_save_figure_downloads_the_png_asked_for(browser, app_server):
             assert near(panel, COLORS[key], 3) > (200 if size[0] == 1920 else 80), key
         if name and background == "white":
             shutil.copy(ARTIFACTS / f"{name}.png", ARTIFACTS / "saved_figure_7_1.png")
-    page.get_by_text("Saved bicchi_7_1_simple_gripper_1280x720_white.png").first.wait_for(timeout=5_000)
+    page.get_by_text("Saved bicchi_7_1_simple_gripper_1280x720_white.png").first.wait_for(timeout=wait_ms(5_000))
     # A browser that never answers: the panel says so (instead of waiting for ever).
     real = tab.client.get_render
 
@@ -111,7 +112,7 @@ def test_save_figure_downloads_the_png_asked_for(browser, app_server):
     tab.client.get_render = never
     try:
         page.get_by_role("button", name="Save figure").click()
-        page.get_by_text("the browser did not send its render within 20 s").first.wait_for(timeout=10_000)
+        page.get_by_text("the browser did not send its render within 20 s").first.wait_for(timeout=wait_ms(10_000))
     finally:
         tab.client.get_render = real
     page.close()
@@ -128,18 +129,18 @@ def test_export_html_plays_offline_with_the_server_stopped(browser, tmp_path):
     with LiveServer(app) as srv:
         page = open_tab(browser, srv.url, (1920, 1080))
         tab = tab_of(app)
-        page.get_by_text(dims_text("bicchi_7_4_limb_and_chest")).first.wait_for(timeout=15_000)
+        page.get_by_text(dims_text("bicchi_7_4_limb_and_chest")).first.wait_for(timeout=wait_ms(15_000))
         set_number(page, "y1 (", 1.0)
         assert wait_for(lambda: tab.session.y[0] == 1.0, 10)
         wait_fitted(tab)
         page.get_by_role("tab", name="Share").click()
-        with page.expect_download(timeout=60_000) as download:
+        with page.expect_download(timeout=wait_ms(60_000)) as download:
             page.get_by_role("button", name="Export HTML").click()
         d = download.value
         assert d.suggested_filename == "bicchi_7_4_limb_and_chest.html"
         path = tmp_path / d.suggested_filename
         d.save_as(path)
-        page.get_by_text("Saved bicchi_7_4_limb_and_chest.html").first.wait_for(timeout=5_000)
+        page.get_by_text("Saved bicchi_7_4_limb_and_chest.html").first.wait_for(timeout=wait_ms(5_000))
         page.close()
     app.state.explorer.stop()  # the server is gone: nothing can answer the file
     html = path.read_text(encoding="utf-8")
@@ -158,8 +159,8 @@ def test_export_html_plays_offline_with_the_server_stopped(browser, tmp_path):
     try:
         page = context.new_page()
         page.goto(path.as_uri())
-        page.locator("#grasp-caption").wait_for(timeout=30_000)
-        page.locator("canvas").first.wait_for(timeout=30_000)
+        page.locator("#grasp-caption").wait_for(timeout=wait_ms(30_000))
+        page.locator("canvas").first.wait_for(timeout=wait_ms(30_000))
         notice = page.locator(".mantine-Notification-closeButton")
         assert wait_for(lambda: notice.count() > 0, 10)
         notice.first.click()

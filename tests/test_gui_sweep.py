@@ -30,7 +30,7 @@ from conftest import LiveServer
 from grasp_explorer.engine import decompose, load_model
 from grasp_explorer.main import build_app
 from grasp_explorer.sweeps import SweepTable, run_sweep
-from helpers import scroll_to
+from helpers import scroll_to, wait_ms
 from test_gui import choose, open_tab, shot, tab_of, wait_for
 
 NODE = "/world/sweep/points"
@@ -138,12 +138,12 @@ def test_surface_sweep_colour_map_and_click_loads_the_grasp(browser, app_server,
     # 1. The palm sweep: its base (the simple gripper) is not the tab's model, so it is loaded first.
     palm = tables["palm"]
     upload(page, files["palm"])
-    page.get_by_text("48 points").first.wait_for(timeout=15_000)
+    page.get_by_text("48 points").first.wait_for(timeout=wait_ms(15_000))
     assert wait_for(lambda: tab.session.model == palm.base_model, 10)
     assert tab.preset.value == "bicchi_7_1_simple_gripper"
-    page.get_by_text(dims_line(decompose(load_model(palm.base_model)).dims)).first.wait_for(timeout=10_000)
-    page.get_by_text("0 with errors").first.wait_for(timeout=5_000)
-    page.get_by_text("e = 1 (48 points)").first.wait_for(timeout=5_000)
+    page.get_by_text(dims_line(decompose(load_model(palm.base_model)).dims)).first.wait_for(timeout=wait_ms(10_000))
+    page.get_by_text("0 with errors").first.wait_for(timeout=wait_ms(5_000))
+    page.get_by_text("e = 1 (48 points)").first.wait_for(timeout=wait_ms(5_000))
     node = scene_node(tab)
     assert node is not None
     centres = np.asarray(node.batched_positions)
@@ -156,10 +156,10 @@ def test_surface_sweep_colour_map_and_click_loads_the_grasp(browser, app_server,
     # 2. The upper-arm sweep of the default preset: dim E varies over the surface.
     arm = tables["arm"]
     upload(page, files["arm"])
-    page.get_by_text("upper-arm contact c2").first.wait_for(timeout=15_000)
+    page.get_by_text("upper-arm contact c2").first.wait_for(timeout=wait_ms(15_000))
     assert wait_for(lambda: tab.session.model == arm.base_model, 10)
-    page.get_by_text("e = 2 (14 points)").first.wait_for(timeout=10_000)
-    page.get_by_text("e = 3 (34 points)").first.wait_for(timeout=5_000)
+    page.get_by_text("e = 2 (14 points)").first.wait_for(timeout=wait_ms(10_000))
+    page.get_by_text("e = 3 (34 points)").first.wait_for(timeout=wait_ms(5_000))
     assert tab.sweep.colour_by.value == "e"
     assert wait_for(lambda: scene_node(tab) is not None and len(scene_node(tab).batched_positions) == 48, 10)
     colours = np.asarray(scene_node(tab).batched_colors)
@@ -174,21 +174,21 @@ def test_surface_sweep_colour_map_and_click_loads_the_grasp(browser, app_server,
     real, x, y = clear_point(tab, page)
     page.mouse.click(x, y)
     assert wait_for(lambda: tab.session.model == arm.model_of(real), 10), f"clicking point {real} at {x}, {y}"
-    page.get_by_text(dims_line(arm.rows[real])).first.wait_for(timeout=10_000)
-    page.get_by_text(f"Loaded point {real}").first.wait_for(timeout=10_000)
+    page.get_by_text(dims_line(arm.rows[real])).first.wait_for(timeout=wait_ms(10_000))
+    page.get_by_text(f"Loaded point {real}").first.wait_for(timeout=wait_ms(10_000))
 
     # 3. Colour by a continuous column: eight bins between its min and max.
     choose(page, "Colour by", "t_p.c1.fy")
     assert wait_for(lambda: tab.sweep.colour is not None and tab.sweep.colour.column == "t_p.c1.fy", 10)
     fy = [r["t_p.c1.fy"] for r in arm.rows]
-    page.get_by_text("the 8 bins").first.wait_for(timeout=10_000)
+    page.get_by_text("the 8 bins").first.wait_for(timeout=wait_ms(10_000))
     legend = tab.sweep.legend_md.content
     lo, hi = re.search(r"min \*\*(\S+)\*\*.* \*\*(\S+)\*\* max", legend).groups()
     assert float(lo) == pytest.approx(min(fy), rel=1e-6) and float(hi) == pytest.approx(max(fy), rel=1e-6)
     assert len({tuple(c) for c in np.asarray(scene_node(tab).batched_colors)}) > 2
     shot(page, "32_sweep_colour_by_t_p")
     choose(page, "Colour by", "e")
-    page.get_by_text("e = 2 (14 points)").first.wait_for(timeout=10_000)
+    page.get_by_text("e = 2 (14 points)").first.wait_for(timeout=wait_ms(10_000))
 
     # 4. A click on a point where dim E drops to 2 loads that grasp (an edit; the camera stays).
     i = int(np.flatnonzero(e == 2)[0])
@@ -198,9 +198,9 @@ def test_surface_sweep_colour_map_and_click_loads_the_grasp(browser, app_server,
     row = arm.rows[i]
     assert {k: row[k] for k in "tqhep"} == tab.session.dims
     assert row["e"] == 2 and row["p"] == 4
-    page.get_by_text(dims_line(row)).first.wait_for(timeout=10_000)
-    page.get_by_text(f"Loaded point {row['point']}").first.wait_for(timeout=10_000)
-    page.get_by_text("— e = 2").first.wait_for(timeout=5_000)
+    page.get_by_text(dims_line(row)).first.wait_for(timeout=wait_ms(10_000))
+    page.get_by_text(f"Loaded point {row['point']}").first.wait_for(timeout=wait_ms(10_000))
+    page.get_by_text("— e = 2").first.wait_for(timeout=wait_ms(5_000))
     # The points were redrawn after the edit's full redraw (which resets the scene), the loaded one larger.
     assert wait_for(lambda: scene_node(tab) is not None, 10)
     assert float(np.asarray(scene_node(tab).batched_scales)[i]) > 1.0
@@ -216,8 +216,8 @@ def test_surface_sweep_colour_map_and_click_loads_the_grasp(browser, app_server,
     assert wait_for(lambda: tab.sweep.point_in.value == j, 10)
     page.get_by_role("button", name="Load point").click()
     assert wait_for(lambda: tab.session.model == arm.model_of(j), 10)
-    page.get_by_text(dims_line(arm.rows[j])).first.wait_for(timeout=10_000)
-    page.get_by_text(f"Loaded point {j}").first.wait_for(timeout=10_000)
+    page.get_by_text(dims_line(arm.rows[j])).first.wait_for(timeout=wait_ms(10_000))
+    page.get_by_text(f"Loaded point {j}").first.wait_for(timeout=wait_ms(10_000))
 
     # 6. Edits keep the overlay: undo (back to point i) redraws the scene, and the points with it.
     before = scene_node(tab)
@@ -231,7 +231,7 @@ def test_surface_sweep_colour_map_and_click_loads_the_grasp(browser, app_server,
     choose(page, "Preset", "kerr_roth_7_5")
     assert wait_for(lambda: tab.session.preset == "kerr_roth_7_5", 10)
     page.get_by_role("tab", name="Sweep").click()
-    page.get_by_text("No sweep loaded.").first.wait_for(timeout=10_000)
+    page.get_by_text("No sweep loaded.").first.wait_for(timeout=wait_ms(10_000))
     assert scene_node(tab) is None and tab.sweep.table is None
     page.close()
 
@@ -243,15 +243,15 @@ def test_csv_table_and_a_file_that_is_not_a_sweep(browser, app_server, sweeps, t
     page = open_tab(browser, srv.url)
     tab = tab_of(app)
     upload(page, files["arm_csv"])
-    page.get_by_text("arm.csv").first.wait_for(timeout=15_000)
-    page.get_by_text("e = 2 (14 points)").first.wait_for(timeout=10_000)
+    page.get_by_text("arm.csv").first.wait_for(timeout=wait_ms(15_000))
+    page.get_by_text("e = 2 (14 points)").first.wait_for(timeout=wait_ms(10_000))
     assert wait_for(lambda: scene_node(tab) is not None, 10)
     from_csv = SweepTable.read(files["arm_csv"])
     assert [r["e"] for r in from_csv.rows] == [r["e"] for r in arm.rows]
     k = 5
     click_point(app, tab, k)
     assert wait_for(lambda: tab.session.model == arm.model_of(k), 10)
-    page.get_by_text(dims_line(arm.rows[k])).first.wait_for(timeout=10_000)
+    page.get_by_text(dims_line(arm.rows[k])).first.wait_for(timeout=wait_ms(10_000))
 
     # Not a sweep table: a model JSON, and a Parquet file without a sweep in its metadata.
     import pyarrow as pa
@@ -260,11 +260,11 @@ def test_csv_table_and_a_file_that_is_not_a_sweep(browser, app_server, sweeps, t
     bad = tmp_path / "grasp.csv"
     bad.write_text(json.dumps(arm.base_model))
     upload(page, bad)
-    page.get_by_text("grasp.csv: not a sweep table").first.wait_for(timeout=10_000)
+    page.get_by_text("grasp.csv: not a sweep table").first.wait_for(timeout=wait_ms(10_000))
     plain = tmp_path / "plain.parquet"
     pq.write_table(pa.table({"e": [1, 2, 3]}), plain)
     upload(page, plain)
-    page.get_by_text("no sweep in its metadata").first.wait_for(timeout=10_000)
+    page.get_by_text("no sweep in its metadata").first.wait_for(timeout=wait_ms(10_000))
     shot(page, "34_sweep_refused")
     # The loaded sweep and grasp stay.
     assert tab.sweep.table is not None and tab.session.model == arm.model_of(k)
@@ -278,12 +278,12 @@ def test_sweep_without_a_contact_parameter_is_a_chart(browser, app_server, sweep
     page = open_tab(browser, srv.url)
     tab = tab_of(app)
     upload(page, files["load"])
-    page.get_by_text("12 points").first.wait_for(timeout=15_000)
+    page.get_by_text("12 points").first.wait_for(timeout=wait_ms(15_000))
     assert wait_for(lambda: tab.session.model == load.base_model, 10)
     assert scene_node(tab) is None  # nothing to place on the object
     choose(page, "Colour by", "cost")
-    page.get_by_text("cost against load.fz").first.wait_for(timeout=10_000)
-    page.locator(".uplot").first.wait_for(timeout=10_000)
+    page.get_by_text("cost against load.fz").first.wait_for(timeout=wait_ms(10_000))
+    page.locator(".uplot").first.wait_for(timeout=wait_ms(10_000))
     scroll_to(page.locator(".uplot").first)
     shot(page, "35_sweep_chart")
     box = page.get_by_label("Point", exact=True)
@@ -293,7 +293,7 @@ def test_sweep_without_a_contact_parameter_is_a_chart(browser, app_server, sweep
     page.get_by_role("button", name="Load point").click()
     assert wait_for(lambda: tab.session.model == load.model_of(7), 10)
     assert tab.session.model["load"]["wrench"][2] == pytest.approx(load.rows[7]["load.fz"])
-    page.get_by_text("Loaded point 7").first.wait_for(timeout=10_000)
+    page.get_by_text("Loaded point 7").first.wait_for(timeout=wait_ms(10_000))
     page.close()
 
 

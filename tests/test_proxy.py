@@ -13,6 +13,7 @@ import time
 
 import pytest
 
+from helpers import wait_connected, wait_ms
 from test_access import ServerProcess, free_port, get, no_asgi_errors, ws_open
 from viser_wire import WireClient
 
@@ -38,11 +39,11 @@ def test_the_explorer_connects_and_shows_a_preset_behind_a_proxy(browser, proxie
     page = browser.new_page(viewport={"width": 1400, "height": 900})
     try:
         page.goto(proxied.url)
-        page.get_by_text("Connected").first.wait_for(timeout=30_000)
-        page.get_by_text("dims: t=").first.wait_for(timeout=30_000)
+        wait_connected(page)
+        page.get_by_text("dims: t=").first.wait_for(timeout=wait_ms(30_000))
         page.get_by_label("Preset", exact=True).first.click()
         page.get_by_role("option", name="bicchi_7_1_simple_gripper", exact=True).click()
-        page.get_by_text("dims: t=12 q=1 h=6 e=1 p=5").first.wait_for(timeout=15_000)
+        page.get_by_text("dims: t=12 q=1 h=6 e=1 p=5").first.wait_for(timeout=wait_ms(15_000))
     finally:
         page.close()
 

@@ -17,6 +17,7 @@ from grasp_explorer.frontend.geometry import quaternion_matrix
 from grasp_explorer.frontend.scene import ARROW_STUB, LABEL_PX, LEADER_PX, PANEL_PX
 from grasp_explorer.main import build_app
 from grasp_explorer.presets import DEFAULT_MODEL, preset_ids
+from helpers import settled_screenshot, wait_connected, wait_ms
 from test_gui import wait_for
 
 
@@ -26,8 +27,8 @@ def page_and_tab(browser):
     with LiveServer(app) as srv:
         page = browser.new_page(viewport={"width": 1920, "height": 1080})
         page.goto(srv.url)
-        page.get_by_text("Connected").first.wait_for(timeout=30_000)
-        page.get_by_text("dims: t=").first.wait_for(timeout=30_000)
+        wait_connected(page)
+        page.get_by_text("dims: t=").first.wait_for(timeout=wait_ms(30_000))
         notice = page.locator(".mantine-Notification-closeButton")
         if notice.count():
             notice.first.click()
@@ -173,7 +174,7 @@ def test_view_buttons(page_and_tab):
         np.testing.assert_allclose(cam.look_at, fitted.target, atol=1e-2)
         page.screenshot(path=str(ARTIFACTS / f"scene_reset_view_{pid}.png"))
         page.locator(".mantine-ActionIcon-root").nth(1).click()  # back from the settings to the panel
-        page.get_by_label("Preset", exact=True).first.wait_for(timeout=10_000)
+        page.get_by_label("Preset", exact=True).first.wait_for(timeout=wait_ms(10_000))
 
 
 def test_show_pose_moves_attached_nodes(page_and_tab):
@@ -353,9 +354,8 @@ def test_lights_shade_the_faces_apart(page_and_tab):
     scene = tab.scene
     mesh = scene.mesh
     assert len(scene.obj_handle.vertices) > len(mesh.vertices)  # one normal per flat face
-    time.sleep(0.6)
     path = ARTIFACTS / "scene_lights_7_1.png"
-    page.screenshot(path=str(path))
+    settled_screenshot(page, path)  # the picture of the view the camera reports, not a frame before it
     from PIL import Image
     image = np.asarray(Image.open(path).convert("L"), float)
     px, cam = projector(tab)

@@ -69,6 +69,7 @@ import websockets
 import zstandard
 from viser import _messages as M
 from websockets.sync.client import connect as ws_connect
+from helpers import wait_s
 
 SUBPROTOCOL = f"viser-v{viser.__version__}"
 #: The same limit as viser's server and the explorer's relay.
@@ -391,6 +392,7 @@ class WireClient:
     # ------------------------------------------------------------------ waiting
     def wait(self, predicate: Callable[[], Any], timeout: float = 10.0, what: str = "condition") -> Any:
         """Wait (on the registry's condition) until ``predicate()`` — called with the lock held — is truthy."""
+        timeout = wait_s(timeout)  # scaled by $GRASP_EXPLORER_TEST_WAIT_FACTOR, as the browser tests' waits
         deadline = time.monotonic() + timeout
         with self.cond:
             while True:
