@@ -36,7 +36,9 @@ from .panels.teach import THEME, Classroom
 from .state import MAX_QUERY_CHARS
 from .presenter import PresenterRegistry
 from .tab import Tab
+from .text import md_text
 from .uploads import UploadGuard
+from .viser_page import viser_page_policy
 
 #: The header by which the relay proves it is the relay (its value: :attr:`Explorer.relay_secret`).
 RELAY_HEADER = "X-Grasp-Explorer-Relay"
@@ -114,8 +116,11 @@ class ViserDoor:
     """The ``process_request`` hook of Viser's websocket server (see the module docstring)."""
 
     def __init__(self, secret: str, *, direct: bool, gate: Optional[Gate], budget: ConnectionBudget,
-                 max_frame_bytes: int) -> None:
+                 max_frame_bytes: int, page_policy: Optional[str] = None) -> None:
+        """``page_policy``: the Content-Security-Policy of the HTML pages Viser's port serves (its own
+        page, when ``direct``; None: no header)."""
         self.secret = secret.encode()
+        self.page_policy = page_policy
         self.direct = direct
         self.gate = gate
         self.budget = budget
@@ -151,7 +156,11 @@ class ViserDoor:
                 if not self.budget.acquire():
                     return reply(503, (("Retry-After", "30"),), FULL_MESSAGE.encode())
                 asyncio.get_running_loop().create_task(self._release_when_closed(connection))
-            return viser_handler(connection, request) if viser_handler is not None else None
+            response = viser_handler(connection, request) if viser_handler is not None else None
+            if (response is not None and self.page_policy is not None
+                    and response.headers.get("Content-Type", "").startswith("text/html")):
+                response.headers["Content-Security-Policy"] = self.page_policy
+            return response
 
         return process_request
 
@@ -236,7 +245,8 @@ class Explorer:
         #: Websockets open (the relay's and, with ``settings.port``, Viser's own port's).
         self.connections = ConnectionBudget(settings.max_connections)
         door = ViserDoor(self.relay_secret, direct=settings.port is not None, gate=gate, budget=self.connections,
-                         max_frame_bytes=settings.max_frame_bytes)
+                         max_frame_bytes=settings.max_frame_bytes,
+                         page_policy=viser_page_policy() if settings.port is not None else None)
         self.server = guarded_viser_server(door, host=settings.host, port=settings.port or free_port(), verbose=False)
         self.server.gui.configure_theme(**THEME)
         self.tabs: dict[int, Tab] = {}
@@ -281,8 +291,8 @@ class Explorer:
             query, origin = self._page_of(cid)
             tab = Tab(client, query=query, classroom=self.classroom, origin=origin)
         except Exception as exc:  # noqa: BLE001 - this tab shows the error; the server keeps serving
-            client.gui.add_markdown(f"**The explorer could not start this session** ({type(exc).__name__}: {exc}). "
-                                    "Reload the page.")
+            client.gui.add_markdown(f"**The explorer could not start this session** "
+                                    f"({md_text(f'{type(exc).__name__}: {exc}')}). Reload the page.")
         with self._lock:
             self._pending.discard(cid)
             if tab is not None and cid not in self._gone:

@@ -19,6 +19,7 @@ from grasp_explorer.engine.errors import ModelError, error_text
 from grasp_explorer.engine.sweep import Sweep, setting_columns
 
 from .inputs import InputError
+from .text import md_text
 
 if TYPE_CHECKING:  # pragma: no cover
     from grasp_explorer.sweeps import SweepTable
@@ -77,14 +78,15 @@ def describe_parameter(p: Any) -> str:
             return "values " + ", ".join(format_value(v) for v in q.values[:8]) + (" …" if len(q.values) > 8 else "")
         return f"[{format_value(q.range.min)}, {format_value(q.range.max)}]" + (" (log)" if q.range.scale == "log" else "")
     if p.kind == "contact_surface":
-        return f"contact **{p.contact}** over the object's surface"
+        return f"contact **{md_text(p.contact)}** over the object's surface"
     if p.kind == "contact_path":
-        return f"contact **{p.contact}** along a path of {len(p.points)} points"
+        return f"contact **{md_text(p.contact)}** along a path of {len(p.points)} points"
     if p.kind == "joint_stiffness":
-        return f"stiffness of {', '.join(p.joints)}: {values(p)}"
+        return f"stiffness of {', '.join(md_text(j) for j in p.joints)}: {values(p)}"
     if p.kind == "friction":
-        return f"friction of {', '.join(p.contacts) if p.contacts else 'every contact'}: {values(p)}"
-    return f"load {p.component}: {values(p)}"
+        which = ", ".join(md_text(c) for c in p.contacts) if p.contacts else "every contact"
+        return f"friction of {which}: {values(p)}"
+    return f"load {md_text(p.component)}: {values(p)}"
 
 
 def is_number(v: object) -> bool:
@@ -171,6 +173,7 @@ def colouring(rows: list[dict], column: Optional[str]) -> Colouring:
     if column is None:
         return Colouring("", colours, _swatch(GREY, f"no output column to colour by ({_points(n)})"))
     vals = [r.get(column) for r in rows]
+    name = md_text(column)  # a column of an uploaded file: shown, never Markdown
     good = [not f and is_number(v) and math.isfinite(float(v)) for f, v in zip(failed, vals)]
     idx = [i for i in range(n) if good[i]]
     lines = []
@@ -182,7 +185,7 @@ def colouring(rows: list[dict], column: Optional[str]) -> Colouring:
             for i in idx:
                 if bool(vals[i]) is value:
                     colours[i] = c
-            lines.append(_swatch(c, f"{column} = {format_value(value)} ({_points(k)})"))
+            lines.append(_swatch(c, f"{name} = {format_value(value)} ({_points(k)})"))
     elif present and all(isinstance(v, (int, np.integer)) for v in present) and \
             len(set(present)) <= MAX_CATEGORIES:
         distinct = sorted(set(int(v) for v in present))
@@ -193,7 +196,7 @@ def colouring(rows: list[dict], column: Optional[str]) -> Colouring:
                 if int(vals[i]) == value:
                     colours[i] = c
                     k += 1
-            lines.append(_swatch(c, f"{column} = {value} ({_points(k)})"))
+            lines.append(_swatch(c, f"{name} = {value} ({_points(k)})"))
     elif present:
         x = np.array([float(vals[i]) for i in idx])
         lo, hi = float(x.min()), float(x.max())
@@ -201,7 +204,7 @@ def colouring(rows: list[dict], column: Optional[str]) -> Colouring:
             c = scale_colour(0.5)
             colours[idx] = c
             spread = f" (to within {hi - lo:.1g})" if hi > lo else ""
-            lines.append(_swatch(c, f"{column} = {format_value(lo)} at every point{spread} ({_points(len(idx))})"))
+            lines.append(_swatch(c, f"{name} = {format_value(lo)} at every point{spread} ({_points(len(idx))})"))
         else:
             # Enough digits to tell the bin edges apart when the range is narrow for its magnitude.
             digits = 4 + min(6, max(0, math.ceil(math.log10(max(abs(lo), abs(hi)) / (hi - lo)))))
@@ -210,13 +213,13 @@ def colouring(rows: list[dict], column: Optional[str]) -> Colouring:
             bins = [scale_colour((j + 0.5) / BINS) for j in range(BINS)]
             for i, bj in zip(idx, b):
                 colours[i] = bins[bj]
-            lines.append(f"{column}: min **{lo:.{digits}g}** " + "".join(_swatch(c) for c in bins)
+            lines.append(f"{name}: min **{lo:.{digits}g}** " + "".join(_swatch(c) for c in bins)
                          + f" **{hi:.{digits}g}** max")
             rows_of = "\n".join(f"- {_swatch(c, f'{edges[j]:.{digits}g} … {edges[j + 1]:.{digits}g}')} "
                                  f"({_points(int(np.sum(b == j)))})" for j, c in enumerate(bins))
             lines.append(f"<details><summary>the {BINS} bins</summary>\n\n{rows_of}\n\n</details>")
     else:
-        lines.append(f"{column}: no point has a value")
+        lines.append(f"{name}: no point has a value")
     if n_failed:
         lines.append(_swatch(GREY, f"error: the point could not be decomposed ({_points(n_failed)})"))
     no_value = n - n_failed - len(idx)

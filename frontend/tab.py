@@ -33,6 +33,7 @@ from .panels.teach import Classroom, TeachPanel
 from .panels.view import ViewPanel
 from .scene import Scene
 from .session import Session
+from .text import MAX_MESSAGE, md_text
 
 LOG = logging.getLogger("grasp_explorer.explorer")
 P = TypeVar("P")
@@ -117,11 +118,12 @@ class Tab:
         if not text:
             self.error_md.visible = False
             return
+        shown = md_text(text, MAX_MESSAGE)  # a message may echo a name, a link, a file: never Markdown
         if edit:
-            self.error_md.content = (f"**⚠ Invalid edit — nothing was changed.**\n\n{text}\n\n"
+            self.error_md.content = (f"**⚠ Invalid edit — nothing was changed.**\n\n{shown}\n\n"
                                      "The picture shows the last valid system; use *Undo* to step back.")
         else:
-            self.error_md.content = f"**⚠ {text}**"
+            self.error_md.content = f"**⚠ {shown}**"
         self.error_md.visible = True
 
     # ----------------------------------------------------------------- edits
@@ -258,12 +260,12 @@ def analysis_markdown(s: Session) -> str:
     d = s.dims
     props = s.decomposition.properties
     yes = ", ".join(k for k, v in props.items() if v) or "—"
-    warnings = "\n".join(f"- {w}" for w in s.decomposition.warnings) or "none"
+    warnings = "\n".join(f"- {md_text(w, MAX_MESSAGE)}" for w in s.decomposition.warnings) or "none"
     units = s.system.units
-    f, length = units["force"], units["length"]
+    f, length = md_text(units["force"]), md_text(units["length"])
     terms = "\n".join(f"- **{k}** = {d[k]}: {text}" for k, text in TERMS)
     holds = "\n".join(f"- {'✓' if props[k] else '✗'} **{k}**: {text}" for k, text in PROPERTIES.items())
-    return (f"**{s.system.name}**  \n"
+    return (f"**{md_text(s.system.name)}**  \n"
             f"dims: t={d['t']} q={d['q']} h={d['h']} e={d['e']} p={d['p']}  \n"
             f"properties: {yes}  \nunits: {length}, {f}; y and z in the unit of their basis "
             f"vector's anchor ({f} for a force, {f}·{length} for a torque)  \n"
@@ -278,8 +280,8 @@ def analysis_markdown(s: Session) -> str:
 def draft_markdown(s) -> str:
     """The header of a draft (a model without contacts): its name, what it has, what is missing."""
     q = len(s.model.get("joints", []))
-    units = s.system.units
-    return (f"**{s.system.name}** (not decomposed yet)  \n"
+    units = {k: md_text(v) for k, v in s.system.units.items()}
+    return (f"**{md_text(s.system.name)}** (not decomposed yet)  \n"
             f"**{s.draft.missing}.**  \n"
             f"so far: the object, {q} joint{'s' if q != 1 else ''}, no contact — G has no column "
             f"(rank 0), so there is no t_p, E or P to show  \nunits: {units['length']}, {units['force']}")

@@ -19,6 +19,10 @@ address Viser's client gives its websocket worker; the relay passes the query (a
 :data:`~grasp_explorer.frontend.state.MAX_QUERY_CHARS` characters) and the browser's ``Origin`` on
 to Viser's server, where :class:`~grasp_explorer.frontend.app.Explorer` reads them from the
 connection's request and gives them to the new tab.
+
+The page carries a Content-Security-Policy (:func:`~grasp_explorer.frontend.viser_page.page_policy`):
+only this server's scripts run, the page's inline ones (:data:`PAGE_SCRIPT`, Viser's loader and the
+client it unpacks) allowed by their hashes.
 """
 
 from __future__ import annotations
@@ -29,20 +33,21 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 from urllib.parse import quote
 
-import viser
 import websockets
 import websockets.asyncio.client
 from fastapi import FastAPI, WebSocket, WebSocketDisconnect
 from fastapi.responses import FileResponse, HTMLResponse, PlainTextResponse
 from starlette.websockets import WebSocketState
 
+from grasp_explorer import csp
+
 from .app import FULL_MESSAGE, ORIGIN_HEADER, RELAY_HEADER
 from .state import MAX_QUERY_CHARS
+from .viser_page import CLIENT_BUILD, page_policy
 
 if TYPE_CHECKING:
     from .app import Explorer
 
-CLIENT_BUILD = Path(viser.__file__).resolve().parent / "client" / "build"
 MAX_FRAME = 50 * 1024 * 1024
 
 _connect = websockets.asyncio.client.connect
@@ -93,6 +98,7 @@ def explorer_html(index_html: str) -> str:
 def mount_explorer(app: FastAPI, explorer: "Explorer") -> None:
     """Add ``GET /`` (the explorer page), its static files and the ``/`` websocket relay to ``app``."""
     index_html = explorer_html((CLIENT_BUILD / "index.html").read_text(encoding="utf-8"))
+    headers = {csp.HEADER: page_policy(index_html), "X-Content-Type-Options": "nosniff"}
     assets = {p.relative_to(CLIENT_BUILD).as_posix(): p for p in CLIENT_BUILD.rglob("*")
               if p.is_file() and p.name != "index.html"}
     upstream_url = f"ws://127.0.0.1:{explorer.port}"
@@ -101,7 +107,7 @@ def mount_explorer(app: FastAPI, explorer: "Explorer") -> None:
 
     @app.get("/", include_in_schema=False, response_class=HTMLResponse)
     def explorer_page() -> HTMLResponse:
-        return HTMLResponse(index_html)
+        return HTMLResponse(index_html, headers=headers)
 
     for rel, path in assets.items():  # a fixed list: no request path reaches the filesystem
         app.add_api_route(f"/{rel}", _file_route(path), include_in_schema=False, methods=["GET"])

@@ -40,6 +40,8 @@ from dataclasses import dataclass
 from typing import Iterable, NamedTuple, Optional, Sequence
 from urllib.parse import parse_qsl, quote, urlencode, urlsplit
 
+from .csp import STATIC_POLICY
+
 #: Paths served without the token: the health check (Docker's HEALTHCHECK, load balancers).
 OPEN_PATHS = frozenset({"/api/health"})
 #: The characters a token may have: it travels in URLs, cookies and headers unescaped.
@@ -301,6 +303,7 @@ class Access:
                 # the clean URL, a navigation of this site's own that carries the cookie.
                 body = _HOP.format(url=html.escape(clean, quote=True)).encode()
                 return Reply(200, [*common, ("content-type", "text/html; charset=utf-8"),
+                                   ("content-security-policy", STATIC_POLICY),
                                    ("content-length", str(len(body)))], body)
             return Reply(302, [("location", clean), *common, ("content-length", "0")], b"")
         if self._is_token(bearer) or any(self._is_token(c) for c in cookies) or (given and self._is_token(given[0])):

@@ -11,6 +11,7 @@ import pytest
 
 from conftest import LiveServer
 from grasp_explorer.api import ApiSettings
+from grasp_explorer.frontend.text import md_text
 from grasp_explorer.main import build_app
 from grasp_explorer.presets import preset_path
 from helpers import wait_ms, wait_s
@@ -141,7 +142,7 @@ def test_bad_numbers_from_a_client_are_refused_with_a_message(browser, small_ser
     page.get_by_text("y1: not a number").first.wait_for(timeout=wait_ms(10_000))
     tab.dynamics.horizon.value = -5.0
     tab.guarded(tab.dynamics.play_transient)()
-    assert "Horizon (s)" in tab.error_md.content and tab.dynamics.run is None
+    assert md_text("Horizon (s)") in tab.error_md.content and tab.dynamics.run is None  # (escaped Markdown)
     page.get_by_text("Horizon (s): must be a finite number between 0.001 and 10000").first.wait_for(timeout=wait_ms(10_000))
     page.close()
 

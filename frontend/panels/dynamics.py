@@ -16,6 +16,7 @@ from ..animation import FRAME_DT, FRAMES, TRANSIENT_FRAMES
 from ..inputs import number
 from ..motion import session_sample_magnification
 from ..session import DynamicsSummary, Motion, Session, TransientRun
+from ..text import MAX_MESSAGE, md_text, plain_text
 from .base import DraftHold, Quiet, TabContext
 from .playback import PlaybackControls
 
@@ -72,7 +73,7 @@ class DynamicsPanel:
         try:
             dyn = s.dynamics()
         except (ModelError, PhysicsError) as exc:
-            self.summary_md.content = f"**The dynamics cannot be built:** {error_text(exc)}"
+            self.summary_md.content = f"**The dynamics cannot be built:** {md_text(error_text(exc), MAX_MESSAGE)}"
             return
         self.summary_md.content = dynamics_markdown(s, dyn)
         self.horizon.value = float(f"{dyn.horizon:.3g}")
@@ -141,7 +142,7 @@ class DynamicsPanel:
                 run = s.transient(horizon=horizon, samples=samples, set_points=kind != STEPS[1],
                                   wrench_step=dw if kind != STEPS[0] else None)
             except (ModelError, PhysicsError) as exc:
-                self.transient_md.content = f"**No transient:** {error_text(exc)}"
+                self.transient_md.content = f"**No transient:** {md_text(error_text(exc), MAX_MESSAGE)}"
                 return
             self.run = run
             tr = run.transient
@@ -157,7 +158,7 @@ class DynamicsPanel:
                       f"{tr.time.size} samples over {tr.time[-1]:.4g} s (exact discretisation, e^(A h)); "
                       f"displacements drawn ×{self._gain:.3g}",
                       f"steady state = quasi-static t of eq. (31): max difference {err:.2g}; "
-                      f"at the last sample {end:.2g} {s.system.units['force']}"]
+                      f"at the last sample {end:.2g} {md_text(s.system.units['force'])}"]
             self.transient_md.content = "  \n".join(lines)
             self._build_plots(run)
             self.playing = True
@@ -229,17 +230,17 @@ class DynamicsPanel:
             handle.remove()
         self.plots = []
         s, tr = self.ctx.session, run.transient
-        f, length = s.system.units["force"], s.system.units["length"]
+        f, length = plain_text(s.system.units["force"]), plain_text(s.system.units["length"])
         time_series = uplot.Series(label="time (s)")
         names = s.contact_names()
         obj_labels = (["Δx", "Δy", "Δθz"] if s.planar else ["Δx", "Δy", "Δz", "Δφx", "Δφy", "Δφz"])
         charts = [(f"Contact normal forces ({f})", [run.normal_forces[:, i] for i in range(len(names))],
-                   [f"{n} f_n" for n in names]),
+                   [plain_text(f"{n} f_n") for n in names]),
                   (f"Object displacement Δu ({length}, rad)", [tr.du[:, i] for i in range(tr.du.shape[1])],
                    obj_labels)]
         if tr.dq.shape[1]:
             charts.append(("Joint displacement Δq", [tr.dq[:, i] for i in range(tr.dq.shape[1])],
-                           s.joint_names()))
+                           [plain_text(n) for n in s.joint_names()]))
         with self.plot_folder:
             for title, columns, labels in charts:
                 series = (time_series,) + tuple(

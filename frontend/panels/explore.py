@@ -13,6 +13,7 @@ from grasp_explorer.engine.paper_basis import coordinate_units
 from ..inputs import InputError, number, round_up
 from ..scene import FAMILIES, Arrows
 from ..session import ContactRow
+from ..text import md_attr, md_lesson, md_text, plain_text
 from .base import Quiet, TabContext
 
 LEGEND = (
@@ -123,7 +124,7 @@ class ExplorePanel:
     def refresh(self) -> None:
         """The tab shows a new system: its lesson, its basis vectors and its wrench."""
         s = self.ctx.session
-        self.lesson_md.content = s.model.get("lesson") or "(this model has no lesson)"
+        self.lesson_md.content = lesson_markdown(s.model)
         with self.quiet():
             self.basis_in.visible = s.paper_basis_usable
             self.basis_in.value = self.basis("y")
@@ -165,10 +166,11 @@ class ExplorePanel:
                                     else "every internal force is active")))
                 for k in range(vec.size):
                     unit = units[k] if k < len(units) else ""
-                    label = f"{kind}{k + 1} ({names[k]}{', ' + unit if unit else ''})"
+                    label = plain_text(f"{kind}{k + 1} ({names[k]}{', ' + unit if unit else ''})")
                     sl = ctx.client.gui.add_slider(label, min=-span, max=span, step=span / 1000,
                                                    initial_value=zero_small(float(vec[k]), span),
-                                                   hint=self._slider_hint(kind, which, k, basis, columns, unit))
+                                                   hint=plain_text(self._slider_hint(kind, which, k, basis, columns,
+                                                                                     unit), limit=0))
                     sl.on_update(ctx.guarded(lambda ev, kind=kind, k=k: self.set_slider(kind, k, ev.target.value)))
                     self.sliders.append(sl)
                 if kind == "y" and s.paper_basis_usable:
@@ -206,19 +208,19 @@ class ExplorePanel:
         scale = max(float(np.abs(y_paper).max(initial=0.0)), float(np.abs(s.y).max(initial=0.0)), 1e-300)
         unit = units[0] if units and len(set(units)) == 1 else ""
         md.content = (f"y in the paper's basis = ({', '.join(f'{zero_small(v, scale) + 0.0:.4g}' for v in y_paper)})"
-                      f"{' ' + unit if unit else ''}; in the engine's = "
+                      f"{' ' + md_text(unit) if unit else ''}; in the engine's = "
                       f"({', '.join(f'{zero_small(v, scale) + 0.0:.4g}' for v in s.y)})")
 
     def show_table(self, rows: list[ContactRow], t: Optional[np.ndarray] = None) -> None:
         """The contact-force table (and, with ``t``, its components in the model's order of t)."""
         units = self.ctx.session.system.units
-        f, length = units["force"], units["length"]
+        f, length = md_text(units["force"]), md_text(units["length"])
         lines = [f"**Contact forces** ({f}; torsion about the normal {f}·{length}; margin: angle to the cone, "
                  "rad)", "",
                  "| contact | model | normal | tangential | torsion | margin | ok |", "|---|---|---|---|---|---|---|"]
         scale = max((max(abs(r.normal_force), abs(r.tangential_force)) for r in rows), default=0.0)
         for r in rows:  # rounding noise (below the rank tolerance of the largest force) is shown as 0
-            lines.append(f"| {r.name} | {r.model} | {zero_small(r.normal_force, scale):.4g} | "
+            lines.append(f"| {md_text(r.name)} | {md_text(r.model)} | {zero_small(r.normal_force, scale):.4g} | "
                          f"{zero_small(r.tangential_force, scale):.4g} | {zero_small(r.torque, scale):.3g} | "
                          f"{zero_small(r.margin, 1.0):.3g} | {'✓' if r.inside else '✗'} |")
         if t is not None:
@@ -226,7 +228,7 @@ class ExplorePanel:
             t = np.asarray(t, float)
             tscale = float(np.abs(t).max(initial=0.0))
             order = " ".join(f"{e['contact']}.{e['component']}" for e in layout)
-            lines += ["", f"<span title='components in the model&#39;s order: {order}'>"
+            lines += ["", f"<span title='components in the model&#39;s order: {md_attr(order, limit=0)}'>"
                           f"**t** = {_grouped(t, layout, tscale)}</span>"]
         self.table_md.content = "\n".join(lines)
 
@@ -234,7 +236,7 @@ class ExplorePanel:
     def show_draft(self, line: str) -> None:
         """A draft (no contacts yet): the lesson, no sliders, no table (no other model's numbers)."""
         gui = self.ctx.client.gui
-        self.lesson_md.content = self.ctx.session.model.get("lesson") or "(this model has no lesson)"
+        self.lesson_md.content = lesson_markdown(self.ctx.session.model)
         for handle in self.sliders:
             handle.remove()
         self.sliders = []
@@ -245,6 +247,13 @@ class ExplorePanel:
 
     def end_draft(self) -> None:
         """The model decomposes again (:meth:`refresh` and :meth:`rebuild_sliders` draw it)."""
+
+
+def lesson_markdown(model: dict) -> str:
+    """The Lesson folder's Markdown: the model's lesson (:func:`~grasp_explorer.frontend.text.md_lesson`:
+    its emphasis, code and lists, no HTML, links or images), or a line saying it has none."""
+    lesson = model.get("lesson")
+    return md_lesson(lesson) if isinstance(lesson, str) and lesson.strip() else "(this model has no lesson)"
 
 
 def _grouped(v: np.ndarray, layout: list, scale: float) -> str:

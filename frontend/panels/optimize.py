@@ -11,6 +11,7 @@ from grasp_explorer.engine.contacts import force_scale, zero_small
 from grasp_explorer.engine.errors import error_text
 
 from ..inputs import number
+from ..text import MAX_MESSAGE, md_text
 from .base import DraftHold, TabContext
 
 
@@ -56,23 +57,25 @@ class OptimizePanel:
             ctx.show_error(None)
             self.compare_t = None if over_a is None else over_a.t
             q = res.quality
-            bad = ", ".join(sorted({v["contact"] for v in res.violated})) or "none"
+            bad = ", ".join(md_text(name) for name in sorted({v["contact"] for v in res.violated})) or "none"
             y_scale = force_scale(res.y)
             cost = zero_small(res.cost, max(abs(res.cost), force_scale(res.t) ** 2))
-            lines = [f"**{'Feasible' if res.feasible else 'Infeasible'}** — {res.objective}, {res.cone} cone"
-                     + (f" ({res.facets} facets)" if res.cone == "pyramid" else "") + f", solver {res.solver}",
+            lines = [f"**{'Feasible' if res.feasible else 'Infeasible'}** — {md_text(res.objective)}, "
+                     f"{md_text(res.cone)} cone" + (f" ({res.facets} facets)" if res.cone == "pyramid" else "")
+                     + f", solver {md_text(res.solver)}",
                      f"cost = {cost:.4g}; least friction margin = {zero_small(q['friction_margin'], 1.0):.3g} rad"
                      if q.get("friction_margin") is not None else f"cost = {cost:.4g}",
                      f"y = ({', '.join(f'{zero_small(v, y_scale):.4g}' for v in res.y)})",
                      f"contacts that cannot be satisfied: {bad}",
                      f"quality: σ_min(G) = {q['sigma_min_G']:.3g}, isotropy = {q['isotropy_G']:.3g}, "
-                     f"Ferrari–Canny ε = {q['ferrari_canny_epsilon']:.3g} ({q['ferrari_canny_note']})"]
+                     f"Ferrari–Canny ε = {q['ferrari_canny_epsilon']:.3g} "
+                     f"({md_text(q['ferrari_canny_note'], MAX_MESSAGE)})"]
             if over_a is not None:
                 lines.append(f"over ker G: cost {over_a.cost:.4g}, "
                              + ("realisable by the joints" if over_a.realisable else
                                 f"**not realisable** (needs preload of norm {np.linalg.norm(over_a.outside_E):.3g}) "
                                 "— cyan arrows"))
-            lines += [f"- {w}" for w in res.warnings]
+            lines += [f"- {md_text(w, MAX_MESSAGE)}" for w in res.warnings]
             self.result_md.content = "  \n".join(lines)
             ctx.set_y(np.array(res.y, dtype=float))
 

@@ -27,6 +27,7 @@ from ..figure import (BACKGROUNDS, DEFAULT_SIZE, MAX_SIDE, MIN_SIDE, check_size,
 from ..inputs import InputError
 from ..scene import FOV, CameraView, panel_cover
 from ..state import link_basis
+from ..text import MAX_MESSAGE, md_text
 from .base import TabContext
 
 #: Seconds the browser has to send its render of the figure.
@@ -110,14 +111,14 @@ class SharePanel:
                                           f"{RENDER_TIMEOUT_S:g} s. Try a smaller size, or again.")
                 return
             except RuntimeError as exc:  # the tab disconnected meanwhile
-                self.figure_md.content = f"**No figure:** {exc}"
+                self.figure_md.content = f"**No figure:** {md_text(exc, MAX_MESSAGE)}"
                 return
             figure = compose(render, width, height, cap, background, labels)
             self.last_labels = figure.labels
             data = figure.png()
             fname = f"{name}_{width}x{height}_{background}.png"
             ctx.client.send_file_download(fname, data, save_immediately=True)
-            self.figure_md.content = (f"Saved **{fname}** ({width}×{height} px, {len(data) / 1024:.0f} KiB, "
+            self.figure_md.content = (f"Saved **{md_text(fname)}** ({width}×{height} px, {len(data) / 1024:.0f} KiB, "
                                       f"{time.monotonic() - t0:.1f} s).")
         finally:
             self._busy.release()
@@ -175,12 +176,12 @@ class SharePanel:
             try:
                 result = export_html(req)
             except (ExportBusy, ModelError, PhysicsError) as exc:
-                self.export_md.content = f"**Not exported:** {error_text(exc)}"
+                self.export_md.content = f"**Not exported:** {md_text(error_text(exc), MAX_MESSAGE)}"
                 return
             name = f"{file_name(ctx.session)}.html"
             ctx.client.send_file_download(name, result.html.encode("utf-8"), save_immediately=True)
             what = "the scene, the Δq/Δu animation" + (" and the transient" if req.transient else "")
-            self.export_md.content = (f"Saved **{name}** ({result.size / 1e6:.2f} MB: {what}, a "
+            self.export_md.content = (f"Saved **{md_text(name)}** ({result.size / 1e6:.2f} MB: {what}, a "
                                       f"{result.duration:.1f} s loop; made in {result.seconds:.2f} s).")
         finally:
             self._busy.release()

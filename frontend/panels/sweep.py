@@ -29,6 +29,7 @@ from grasp_explorer.presets import preset_ids, read_preset
 from ..inputs import InputError, number
 from ..sweep_table import (Colouring, colour_columns, colouring, describe_parameter, format_value, hex_colour,
                            is_number, read_table, scale_colour, sphere_mesh)
+from ..text import MAX_MESSAGE, md_text, plain_text
 from .base import Quiet, TabContext
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -155,15 +156,15 @@ class SweepPanel:
         samp = spec.sampling
         how = "a grid: every combination" if samp.method == "grid" else \
             f"{samp.samples} random samples, seed {samp.seed}"
-        lines = [f"**{spec.name}** ({self.name}): **{len(t.rows)} points** ({how}), "
+        lines = [f"**{md_text(spec.name)}** ({md_text(self.name)}): **{len(t.rows)} points** ({how}), "
                  f"**{n_err} with errors**",
                  "parameters: " + "; ".join(describe_parameter(p) for p in spec.parameters),
-                 "base: " + (f"preset {t.sweep['base']['preset']}" if t.sweep["base"].get("preset")
-                             else f"model {t.base_model.get('name', '(unnamed)')!r}")]
+                 "base: " + (f"preset {md_text(t.sweep['base']['preset'])}" if t.sweep["base"].get("preset")
+                             else f"model {md_text(repr(t.base_model.get('name', '(unnamed)')))}")]
         if self.contact is not None:
             placements = len({tuple(round(float(r[f"{self.contact}.{a}"]), 9) for a in "xyz") for r in t.rows})
             if placements < len(t.rows):
-                lines.append(f"{placements} placements of {self.contact}: the points of one placement are "
+                lines.append(f"{placements} placements of {md_text(self.contact)}: the points of one placement are "
                              "stacked outward along its normal, in table order")
         if self.hidden_reason:
             lines.append(f"*The points are hidden: {self.hidden_reason}.*")
@@ -171,8 +172,9 @@ class SweepPanel:
         if self.loaded is not None:
             r = t.rows[self.loaded]
             col = self.colour.column if self.colour else ""
-            value = (f"error: {r['error']}" if r.get("error") else
-                     f"{col} = {format_value(r[col])}" if col and is_number(r.get(col)) else f"{col}: no value")
+            value = (f"error: {md_text(r['error'], MAX_MESSAGE)}" if r.get("error") else
+                     f"{md_text(col)} = {format_value(r[col])}" if col and is_number(r.get(col))
+                     else f"{md_text(col)}: no value")
             lines.append(f"**Loaded point {self.numbers[self.loaded]}** — {value}")
             shown = current == t.model_of(self.loaded)
         else:
@@ -205,7 +207,7 @@ class SweepPanel:
         if s.model.get("object") != self.table.base_model.get("object"):
             self.hidden_reason = "the current model's object is not the sweep's (load a point to return)"
         elif self.contact not in s.contact_names():
-            self.hidden_reason = f"the current model has no contact {self.contact} (load a point to return)"
+            self.hidden_reason = f"the current model has no contact {md_text(self.contact)} (load a point to return)"
         if self.hidden_reason:
             self._remove_points()
             return
@@ -304,11 +306,12 @@ class SweepPanel:
             return
         x, y = np.array(pts).T
         unique_x = len(np.unique(x)) == len(x)
-        series = (uplot.Series(label=xcol),
-                  uplot.Series(label=ycol, stroke=hex_colour(scale_colour(0.35)), width=2 if unique_x else 0,
+        series = (uplot.Series(label=plain_text(xcol)),
+                  uplot.Series(label=plain_text(ycol), stroke=hex_colour(scale_colour(0.35)),
+                               width=2 if unique_x else 0,
                                points={"show": True, "size": 7, "fill": hex_colour(scale_colour(0.35))}))
         with self.chart_folder:
             self.chart = self.ctx.client.gui.add_uplot(
-                (x, y), series, title=f"{ycol} against {xcol}", aspect=1.4,
-                scales={"x": uplot.Scale(time=False)}, axes=(uplot.Axis(label=xcol), uplot.Axis()))
+                (x, y), series, title=plain_text(f"{ycol} against {xcol}"), aspect=1.4,
+                scales={"x": uplot.Scale(time=False)}, axes=(uplot.Axis(label=plain_text(xcol)), uplot.Axis()))
         self.chart_folder.visible = True

@@ -28,6 +28,7 @@ from ..page import run_js
 from ..presenter import PresenterError, PresenterRegistry
 from ..scene import CameraView
 from ..state import apply, capture, format_query, link_problems_text, parse_query
+from ..text import MAX_MESSAGE, md_text, plain_text
 from .base import TabContext
 
 LOG = logging.getLogger("grasp_explorer.explorer")
@@ -219,7 +220,7 @@ class TeachPanel:
         try:
             reg.start(self.id, str(self.name_in.value), self, token=str(self.token_in.value))
         except PresenterError as exc:
-            self.present_md.content = f"**Cannot present:** {exc}."
+            self.present_md.content = f"**Cannot present:** {md_text(exc, MAX_MESSAGE)}."
             raise InputError(f"Present: {exc}") from None
         self.presenting = True
         self._published.clear()
@@ -318,8 +319,8 @@ class TeachPanel:
             shown = reg.follow(self.id, target, self)
         except PresenterError as exc:
             raise InputError(f"Follow: {exc}") from None
-        self.follow_md.content = (f"**Following {shown}**: you see what they show. *Detach* to explore on "
-                                  "your own (from where you are).")
+        self.follow_md.content = (f"**Following {md_text(shown)}**: you see what they show. *Detach* to explore "
+                                  "on your own (from where you are).")
         self.detach_button.disabled = False
         self._notify(f"Following {shown}", "You see what the presenter shows. Teach tab → Detach to explore "
                                            "on your own.")
@@ -334,7 +335,8 @@ class TeachPanel:
             self._notice = None
         add = getattr(self.tab.client, "add_notification", None)
         if title is not None and add is not None:
-            self._notice = add(title, body, with_close_button=True, auto_close_seconds=None, color=color)
+            self._notice = add(plain_text(title), plain_text(body, limit=0), with_close_button=True,
+                               auto_close_seconds=None, color=color)
 
     def detach(self) -> None:
         self.classroom.presenters.detach(self.id)
@@ -346,7 +348,7 @@ class TeachPanel:
         """The presenter this tab followed has stopped."""
         if self.tab.closed:
             return
-        self.follow_md.content = f"Not following anyone: {message}."
+        self.follow_md.content = f"Not following anyone: {md_text(message, MAX_MESSAGE)}."
         self.detach_button.disabled = True
         self._notify("No longer following", f"{message[:1].upper()}{message[1:]}: the picture is yours to explore.",
                      color="orange")

@@ -81,8 +81,10 @@ DOCS_STATIC = "/static-offline-docs"
 def add_offline_docs(app: FastAPI) -> None:
     """``/docs`` (Swagger UI) and ``/redoc`` with their files served from the installed
     ``fastapi-offline`` package (under :data:`DOCS_STATIC`), not from a CDN: they work without
-    internet.  The routes capture strings only, not ``app`` (an application dropped without a shutdown
-    is collected, and its workers with it)."""
+    internet.  Each page carries a Content-Security-Policy (:func:`grasp_explorer.csp.docs_policy`:
+    this server's scripts, Swagger UI's inline start-up script by its hash).  The routes capture
+    strings only, not ``app`` (an application dropped without a shutdown is collected, and its workers
+    with it)."""
     from pathlib import Path
 
     import fastapi_offline
@@ -90,20 +92,29 @@ def add_offline_docs(app: FastAPI) -> None:
     from fastapi.staticfiles import StaticFiles
     from starlette.responses import HTMLResponse
 
+    from .. import csp
+
     static = Path(fastapi_offline.__file__).resolve().parent / "static"
     app.mount(DOCS_STATIC, StaticFiles(directory=static), name="static-offline-docs")
     title, openapi_url = app.title, app.openapi_url or "/openapi.json"
 
+    pages = {  # the same HTML for every request: built once, with its policy
+        "swagger": get_swagger_ui_html(openapi_url=openapi_url, title=f"{title} - Swagger UI",
+                                       swagger_js_url=f"{DOCS_STATIC}/swagger-ui-bundle.js",
+                                       swagger_css_url=f"{DOCS_STATIC}/swagger-ui.css",
+                                       swagger_favicon_url=f"{DOCS_STATIC}/favicon.png").body.decode("utf-8"),
+        "redoc": get_redoc_html(openapi_url=openapi_url, title=f"{title} - ReDoc",
+                                redoc_js_url=f"{DOCS_STATIC}/redoc.standalone.js",
+                                redoc_favicon_url=f"{DOCS_STATIC}/favicon.png",
+                                with_google_fonts=False).body.decode("utf-8"),
+    }
+    headers = {name: {csp.HEADER: csp.docs_policy(csp.script_hashes(body))} for name, body in pages.items()}
+
     async def swagger_ui() -> HTMLResponse:
-        return get_swagger_ui_html(openapi_url=openapi_url, title=f"{title} - Swagger UI",
-                                   swagger_js_url=f"{DOCS_STATIC}/swagger-ui-bundle.js",
-                                   swagger_css_url=f"{DOCS_STATIC}/swagger-ui.css",
-                                   swagger_favicon_url=f"{DOCS_STATIC}/favicon.png")
+        return HTMLResponse(pages["swagger"], headers=headers["swagger"])
 
     async def redoc() -> HTMLResponse:
-        return get_redoc_html(openapi_url=openapi_url, title=f"{title} - ReDoc",
-                              redoc_js_url=f"{DOCS_STATIC}/redoc.standalone.js",
-                              redoc_favicon_url=f"{DOCS_STATIC}/favicon.png", with_google_fonts=False)
+        return HTMLResponse(pages["redoc"], headers=headers["redoc"])
 
     app.add_api_route("/docs", swagger_ui, methods=["GET"], include_in_schema=False)
     app.add_api_route("/redoc", redoc, methods=["GET"], include_in_schema=False)
