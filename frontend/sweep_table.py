@@ -15,11 +15,12 @@ from typing import TYPE_CHECKING, Any, Optional, Sequence
 
 import numpy as np
 
-from grasp_explorer.engine.errors import ModelError, error_text
+from grasp_explorer.engine.errors import MAX_JSON_DEPTH, ModelError, error_text, json_depth
 from grasp_explorer.engine.sweep import Sweep, setting_columns
 
 from .inputs import InputError
 from .text import md_text
+from .uploads import nested_upload_text
 
 if TYPE_CHECKING:  # pragma: no cover
     from grasp_explorer.sweeps import SweepTable
@@ -128,11 +129,15 @@ def read_table(data: bytes, name: str) -> "SweepTable":
             raise InputError(f"{name}: {cells} cells, more than the {MAX_CELLS} the explorer reads")
     try:
         table = SweepTable.read(data)
+    except RecursionError:  # its sweep's JSON nests beyond the decoder's limit
+        raise InputError(nested_upload_text(name)) from None
     except Exception as exc:  # noqa: BLE001 - a file from anywhere: whatever breaks, say so
         text = str(exc)
         prefix = "not a grasp-explorer sweep table "
         msg = text[len(prefix):].strip("()") if text.startswith(prefix) else f"{type(exc).__name__}: {exc}"
         raise InputError(f"{what}: {msg}") from None
+    if json_depth(table.sweep, MAX_JSON_DEPTH) > MAX_JSON_DEPTH:  # before anything copies or compares it
+        raise InputError(nested_upload_text(name))
     try:
         spec = table.spec
         if not isinstance(table.sweep.get("base", {}).get("model"), dict):

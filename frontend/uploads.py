@@ -1,12 +1,44 @@
-"""The upload guard: uploads larger than the deployment allows are refused before they are buffered."""
+"""Uploads: the guard that refuses files larger than the deployment allows before they are buffered
+(:class:`UploadGuard`), and the reading of an uploaded JSON file (:func:`read_json_upload`)."""
 
 from __future__ import annotations
 
 import inspect
+import json
 import threading
 from typing import Any, Callable, Optional
 
 from viser import _messages
+
+from grasp_explorer.engine.errors import MAX_JSON_DEPTH, json_depth, nested_json_text
+
+from .inputs import InputError
+
+
+def nested_upload_text(name: str) -> str:
+    """The message for an uploaded file ``name`` whose JSON nests deeper than the explorer reads
+    (the REST API's message for a body nested too deeply, about the file)."""
+    return f"{name}: " + nested_json_text("the file", f"the {MAX_JSON_DEPTH} levels the explorer reads",
+                                           "a model or a sweep")
+
+
+def read_json_upload(data: bytes, name: str) -> Any:
+    """The JSON value in the uploaded file ``name`` (its bytes ``data``).  :class:`InputError`, naming the
+    file, if it is not UTF-8, not JSON, or nested deeper than
+    :data:`~grasp_explorer.engine.errors.MAX_JSON_DEPTH` (the JSON decoder's own recursion limit included)."""
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError:
+        raise InputError(f"{name}: not a JSON file (not UTF-8 text)") from None
+    try:
+        value = json.loads(text)
+    except RecursionError:
+        raise InputError(nested_upload_text(name)) from None
+    except ValueError as exc:  # a syntax error, or an integer of more digits than Python converts
+        raise InputError(f"{name}: not a JSON file ({exc})") from None
+    if json_depth(value, MAX_JSON_DEPTH) > MAX_JSON_DEPTH:
+        raise InputError(nested_upload_text(name))
+    return value
 
 
 class UploadGuard:

@@ -17,6 +17,7 @@ from ..build_tools import LENGTH_UNITS, LOADS, SHAPES, blank_model, free_origin
 from ..geometry import pick_surface
 from ..inputs import InputError, number
 from ..session import DEFAULT_COMPLIANCE, DEFAULT_FRICTION
+from ..uploads import read_json_upload
 from .base import Quiet, TabContext
 
 #: The contact models a dropdown offers, the default first.
@@ -484,9 +485,9 @@ class BuildPanel:
         ctx = self.ctx
         f = self.upload.value
         try:
-            model = json.loads(f.content.decode("utf-8"))
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-            ctx.show_error(f"{f.name}: not a JSON file ({exc})")
+            model = read_json_upload(f.content, f.name)
+        except InputError as exc:  # not JSON, or nested too deeply
+            ctx.show_error(str(exc))
             return
         if not isinstance(model, dict):
             ctx.show_error(f"{f.name}: a model must be a JSON object")

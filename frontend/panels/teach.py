@@ -22,6 +22,7 @@ from typing import Any, ClassVar, Optional
 
 import numpy as np
 
+from ..compute import Compute
 from ..inputs import InputError, number
 from ..model_store import ModelStore, ModelStoreError
 from ..page import run_js
@@ -95,10 +96,13 @@ _COPY_JS = """
 
 @dataclass
 class Classroom:
-    """What the tabs of one server share for teaching: the presenters and the stored models."""
+    """What the tabs of one server share: the presenters, the stored models, and where heavy work runs
+    (the server's bounds, :mod:`grasp_explorer.frontend.compute`)."""
 
     presenters: PresenterRegistry
     models: ModelStore
+    #: Where heavy work runs (None: in this process, see :meth:`grasp_explorer.frontend.tab.Tab.compute`).
+    compute: Optional[Compute] = None
 
     _default: ClassVar[Optional["Classroom"]] = None
 
@@ -200,7 +204,9 @@ class TeachPanel:
         url = (self.origin.rstrip("/") if self.origin else "") + "/" + query
         stored = "" if "model=" not in query else (
             "  \nThe edited model is kept by this server in memory (until it restarts, or until "
-            f"{self.classroom.models.max_models} newer models push it out).")
+            f"{getattr(self.classroom.models, 'store', self.classroom.models).max_owner_models} newer models of "
+            "this tab, or the other tabs' "
+            "once the store is full, push it out).")
         copied = run_js(self.tab.client, _COPY_JS % json.dumps(query))
         shown = html.escape(url, quote=True)
         self.link_md.content = (("Copied to the clipboard" if copied else "The link") +

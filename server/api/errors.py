@@ -25,6 +25,7 @@ from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException
 
 from ..engine import ModelError, PhysicsError
+from ..engine.errors import nested_json_text
 
 #: The request body: where a :class:`ModelError`'s field paths start.
 BODY = ("body",)
@@ -56,8 +57,7 @@ _UNPARSED = "There was an error parsing the body"
 def body_parse_problem(cause: BaseException) -> dict[str, Any]:
     """The 422 problem for a body the JSON decoder could not parse (``cause``: what it raised)."""
     if isinstance(cause, RecursionError):
-        msg = ("JSON nested too deeply: the body's arrays and objects nest beyond the JSON decoder's "
-               "recursion limit (a request body nests a few levels: a matrix is a list of lists)")
+        msg = nested_json_text("the body")  # the explorer's uploads say the same
     elif isinstance(cause, UnicodeError):
         msg = "the body is not UTF-8 text (JSON must be UTF-8)"
     else:

@@ -32,9 +32,19 @@ class _Body(BaseModel):
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
 
+def exactly_one_of(**fields: str) -> dict[str, Any]:
+    """A body's ``json_schema_extra`` saying that it gives exactly one of ``fields`` (each name with its
+    JSON type): a ``oneOf`` with one branch per field, requiring it and not null (a field given as
+    null counts as not given, as the routes read it).  The route checks it (a 422 naming the fields)."""
+    return {"oneOf": [{"required": [name], "properties": {name: {"type": kind}}} for name, kind in fields.items()]}
+
+
 class SystemSpec(_Body):
     """Which system: exactly one of ``model`` (a model file), ``matrices`` (with an
-    optional ``load``) or ``preset`` (an id from ``GET /api/models``)."""
+    optional ``load``) or ``preset`` (an id from ``GET /api/models``); the OpenAPI schema of every
+    request deriving from it says so (a ``oneOf``)."""
+
+    model_config = ConfigDict(json_schema_extra=exactly_one_of(model="object", matrices="object", preset="string"))
 
     model: Optional[Model] = Field(default=None, description="A model in the version 1 format.")
     matrices: Optional[Matrices] = Field(default=None, description="Raw G, J and K (or Cs, Cq).")

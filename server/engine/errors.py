@@ -4,13 +4,25 @@ This module is the one home of error formatting: a field path as text
 (:func:`format_loc`), a :class:`ModelError` as a list of problems (the shape of
 FastAPI's 422 ``detail``: :meth:`ModelError.problems`), under a prefix
 (:meth:`ModelError.prefixed`), from pydantic's errors
-(:meth:`ModelError.from_pydantic`), and any engine error as one line for a
-person (:func:`error_text`: the CLI, the explorer's panel, a sweep's error column).
+(:meth:`ModelError.from_pydantic`), any engine error as one line for a
+person (:func:`error_text`: the CLI, the explorer's panel, a sweep's error column), and the
+message for JSON nested too deeply to be read (:func:`nested_json_text`: the REST API's 422 and
+the explorer's uploads say the same), with the depth check that readers of parsed JSON use
+(:func:`json_depth`, :data:`MAX_JSON_DEPTH`).
 """
 
 from __future__ import annotations
 
-from typing import Any, Iterable, Sequence
+from typing import Any, Iterable, Optional, Sequence
+
+#: How deeply JSON from a client may nest (arrays and objects inside each other) where the explorer
+#: reads it: an uploaded model or sweep table, a model stored for a link.  A preset nests at most 5
+#: levels (the model, its object, the object's shape, its points, a point), a sweep table's sweep 2 more; the
+#: bound keeps whatever handles the parsed value (copying, comparing, writing it as JSON again, all
+#: recursive) far from Python's recursion limit, which the JSON decoder alone stops at.
+MAX_JSON_DEPTH = 64
+#: What every message about JSON nested too deeply starts with (REST API and explorer alike).
+NESTED_JSON = "JSON nested too deeply"
 
 
 def format_loc(loc: Sequence[Any]) -> str:
@@ -83,3 +95,33 @@ def error_text(exc: BaseException) -> str:
     if isinstance(exc, ModelError):
         return "; ".join(exc.lines())
     return str(exc)
+
+
+def nested_json_text(what: str, beyond: str = "the JSON decoder's recursion limit",
+                     usual: str = "a request body") -> str:
+    """The message for JSON whose arrays and objects nest too deeply to be read: ``what`` names the
+    JSON ("the body", "the file"), ``beyond`` the limit it passes, ``usual`` what such JSON usually is."""
+    return (f"{NESTED_JSON}: {what}'s arrays and objects nest beyond {beyond} "
+            f"({usual} nests a few levels: a matrix is a list of lists)")
+
+
+def json_depth(value: Any, limit: Optional[int] = None) -> int:
+    """How deeply ``value`` (parsed JSON: dicts, lists, scalars) nests: 0 for a scalar, 1 for ``[]`` or
+    ``[1]``, 2 for ``[[1]]``.  Counted without recursion, so any depth can be measured; with ``limit``
+    the count stops at the first container deeper than ``limit`` (and returns ``limit + 1``)."""
+    deepest = 0
+    stack = [(value, 1)]
+    while stack:
+        item, depth = stack.pop()
+        if isinstance(item, dict):
+            children = item.values()
+        elif isinstance(item, (list, tuple)):
+            children = item
+        else:
+            continue
+        if depth > deepest:
+            deepest = depth
+            if limit is not None and deepest > limit:
+                return limit + 1
+        stack.extend((child, depth + 1) for child in children if isinstance(child, (dict, list, tuple)))
+    return deepest
