@@ -211,20 +211,53 @@ def hop(n: int) -> None:
             proc.wait(timeout=20)
 
 
-def heavy_load(seconds: float) -> None:
-    """45 clients posting the issue's heavy request; /api/health and a small decompose timed meanwhile,
-    on the loaded server and, in turn, on an idle one (what the machine itself allows)."""
+#: The heavy loads: (what, route, body).
+HEAVY_BODIES = {
+    "optimize": ("the heavy request", "/api/optimize",
+                 {"model": random_model(1, 200, 200), "space": "A", "facets": 64, "compare": True}),
+    "export": ("an export of a 100-contact model with a 2000-sample transient", "/api/export/html",
+               {"model": random_model(4, 100, 30), "options": {"transient": True, "samples": 2000}}),
+}
+
+
+def export_times(n: int) -> None:
+    """``POST /api/export/html`` of a preset on a fresh server: the first export (the pool starts, its
+    worker imports Viser and starts its private server) and the next ones (that worker again)."""
+    port = free_port()
+    proc = start_server(port, {})
+    try:
+        with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=60) as c:
+            times = []
+            for _ in range(n + 1):
+                t0 = time.perf_counter()
+                r = c.post("/api/export/html", json={"preset": "bicchi_7_2_two_joint_hand"})
+                times.append((time.perf_counter() - t0) * 1e3)
+                assert r.status_code == 200, r.text
+        print(f"POST /api/export/html (bicchi_7_2_two_joint_hand, {len(r.content) / 1e6:.2f} MB, in a worker): "
+              f"first {times[0]:.0f} ms, then median {np.median(times[1:]):.0f} ms of {n} "
+              f"(ratio {times[0] / np.median(times[1:]):.1f}x)")
+    finally:
+        proc.terminate()
+        proc.wait(timeout=20)
+
+
+def heavy_load(seconds: float, kind: str = "optimize") -> None:
+    """45 clients posting a heavy request (``kind``: the issue's optimisation, or an export); /api/health
+    and a small decompose timed meanwhile, on the loaded server and, in turn, on an idle one (what the
+    machine itself allows)."""
     import http.client
 
     port, ref_port = free_port(), free_port()
     proc, ref = start_server(port, {}), start_server(ref_port, {})
     small = json.dumps({"preset": "bicchi_7_3_three_joint_limb"}).encode()
-    heavy = json.dumps({"model": random_model(1, 200, 200), "space": "A", "facets": 64, "compare": True}).encode()
+    what, route, body = HEAVY_BODIES[kind]
+    heavy = json.dumps(body).encode()
     try:
         time.sleep(1.0)
         before = memory(proc.pid)
         clients = subprocess.Popen([sys.executable, str(HEAVY_LOAD), str(port), str(HEAVY_CLIENTS), str(seconds),
-                                    "--leave"], stdin=subprocess.PIPE, stdout=subprocess.PIPE, cwd=ROOT)
+                                    "--leave", "--path", route], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                   cwd=ROOT)
         clients.stdin.write(heavy)
         clients.stdin.close()
         clients.stdout.readline()
@@ -251,7 +284,7 @@ def heavy_load(seconds: float) -> None:
         time.sleep(1.5)  # the cancelled computations' workers replaced, the load over
         after = memory(proc.pid)
         counts = {s: statuses.count(s) for s in sorted(set(statuses), key=str)}
-        print(f"{HEAVY_CLIENTS} clients x {seconds:g} s of the heavy request ({len(heavy) // 1000} kB; 10 s deadline, "
+        print(f"{HEAVY_CLIENTS} clients x {seconds:g} s of {what} ({route}, {len(heavy) // 1000} kB; 10 s deadline, "
               f"max_heavy 2, 2 workers): answers {counts}")
         print(f"  {'':<30} {'under the load':>24}   {'idle server, same time':>24}")
         for name in ("GET /api/health", "POST /api/decompose (preset)"):
@@ -321,6 +354,10 @@ def main() -> int:
     hop(n_hop)
     print()
     heavy_load(load_seconds)
+    print()
+    heavy_load(load_seconds, "export")
+    print()
+    export_times(3 if args.quick else 10)
     return 0
 
 

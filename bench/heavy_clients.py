@@ -1,6 +1,7 @@
 """Clients posting one body to ``/api/optimize`` from a process of their own, until a time is up.
 
-``python bench/heavy_clients.py PORT CLIENTS SECONDS [--leave]`` with the request body on stdin.
+``python bench/heavy_clients.py PORT CLIENTS SECONDS [--leave] [--path /api/export/html]`` with the
+request body on stdin (``--path``: another route to post to).
 Each client posts the body again and again, sleeping for the ``Retry-After`` of a 429; it prints
 ``ready`` once its threads are waiting, starts them all at once, and at the end prints every
 answer as JSON: a list of ``[status, retry_after]``.
@@ -23,6 +24,12 @@ import time
 
 def main(argv: list[str]) -> None:
     leave = "--leave" in argv
+    argv = list(argv)
+    path = "/api/optimize"
+    if "--path" in argv:
+        i = argv.index("--path")
+        path = argv[i + 1]
+        del argv[i:i + 2]
     args = [a for a in argv if a != "--leave"]
     port, n, secs = int(args[0]), int(args[1]), float(args[2])
     body = sys.stdin.buffer.read()
@@ -30,7 +37,7 @@ def main(argv: list[str]) -> None:
     lock, go = threading.Lock(), threading.Event()
 
     def post(c: http.client.HTTPConnection) -> tuple[object, object]:
-        c.request("POST", "/api/optimize", body, {"content-type": "application/json"})
+        c.request("POST", path, body, {"content-type": "application/json"})
         r = c.getresponse()
         r.read()
         return r.status, r.getheader("retry-after")

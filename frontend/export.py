@@ -152,6 +152,20 @@ def _vector(values: Optional[Sequence[float]], n: int, name: str) -> Optional[np
     return v
 
 
+def check_export_size(model: Any, where: tuple = ("model",)) -> None:
+    """ModelError (at ``where``) for a model with more contacts or joints than an export draws
+    (:data:`MAX_EXPORT_CONTACTS`, :data:`MAX_EXPORT_JOINTS`): read from its lists, nothing built, so
+    that the server checks it before any work is admitted."""
+    if not isinstance(model, dict):
+        raise ModelError.single(where, "a model must be a JSON object")
+    contacts, joints = model.get("contacts", []), model.get("joints", [])
+    n_c = len(contacts) if isinstance(contacts, list) else 0
+    n_j = len(joints) if isinstance(joints, list) else 0
+    if n_c > MAX_EXPORT_CONTACTS or n_j > MAX_EXPORT_JOINTS:
+        raise ModelError.single(where, f"an export draws at most {MAX_EXPORT_CONTACTS} contacts and "
+                                       f"{MAX_EXPORT_JOINTS} joints (this model has {n_c} and {n_j})")
+
+
 def session_for(req: ExportRequest, limits: Optional[Limits] = None) -> Session:
     """The :class:`Session` of ``req`` (ModelError naming the field for a bad model, y, z or wrench)."""
     where = ("preset",) if req.preset is not None and req.model is None else ("model",)
@@ -162,10 +176,7 @@ def session_for(req: ExportRequest, limits: Optional[Limits] = None) -> Session:
         load_model(req.model, lim)
     except ModelError as err:
         raise err.prefixed(where) from None
-    n_c, n_j = len(req.model.get("contacts", [])), len(req.model.get("joints", []))
-    if n_c > MAX_EXPORT_CONTACTS or n_j > MAX_EXPORT_JOINTS:
-        raise ModelError.single(where, f"an export draws at most {MAX_EXPORT_CONTACTS} contacts and "
-                                       f"{MAX_EXPORT_JOINTS} joints (this model has {n_c} and {n_j})")
+    check_export_size(req.model, where)
     s = Session()
     if not s.load_model_dict(req.model, preset=req.preset):
         raise ModelError.single(where, s.error or "the model cannot be drawn")

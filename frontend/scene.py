@@ -41,7 +41,7 @@ import trimesh
 import viser
 from viser import _messages
 
-from grasp_explorer.engine.contacts import contact_wrench, has_friction
+from grasp_explorer.engine.contacts import component_direction, has_friction
 from grasp_explorer.engine.linalg import first_minimum
 
 from .geometry import (LinkKinematics, friction_cone, quaternion_matrix, quaternions, rotation_vector,
@@ -302,6 +302,12 @@ def _set_pose(handle: Any, position: Any, wxyz: Any) -> None:
         queue(_messages.SetOrientationMessage(impl.name, wxyz))
 
 
+#: Up to this many shown labels, the push-apart pass checks every pair in turn (each move seen by the
+#: pairs after it); beyond, each pass pushes the pairs that overlap as it starts (numpy finds them),
+#: so that hundreds of labels (a 200-contact upload) take milliseconds, not seconds.
+EXACT_PUSH_LABELS = 48
+
+
 def _place_labels(anchors: np.ndarray, halves: np.ndarray, radii: np.ndarray, shown: np.ndarray,
                   priority: list[int], obstacles: list[tuple[np.ndarray, float, float]], centre: np.ndarray,
                   bounds: np.ndarray, leader: float = LEADER_PX) -> np.ndarray:
@@ -390,20 +396,27 @@ def _place_labels(anchors: np.ndarray, halves: np.ndarray, radii: np.ndarray, sh
             if sweep == 0:
                 placed.append(a)
     vis = [a for a in order if shown[a]]
+    vis_arr = np.array(vis, int)
     for _ in range(200):  # what still overlaps: pushed apart, kept inside the bounds
         moved = False
-        for i, a in enumerate(vis):
-            for b in vis[i + 1:]:
-                d = out[b] - out[a]
-                over = halves[a] + halves[b] + 4.0 - np.abs(d)
-                if over[0] > 0 and over[1] > 0:
-                    axis = 1 if over[1] < over[0] - COST_TIE else 0  # a tie: along x
-                    sign = 1.0 if d[axis] > 1e-6 else -1.0 if d[axis] < -1e-6 else (1.0 if (a + b) % 2 else -1.0)
-                    step = np.zeros(2)
-                    step[axis] = 0.5 * over[axis] + 0.5
-                    out[a] -= sign * step
-                    out[b] += sign * step
-                    moved = True
+        if len(vis) > EXACT_PUSH_LABELS:  # many labels: only the pairs that overlap as the pass starts
+            d_all = np.abs(out[vis_arr][None] - out[vis_arr][:, None])
+            h_all = halves[vis_arr][None] + halves[vis_arr][:, None] + 4.0
+            hit = np.triu(np.all(h_all - d_all > 0, axis=2), 1)
+            pairs = [(vis[i], vis[j]) for i, j in zip(*np.nonzero(hit))]
+        else:
+            pairs = [(a, b) for i, a in enumerate(vis) for b in vis[i + 1:]]
+        for a, b in pairs:
+            d = out[b] - out[a]
+            over = halves[a] + halves[b] + 4.0 - np.abs(d)
+            if over[0] > 0 and over[1] > 0:
+                axis = 1 if over[1] < over[0] - COST_TIE else 0  # a tie: along x
+                sign = 1.0 if d[axis] > 1e-6 else -1.0 if d[axis] < -1e-6 else (1.0 if (a + b) % 2 else -1.0)
+                step = np.zeros(2)
+                step[axis] = 0.5 * over[axis] + 0.5
+                out[a] -= sign * step
+                out[b] += sign * step
+                moved = True
         for a in vis:
             out[a] = np.clip(out[a], lo + halves[a], hi - halves[a])
         if not moved:
@@ -712,11 +725,15 @@ class Scene:
         T = int(np.asarray(s.decomposition.E).shape[0]) if s.decomposition is not None else 0  # a draft: no t
         self._F = np.zeros((n, 3, T))
         self._M = np.zeros((n, 3, T))
-        eye = np.eye(T)
-        for i, c in enumerate(self._contacts):
-            for j in range(T):
-                f, m = contact_wrench(s.system.layout, eye[:, j], c["name"], geo.contact_normals[i])
-                self._F[i, :, j], self._M[i, :, j] = f, m
+        # Column j of a contact's operator is contact_wrench of the unit vector e_j: the direction of
+        # component j if it is that contact's, else zero (one pass over the layout: O(t), not O(n t^2)).
+        index = {c["name"]: i for i, c in enumerate(self._contacts)}
+        for j, entry in enumerate(s.system.layout[:T]):
+            i = index.get(entry["contact"])
+            if i is None:
+                continue
+            kind, d = component_direction(entry["component"], geo.contact_normals[i])
+            (self._F if kind == "force" else self._M)[i, :, j] = d
         self._friction = [float(c["friction"]) if has_friction(c["model"]) and c.get("friction") is not None else None
                           for c in self._contacts]
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass, field
-from typing import Any, Optional
+from typing import Any, Callable, Optional
 
 import numpy as np
 
@@ -27,6 +27,7 @@ from grasp_explorer.presets import DEFAULT_MODEL, preset_ids, read_preset
 
 from .build_tools import (EDITED, DraftSystem, draft_system, edited_lesson, edited_name, file_stem, finger_joints,
                           free_origin, is_draft)
+from .compute import ComputeRefused
 from .inputs import InputError
 
 #: How many valid states ``undo`` can step back through.
@@ -111,6 +112,10 @@ class Session:
     draft: Optional[DraftSystem] = None
     #: How the model came: "preset", "upload", "new" (the Build tab's New model) or "loaded" (other).
     loaded_as: str = "preset"
+    #: What decomposes a model dict (None: the engine, here). A tab gives one that sends a large
+    #: model to a worker under the server's bounds (:meth:`grasp_explorer.frontend.tab.Tab.analyse`);
+    #: it may raise :class:`~grasp_explorer.frontend.compute.ComputeRefused` besides the engine's errors.
+    analyser: Optional[Callable[[dict], Decomposition]] = field(default=None, repr=False, compare=False)
 
     # ----------------------------------------------------------------- loading
     @classmethod
@@ -143,6 +148,9 @@ class Session:
         except (ModelError, PhysicsError) as exc:
             self.error = error_text(exc)
             return False
+        except ComputeRefused as exc:  # past the deadline, no slot free, cancelled: nothing changed
+            self.error = str(exc)
+            return False
         if dec is not None and dec.system.geometry is None:
             self.error = ("the explorer draws models with geometry (contacts, joints); this one gives raw "
                           "matrices — analyse it with the REST API or the CLI")
@@ -164,8 +172,13 @@ class Session:
         if not self.history:
             return False
         prev = self.history.pop()
+        try:
+            self.decomposition, self.draft = self._analyse(prev["model"])
+        except (ModelError, PhysicsError, ComputeRefused) as exc:  # (a large model: refused, cancelled)
+            self.history.append(prev)
+            self.error = error_text(exc) if not isinstance(exc, ComputeRefused) else str(exc)
+            return False
         self.model = prev["model"]
-        self.decomposition, self.draft = self._analyse(self.model)
         self.y, self.z, self.preset, self.error = prev["y"].copy(), prev["z"].copy(), prev["preset"], None
         self.loaded_as = prev.get("loaded_as", "preset" if self.preset else "loaded")
         self.wrench = prev.get("wrench")
@@ -468,12 +481,14 @@ class Session:
         return self.edit(lambda m: m["links"].pop(i))
 
     # ------------------------------------------------------------ Build tab (frontend/panels/build.py)
-    @staticmethod
-    def _analyse(model: dict) -> tuple[Optional[Decomposition], Optional[DraftSystem]]:
-        """``(decomposition, None)`` for a model that decomposes, ``(None, draft)`` for a draft (an object
-        and no contacts yet: drawn, not decomposed); raises the engine's errors otherwise."""
+    def _analyse(self, model: dict) -> tuple[Optional[Decomposition], Optional[DraftSystem]]:
+        """``(decomposition, None)`` for a model that decomposes (by :attr:`analyser`), ``(None, draft)``
+        for a draft (an object and no contacts yet: drawn, not decomposed); raises the engine's errors
+        (and the analyser's :class:`~grasp_explorer.frontend.compute.ComputeRefused`) otherwise."""
         if is_draft(model) and (model.get("object") or {}).get("shape") is not None:
             return None, draft_system(model)
+        if self.analyser is not None:
+            return self.analyser(model), None
         return decompose(load_model(model)), None
 
     def _mark_edited(self, model: dict) -> None:

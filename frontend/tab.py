@@ -20,6 +20,8 @@ import viser
 from grasp_explorer.presets import DEFAULT_MODEL, preset_ids
 
 from .animation import Animator
+from .compute import LIMITS, Cancel, Compute, ComputeCancelled, LocalCompute, decompose_model, model_components
+from .export import export_html
 from .inputs import InputError
 from .panels.animate import AnimatePanel
 from .panels.base import Quiet
@@ -37,6 +39,55 @@ from .text import MAX_MESSAGE, md_text
 
 LOG = logging.getLogger("grasp_explorer.explorer")
 P = TypeVar("P")
+T = TypeVar("T")
+#: Seconds a tab's work in a worker may take before the panel says "Computing …" (with *Cancel*).
+BUSY_DELAY_S = 0.3
+#: A tab's compute without a server composing the explorer (tests' fake clients).
+LOCAL = LocalCompute(export_html)
+
+
+class BusyNotice:
+    """While a tab waits for work in a worker: after :data:`BUSY_DELAY_S` (so that quick work does not
+    flash), a modal over the page, wherever the user is in the panel, saying what is computed, its
+    deadline, and a red *Cancel* (which sets ``cancel``; it does not wait for the tab's lock).  Viser's
+    modals close only from the server: :meth:`close` does, at the end of the work."""
+
+    def __init__(self, client: viser.ClientHandle, what: str, cancel: Cancel, deadline_s: Optional[float]) -> None:
+        self.client, self.what, self.cancel, self.deadline_s = client, what, cancel, deadline_s
+        self._lock = threading.Lock()
+        self._modal = None
+        self._closed = False
+        self._timer = threading.Timer(BUSY_DELAY_S, self._show)
+        self._timer.daemon = True
+        self._timer.start()
+
+    def _show(self) -> None:
+        with self._lock:
+            if self._closed:
+                return
+            gui = self.client.gui
+            limit = f" (at most {self.deadline_s:g} s, this server's deadline)" if self.deadline_s else ""
+            try:
+                modal = gui.add_modal("Computing …")
+                with modal:
+                    gui.add_markdown(f"**Computing {md_text(self.what)}** in a worker process{limit}. "
+                                     "The picture and the panel stay as they are until it is done.")
+                    button = gui.add_button("Cancel", color="red", hint="Stop the computation (nothing changes)")
+                    button.on_click(lambda _: self.cancel.set())
+            except Exception:  # noqa: BLE001 - the tab disconnected meanwhile: nothing to show
+                return
+            self._modal = modal
+
+    def close(self) -> None:
+        with self._lock:
+            self._closed = True
+            self._timer.cancel()
+            modal, self._modal = self._modal, None
+        if modal is not None:
+            try:
+                modal.close()
+            except Exception:  # noqa: BLE001 - the tab disconnected meanwhile
+                pass
 
 
 class Tab:
@@ -48,11 +99,17 @@ class Tab:
         ``classroom``: the presenters and stored models the server's tabs share; ``origin``: the page's
         scheme, host and port (for the links the Teach tab gives)."""
         self.client = client
-        self.classroom = classroom
+        #: The shared classroom, its model store as this tab's: the models this tab stores for links
+        #: count against this tab's quota (:mod:`grasp_explorer.frontend.model_store`).
+        self.classroom = classroom if classroom is None else dataclasses.replace(
+            classroom, models=classroom.models.for_owner(client.client_id))
         self.origin = origin
         self.session = Session.from_preset(DEFAULT_MODEL)
+        self.session.analyser = self.analyse
         self.lock = threading.RLock()
         self.closed = False
+        #: Set by the *Cancel* button and by closing the tab: the work this tab waits for stops.
+        self.cancel = Cancel()
         self.quiet = Quiet()
         self._error_kind: Optional[str] = None  # what the message shown is about: "edit" or "callback"
         self.scene = Scene(client, self.session, self.guarded, lambda event: self.build.scene_click(event))
@@ -85,6 +142,9 @@ class Tab:
     def close(self) -> None:
         """The tab is gone: stop its animation; the Explorer drops the Tab (and with it the session)."""
         self.closed = True
+        cancel = getattr(self, "cancel", None)
+        if cancel is not None:
+            cancel.close()  # the work it waits for (a worker) is stopped
         scene = getattr(self, "scene", None)
         if scene is not None:
             scene.closed = True
@@ -125,6 +185,43 @@ class Tab:
         else:
             self.error_md.content = f"**⚠ {shown}**"
         self.error_md.visible = True
+
+    # ------------------------------------------------------- bounded work
+    @property
+    def compute(self) -> Compute:
+        """Where this tab's heavy work runs (the server's :class:`~grasp_explorer.frontend.compute.Compute`)."""
+        classroom = self.classroom
+        return classroom.compute if classroom is not None and classroom.compute is not None else LOCAL
+
+    def bounded(self, what: str, fn: Callable[..., T], *args: object, ask: str) -> T:
+        """``fn(*args)`` under the server's bounds (a worker, a heavy slot, the deadline), the panel
+        saying "Computing ``what`` …" with a *Cancel* button meanwhile.  Raises
+        :class:`~grasp_explorer.frontend.compute.ComputeRefused` (refused, past the deadline,
+        cancelled) and the engine's errors."""
+        return self._waiting(what, lambda: self.compute.run(fn, *args, ask=ask, cancelled=self.cancel))
+
+    def export(self, request: object) -> object:
+        """The HTML export of ``request``, made in a worker under the bounds (see :meth:`bounded`)."""
+        return self._waiting("the HTML export", lambda: self.compute.export(request, cancelled=self.cancel))
+
+    def _waiting(self, what: str, work: Callable[[], T]) -> T:
+        self.cancel.reset()
+        if self.cancel():  # the tab closed
+            raise ComputeCancelled("cancelled: the tab was closed")
+        notice = BusyNotice(self.client, what, self.cancel, self.compute.deadline_seconds)
+        try:
+            return work()
+        finally:
+            notice.close()
+
+    def analyse(self, model: dict):
+        """The session's analyser: a model of at most the server's in-process size (every preset) is
+        decomposed here, a larger one in a worker (:meth:`bounded`)."""
+        t = model_components(model)
+        if self.compute.in_process(t):
+            return decompose_model(model, LIMITS)
+        return self.bounded(f"the decomposition ({t} contact-force components)", decompose_model, model, LIMITS,
+                            ask="fewer contacts")
 
     # ----------------------------------------------------------------- edits
     def do(self, action: Callable[[], object], camera: bool = False) -> None:

@@ -142,6 +142,12 @@ def rss_mb(root: int) -> float:
     return total / 2**20
 
 
+def own_rss_mb(pid: int) -> float:
+    """The resident memory of process ``pid`` alone (its workers not counted)."""
+    with open(f"/proc/{pid}/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
 # -- tests --
 
 def test_a_request_past_the_deadline_is_stopped(server):
@@ -203,6 +209,10 @@ def test_a_client_that_disconnects_stops_its_computation(server):
 #: 45 clients in a process of their own, each posting HEAVY until the time is up and honouring
 #: Retry-After (bench/heavy_clients.py); it prints the [status, Retry-After] of every answer.
 CLIENTS = ROOT / "bench" / "heavy_clients.py"
+#: What "within twice the idle server's p99" allows beyond the factor: a p99 of some 150 probes is
+#: their second-largest, and on a 2-core machine whose cores the niced workers fill, a probe that lands
+#: as the scheduler hands a core over waits a tick or two (4 ms each at 250 Hz).
+TIMER_SLACK = 0.010
 
 
 @pytest.fixture(scope="module")
@@ -268,6 +278,59 @@ def test_45_heavy_requests_neither_stall_health_nor_small_requests(server, refer
     # Admission control let no more than max_heavy run: once they are stopped the server is idle again.
     time.sleep(DEADLINE + 0.5)
     assert cpu_rate(proc.pid, 0.5) < IDLE
+
+
+#: The issue's export: a 100-contact model (the most an export draws), with a 2000-sample transient.
+EXPORT = json.dumps({"model": random_model(4, 100, 30), "options": {"transient": True, "samples": 2000}}).encode()
+
+
+def test_45_exports_neither_stall_health_nor_small_requests(server, reference):
+    """``POST /api/export/html`` is heavy work like any large request: admitted into a heavy slot before
+    anything is computed (429 beyond ``max_heavy``), computed in a worker and stopped at the deadline.
+    45 clients exporting a 100-contact model with a 2000-sample transient (the issue measured a small
+    decompose at 27.6 s and /api/health at 1.05 s) leave health and a small decompose within twice what
+    an idle server answers in the same run."""
+    import http.client
+
+    proc, url = server
+    port = int(url.rsplit(":", 1)[1])
+    server_rss = own_rss_mb(proc.pid)
+    clients = subprocess.Popen([sys.executable, str(CLIENTS), str(port), "45", "5", "--path", "/api/export/html"],
+                               stdin=subprocess.PIPE, stdout=subprocess.PIPE, cwd=ROOT)
+    clients.stdin.write(EXPORT)
+    clients.stdin.close()
+    assert clients.stdout.readline().strip() == b"ready"
+    loaded = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
+    idle = http.client.HTTPConnection("127.0.0.1", reference, timeout=30)
+    small = json.dumps(SMALL).encode()
+    lat = {key: [] for key in ("health", "small", "ref health", "ref small")}
+    stop = time.monotonic() + 4.8
+    while time.monotonic() < stop:  # the two servers in turn, so that both see the same machine
+        lat["health"].append(_timed(loaded, "GET", "/api/health"))
+        lat["small"].append(_timed(loaded, "POST", "/api/decompose", small))
+        lat["ref health"].append(_timed(idle, "GET", "/api/health"))
+        lat["ref small"].append(_timed(idle, "POST", "/api/decompose", small))
+        time.sleep(0.01)
+    answers = json.loads(clients.stdout.readline())
+    clients.wait(30)
+    statuses = [a[0] for a in answers]
+    p99 = {key: float(np.percentile(v, 99)) for key, v in lat.items()}
+    print(f"\n45 exporting clients: {len(statuses)} answers, {statuses.count(200)} x 200, {statuses.count(429)} x 429, "
+          f"{statuses.count(504)} x 504; "
+          + "; ".join(f"{k} p50 {np.median(v) * 1e3:.1f} ms p99 {p99[k] * 1e3:.1f} ms" for k, v in lat.items())
+          + f" ({len(lat['health'])} probes each)")
+    assert set(statuses) <= {200, 429, 504}, statuses
+    assert statuses.count(429) >= 40  # shed at once, not queued
+    assert all(ra is not None and 1 <= int(ra) <= DEADLINE for status, ra in answers if status == 429), answers
+    assert len(lat["health"]) >= 50
+    assert p99["health"] <= 2 * p99["ref health"] + TIMER_SLACK, p99
+    assert p99["small"] <= 2 * p99["ref small"] + TIMER_SLACK, p99
+    # Admission let no more than max_heavy run: once they are done or stopped the server is idle again.
+    time.sleep(DEADLINE + 0.5)
+    assert cpu_rate(proc.pid, 0.5) < IDLE
+    # The exports' memory was the workers' (the issue: the server's RSS rose by 925 MiB and kept 459).
+    grown = own_rss_mb(proc.pid) - server_rss
+    assert grown < 64, f"the server process grew by {grown:.0f} MiB"
 
 
 def test_429_message_and_retry_after(server):

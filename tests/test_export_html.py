@@ -164,54 +164,40 @@ def test_rest_requests_are_bounded(monkeypatch):
             r = small.post("/api/export/html", json={"preset": PID})
         assert r.status_code == 422 and r.json()["detail"][0]["loc"] == ["body", "model"]
         assert "at most 2 contacts" in r.text
-    # Time: a second export waits at most LOCK_TIMEOUT_S for the one before (then 503, Retry-After).
-    monkeypatch.setattr(export, "LOCK_TIMEOUT_S", 0.05)
-    assert export.EXPORTER._lock.acquire(timeout=5)
-    try:
-        with served(build_app(explorer=False)) as c:
+    # Time: an export is computed in a worker under the server's deadline; past it, a 504 that says
+    # what to ask for less of (an export draws and records a scene: far longer than 50 ms).
+    with served(build_app(ApiSettings(deadline_seconds=0.05), explorer=False)) as c:
+        r = c.post("/api/export/html", json={"preset": PID})
+        assert r.status_code == 504 and "fewer contacts" in r.json()["detail"], r.text
+
+
+def test_exports_take_the_heavy_slots_and_are_refused_before_parsing():
+    """An export is heavy work: it takes one of the server's heavy slots (as a large REST request does),
+    and with every slot taken the next is a 429 with Retry-After at once, shed before its body is parsed
+    or its model decomposed (HeavyGate)."""
+    app = build_app(explorer=False)
+    bounds = app.state.bounds
+    with served(app) as c:
+        assert c.post("/api/export/html", json={"preset": PID}).status_code == 200
+        assert bounds.pool.counts["started"] >= 1  # computed in a worker
+        bounds.in_flight = bounds.settings.max_heavy  # every slot taken
+        try:
+            refused_before = bounds.refused
             r = c.post("/api/export/html", json={"preset": PID})
-        assert r.status_code == 503 and r.headers["retry-after"] == "5"
-    finally:
-        export.EXPORTER._lock.release()
-
-
-def test_a_crowd_of_exports_is_refused_at_once_not_queued(monkeypatch):
-    """Beyond MAX_QUEUED exports running or waiting, the next is a 429 with Retry-After at once: a crowd
-    parks at most MAX_QUEUED of the server's threads on the exporter."""
-    import threading
-    import time
-
-    monkeypatch.setattr(export, "LOCK_TIMEOUT_S", 20.0)
-    assert export.EXPORTER._lock.acquire(timeout=5)  # an export that takes long
-    waiting = []
-    try:
-        with served(build_app(explorer=False)) as c:
-            def post():
-                waiting.append(c.post("/api/export/html", json={"preset": PID}).status_code)
-            threads = [threading.Thread(target=post) for _ in range(export.MAX_QUEUED)]
-            for th in threads:
-                th.start()
-            deadline = time.monotonic() + 10
-            while export.EXPORTER._queued < export.MAX_QUEUED and time.monotonic() < deadline:
-                time.sleep(0.02)
-            assert export.EXPORTER._queued == export.MAX_QUEUED
-            t0 = time.monotonic()
-            r = c.post("/api/export/html", json={"preset": PID})
-            assert r.status_code == 429 and r.headers["retry-after"] == "2" and "at most" in r.text
-            assert time.monotonic() - t0 < 5  # refused, not parked behind the others
-            export.EXPORTER._lock.release()
-            for th in threads:
-                th.join(60)
-    finally:
-        if export.EXPORTER._lock.locked() and export.EXPORTER._queued == 0:
-            export.EXPORTER._lock.release()
-    assert waiting == [200] * export.MAX_QUEUED and export.EXPORTER._queued == 0
+            assert r.status_code == 429 and int(r.headers["retry-after"]) >= 1 and "max_heavy" in r.text
+            # Shed by the gate, whatever the body: not even a bad one is parsed.
+            r = c.post("/api/export/html", content=b'{"preset": 12', headers={"content-type": "application/json"})
+            assert r.status_code == 429
+            assert bounds.refused == refused_before + 2
+        finally:
+            bounds.in_flight = 0
+        assert c.post("/api/export/html", json={"preset": PID}).status_code == 200
 
 
 def test_the_route_is_documented_in_openapi(client):
     op = client.get("/openapi.json").json()["paths"]["/api/export/html"]["post"]
     assert "text/html" in op["responses"]["200"]["content"]
-    assert {"200", "422", "429", "503"} <= set(op["responses"])
+    assert {"200", "422", "429", "503", "504"} <= set(op["responses"])
     assert "self-contained" in op["description"]
 
 

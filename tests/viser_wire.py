@@ -184,7 +184,9 @@ class WireClient:
     """
 
     def __init__(self, url: str, *, name: str = "", open_timeout: float = 20.0) -> None:
-        ws_url = url.replace("http://", "ws://").replace("https://", "wss://").rstrip("/") + "/"
+        ws_url = url.replace("http://", "ws://").replace("https://", "wss://")
+        base, query = ws_url.split("?", 1) if "?" in ws_url else (ws_url, None)
+        ws_url = base.rstrip("/") + "/" + (f"?{query}" if query is not None else "")  # the page's query, passed on
         self.url = ws_url
         self.name = name
         self.cond = threading.Condition()

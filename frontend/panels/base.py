@@ -9,12 +9,13 @@ from __future__ import annotations
 
 import threading
 from contextlib import contextmanager
-from typing import Callable, Iterator, Optional, Protocol
+from typing import Any, Callable, Iterator, Optional, Protocol
 
 import numpy as np
 import viser
 
 from ..animation import Animator
+from ..compute import Compute
 from ..scene import Arrows, Scene
 from ..session import Session
 
@@ -59,6 +60,17 @@ class TabContext(Protocol):
 
     def set_y(self, y: np.ndarray) -> None:
         """Set the active internal forces y (the sliders follow) and redraw the forces."""
+
+    @property
+    def compute(self) -> Compute:
+        """Where heavy work runs (:mod:`grasp_explorer.frontend.compute`)."""
+
+    def bounded(self, what: str, fn: Callable[..., Any], *args: Any, ask: str) -> Any:
+        """``fn(*args)`` in a worker under the server's bounds, the panel saying "Computing ``what``"
+        with a *Cancel* button; raises ComputeRefused (refused, past the deadline, cancelled)."""
+
+    def export(self, request: Any) -> Any:
+        """The HTML export of ``request`` (an ExportRequest), made in a worker under the bounds."""
 
     def presented(self, what: str, **info: object) -> None:
         """An animation started, stopped or paused (play, motion, transient, stop, pause): a presenter's

@@ -16,6 +16,10 @@ from ..session import ContactRow
 from ..text import md_attr, md_lesson, md_text, plain_text
 from .base import Quiet, TabContext
 
+#: Sliders shown per basis (y, z): a 200-contact model has hundreds of preloads, and as many sliders
+#: would take seconds to build and no one could use them; the others keep their values (links set them).
+MAX_SLIDERS = 30
+
 LEGEND = (
     "Arrows are forces on the object at their contact: a push ends there, a pull starts there.  \n"
     "Length = a short stub + a part proportional to |force| (a small force still shows as an arrow; "
@@ -164,7 +168,7 @@ class ExplorePanel:
                     self.sliders.append(ctx.client.gui.add_markdown(
                         "none: " + ("the joints cannot change any internal force" if kind == "y"
                                     else "every internal force is active")))
-                for k in range(vec.size):
+                for k in range(min(vec.size, MAX_SLIDERS)):
                     unit = units[k] if k < len(units) else ""
                     label = plain_text(f"{kind}{k + 1} ({names[k]}{', ' + unit if unit else ''})")
                     sl = ctx.client.gui.add_slider(label, min=-span, max=span, step=span / 1000,
@@ -173,6 +177,10 @@ class ExplorePanel:
                                                                                      unit), limit=0))
                     sl.on_update(ctx.guarded(lambda ev, kind=kind, k=k: self.set_slider(kind, k, ev.target.value)))
                     self.sliders.append(sl)
+                if vec.size > MAX_SLIDERS:
+                    self.sliders.append(ctx.client.gui.add_markdown(
+                        f"{kind}{MAX_SLIDERS + 1} … {kind}{vec.size}: not shown as sliders (at most "
+                        f"{MAX_SLIDERS} per basis; set them with a link's `{kind}=` or the REST API)"))
                 if kind == "y" and s.paper_basis_usable:
                     self.coordinates_md = ctx.client.gui.add_markdown("")
                     self.sliders.append(self.coordinates_md)

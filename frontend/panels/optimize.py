@@ -10,6 +10,7 @@ import numpy as np
 from grasp_explorer.engine.contacts import force_scale, zero_small
 from grasp_explorer.engine.errors import error_text
 
+from ..compute import LIMITS, ComputeRefused, optimize_model
 from ..inputs import number
 from ..text import MAX_MESSAGE, md_text
 from .base import DraftHold, TabContext
@@ -49,10 +50,17 @@ class OptimizePanel:
                           f_min=number(self.f_min.value, "Minimum normal force", 0.0),
                           z=s.z, wrench=s.wrench)
             try:
-                res = optimize(s.system, s.decomposition, **kwargs)
-                over_a = optimize(s.system, s.decomposition, space="A", **kwargs) if self.compare.value else None
+                if ctx.compute.in_process(s.dims["t"]):
+                    res = optimize(s.system, s.decomposition, **kwargs)
+                    over_a = optimize(s.system, s.decomposition, space="A", **kwargs) if self.compare.value else None
+                else:  # a large model: in a worker, under the server's bounds (its deadline, a heavy slot)
+                    res, over_a = ctx.bounded("the optimum", optimize_model, s.model, LIMITS, kwargs,
+                                              bool(self.compare.value), ask="fewer pyramid facets, or no comparison")
             except ModelError as exc:
                 ctx.show_error(error_text(exc))
+                return
+            except ComputeRefused as exc:
+                ctx.show_error(str(exc), edit=False)
                 return
             ctx.show_error(None)
             self.compare_t = None if over_a is None else over_a.t

@@ -7,7 +7,8 @@ and composes the figure with :func:`grasp_explorer.frontend.figure.compose`: the
 what the browser shows beside its panel, and a caption panel with the model's name, the preset, y, z
 and the wrench (with units), what is shown and the legend.  The browser must answer within
 :data:`RENDER_TIMEOUT_S`, else the panel says so.  *Export HTML* exports the tab's state with
-:func:`grasp_explorer.frontend.export.export_html`, the code the CLI and the REST API use.
+:func:`grasp_explorer.frontend.export.export_html`, the code the CLI and the REST API use, in a worker
+process under the server's bounds (a heavy slot, the deadline; the tab's *Cancel* stops it).
 """
 
 from __future__ import annotations
@@ -21,7 +22,8 @@ import numpy as np
 from grasp_explorer.engine import ModelError, PhysicsError
 from grasp_explorer.engine.errors import error_text
 
-from ..export import ExportBusy, ExportRequest, TransientSpec, caption, export_html, file_name
+from ..compute import ComputeRefused
+from ..export import ExportBusy, ExportRequest, TransientSpec, caption, file_name
 from ..figure import (BACKGROUNDS, DEFAULT_SIZE, MAX_SIDE, MIN_SIDE, check_size, compose, figure_camera, project,
                       scene_box)
 from ..inputs import InputError
@@ -173,10 +175,13 @@ class SharePanel:
         try:
             req = self.request()
             self.export_md.content = "Exporting …"
-            try:
-                result = export_html(req)
+            try:  # in a worker, under the server's bounds (the REST API's slots and deadline)
+                result = ctx.export(req)
             except (ExportBusy, ModelError, PhysicsError) as exc:
                 self.export_md.content = f"**Not exported:** {md_text(error_text(exc), MAX_MESSAGE)}"
+                return
+            except ComputeRefused as exc:
+                self.export_md.content = f"**Not exported:** {md_text(exc, MAX_MESSAGE)}"
                 return
             name = f"{file_name(ctx.session)}.html"
             ctx.client.send_file_download(name, result.html.encode("utf-8"), save_immediately=True)

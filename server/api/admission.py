@@ -37,7 +37,7 @@ import threading
 import time
 from contextlib import contextmanager
 from types import SimpleNamespace
-from typing import Any, Callable, Iterator, Optional
+from typing import Any, Awaitable, Callable, Iterator, Optional
 
 import orjson
 from fastapi import Request
@@ -132,6 +132,12 @@ ENGINE_PATHS: dict[str, Callable[[Any, int, int], int]] = {
 }
 
 
+#: Routes whose every request is heavy work (computed in a worker, admitted, under the deadline): an
+#: HTML export draws and records a whole scene (about a second for a preset).  Added by the composition
+#: root (``POST /api/export/html`` draws with the explorer's scene), shed by :class:`HeavyGate` too.
+ALWAYS_HEAVY_PATHS = frozenset({"/api/export/html"})
+
+
 class Bounds:
     """An application's bounds on engine work: its settings, its worker pool, and the heavy requests
     admitted (``app.state.bounds``)."""
@@ -161,7 +167,10 @@ class Bounds:
         return 0, 0
 
     def heavy_json(self, path: str, body: Any) -> bool:
-        """Whether the JSON ``body`` of a POST to ``path`` (one of :data:`ENGINE_PATHS`) is heavy work."""
+        """Whether the JSON ``body`` of a POST to ``path`` (one of :data:`ENGINE_PATHS` or
+        :data:`ALWAYS_HEAVY_PATHS`) is heavy work."""
+        if path in ALWAYS_HEAVY_PATHS:
+            return True
         if not isinstance(body, dict):
             return False
         if path == "/api/validate":
@@ -214,11 +223,18 @@ class Bounds:
 
     async def run(self, request: Request, fn: Callable[..., Any], *args: Any, ask: str) -> Any:
         """``fn(*args)`` in a worker as an admitted heavy request of ``request`` (see the module docstring);
-        ``ask`` says how to ask for less, for the 504."""
+        ``ask`` says how to ask for less, for the 504.  A client that disconnects stops it."""
+        return await self.run_task(fn, *args, ask=ask, cancelled=request.is_disconnected)
+
+    async def run_task(self, fn: Callable[..., Any], *args: Any, ask: str,
+                       cancelled: Optional[Callable[[], Awaitable[bool]]] = None) -> Any:
+        """``fn(*args)`` in a worker, admitted into a heavy slot (429 :class:`Refused` when none is free)
+        and stopped at the deadline (504), or as soon as ``cancelled()`` says so (499): a REST request
+        (:meth:`run`) or an explorer tab's work (:class:`grasp_explorer.main.BoundedCompute`)."""
         deadline_s = self.settings.deadline_seconds
         with self.admitted():
             try:  # (the first heavy request starts the pool: its start-up is not counted)
-                return await self.pool.run(fn, *args, timeout=deadline_s, cancelled=request.is_disconnected)
+                return await self.pool.run(fn, *args, timeout=deadline_s, cancelled=cancelled)
             except DeadlineExceeded as exc:
                 self.timed_out += 1
                 if not exc.started:
@@ -306,7 +322,7 @@ class HeavyGate:
         path, root = scope.get("path", ""), scope.get("root_path", "")
         if root and path.startswith(root):  # mounted under a prefix
             path = path[len(root):]
-        if path not in ENGINE_PATHS:
+        if path not in ENGINE_PATHS and path not in ALWAYS_HEAVY_PATHS:
             await self.app(scope, receive, send)
             return
         parts = []
@@ -323,7 +339,8 @@ class HeavyGate:
             return
         body = b"".join(parts)
         try:
-            heavy = self.bounds.saturated and self.bounds.heavy_json(path, orjson.loads(body))
+            heavy = self.bounds.saturated and (path in ALWAYS_HEAVY_PATHS
+                                               or self.bounds.heavy_json(path, orjson.loads(body)))
         except (orjson.JSONDecodeError, RecursionError):
             heavy = False  # FastAPI says what is wrong with it
         if heavy:
