@@ -22,6 +22,7 @@ from __future__ import annotations
 import asyncio
 import hmac
 import http
+import ipaddress
 import re
 import secrets
 import socket
@@ -35,6 +36,8 @@ from .model_store import ModelStore
 from .panels.teach import THEME, Classroom
 from .state import MAX_QUERY_CHARS
 from .presenter import PresenterRegistry
+from .compute import Compute, LocalCompute
+from .export import export_html
 from .tab import Tab
 from .text import md_text
 from .uploads import UploadGuard
@@ -87,29 +90,95 @@ def free_port() -> int:
 
 
 class ConnectionBudget:
-    """Websockets open at once, at most ``limit`` (thread-safe: the relay runs on uvicorn's loop,
-    Viser's own port on Viser's)."""
+    """Websockets open at once: at most ``limit`` in all and, with ``per_address``, at most that many from
+    one client address; each has ``first_message_timeout`` seconds (None: for ever) to send its first
+    message, or it is closed and its place freed (the relay and :class:`ViserDoor` enforce it).  What
+    Viser's client sends first is its camera report, once its page has drawn its canvas; a tab that
+    never sends one never becomes a session, and a websocket that never speaks holds a place for
+    nothing.  ``grasp-explorer serve`` sets both (:meth:`grasp_explorer.main.ServeOptions.limit_websockets`);
+    by default there is neither.  Thread-safe: the relay runs on uvicorn's loop, Viser's own port on
+    Viser's."""
 
-    def __init__(self, limit: int) -> None:
+    def __init__(self, limit: int, per_address: Optional[int] = None,
+                 first_message_timeout: Optional[float] = None) -> None:
         self.limit = limit
+        #: At most this many from one client address (None: no cap of its own).
+        self.per_address = per_address
+        #: Seconds a websocket may stay open without sending a message (None: for ever).
+        self.first_message_timeout = first_message_timeout
         self.open = 0
+        #: Websockets refused because ``limit`` were open, or ``per_address`` from their address.
         self.refused = 0
+        #: Websockets closed because they sent nothing within ``first_message_timeout``.
+        self.closed_idle = 0
+        self._by_address: dict[str, int] = {}
         self._lock = threading.Lock()
 
-    def acquire(self) -> bool:
+    def admit(self, address: Optional[str] = None) -> Optional[str]:
+        """Take a place for a websocket from ``address`` (the client's IP address; None: unknown, counted
+        in all only): None, or why not (the text of the 503)."""
+        key = _address_key(address)
         with self._lock:
             if self.open >= self.limit:
                 self.refused += 1
-                return False
+                return FULL_MESSAGE
+            if key is not None and self.per_address is not None and self._by_address.get(key, 0) >= self.per_address:
+                self.refused += 1
+                return ADDRESS_FULL_MESSAGE
             self.open += 1
-            return True
+            if key is not None:
+                self._by_address[key] = self._by_address.get(key, 0) + 1
+            return None
 
-    def release(self) -> None:
+    def acquire(self, address: Optional[str] = None) -> bool:
+        """:meth:`admit`, as True (a place taken) or False."""
+        return self.admit(address) is None
+
+    def release(self, address: Optional[str] = None, idle: bool = False) -> None:
+        """Give back the place :meth:`admit` took for ``address`` (once per place; ``idle``: the websocket
+        is being closed for sending nothing)."""
+        key = _address_key(address)
         with self._lock:
             self.open = max(0, self.open - 1)
+            self.closed_idle += bool(idle)
+            if key is not None:
+                left = self._by_address.get(key, 0) - 1
+                if left > 0:
+                    self._by_address[key] = left
+                else:
+                    self._by_address.pop(key, None)
+
+    def from_address(self, address: str) -> int:
+        """Websockets open from ``address``."""
+        key = _address_key(address)
+        with self._lock:
+            return self._by_address.get(key, 0) if key is not None else 0
+
+
+def _address_key(address: Optional[str]) -> Optional[str]:
+    """A client's IP address as it is counted: an IPv4-mapped IPv6 address (a dual-stack socket's IPv4
+    client) as the IPv4 address (the same rule as :func:`grasp_explorer.guard.client_address`)."""
+    if not address:
+        return None
+    try:
+        ip = ipaddress.ip_address(address.split("%")[0])
+    except ValueError:
+        return address
+    mapped = getattr(ip, "ipv4_mapped", None)
+    return str(mapped if mapped is not None else ip)
+
+
+def idle_close_reason(seconds: float) -> str:
+    """The close reason of a websocket closed for sending nothing (close code 1008)."""
+    return f"no message within {seconds:g} s"
 
 
 FULL_MESSAGE = "This server is full: too many explorer tabs are open. Try again in a minute.\n"
+#: The 503 of a websocket past the per-address cap.
+ADDRESS_FULL_MESSAGE = ("Too many explorer tabs are open from your address. Close one, or try again in a "
+                        "minute.\n")
+#: The close code of a websocket closed for sending nothing (policy violation).
+IDLE_CLOSE_CODE = 1008
 
 
 class ViserDoor:
@@ -153,9 +222,12 @@ class ViserDoor:
                 if denied is not None:
                     return reply(*denied)
             if websocket:
-                if not self.budget.acquire():
-                    return reply(503, (("Retry-After", "30"),), FULL_MESSAGE.encode())
-                asyncio.get_running_loop().create_task(self._release_when_closed(connection))
+                address = _remote_host(connection)
+                refused = self.budget.admit(address)
+                if refused is not None:
+                    return reply(503, (("Retry-After", "30"),), refused.encode())
+                spoke = _watch_first_message(connection) if self.budget.first_message_timeout is not None else None
+                asyncio.get_running_loop().create_task(self._release_when_closed(connection, address, spoke))
             response = viser_handler(connection, request) if viser_handler is not None else None
             if (response is not None and self.page_policy is not None
                     and response.headers.get("Content-Type", "").startswith("text/html")):
@@ -164,11 +236,61 @@ class ViserDoor:
 
         return process_request
 
-    async def _release_when_closed(self, connection) -> None:
+    async def _release_when_closed(self, connection, address: Optional[str] = None,
+                                   spoke: Optional[asyncio.Event] = None) -> None:
+        """Hold the websocket's place until it closes; one that has sent no message within the budget's
+        ``first_message_timeout`` is closed (1008), its place freed at once."""
+        released = False
         try:
+            timeout = self.budget.first_message_timeout
+            if spoke is not None and timeout is not None:
+                closed = asyncio.ensure_future(connection.wait_closed())
+                said = asyncio.ensure_future(spoke.wait())
+                try:
+                    done, _ = await asyncio.wait((closed, said), timeout=timeout,
+                                                 return_when=asyncio.FIRST_COMPLETED)
+                finally:
+                    closed.cancel()
+                    said.cancel()
+                if not done:  # silent all this time: free its place, then close it
+                    released = True
+                    self.budget.release(address, idle=True)
+                    await connection.close(IDLE_CLOSE_CODE, idle_close_reason(timeout))
             await connection.wait_closed()
         finally:
-            self.budget.release()
+            if not released:
+                self.budget.release(address)
+
+
+def _remote_host(connection) -> Optional[str]:
+    """The client's IP address of a websockets connection (None if unknown)."""
+    try:
+        peer = connection.remote_address
+    except (AttributeError, OSError):
+        return None
+    return str(peer[0]) if isinstance(peer, tuple) and peer else None
+
+
+def _watch_first_message(connection) -> Optional[asyncio.Event]:
+    """An event set when the websockets connection receives its first data frame (its first message, or
+    the first part of it); None if the connection cannot be watched (websockets changed), when it is
+    not closed for silence.  The watch sits on the connection's ``process_event`` (what its
+    ``data_received`` calls for every frame) until the first frame, then leaves."""
+    from websockets.frames import DATA_OPCODES
+
+    process_event = getattr(connection, "process_event", None)
+    if not callable(process_event):
+        return None
+    spoke = asyncio.Event()
+
+    def watched(event) -> None:
+        if getattr(event, "opcode", None) in DATA_OPCODES:
+            spoke.set()
+            connection.__dict__.pop("process_event", None)  # done watching: the class's own again
+        process_event(event)
+
+    connection.process_event = watched
+    return spoke
 
 
 # Viser 1.1 starts its websocket server (``websockets.asyncio.server.serve(..., process_request=...,
@@ -236,9 +358,12 @@ def guarded_viser_server(door: ViserDoor, **kwargs: Any) -> viser.ViserServer:
 class Explorer:
     """The Viser server and its tabs (at most ``settings.max_sessions`` at a time)."""
 
-    def __init__(self, settings: ExplorerSettings = ExplorerSettings(), gate: Optional[Gate] = None) -> None:
+    def __init__(self, settings: ExplorerSettings = ExplorerSettings(), gate: Optional[Gate] = None,
+                 compute: Optional[Compute] = None) -> None:
         """``gate``: the check of requests to Viser's own port when ``settings.port`` serves it directly
-        (None: let them through); without ``settings.port`` only the relay gets in."""
+        (None: let them through); without ``settings.port`` only the relay gets in.  ``compute``: where
+        the tabs' heavy work runs (the composition root gives the API's bounds; None: in this process,
+        unbounded)."""
         self.settings = settings
         #: What the relay shows Viser's server (a header) to be let in; new for every Explorer.
         self.relay_secret = secrets.token_urlsafe(32)
@@ -257,7 +382,8 @@ class Explorer:
         self.uploads = UploadGuard(settings.max_upload_bytes, self._upload_refused)
         #: The presenters and the models stored for links, shared by the tabs (Teach tab).
         self.classroom = Classroom(PresenterRegistry(token=settings.presenter_token),
-                                   ModelStore(max_model_bytes=settings.max_upload_bytes))
+                                   ModelStore(max_model_bytes=settings.max_upload_bytes),
+                                   compute if compute is not None else LocalCompute(export_html))
         self.uploads.install(self.server._websock_server, self.server.gui)
         self.server.on_client_connect(self._connect)
         self.server.on_client_disconnect(self._disconnect)

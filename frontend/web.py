@@ -7,7 +7,9 @@ server, so a user opens one address and the REST API stays under ``/api``.
 
 The relay counts its websockets against the explorer's limit from the moment they
 open (:attr:`Explorer.connections <grasp_explorer.frontend.app.Explorer.connections>`;
-past it: HTTP 503), shows Viser's server the explorer's secret (the header
+past it, in all or for the client's address: HTTP 503), closes one whose browser has sent
+nothing within the budget's ``first_message_timeout`` (close code 1008), shows Viser's
+server the explorer's secret (the header
 :data:`~grasp_explorer.frontend.app.RELAY_HEADER`: nothing else gets in there), and
 never goes through a proxy: its connection is to this machine's loopback, whatever
 ``http_proxy``/``all_proxy`` say (``websockets`` honours them by default).
@@ -30,7 +32,7 @@ from __future__ import annotations
 import asyncio
 import inspect
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Callable
 from urllib.parse import quote
 
 import websockets
@@ -41,7 +43,7 @@ from starlette.websockets import WebSocketState
 
 from grasp_explorer import csp
 
-from .app import FULL_MESSAGE, ORIGIN_HEADER, RELAY_HEADER
+from .app import IDLE_CLOSE_CODE, ORIGIN_HEADER, RELAY_HEADER, idle_close_reason
 from .state import MAX_QUERY_CHARS
 from .viser_page import CLIENT_BUILD, page_policy
 
@@ -119,15 +121,27 @@ def mount_explorer(app: FastAPI, explorer: "Explorer") -> None:
         if chosen is None:
             await _quietly(ws.close(code=1002))
             return
-        if not budget.acquire():
-            await _refuse(ws, 503, FULL_MESSAGE, {"Retry-After": "30"})
+        address = ws.client.host if ws.client is not None else None
+        refused = budget.admit(address)
+        if refused is not None:
+            await _refuse(ws, 503, refused, {"Retry-After": "30"})
             return
-        try:
-            await _relay(ws, chosen)
-        finally:
-            budget.release()
+        released = False
 
-    async def _relay(ws: WebSocket, chosen: str) -> None:
+        def release(idle: bool = False) -> None:
+            nonlocal released
+            if not released:
+                released = True
+                budget.release(address, idle=idle)
+
+        try:
+            await _relay(ws, chosen, release)
+        finally:
+            release()
+
+    async def _relay(ws: WebSocket, chosen: str, release: Callable[[bool], None]) -> None:
+        """Relay ``ws`` to Viser's server.  A browser that has sent nothing within the budget's
+        ``first_message_timeout`` is closed (1008), its place freed first (``release(True)``)."""
         # (A longer query is refused by the tab, with a message; anything a URI may not hold is quoted,
         # so that no query stops the relay's own connection.)
         query = quote(ws.url.query[:MAX_QUERY_CHARS + 1], safe="=&%+,.-_~:;!*'()/?@$")
@@ -148,13 +162,25 @@ def mount_explorer(app: FastAPI, explorer: "Explorer") -> None:
             await upstream.close()
             return
 
+        timeout = budget.first_message_timeout
+        idle = False
+
         async def browser_to_viser() -> None:
-            while True:
+            nonlocal idle
+            if timeout is not None:  # the browser's first message (Viser's client: its camera report)
+                try:
+                    msg = await asyncio.wait_for(ws.receive(), timeout)
+                except asyncio.TimeoutError:
+                    idle = True
+                    return
+            else:
                 msg = await ws.receive()
+            while True:
                 if msg["type"] == "websocket.disconnect":
                     return
                 data = msg.get("bytes")
                 await upstream.send(data if data is not None else msg.get("text", ""))
+                msg = await ws.receive()
 
         async def viser_to_browser() -> None:
             async for data in upstream:
@@ -167,13 +193,18 @@ def mount_explorer(app: FastAPI, explorer: "Explorer") -> None:
         try:
             await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
         finally:
+            if idle:  # its place is free from now on, however long closing it takes
+                release(True)
             for task in tasks:
                 task.cancel()
             await asyncio.gather(*tasks, return_exceptions=True)  # a gone browser or Viser: nothing to report
             await _quietly(upstream.close())
             if ws.client_state == WebSocketState.CONNECTED and ws.application_state == WebSocketState.CONNECTED:
-                code = upstream.close_code
-                await _quietly(ws.close(code=code if code in _SENDABLE else 1000))
+                if idle:
+                    await _quietly(ws.close(code=IDLE_CLOSE_CODE, reason=idle_close_reason(timeout)))
+                else:
+                    code = upstream.close_code
+                    await _quietly(ws.close(code=code if code in _SENDABLE else 1000))
 
 
 #: Close codes a server may send on (1005, 1006 and 1015 only describe a close, they are not sent).

@@ -22,7 +22,8 @@ from typing import Any, Optional, Sequence  # noqa: E402
 from .engine import ModelError, PhysicsError, command, decompose, load_model, respond
 from .engine.errors import error_text  # noqa: E402
 from .engine.paper_basis import engine_coordinates  # noqa: E402
-from .guard import BODY_TIMEOUT, HEADER_TIMEOUT, KEEP_ALIVE_TIMEOUT  # noqa: E402
+from .guard import (BODY_TIMEOUT, HEADER_TIMEOUT, IDLE_TIMEOUT, KEEP_ALIVE_TIMEOUT,  # noqa: E402
+                    MIN_CONNECTIONS_PER_ADDRESS, MIN_WEBSOCKETS_PER_ADDRESS, PER_ADDRESS_SHARE, WS_IDLE_TIMEOUT)
 from .presets import DEFAULT_MODEL, preset_ids, preset_path  # noqa: E402
 from .report import decomposition_report, response_report
 
@@ -133,17 +134,29 @@ def _parser() -> argparse.ArgumentParser:
                    help="let pages of ORIGIN (scheme://host[:port]) open the explorer's websocket (repeatable; "
                         "'*': any). Default: only the server's own pages")
     c = v.add_argument_group("connection limits")
+    c.add_argument("--idle-timeout", type=_seconds, default=IDLE_TIMEOUT, metavar="S",
+                   help="close a new connection that has not sent its first request head within S seconds, "
+                        f"--header-timeout if shorter (default {IDLE_TIMEOUT:g})")
+    c.add_argument("--ws-idle-timeout", type=_seconds, default=WS_IDLE_TIMEOUT, metavar="S",
+                   help="close an explorer websocket that has not sent its first message (Viser's camera report) "
+                        f"within S seconds, and free its place (default {WS_IDLE_TIMEOUT:g})")
     c.add_argument("--header-timeout", type=_seconds, default=HEADER_TIMEOUT, metavar="S",
-                   help=f"close connections that take longer to send a request's headers (default {HEADER_TIMEOUT:g})")
+                   help="close connections that take longer to send a request's headers (a connection's "
+                        f"first request: --idle-timeout if shorter; default {HEADER_TIMEOUT:g})")
     c.add_argument("--body-timeout", type=_seconds, default=BODY_TIMEOUT, metavar="S",
                    help=f"close connections that take longer to send a request's body (default {BODY_TIMEOUT:g})")
     c.add_argument("--keep-alive-timeout", type=_seconds, default=KEEP_ALIVE_TIMEOUT, metavar="S",
                    help=f"close idle kept-alive connections after S seconds (default {KEEP_ALIVE_TIMEOUT:g})")
     c.add_argument("--max-header-bytes", type=_positive, default=16 << 10, metavar="N",
-                   help="larger request heads get 400 (default 16 KiB)")
+                   help="larger request heads get 431 (default 16 KiB)")
     c.add_argument("--max-connections", type=_positive, default=None, metavar="N",
-                   help="connections served at once, HTTP and websocket; past it requests get 503 (default: "
-                        "the explorer's websocket limit, --max-sessions plus an eighth, + 128)")
+                   help="connections served at once, HTTP and websocket; past it requests but GET /api/health get "
+                        "503 (default: the explorer's websocket limit, --max-sessions plus an eighth, + 128)")
+    c.add_argument("--per-address-share", type=_share, default=None, metavar="F",
+                   help="the share of --max-connections and of the explorer's websockets one client address may "
+                        f"hold, at least {MIN_CONNECTIONS_PER_ADDRESS} and {MIN_WEBSOCKETS_PER_ADDRESS} (default: "
+                        f"{PER_ADDRESS_SHARE:g} when --host reaches beyond loopback, no per-address cap on "
+                        "loopback; 1: none, e.g. behind a reverse proxy, where every client has the proxy's address)")
     a = v.add_argument_group("compute limits of the API")
     a.add_argument("--deadline", type=_seconds, default=None, metavar="S",
                    help="stop engine work on a large system after S seconds: 504 (default {api:deadline_seconds})")
@@ -154,6 +167,16 @@ def _parser() -> argparse.ArgumentParser:
     a.add_argument("--max-response-bytes", type=_positive, default=None, metavar="N",
                    help="larger responses get 422 (default {api:max_response_bytes})")
     return p
+
+
+def _share(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not 0 < value <= 1:
+        raise argparse.ArgumentTypeError("must be a number in (0, 1], e.g. 0.25")
+    return value
 
 
 def _seconds(text: str) -> float:
@@ -264,6 +287,8 @@ def serve_options(args):
                         allow_hosts=tuple(args.allow_host), allow_origins=tuple(args.allow_origin), token=token,
                         presenter_token=presenter,
                         header_timeout=args.header_timeout, body_timeout=args.body_timeout,
+                        idle_timeout=args.idle_timeout, ws_idle_timeout=args.ws_idle_timeout,
+                        per_address_share=args.per_address_share,
                         keep_alive_timeout=args.keep_alive_timeout, max_header_bytes=args.max_header_bytes,
                         max_connections=args.max_connections, deadline_seconds=args.deadline,
                         max_heavy=args.max_heavy, worker_processes=args.workers,

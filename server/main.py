@@ -7,8 +7,8 @@ HTTP port: the
 explorer page and its websocket at ``/``, the API under ``/api`` (plus
 ``GET /api/sessions``, the explorer's session count, added here because only
 this module knows both).  In front of both are the guards of :mod:`grasp_explorer.guard`
-(Host, Origin, the token, header and body timeouts); :func:`serve` adds uvicorn's own
-limits (keep-alive timeout, header size, concurrent connections).
+(Host, Origin, the token); :func:`serve` runs uvicorn with the guarded protocol (idle, header and
+body timeouts, connection slots in all and per address, the head size) and uvicorn's keep-alive timeout.
 """
 
 from __future__ import annotations
@@ -18,16 +18,17 @@ import secrets
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any, Literal, Optional
 
-from fastapi import FastAPI, HTTPException, Request
+from fastapi import FastAPI, Request
 from fastapi.responses import RedirectResponse, Response
 from pydantic import BaseModel, ConfigDict, Field
 
 from .api import ApiSettings, create_app
-from .api.responses import BOUNDED_RESPONSES, _MESSAGE
+from .api.responses import BOUNDED_RESPONSES
 from .api.schemas import Basis, PresetId, Vector
 from .engine import Limits
-from .guard import (BODY_TIMEOUT, HEADER_TIMEOUT, KEEP_ALIVE_TIMEOUT, Access, AccessGuard, binds_beyond_loopback,
-                    guarded_h11, hosts_and_names, is_wildcard, machine_names)
+from .guard import (BODY_TIMEOUT, HEADER_TIMEOUT, IDLE_TIMEOUT, KEEP_ALIVE_TIMEOUT, MIN_CONNECTIONS_PER_ADDRESS,
+                    MIN_WEBSOCKETS_PER_ADDRESS, PER_ADDRESS_SHARE, WS_IDLE_TIMEOUT, Access, AccessGuard,
+                    binds_beyond_loopback, guarded_h11, hosts_and_names, is_wildcard, machine_names, per_address_cap)
 
 if TYPE_CHECKING:  # the explorer (and viser) are imported only when the explorer is served
     from .frontend.app import ExplorerSettings
@@ -35,7 +36,7 @@ if TYPE_CHECKING:  # the explorer (and viser) are imported only when the explore
 #: Largest websocket frame a browser may send through the relay (uploads arrive in parts smaller
 #: than this; a model file is limited by the explorer's max_upload_bytes).
 MAX_WS_FRAME = 4 << 20
-#: Largest request head (request line and headers) uvicorn's h11 parser buffers; larger: 400.
+#: Largest request head (request line and headers) the server reads; larger: 431 (see ``guarded_h11``).
 MAX_HEADER_BYTES = 16 << 10
 #: HTTP connections served at once besides the explorer's websockets (``--max-connections`` default).
 HTTP_CONNECTIONS = 128
@@ -76,7 +77,8 @@ def build_app(settings: ApiSettings = ApiSettings(), explorer: bool = True,
         from .frontend.app import Explorer, ExplorerSettings
         from .frontend.web import mount_explorer
 
-        exp = Explorer(explorer_settings or ExplorerSettings(max_frame_bytes=MAX_WS_FRAME), gate=access.check)
+        exp = Explorer(explorer_settings or ExplorerSettings(max_frame_bytes=MAX_WS_FRAME), gate=access.check,
+                       compute=BoundedCompute(app.state.bounds))
         mount_explorer(app, exp)
         app.state.explorer = exp
         app.router.on_shutdown.append(exp.stop)
@@ -126,7 +128,10 @@ class ExportHtmlRequest(BaseModel):
     active internal forces y, the preloads z (in ``basis``: the engine's E and P, or the model's printed
     ``paper_basis``) and the wrench (default: zeros, zeros, the model's load)."""
 
-    model_config = ConfigDict(extra="forbid")
+    # The schema says "exactly one of" as api.schemas.exactly_one_of(model="object", preset="string") does.
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"oneOf": [
+        {"required": ["model"], "properties": {"model": {"type": "object"}}},
+        {"required": ["preset"], "properties": {"preset": {"type": "string"}}}]})
     model: Optional[dict[str, Any]] = None
     preset: Optional[PresetId] = None
     y: Optional[Vector] = None
@@ -134,6 +139,14 @@ class ExportHtmlRequest(BaseModel):
     wrench: Optional[Vector] = Field(default=None, max_length=6)
     basis: Basis = "engine"
     options: ExportHtmlOptions = Field(default_factory=ExportHtmlOptions)
+
+    def model_post_init(self, context: Any) -> None:
+        """A ``model`` nested deeper than a model may be is a 422 (the route would fail to send it to a
+        worker: pickling recurses), as JSON nested too deeply for the decoder is."""
+        from .engine.errors import MAX_JSON_DEPTH, json_depth, nested_json_text
+
+        if self.model is not None and json_depth(self.model, MAX_JSON_DEPTH) > MAX_JSON_DEPTH:
+            raise ValueError(nested_json_text("the model", f"the {MAX_JSON_DEPTH} levels a model may have", "a model"))
 
 
 def export_viser_server():
@@ -162,6 +175,8 @@ def add_export_route(app: FastAPI, explorer: bool = True) -> None:
     ``explorer`` its Share tab exports too: the exporter gets its server factory now."""
     if explorer:
         use_exporter()
+    else:  # imported now (it imports viser), not by the first export on the event loop
+        from .frontend import export  # noqa: F401
     from .api.errors import ERROR_RESPONSES
     from .engine import ModelError
 
@@ -169,19 +184,14 @@ def add_export_route(app: FastAPI, explorer: bool = True) -> None:
               responses={200: {"description": "One self-contained HTML file (an attachment) that draws the scene "
                                               "and plays its animation offline, with no server",
                                "content": {"text/html": {"schema": {"type": "string"}}}},
-                         429: {"description": "Too many exports running or waiting at once (Retry-After)",
-                               "content": _MESSAGE, "headers": BOUNDED_RESPONSES[429]["headers"]},
-                         503: {"description": "Another export has held the exporter for too long (Retry-After)",
-                               "content": _MESSAGE, "headers": BOUNDED_RESPONSES[429]["headers"]},
-                         **ERROR_RESPONSES})
-    def export_html(body: ExportHtmlRequest, request: Request) -> Response:
+                         **BOUNDED_RESPONSES, **ERROR_RESPONSES})
+    async def export_html(body: ExportHtmlRequest, request: Request) -> Response:
         """The scene of a model at (y, z, wrench) with the Δq/Δu animation (and, with ``options.transient``,
         the closed loop's step response) as ONE self-contained HTML file that plays offline in any browser
         (Viser's embedded player and scene recording, with the model's name, the state, what is shown and
         the legend over it). About 0.85-1 MB for the presets; models of at most 100 contacts and 100 joints;
         files over the server's response limit get 422."""
-        from .frontend.export import ExportBusy, ExportQueueFull, ExportRequest, TransientSpec, arrows_of, labels_of
-        from .frontend.export import export_html as export, file_name, session_for
+        from .frontend.export import ExportRequest, TransientSpec, arrows_of, check_export_size, labels_of
 
         given = [name for name in ("model", "preset") if getattr(body, name) is not None]
         if len(given) != 1:
@@ -198,17 +208,67 @@ def add_export_route(app: FastAPI, explorer: bool = True) -> None:
             magnification=opts.magnification,
             transient=TransientSpec(horizon=opts.horizon, samples=opts.samples) if opts.transient else None,
             dark=opts.dark)
+        check_export_size(req.model)  # before any work is admitted
         settings = request.app.state.settings
-        session = session_for(req, settings.limits)
-        use_exporter()
-        try:
-            result = export(req, session, max_bytes=settings.max_response_bytes)
-        except ExportQueueFull as exc:
-            raise HTTPException(429, str(exc), headers={"Retry-After": "2"}) from None
-        except ExportBusy as exc:
-            raise HTTPException(503, str(exc), headers={"Retry-After": "5"}) from None
+        bounds = request.app.state.bounds
+        result, name = await bounds.run(request, export_in_worker, req, settings.limits,
+                                        settings.max_response_bytes, ask=EXPORT_ASK)
         return Response(result.html, media_type="text/html; charset=utf-8",
-                        headers={"Content-Disposition": f'attachment; filename="{file_name(session)}.html"'})
+                        headers={"Content-Disposition": f'attachment; filename="{name}.html"'})
+
+
+#: What to ask for less of, when an export is past the deadline.
+EXPORT_ASK = "fewer contacts and joints, fewer transient samples, or no transient"
+
+
+def export_in_worker(req: Any, limits: Limits, max_bytes: int) -> tuple[Any, str]:
+    """An export in a worker process (``POST /api/export/html`` and the Share tab): the session of
+    ``req`` (ModelError naming the field), its file drawn on the worker's own private Viser server,
+    and the file's name: ``(ExportResult, name)``.  The worker keeps that server for its next exports."""
+    from .frontend.export import export_html, file_name, session_for
+
+    use_exporter()
+    session = session_for(req, limits)
+    return export_html(req, session, max_bytes=max_bytes), file_name(session)
+
+
+class BoundedCompute:
+    """The explorer's :class:`~grasp_explorer.frontend.compute.Compute` over the API's bounds: a tab's
+    heavy work takes one of the same heavy slots as a REST request, runs in the same worker pool and
+    stops at the same deadline (:meth:`grasp_explorer.api.admission.Bounds.run_task`).  Called from a
+    tab's callback thread: it waits there (on an event loop of its own), never on the server's."""
+
+    def __init__(self, bounds: Any) -> None:
+        self.bounds = bounds
+
+    @property
+    def deadline_seconds(self) -> float:
+        return self.bounds.settings.deadline_seconds
+
+    def in_process(self, t: int) -> bool:
+        return self.bounds.in_process(t)
+
+    def run(self, fn: Any, *args: Any, ask: str, cancelled: Any) -> Any:
+        import asyncio
+
+        from .api.admission import Refused
+        from .frontend.compute import ComputeCancelled, ComputeRefused
+
+        async def gone() -> bool:
+            return bool(cancelled())
+
+        try:
+            return asyncio.run(self.bounds.run_task(fn, *args, ask=ask, cancelled=gone))
+        except Refused as exc:
+            if exc.status == 499:
+                raise ComputeCancelled("cancelled: the computation was stopped") from None
+            raise ComputeRefused(exc.detail) from None
+
+    def export(self, request: Any, cancelled: Any) -> Any:
+        settings = self.bounds.settings
+        result, _name = self.run(export_in_worker, request, settings.limits, settings.max_response_bytes,
+                                 ask=EXPORT_ASK, cancelled=cancelled)
+        return result
 
 
 @dataclass(frozen=True)
@@ -236,12 +296,20 @@ class ServeOptions:
     #: Seconds a connection may take to send a request's headers, and its body.
     header_timeout: float = HEADER_TIMEOUT
     body_timeout: float = BODY_TIMEOUT
+    #: Seconds a new connection may take to send its first request head (``header_timeout`` if shorter),
+    #: and an explorer websocket its first message; then they are closed and their slots freed.
+    idle_timeout: float = IDLE_TIMEOUT
+    ws_idle_timeout: float = WS_IDLE_TIMEOUT
     #: Seconds an idle kept-alive connection stays open.
     keep_alive_timeout: float = KEEP_ALIVE_TIMEOUT
     max_header_bytes: int = MAX_HEADER_BYTES
-    #: Connections (HTTP and websocket) served at once; past it requests get 503 (None: the explorer's
-    #: websocket limit plus :data:`HTTP_CONNECTIONS`).
+    #: Connections (HTTP and websocket) served at once; past it requests get 503 but ``GET /api/health``
+    #: (None: the explorer's websocket limit plus :data:`HTTP_CONNECTIONS`).
     max_connections: Optional[int] = None
+    #: The share of the connections, and of the explorer's websockets, one client address may hold (see
+    #: :meth:`address_share`; 1: no cap of its own; None: :data:`~grasp_explorer.guard.PER_ADDRESS_SHARE`
+    #: beyond loopback, none on loopback).
+    per_address_share: Optional[float] = None
     #: The API's compute limits (None: :class:`~grasp_explorer.api.ApiSettings`' defaults).
     deadline_seconds: Optional[float] = None
     max_heavy: Optional[int] = None
@@ -288,12 +356,41 @@ class ServeOptions:
             return self.max_connections
         return self.explorer_settings().max_connections + HTTP_CONNECTIONS
 
+    def address_share(self) -> float:
+        """The share of the slots one client address may hold: ``per_address_share`` if given; else a
+        quarter (:data:`~grasp_explorer.guard.PER_ADDRESS_SHARE`) when the server is reachable beyond
+        loopback, where a class is many addresses, and all of them (no per-address cap) on loopback,
+        where every client is this machine (and any local program may pick any of 127/8's addresses)."""
+        if self.per_address_share is not None:
+            return self.per_address_share
+        return PER_ADDRESS_SHARE if binds_beyond_loopback(self.host) else 1.0
+
+    def connections_per_address(self) -> int:
+        """Connections one client address may hold: :meth:`address_share` of :meth:`connection_limit`, at
+        least :data:`~grasp_explorer.guard.MIN_CONNECTIONS_PER_ADDRESS` (beyond loopback by default: 50 of 200)."""
+        return per_address_cap(self.connection_limit(), self.address_share(), MIN_CONNECTIONS_PER_ADDRESS)
+
+    def websockets_per_address(self) -> int:
+        """Explorer websockets one client address may hold: :meth:`address_share` of the explorer's websocket
+        limit, at least :data:`~grasp_explorer.guard.MIN_WEBSOCKETS_PER_ADDRESS` (beyond loopback by default:
+        18 of 72)."""
+        return per_address_cap(self.explorer_settings().max_connections, self.address_share(),
+                               MIN_WEBSOCKETS_PER_ADDRESS)
+
+    def limit_websockets(self, budget) -> None:
+        """Give the explorer's websocket budget (:class:`~grasp_explorer.frontend.app.ConnectionBudget`)
+        these options' per-address cap and first-message timeout."""
+        budget.per_address = self.websockets_per_address()
+        budget.first_message_timeout = self.ws_idle_timeout
+
     def uvicorn_config(self) -> dict:
-        """uvicorn's settings for these options (its keyword arguments, the app aside)."""
+        """uvicorn's settings for these options (its keyword arguments, the app aside).  The connection
+        limit is the guarded protocol's (uvicorn's ``limit_concurrency`` would answer the health check 503)."""
         return dict(host=self.host, port=self.port, log_level="info", ws_max_size=MAX_WS_FRAME,
-                    http=guarded_h11(self.header_timeout, self.body_timeout),
-                    timeout_keep_alive=self.keep_alive_timeout, h11_max_incomplete_event_size=self.max_header_bytes,
-                    limit_concurrency=self.connection_limit())
+                    http=guarded_h11(self.header_timeout, self.body_timeout, idle_timeout=self.idle_timeout,
+                                     max_connections=self.connection_limit(),
+                                     per_address=self.connections_per_address()),
+                    timeout_keep_alive=self.keep_alive_timeout, h11_max_incomplete_event_size=self.max_header_bytes)
 
 
 def _url_host(host: str) -> str:
@@ -330,6 +427,7 @@ def serve(options: ServeOptions = ServeOptions()) -> None:
         print(f"  presenter token: {options.presenter_token}  (to present in the Teach tab; give it to no student)",
               flush=True)
     exp = app.state.explorer
+    options.limit_websockets(exp.connections)
     if exp.settings.port is not None:
         print(f"  Viser's own server: http://{local}:{exp.port}/{query} (the same explorer, directly)", flush=True)
     if default is not None:

@@ -199,8 +199,11 @@ MAX_CONNECTIONS = 12
 @pytest.fixture(scope="module")
 def limited(tmp_path_factory):
     log = tmp_path_factory.mktemp("limited") / "server.log"
+    # (--ws-idle-timeout: the bare websockets of these tests are held on purpose; tests/test_idle_slots.py
+    # has the idle timeouts.)
     with ServerProcess("--header-timeout", str(HEADER_TIMEOUT), "--body-timeout", str(BODY_TIMEOUT),
                        "--keep-alive-timeout", "1", "--max-sessions", str(MAX_SESSIONS),
+                       "--ws-idle-timeout", f"{wait_s(60):g}",
                        "--max-connections", str(MAX_CONNECTIONS), "--allow-origin", "https://class.example",
                        log=log) as srv:
         yield srv
@@ -241,6 +244,9 @@ def test_a_kept_alive_connection_is_closed_when_idle_and_a_slow_second_request_t
 
 
 def test_connections_past_the_cap_get_503_until_some_close(limited):
+    """Past the cap a request gets 503 with Retry-After, but the health check is answered; the idle
+    connections holding the slots are closed by the timeout of a first request head (here the header
+    timeout, shorter than --idle-timeout) and free them."""
     idle = []
     try:
         for _ in range(MAX_CONNECTIONS):
@@ -248,11 +254,12 @@ def test_connections_past_the_cap_get_503_until_some_close(limited):
             s.sendall(b"GET /api/health HTTP/1.1\r\n")  # incomplete: held until the header timeout
             idle.append(s)
         time.sleep(0.3)
-        r = get(limited.url + "/api/health", timeout=5)
-        assert r.status_code == 503, r.status_code
+        r = get(limited.url + "/api/models", timeout=5)
+        assert r.status_code == 503 and r.headers["retry-after"].isdigit(), r.status_code
+        assert get(limited.url + "/api/health", timeout=5).status_code == 200
         t0 = time.monotonic()  # the header timeout frees them
-        while get(limited.url + "/api/health", timeout=5).status_code != 200:
-            assert time.monotonic() - t0 < HEADER_TIMEOUT + 5
+        while get(limited.url + "/api/models", timeout=5).status_code != 200:
+            assert time.monotonic() - t0 < wait_s(HEADER_TIMEOUT + 5)
             time.sleep(0.2)
     finally:
         for s in idle:
@@ -649,13 +656,13 @@ def test_the_cli_flags_reach_the_options():
     assert o.allow_hosts == ("a.example", "b.example") and o.allow_origins == ("https://c.example",)
     assert o.token == "abcdefgh12" and (o.header_timeout, o.body_timeout, o.keep_alive_timeout) == (3, 4, 2)
     cfg = o.uvicorn_config()
-    assert cfg["limit_concurrency"] == 50 and cfg["h11_max_incomplete_event_size"] == 8192
+    assert cfg["http"].SLOTS.limit == 50 and cfg["h11_max_incomplete_event_size"] == 8192
     assert cfg["timeout_keep_alive"] == 2 and cfg["http"].HEADER_TIMEOUT == 3 and cfg["http"].BODY_TIMEOUT == 4
     access = o.access()
     assert access.token == "abcdefgh12" and {"a.example", "b.example"} <= set(access.allow_hosts)
     default = serve_options(_parser().parse_args(["serve"]))
     assert default.token is None and not default.needs_token and default.access().token is None
-    assert default.uvicorn_config()["limit_concurrency"] == 64 + 8 + 128
+    assert default.uvicorn_config()["http"].SLOTS.limit == 64 + 8 + 128
     wide = serve_options(_parser().parse_args(["serve", "--host", "0.0.0.0"])).with_token()
     assert wide.token and wide.access().token == wide.token
     with pytest.raises(SystemExit):
