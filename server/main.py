@@ -250,6 +250,7 @@ class BoundedCompute:
 
     def run(self, fn: Any, *args: Any, ask: str, cancelled: Any) -> Any:
         import asyncio
+        from concurrent.futures import ThreadPoolExecutor
 
         from .api.admission import Refused
         from .frontend.compute import ComputeCancelled, ComputeRefused
@@ -257,8 +258,16 @@ class BoundedCompute:
         async def gone() -> bool:
             return bool(cancelled())
 
-        try:
+        def wait() -> Any:  # on an event loop of this call's own
             return asyncio.run(self.bounds.run_task(fn, *args, ask=ask, cancelled=gone))
+
+        try:
+            try:
+                asyncio.get_running_loop()
+            except RuntimeError:  # no loop runs in this thread (a Viser callback's): wait here
+                return wait()
+            with ThreadPoolExecutor(max_workers=1, thread_name_prefix="bounded-wait") as waiter:
+                return waiter.submit(wait).result()  # a loop runs here: wait in a thread of its own
         except Refused as exc:
             if exc.status == 499:
                 raise ComputeCancelled("cancelled: the computation was stopped") from None

@@ -70,6 +70,25 @@ def test_sizes_are_read_from_the_model():
     assert model_components({"contacts": "x"}) == 0 and model_components([]) == 0
 
 
+def test_bounded_compute_waits_from_any_thread():
+    """A tab's callback thread has no event loop; a thread that runs one (Playwright's sync API in a
+    test, a script's) gets its work done all the same."""
+    import asyncio
+
+    from grasp_explorer.frontend.compute import LIMITS, decompose_model
+    from grasp_explorer.main import BoundedCompute
+
+    app = build_app(explorer=False)
+    compute = BoundedCompute(app.state.bounds)
+    try:
+        async def from_a_loop():
+            return compute.run(decompose_model, MEDIUM, LIMITS, ask="less", cancelled=lambda: False)
+        assert asyncio.run(from_a_loop()).dims["t"] == 45
+        assert compute.run(decompose_model, MEDIUM, LIMITS, ask="less", cancelled=lambda: False).dims["t"] == 45
+    finally:
+        app.state.bounds.pool.close()
+
+
 def test_an_upload_past_the_deadline_is_stopped_and_the_tab_keeps_its_state():
     settings = ApiSettings(deadline_seconds=0.2)
     app, server = _served(settings)

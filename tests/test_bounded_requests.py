@@ -238,22 +238,23 @@ def _timed(conn, method: str, path: str, body: bytes | None = None) -> float:
     return time.perf_counter() - t0
 
 
-def test_45_heavy_requests_neither_stall_health_nor_small_requests(server, reference):
+def crowd(port: int, ref_port: int, body: bytes, route: str, what: str) -> tuple[list, dict, dict]:
+    """45 clients (a process of their own) posting ``body`` to ``route`` for 5 s while /api/health and a
+    small decompose are timed on the loaded server and, in turn, on an idle one (``ref_port``), so that
+    both see the same machine: (the clients' answers, the latencies, their p99s)."""
     import http.client
 
-    proc, url = server
-    port = int(url.rsplit(":", 1)[1])
-    clients = subprocess.Popen([sys.executable, str(CLIENTS), str(port), "45", "5"], stdin=subprocess.PIPE,
-                               stdout=subprocess.PIPE, cwd=ROOT)
-    clients.stdin.write(HEAVY)
+    clients = subprocess.Popen([sys.executable, str(CLIENTS), str(port), "45", "5", "--path", route],
+                               stdin=subprocess.PIPE, stdout=subprocess.PIPE, cwd=ROOT)
+    clients.stdin.write(body)
     clients.stdin.close()
     assert clients.stdout.readline().strip() == b"ready"
     loaded = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
-    idle = http.client.HTTPConnection("127.0.0.1", reference, timeout=30)
+    idle = http.client.HTTPConnection("127.0.0.1", ref_port, timeout=30)
     small = json.dumps(SMALL).encode()
     lat = {key: [] for key in ("health", "small", "ref health", "ref small")}
     stop = time.monotonic() + 4.8
-    while time.monotonic() < stop:  # the two servers in turn, so that both see the same machine
+    while time.monotonic() < stop:
         lat["health"].append(_timed(loaded, "GET", "/api/health"))
         lat["small"].append(_timed(loaded, "POST", "/api/decompose", small))
         lat["ref health"].append(_timed(idle, "GET", "/api/health"))
@@ -263,13 +264,20 @@ def test_45_heavy_requests_neither_stall_health_nor_small_requests(server, refer
     clients.wait(30)
     statuses = [a[0] for a in answers]
     p99 = {key: float(np.percentile(v, 99)) for key, v in lat.items()}
-    print(f"\n45 heavy clients: {len(statuses)} answers, {statuses.count(429)} x 429, {statuses.count(504)} x 504; "
+    print(f"\n45 {what}: {len(statuses)} answers, "
+          + ", ".join(f"{statuses.count(s)} x {s}" for s in sorted(set(statuses), key=str)) + "; "
           + "; ".join(f"{k} p50 {np.median(v) * 1e3:.1f} ms p99 {p99[k] * 1e3:.1f} ms" for k, v in lat.items())
           + f" ({len(lat['health'])} probes each)")
-    assert set(statuses) <= {429, 504}, statuses
-    assert statuses.count(504) >= 2 and statuses.count(429) >= 40
     assert all(ra is not None and 1 <= int(ra) <= DEADLINE for status, ra in answers if status == 429), answers
     assert len(lat["health"]) >= 50
+    return statuses, lat, p99
+
+
+def test_45_heavy_requests_neither_stall_health_nor_small_requests(server, reference):
+    proc, url = server
+    statuses, lat, p99 = crowd(int(url.rsplit(":", 1)[1]), reference, HEAVY, "/api/optimize", "heavy clients")
+    assert set(statuses) <= {429, 504}, statuses
+    assert statuses.count(504) >= 2 and statuses.count(429) >= 40
     # Under 100 ms at p99; on a machine busy with other work (where an idle server is slow too), within 3
     # times what the idle server manages.  (Without the bounds, the issue measured 9 s and 64 s.)
     noise = max(p99["ref health"], p99["ref small"])
@@ -290,39 +298,12 @@ def test_45_exports_neither_stall_health_nor_small_requests(server, reference):
     45 clients exporting a 100-contact model with a 2000-sample transient (the issue measured a small
     decompose at 27.6 s and /api/health at 1.05 s) leave health and a small decompose within twice what
     an idle server answers in the same run."""
-    import http.client
-
     proc, url = server
-    port = int(url.rsplit(":", 1)[1])
     server_rss = own_rss_mb(proc.pid)
-    clients = subprocess.Popen([sys.executable, str(CLIENTS), str(port), "45", "5", "--path", "/api/export/html"],
-                               stdin=subprocess.PIPE, stdout=subprocess.PIPE, cwd=ROOT)
-    clients.stdin.write(EXPORT)
-    clients.stdin.close()
-    assert clients.stdout.readline().strip() == b"ready"
-    loaded = http.client.HTTPConnection("127.0.0.1", port, timeout=30)
-    idle = http.client.HTTPConnection("127.0.0.1", reference, timeout=30)
-    small = json.dumps(SMALL).encode()
-    lat = {key: [] for key in ("health", "small", "ref health", "ref small")}
-    stop = time.monotonic() + 4.8
-    while time.monotonic() < stop:  # the two servers in turn, so that both see the same machine
-        lat["health"].append(_timed(loaded, "GET", "/api/health"))
-        lat["small"].append(_timed(loaded, "POST", "/api/decompose", small))
-        lat["ref health"].append(_timed(idle, "GET", "/api/health"))
-        lat["ref small"].append(_timed(idle, "POST", "/api/decompose", small))
-        time.sleep(0.01)
-    answers = json.loads(clients.stdout.readline())
-    clients.wait(30)
-    statuses = [a[0] for a in answers]
-    p99 = {key: float(np.percentile(v, 99)) for key, v in lat.items()}
-    print(f"\n45 exporting clients: {len(statuses)} answers, {statuses.count(200)} x 200, {statuses.count(429)} x 429, "
-          f"{statuses.count(504)} x 504; "
-          + "; ".join(f"{k} p50 {np.median(v) * 1e3:.1f} ms p99 {p99[k] * 1e3:.1f} ms" for k, v in lat.items())
-          + f" ({len(lat['health'])} probes each)")
+    statuses, lat, p99 = crowd(int(url.rsplit(":", 1)[1]), reference, EXPORT, "/api/export/html",
+                               "exporting clients")
     assert set(statuses) <= {200, 429, 504}, statuses
     assert statuses.count(429) >= 40  # shed at once, not queued
-    assert all(ra is not None and 1 <= int(ra) <= DEADLINE for status, ra in answers if status == 429), answers
-    assert len(lat["health"]) >= 50
     assert p99["health"] <= 2 * p99["ref health"] + TIMER_SLACK, p99
     assert p99["small"] <= 2 * p99["ref small"] + TIMER_SLACK, p99
     # Admission let no more than max_heavy run: once they are done or stopped the server is idle again.

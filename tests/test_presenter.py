@@ -255,6 +255,14 @@ def test_two_tabs_in_one_process_follow_model_sliders_arrows_and_animations():
         assert moved.keys() == rest.keys() and any(not np.allclose(moved[n], rest[n]) for n in rest)
         for name, handle in teacher.scene.contact_handles.items():  # the same instant, drawn the same
             assert np.allclose(handle.position, moved[name])
+        # A copy of an unchanged state or arrows choice (kinds are delivered apart) keeps that instant.
+        s = student.session
+        student.teach._receive_state({"y": list(s.y), "z": list(s.z),
+                                      "w": None if s.wrench is None else list(s.wrench)})
+        assert student.dynamics.at_sample
+        arrows = teacher.teach._published["arrows"]
+        student.teach._receive_arrows(arrows)
+        assert student.dynamics.at_sample and student.dynamics.time_slider.value == at
         student.teach.detach()
         kept = list(student.session.y)
         teacher.set_y(np.array([1.0, 1.0]))

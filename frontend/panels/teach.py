@@ -392,6 +392,8 @@ class TeachPanel:
             if w is not None and len(w) != s.system.G.shape[0]:
                 return
             wrench_changed = not _same_wrench(s.wrench, w)
+            if not wrench_changed and np.array_equal(y, s.y) and np.array_equal(z, s.z):
+                return  # nothing new (a late copy): a transient's sample this tab shows stays
             s.y, s.z = y.copy(), z.copy()
             s.wrench = None if w is None else np.asarray(w, float)
             with tab.client.atomic():
@@ -400,9 +402,19 @@ class TeachPanel:
                 tab.explore.rebuild_sliders()
                 tab.redraw_forces()
 
+    def _arrows_seen(self) -> tuple:
+        """What :meth:`_receive_arrows` sets, as it stands (to tell whether a message changed it)."""
+        tab, ex = self.tab, self.tab.explore
+        compare = tab.optimize.compare_t
+        return (tuple(bool(b.value) for b in ex.show.values()), ex.basis_pick.value, float(ex.gain.value),
+                tuple(sorted(tab.scene.label_on.items())), None if compare is None else tuple(map(float, compare)),
+                tab.session.shown_basis)
+
     def _receive_arrows(self, payload: dict) -> None:
         tab = self.tab
         ex = tab.explore
+        with tab.lock:
+            before = self._arrows_seen()
         with tab.lock, ex.quiet():
             for key, box in ex.show.items():
                 on = key in payload["shown"]
@@ -424,7 +436,8 @@ class TeachPanel:
                 ex.refresh()
                 ex.rebuild_sliders()
         with tab.lock:
-            tab.redraw_forces()
+            if self._arrows_seen() != before:  # (unchanged: a transient's sample this tab shows stays)
+                tab.redraw_forces()
 
     def _receive_camera(self, payload: dict) -> None:
         tab = self.tab
