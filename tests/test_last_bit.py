@@ -25,7 +25,7 @@ import sys
 import numpy as np
 import pytest
 
-from grasp_explorer.engine import command, decompose, load_model, optimize
+from grasp_explorer.engine import PhysicsError, command, decompose, load_model, optimize
 from grasp_explorer.engine.linalg import PIVOT_RTOL, canonical_basis
 from grasp_explorer.engine.random_systems import random_model
 from grasp_explorer.presets import preset_ids, preset_path
@@ -212,3 +212,26 @@ def test_canonical_basis_depends_only_on_the_subspace():
         got = canonical_basis(v @ q)
         assert got.pivots.tolist() == ref.pivots.tolist()
         np.testing.assert_allclose(got.basis, ref.basis, atol=1e-12)
+
+
+@pytest.mark.parametrize("pid", ["bicchi_7_3_three_joint_limb", "bicchi_7_2_two_joint_hand"])
+def test_a_steady_state_is_decided_by_a_tolerance_not_by_an_exact_zero_pivot(pid):
+    """With every joint at the documented least stiffness (1e-12) the three-joint limb holds the object by
+    its joints alone: its closed loop has no steady state (its A's singular values span 2e-19; LU met an
+    exact zero pivot on one install and not on another).  The hand has one (1e-8).  Every number moved by
+    1e-13 relative, the answer stays."""
+    from grasp_explorer.engine.dynamics import dynamic_model, step_response
+
+    base = preset_model(pid)
+    for joint in base["joints"]:
+        joint["stiffness"] = 1.000001e-12  # (moved by 1e-13 relative, still at least the minimum)
+    rng = np.random.default_rng(7)
+    answers = set()
+    for model in [base] + [perturbed(base, rng) for _ in range(5)]:
+        dm = dynamic_model(load_model(model))
+        try:
+            tr = step_response(dm, dq_ref=np.full(dm.q, 1e-3), horizon=1.0, samples=5)
+            answers.add("steady" if np.all(np.isfinite(tr.final["t"])) else "not finite")
+        except PhysicsError as exc:
+            answers.add("none" if "no steady state" in str(exc) else str(exc))
+    assert answers == ({"none"} if pid == "bicchi_7_3_three_joint_limb" else {"steady"}), answers

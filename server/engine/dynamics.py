@@ -407,6 +407,13 @@ class Transient:
         return to_document(self)
 
 
+#: The closed loop's ``A`` is singular to rounding (no steady state) when its smallest singular value is
+#: at most this times its largest: a thousand roundings.  Far from both sides of the decision on the
+#: presets with the documented least stiffness (1e-12): the three-joint limb held by its joints alone
+#: has 2e-19, every other preset, soft or mixed, at least 1.6e-9.
+STEADY_STATE_RTOL = 1e3 * float(np.finfo(float).eps)
+
+
 def step_response(dm: DynamicModel, dq_ref: Optional[Sequence[float]] = None,
                   wrench_step: Optional[Sequence[float]] = None, horizon: float = 5.0,
                   samples: int = 500, initial_forces: Optional[Sequence[float]] = None) -> Transient:
@@ -456,8 +463,13 @@ def step_response(dm: DynamicModel, dq_ref: Optional[Sequence[float]] = None,
     else:
         t0 = _vector(initial_forces, dm.S.shape[0], "initial_forces")
     forces = t0 + xs @ dm.output_forces().T
-    # Final (steady) values: A x = -B u.
+    # Final (steady) values: A x = -B u, when A is not singular to rounding (decided on its singular
+    # values, not on whether LU happens to meet an exact zero pivot, which depends on the last bit).
+    sv = np.linalg.svd(A, compute_uv=False) if A.size else np.zeros(0)
+    singular = bool(sv.size) and not sv[-1] > STEADY_STATE_RTOL * sv[0]
     try:
+        if singular:
+            raise np.linalg.LinAlgError("singular to rounding")
         x_inf = -np.linalg.solve(A, B @ u)
     except np.linalg.LinAlgError:
         raise PhysicsError("dynamics", "the closed loop has no steady state: its matrix A is singular to rounding "
