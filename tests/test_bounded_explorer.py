@@ -83,7 +83,11 @@ def test_bounded_compute_waits_from_any_thread():
     try:
         async def from_a_loop():
             return compute.run(decompose_model, MEDIUM, LIMITS, ask="less", cancelled=lambda: False)
-        assert asyncio.run(from_a_loop()).dims["t"] == 45
+        got = []  # (in a thread of its own: this one may run Playwright's loop already)
+        th = threading.Thread(target=lambda: got.append(asyncio.run(from_a_loop())))
+        th.start()
+        th.join(wait_s(60))
+        assert got and got[0].dims["t"] == 45
         assert compute.run(decompose_model, MEDIUM, LIMITS, ask="less", cancelled=lambda: False).dims["t"] == 45
     finally:
         app.state.bounds.pool.close()

@@ -266,8 +266,17 @@ def test_a_follower_gets_the_labels_the_paper_s_basis_the_comparison_and_the_tra
     box = row_input(teacher, "Time (s)")
     box.fill(str(at))
     box.press("Enter")
-    assert wait_for(lambda: s_tab.dynamics.time_slider.value == at and s_tab.dynamics.at_sample, 10)
-    assert wait_for(lambda: float(row_input(student, "Time (s)").input_value()) == at, 10)
+    # The presenter's slider takes the typed time (as the browser's number input gives it back, within
+    # a step of the slider), and the follower shows that same instant.
+    step = float(t_tab.dynamics.time_slider.step)
+    assert wait_for(lambda: abs(float(t_tab.dynamics.time_slider.value) - at) <= step, 10), \
+        f"presenter: Time {t_tab.dynamics.time_slider.value!r}; asked {at!r} of {end!r}"
+    assert wait_for(lambda: s_tab.dynamics.time_slider.value == t_tab.dynamics.time_slider.value
+                    and s_tab.dynamics.at_sample, 10), (
+        f"follower: Time {s_tab.dynamics.time_slider.value!r}, at_sample {s_tab.dynamics.at_sample}, playing "
+        f"{s_tab.dynamics.playing}; presenter: Time {t_tab.dynamics.time_slider.value!r}; asked {at!r} of {end!r}")
+    shown = float(t_tab.dynamics.time_slider.value)
+    assert wait_for(lambda: abs(float(row_input(student, "Time (s)").input_value()) - shown) <= step, 10)
     for name, handle in t_tab.scene.contact_handles.items():  # the same instant of the same transient
         assert np.allclose(s_tab.scene.contact_handles[name].position, handle.position)
     shot(teacher, "63_presenter_teacher_scrubbed")
