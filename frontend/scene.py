@@ -47,7 +47,8 @@ from grasp_explorer.engine.linalg import first_minimum
 from .geometry import (LinkKinematics, friction_cone, quaternion_matrix, quaternions, rotation_vector,
                        shape_mesh)
 from .page import queue_of
-from .session import ContactRow, Session
+from .session import Session
+from .view_state import FAMILIES, LABEL_GROUPS, LABELS_OFF, Arrows, ContactRow  # noqa: F401 - re-exported
 
 COLORS = {
     "t": (220, 40, 40), "t_p": (40, 90, 220), "E": (20, 160, 60), "P": (200, 120, 0),
@@ -58,15 +59,8 @@ COLORS = {
 #: Solid colours of the kinematic chains (one per chain from a fixed link), muted so forces stand out.
 CHAIN_COLORS = ((84, 110, 160), (60, 140, 130), (140, 100, 160), (160, 130, 70), (100, 140, 80), (160, 95, 95),
                 (90, 130, 180), (120, 120, 80))
-#: The arrow families, in drawing order, with their panel names.
-FAMILIES = (("t_p", "load share t_p"), ("t", "total force t"), ("E", "active basis E"), ("P", "preload basis P"))
 #: The camera's named views (:meth:`Scene.named_view`; the View panel's buttons).
 NAMED_VIEWS = ("fit", "front", "side", "top", "model")
-#: Label groups the user can switch on and off (Labels folder).
-LABEL_GROUPS = (("contacts", "contacts"), ("joints", "joints"), ("fixed", "fixed links"), ("links", "moving links"),
-                ("forces", "basis forces E/P"), ("magnitudes", "force magnitudes"))
-#: Label groups hidden until the user asks (the joints already name the moving links' places).
-LABELS_OFF = ("links", "magnitudes")
 #: Label font: viser's screen-space labels are about 12 px at scale 1; this reads from the back row.
 LABEL_SCALE = 2.0
 LABEL_PX = 12.0 * LABEL_SCALE
@@ -466,15 +460,6 @@ class ContactView:
     @property
     def position(self) -> np.ndarray:
         return np.array(self._scene._where[self._index])
-
-
-@dataclass(frozen=True)
-class Arrows:
-    """Which arrows to draw (the Explore tab's choices)."""
-
-    shown: frozenset[str]  # keys of FAMILIES
-    basis: str  # "all", or one basis vector: "E1", "P2", ...
-    gain: float
 
 
 @dataclass(frozen=True)

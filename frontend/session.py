@@ -29,6 +29,7 @@ from .build_tools import (EDITED, DraftSystem, draft_system, edited_lesson, edit
                           free_origin, is_draft)
 from .compute import ComputeRefused
 from .inputs import InputError
+from .view_state import ContactRow, ForceFrame
 
 #: How many valid states ``undo`` can step back through.
 UNDO_DEPTH = 50
@@ -37,21 +38,6 @@ DEFAULT_COMPLIANCE = {"force": 0.05, "torque": 0.01}
 DEFAULT_FRICTION = 0.5
 #: The fields of a contact or joint that are 3-vectors.
 VECTOR_FIELDS = {"contacts": ("position", "normal"), "joints": ("origin", "axis")}
-
-
-@dataclass
-class ContactRow:
-    """One line of the contact-force table."""
-
-    name: str
-    model: str
-    normal_force: float
-    tangential_force: float
-    torque: float
-    #: Angle (rad) from the force to the friction-cone surface: > 0 inside, < 0 outside;
-    #: for a frictionless contact, the normal force itself.
-    margin: float
-    inside: bool
 
 
 @dataclass
@@ -365,6 +351,21 @@ class Session:
 
     def joint_names(self) -> list[str]:
         return [j["name"] for j in self.model.get("joints", [])]
+
+    def load_share(self) -> np.ndarray:
+        """The particular solution t_p = −G_K^R w (Bicchi eq. 31's first term) for the current wrench."""
+        if self.decomposition is None:
+            raise InputError(f"not decomposed yet — {self.draft.missing}")
+        w = self.system.wrench if self.wrench is None else self.wrench
+        return -self.decomposition.GKR @ w
+
+    def force_frame(self, t: Optional[np.ndarray] = None, compare_t: Optional[np.ndarray] = None) -> ForceFrame:
+        """The forces of one picture (:class:`~grasp_explorer.frontend.view_state.ForceFrame`): ``t``
+        (default: the sliders' t, eq. 31), the load share t_p, the contact rows of ``t`` and ``compare_t``;
+        each computed once, for the scene and the table to share."""
+        t = self.response().t if t is None else np.asarray(t, float)
+        return ForceFrame(t=t, t_p=self.load_share(), rows=self.contact_rows(t),
+                          compare_t=None if compare_t is None else np.asarray(compare_t, float))
 
     def contact_rows(self, t: Optional[np.ndarray] = None) -> list[ContactRow]:
         """Per contact: normal and tangential force, torque, friction margin (of ``t``, default current)."""
