@@ -10,8 +10,8 @@ import pytest
 
 from helpers import assert_same_span
 from grasp_explorer.engine import decompose, load_model
-from grasp_explorer.frontend.build_tools import (LOADS, blank_model, draft_system, edited_name, file_stem,
-                                                 finger_joints, free_origin)
+from grasp_explorer.frontend.edits import (LOADS, blank_model, draft_system, edited_name, file_stem,
+                                           finger_joints, free_origin)
 from grasp_explorer.frontend.inputs import InputError
 from grasp_explorer.frontend.session import DEFAULT_FRICTION, Session
 from grasp_explorer.presets import DEFAULT_MODEL, preset_path

@@ -13,10 +13,9 @@ import viser
 from grasp_explorer.engine.contacts import CONTACT_MODELS, has_friction, transmits_torsion
 
 from ..build_hover import HoverPreview
-from ..build_tools import LENGTH_UNITS, LOADS, SHAPES, blank_model, free_origin
+from ..edits import DEFAULT_COMPLIANCE, DEFAULT_FRICTION, LENGTH_UNITS, LOADS, SHAPES, blank_model, free_origin
 from ..geometry import pick_surface
 from ..inputs import InputError, number
-from ..session import DEFAULT_COMPLIANCE, DEFAULT_FRICTION
 from ..uploads import read_json_upload
 from .base import Quiet, TabContext
 
