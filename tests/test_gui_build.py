@@ -105,7 +105,7 @@ def test_build_a_three_finger_grasp_of_a_box_from_a_blank_model(browser, app_ser
     mu = number_input(page, "Friction μ (new)")
     assert float(mu.input_value()) == 0.5
     n.type_into(mu, "0.8")
-    assert wait_for(lambda: tab.build.new_mu.value == 0.8)
+    assert wait_for(lambda: tab.build.adding.mu.value == 0.8)
     n.click(page.get_by_label("Add finger on click"))
     assert wait_for(lambda: tab.build.mode["finger"].value)
 

@@ -16,6 +16,7 @@ from ..build_hover import HoverPreview
 from ..edits import DEFAULT_COMPLIANCE, DEFAULT_FRICTION, LENGTH_UNITS, LOADS, SHAPES, blank_model, free_origin
 from ..geometry import pick_surface
 from ..inputs import InputError, number
+from ..session import Session
 from ..uploads import read_json_upload
 from .base import Quiet, TabContext
 
@@ -143,147 +144,241 @@ def _vec(value) -> tuple[float, ...]:
     return tuple(float(v) for v in value)
 
 
+def move_item(session: Session, name: str, **fields: Any) -> bool:
+    """Contact (``position``) or joint (``origin``, ``axis``) ``name`` moved (gizmo or field), as one edit; a
+    planar model's points stay in z = 0."""
+    point = list(fields.get("position", fields.get("origin")))
+    if session.planar:
+        point[2] = 0.0
+    kind = "contacts" if "position" in fields else "joints"
+    fields["position" if kind == "contacts" else "origin"] = point
+    return session.update_item(kind, name, **fields)
+
+
+def set_compliance(session: Session, name: str, which: str, value) -> bool:
+    """Contact ``name``'s compliance ``which`` ("force" or "torque") set to ``value``, as one edit."""
+    comp = dict(session.item("contacts", name).get("compliance") or {})
+    comp[which] = float(number(value, f"Compliance {which}", 1e-12))
+    return session.update_item("contacts", name, compliance=comp)
+
+
+def click_modes(gui: Any) -> dict[str, viser.GuiCheckboxHandle]:
+    """The click modes' checkboxes (see :data:`MODES`): what a click on the object adds."""
+    return {
+        "finger": gui.add_checkbox("Add finger on click", initial_value=False,
+                                   hint="A click on the object adds a contact there and a finger of "
+                                        "'Joints per finger' revolute joints reaching it from outside"),
+        "contact": gui.add_checkbox("Add contact on click", initial_value=False,
+                                    hint="A click on the object adds a contact on 'New contact link'"),
+        "joint": gui.add_checkbox("Add joint on click", initial_value=False,
+                                  hint="A click on the object adds a joint outside it, above the point "
+                                       "clicked, as a child of 'New joint parent'"),
+    }
+
+
+class NewModelFolder:
+    """The *New model* folder: a blank model's name, object shape and size, length unit, mass and load."""
+
+    def __init__(self, gui: Any, create: Callable[[Any], None]) -> None:
+        with gui.add_folder("New model"):
+            self.name = gui.add_text("Model name", "box grasp")
+            self.shape = gui.add_dropdown("Object shape", list(SHAPES), initial_value="box")
+            self.size = gui.add_vector3("Size (x, y, z)", (100.0, 100.0, 100.0), step=1.0,
+                                        hint="box: its edges; sphere: x is the diameter; cylinder: x the "
+                                             "diameter and z the height (axis z)")
+            self.length = gui.add_dropdown("Length unit", list(LENGTH_UNITS), initial_value="mm")
+            self.mass = gui.add_number("Mass (kg)", 0.5, min=1e-9, max=1e9, step=0.001)
+            self.load = gui.add_dropdown("Load", list(LOADS), initial_value=LOADS[0],
+                                         hint="gravity: the weight m·g (N, g = 9.81 m/s²) along −z through the "
+                                              "object's centre; the Explore tab's wrench can change it")
+            self.button = gui.add_button("Create new model")
+            self.button.on_click(create)
+
+    def model(self) -> dict:
+        """The blank model the fields describe (:func:`~grasp_explorer.frontend.edits.blank_model`)."""
+        mass = float(number(self.mass.value, "Mass (kg)", 1e-12))
+        try:
+            return blank_model(self.name.value, self.shape.value, number(self.size.value, "Size"), mass,
+                               self.load.value, self.length.value)
+        except ValueError as exc:
+            raise InputError(str(exc)) from None
+
+
+class NewItemsFolder:
+    """The *New contacts and fingers* folder: the contact model, link, friction and compliance of what a
+    click adds, and a new finger's joints, base link and stiffness."""
+
+    def __init__(self, gui: Any) -> None:
+        with gui.add_folder("New contacts and fingers"):
+            self.model = gui.add_dropdown("New contact model", MODEL_OPTIONS, initial_value=MODEL_OPTIONS[0])
+            self.link = gui.add_dropdown("New contact link", [NEAREST], initial_value=NEAREST,
+                                         hint="(nearest link): the moving link with a joint nearest the click")
+            self.mu = gui.add_number("Friction μ (new)", DEFAULT_FRICTION, min=0.0, max=1e6, step=0.01)
+            self.torsion = gui.add_number("Torsional friction (new)", 1.0, min=0.0, max=1e12, step=0.01,
+                                          hint="soft fingers: the largest torsion per unit normal force "
+                                               "(length units)")
+            self.cf = gui.add_number("Compliance force (new)", DEFAULT_COMPLIANCE["force"], min=1e-12, max=1e12,
+                                     step=1e-4, hint="length per force of each linear contact spring")
+            self.ct = gui.add_number("Compliance torque (new)", DEFAULT_COMPLIANCE["torque"], min=1e-12, max=1e12,
+                                     step=1e-4, hint="rad per (force·length) of each rotational contact spring")
+            self.joints = gui.add_number("Joints per finger", 2, min=1, max=6, step=1)
+            self.base = gui.add_dropdown("Finger base", ["ground"], initial_value="ground",
+                                         hint="the fixed link new fingers are mounted on")
+            self.stiffness = gui.add_number("Joint stiffness (new)", 100.0, min=1e-12, max=1e12, step=1.0,
+                                            hint="k_p of each new joint's servo (force·length per rad)")
+
+    def refresh(self, session: Session) -> None:
+        """The links a new contact can go on, and the fixed links a finger can be mounted on (base first)."""
+        self.link.options = [NEAREST] + session.link_names()
+        if self.link.value not in self.link.options:
+            self.link.value = NEAREST
+        base = session.base_link()
+        fixed = [base] + [n for n in session.fixed_link_names() if n != base]
+        if list(self.base.options) != fixed:  # another model: its base link (a new model's palm)
+            self.base.options = fixed
+            self.base.value = base
+
+    def contact(self) -> dict[str, Any]:
+        """The new contact's model, friction, torsional friction and compliance (what applies to its model)."""
+        model = self.model.value
+        opts: dict[str, Any] = {"model": model, "friction": float(number(self.mu.value, "Friction μ (new)", 0.0))}
+        compliance = {"force": float(number(self.cf.value, "Compliance force (new)", 1e-12))}
+        if transmits_torsion(model):
+            compliance["torque"] = float(number(self.ct.value, "Compliance torque (new)", 1e-12))
+            opts["torsional_friction"] = float(number(self.torsion.value, "Torsional friction (new)", 0.0))
+        opts["compliance"] = compliance
+        if not has_friction(model):
+            opts["friction"] = 0.0
+        return opts
+
+    def joint_stiffness(self) -> float:
+        return float(number(self.stiffness.value, "Joint stiffness (new)", 1e-12))
+
+    def finger_joints(self) -> int:
+        return int(number(self.joints.value, "Joints per finger", 1, 6))
+
+
+def contact_fields(gui: Any, ctx: TabContext) -> dict[str, tuple]:
+    """The *Selected contact* folder's fields, as :class:`ItemEditor` takes them."""
+    def upd(name: str, **f: Any) -> bool:
+        return ctx.session.update_item("contacts", name, **f)
+    return {
+        "name": (gui.add_text("Contact name", ""), lambda c: c["name"], lambda n, v: upd(n, name=v), ""),
+        "link": (gui.add_dropdown("Contact link", [BLANK]), lambda c: c["link"], lambda n, v: upd(n, link=v), BLANK),
+        "model": (gui.add_dropdown("Contact model", MODEL_OPTIONS), lambda c: c["model"],
+                  lambda n, v: upd(n, model=v), BLANK),
+        "friction": (gui.add_number("Friction μ", 0.0, min=0.0, max=1e6, step=0.01),
+                     lambda c: float(c.get("friction") or 0.0),
+                     lambda n, v: upd(n, friction=float(number(v, "Friction μ", 0.0))), 0.0),
+        "torsional_friction": (gui.add_number("Torsional friction", 0.0, min=0.0, max=1e12, step=0.01),
+                               lambda c: float(c.get("torsional_friction") or 0.0),
+                               lambda n, v: upd(n, torsional_friction=float(number(v, "Torsional friction", 0.0))),
+                               0.0),
+        "compliance_force": (gui.add_number("Compliance force", 0.0, min=0.0, max=1e12, step=1e-4),
+                             lambda c: float((c.get("compliance") or {}).get("force") or 0.0),
+                             lambda n, v: set_compliance(ctx.session, n, "force", v), 0.0),
+        "compliance_torque": (gui.add_number("Compliance torque", 0.0, min=0.0, max=1e12, step=1e-4),
+                              lambda c: float((c.get("compliance") or {}).get("torque") or 0.0),
+                              lambda n, v: set_compliance(ctx.session, n, "torque", v), 0.0),
+        "position": (gui.add_vector3("Contact position", (0.0, 0.0, 0.0), step=0.001),
+                     lambda c: _vec(c["position"]), lambda n, v: move_item(ctx.session, n, position=list(v)),
+                     (0.0, 0.0, 0.0)),
+        "normal": (gui.add_vector3("Contact normal", (0.0, 0.0, 0.0), step=0.0001),
+                   lambda c: _vec(c["normal"]), lambda n, v: upd(n, normal=list(v)), (0.0, 0.0, 0.0)),
+    }
+
+
+def joint_fields(gui: Any, ctx: TabContext) -> dict[str, tuple]:
+    """The *Joints* folder's fields of the selected joint, as :class:`ItemEditor` takes them."""
+    def upd(name: str, **f: Any) -> bool:
+        return ctx.session.update_item("joints", name, **f)
+
+    def child_of(joint: str, new: str) -> bool:
+        return ctx.session.rename_link(ctx.session.item("joints", joint)["child"], str(new))
+    return {
+        "name": (gui.add_text("Joint name", ""), lambda j: j["name"], lambda n, v: upd(n, name=v), ""),
+        "type": (gui.add_dropdown("Joint type", [BLANK]), lambda j: j.get("type", "revolute"),
+                 lambda n, v: upd(n, type=v), BLANK),
+        "parent": (gui.add_dropdown("Joint parent", [BLANK]), lambda j: j.get("parent", "ground"),
+                   lambda n, v: upd(n, parent=v), BLANK),
+        "child": (gui.add_text("Joint child link", ""), lambda j: j["child"], child_of, ""),
+        "origin": (gui.add_vector3("Joint origin", (0.0, 0.0, 0.0), step=0.001),
+                   lambda j: _vec(j.get("origin", [0, 0, 0])), lambda n, v: move_item(ctx.session, n, origin=list(v)),
+                   (0.0, 0.0, 0.0)),
+        "axis": (gui.add_vector3("Joint axis", (0.0, 0.0, 0.0), step=0.0001), lambda j: _vec(j["axis"]),
+                 lambda n, v: upd(n, axis=list(v)), (0.0, 0.0, 0.0)),
+        "stiffness": (gui.add_number("Joint stiffness", 0.0, min=0.0, max=1e12, step=1.0),
+                      lambda j: float(j["stiffness"]),
+                      lambda n, v: upd(n, stiffness=float(number(v, "Joint stiffness", 1e-12))), 0.0),
+    }
+
+
+class LinksFolder:
+    """The *Links* folder: add a fixed link by name, delete one."""
+
+    def __init__(self, gui: Any, ctx: TabContext) -> None:
+        with gui.add_folder("Links", expand_by_default=False):
+            self.name = gui.add_text("New fixed link", "palm2")
+            self.add_button = gui.add_button("Add fixed link")
+            self.add_button.on_click(ctx.guarded(lambda _: ctx.do(lambda: ctx.session.add_link(self.name.value))))
+            self.pick = gui.add_dropdown("Fixed link to delete", [NONE], initial_value=NONE)
+            self.delete_button = gui.add_button("Delete link")
+            self.delete_button.on_click(ctx.guarded(lambda _: ctx.do(lambda: ctx.session.delete_link(self.pick.value))))
+
+    def refresh(self, session: Session) -> None:
+        self.pick.options = [NONE] + [link["name"] for link in session.model.get("links", [])]
+
+
 class BuildPanel:
-    """The Build tab of one tab (build it inside the tab's container)."""
+    """The Build tab of one tab (build it inside the tab's container): a hint, Undo and the click modes,
+    then one folder each (:class:`NewModelFolder`, :class:`NewItemsFolder`, the selected contact's and
+    joint's :class:`ItemEditor`, :class:`LinksFolder`, the files)."""
 
     def __init__(self, ctx: TabContext) -> None:
         self.ctx = ctx
         self.quiet = Quiet()
         self.hover = HoverPreview(ctx.client)
-        s = ctx.session
         gui = ctx.client.gui
         gui.add_markdown(HINT)
         self.undo_button = gui.add_button("Undo last edit")
-        self.undo_button.on_click(ctx.guarded(lambda _: ctx.do(s.undo)))
-        self.mode: dict[str, viser.GuiCheckboxHandle] = {
-            "finger": gui.add_checkbox("Add finger on click", initial_value=False,
-                                       hint="A click on the object adds a contact there and a finger of "
-                                            "'Joints per finger' revolute joints reaching it from outside"),
-            "contact": gui.add_checkbox("Add contact on click", initial_value=False,
-                                        hint="A click on the object adds a contact on 'New contact link'"),
-            "joint": gui.add_checkbox("Add joint on click", initial_value=False,
-                                      hint="A click on the object adds a joint outside it, above the point "
-                                           "clicked, as a child of 'New joint parent'"),
-        }
+        self.undo_button.on_click(ctx.guarded(lambda _: ctx.do(ctx.session.undo)))
+        self.mode = click_modes(gui)
         self.click_add = self.mode["contact"]
         for key, box in self.mode.items():
             box.on_update(ctx.guarded(lambda _, key=key: self._mode_changed(key)))
-
-        # ------------------------------------------------------------- new model
-        with gui.add_folder("New model"):
-            self.nm_name = gui.add_text("Model name", "box grasp")
-            self.nm_shape = gui.add_dropdown("Object shape", list(SHAPES), initial_value="box")
-            self.nm_size = gui.add_vector3("Size (x, y, z)", (100.0, 100.0, 100.0), step=1.0,
-                                           hint="box: its edges; sphere: x is the diameter; cylinder: x the "
-                                                "diameter and z the height (axis z)")
-            self.nm_length = gui.add_dropdown("Length unit", list(LENGTH_UNITS), initial_value="mm")
-            self.nm_mass = gui.add_number("Mass (kg)", 0.5, min=1e-9, max=1e9, step=0.001)
-            self.nm_load = gui.add_dropdown("Load", list(LOADS), initial_value=LOADS[0],
-                                            hint="gravity: the weight m·g (N, g = 9.81 m/s²) along −z through the "
-                                                 "object's centre; the Explore tab's wrench can change it")
-            self.nm_button = gui.add_button("Create new model")
-            self.nm_button.on_click(ctx.guarded(lambda _: self.new_model()))
-
-        # ---------------------------------------------------- new contacts/fingers
-        with gui.add_folder("New contacts and fingers"):
-            self.new_model_pick = gui.add_dropdown("New contact model", MODEL_OPTIONS, initial_value=MODEL_OPTIONS[0])
-            self.new_link = gui.add_dropdown("New contact link", [NEAREST], initial_value=NEAREST,
-                                             hint="(nearest link): the moving link with a joint nearest the click")
-            self.new_mu = gui.add_number("Friction μ (new)", DEFAULT_FRICTION, min=0.0, max=1e6, step=0.01)
-            self.new_torsion = gui.add_number("Torsional friction (new)", 1.0, min=0.0, max=1e12, step=0.01,
-                                              hint="soft fingers: the largest torsion per unit normal force "
-                                                   "(length units)")
-            self.new_cf = gui.add_number("Compliance force (new)", DEFAULT_COMPLIANCE["force"], min=1e-12, max=1e12,
-                                         step=1e-4, hint="length per force of each linear contact spring")
-            self.new_ct = gui.add_number("Compliance torque (new)", DEFAULT_COMPLIANCE["torque"], min=1e-12, max=1e12,
-                                         step=1e-4, hint="rad per (force·length) of each rotational contact spring")
-            self.finger_joints = gui.add_number("Joints per finger", 2, min=1, max=6, step=1)
-            self.finger_base = gui.add_dropdown("Finger base", ["ground"], initial_value="ground",
-                                                hint="the fixed link new fingers are mounted on")
-            self.new_stiffness = gui.add_number("Joint stiffness (new)", 100.0, min=1e-12, max=1e12, step=1.0,
-                                                hint="k_p of each new joint's servo (force·length per rad)")
-
-        # ---------------------------------------------------------- the contact
+        self.new = NewModelFolder(gui, ctx.guarded(lambda _: self.new_model()))
+        self.adding = NewItemsFolder(gui)
         with gui.add_folder("Selected contact"):
             contact_pick = gui.add_dropdown("Selected contact", [NONE], initial_value=NONE)
-            upd = lambda name, **f: s.update_item("contacts", name, **f)  # noqa: E731
-            cf = {
-                "name": (gui.add_text("Contact name", ""), lambda c: c["name"],
-                         lambda n, v: upd(n, name=v), ""),
-                "link": (gui.add_dropdown("Contact link", [BLANK]), lambda c: c["link"],
-                         lambda n, v: upd(n, link=v), BLANK),
-                "model": (gui.add_dropdown("Contact model", MODEL_OPTIONS), lambda c: c["model"],
-                          lambda n, v: upd(n, model=v), BLANK),
-                "friction": (gui.add_number("Friction μ", 0.0, min=0.0, max=1e6, step=0.01),
-                             lambda c: float(c.get("friction") or 0.0),
-                             lambda n, v: upd(n, friction=float(number(v, "Friction μ", 0.0))), 0.0),
-                "torsional_friction": (gui.add_number("Torsional friction", 0.0, min=0.0, max=1e12, step=0.01),
-                                       lambda c: float(c.get("torsional_friction") or 0.0),
-                                       lambda n, v: upd(n, torsional_friction=float(number(v, "Torsional friction", 0.0))),
-                                       0.0),
-                "compliance_force": (gui.add_number("Compliance force", 0.0, min=0.0, max=1e12, step=1e-4),
-                                     lambda c: float((c.get("compliance") or {}).get("force") or 0.0),
-                                     lambda n, v: self._set_compliance(n, "force", v), 0.0),
-                "compliance_torque": (gui.add_number("Compliance torque", 0.0, min=0.0, max=1e12, step=1e-4),
-                                      lambda c: float((c.get("compliance") or {}).get("torque") or 0.0),
-                                      lambda n, v: self._set_compliance(n, "torque", v), 0.0),
-                "position": (gui.add_vector3("Contact position", (0.0, 0.0, 0.0), step=0.001),
-                             lambda c: _vec(c["position"]), lambda n, v: self._moved(n, position=list(v)),
-                             (0.0, 0.0, 0.0)),
-                "normal": (gui.add_vector3("Contact normal", (0.0, 0.0, 0.0), step=0.0001),
-                           lambda c: _vec(c["normal"]), lambda n, v: upd(n, normal=list(v)), (0.0, 0.0, 0.0)),
-            }
-            self.contacts = ItemEditor(ctx, self.quiet, "contacts", contact_pick, cf,
-                                       gui.add_button("Delete contact"), s.delete_contact, self.draw_gizmo)
+            self.contacts = ItemEditor(ctx, self.quiet, "contacts", contact_pick, contact_fields(gui, ctx),
+                                       gui.add_button("Delete contact"), lambda n: ctx.session.delete_contact(n),
+                                       self.draw_gizmo)
             self.contacts.set_options("model", MODEL_OPTIONS)
             self.contacts.applies = {"friction": lambda c: has_friction(c["model"]),
                                      "torsional_friction": lambda c: transmits_torsion(c["model"]),
                                      "compliance_torque": lambda c: transmits_torsion(c["model"])}
+        self._joints_folder(gui)
+        self.links = LinksFolder(gui, ctx)
+        with gui.add_folder("Files", expand_by_default=False):
+            self.upload = gui.add_upload_button("Upload model JSON", mime_type="application/json")
+            self.upload.on_upload(ctx.guarded(lambda _: self.uploaded()))
+            self.download = gui.add_button("Download model JSON")
+            self.download.on_click(ctx.guarded(lambda _: self.send_model()))
 
-        # ------------------------------------------------------------ the joints
+    def _joints_folder(self, gui: Any) -> None:
+        """The *Joints* folder: the selected joint's fields, and where a new joint goes."""
+        ctx = self.ctx
         with gui.add_folder("Joints"):
             joint_pick = gui.add_dropdown("Selected joint", [NONE], initial_value=NONE)
-            jupd = lambda name, **f: s.update_item("joints", name, **f)  # noqa: E731
-
-            def child_of(joint: str, new: str) -> bool:
-                item = s.item("joints", joint)
-                return s.rename_link(item["child"], str(new))
-            jf = {
-                "name": (gui.add_text("Joint name", ""), lambda j: j["name"], lambda n, v: jupd(n, name=v), ""),
-                "type": (gui.add_dropdown("Joint type", [BLANK]), lambda j: j.get("type", "revolute"),
-                         lambda n, v: jupd(n, type=v), BLANK),
-                "parent": (gui.add_dropdown("Joint parent", [BLANK]), lambda j: j.get("parent", "ground"),
-                           lambda n, v: jupd(n, parent=v), BLANK),
-                "child": (gui.add_text("Joint child link", ""), lambda j: j["child"], child_of, ""),
-                "origin": (gui.add_vector3("Joint origin", (0.0, 0.0, 0.0), step=0.001),
-                           lambda j: _vec(j.get("origin", [0, 0, 0])), lambda n, v: self._moved(n, origin=list(v)),
-                           (0.0, 0.0, 0.0)),
-                "axis": (gui.add_vector3("Joint axis", (0.0, 0.0, 0.0), step=0.0001), lambda j: _vec(j["axis"]),
-                         lambda n, v: jupd(n, axis=list(v)), (0.0, 0.0, 0.0)),
-                "stiffness": (gui.add_number("Joint stiffness", 0.0, min=0.0, max=1e12, step=1.0),
-                              lambda j: float(j["stiffness"]),
-                              lambda n, v: jupd(n, stiffness=float(number(v, "Joint stiffness", 1e-12))), 0.0),
-            }
-            self.joints = ItemEditor(ctx, self.quiet, "joints", joint_pick, jf, gui.add_button("Delete joint"),
-                                     s.delete_joint, self._joint_selected)
+            self.joints = ItemEditor(ctx, self.quiet, "joints", joint_pick, joint_fields(gui, ctx),
+                                     gui.add_button("Delete joint"), lambda n: ctx.session.delete_joint(n),
+                                     self._joint_selected)
             self.joints.set_options("type", JOINT_TYPES)
             self.joint_parent = gui.add_dropdown("New joint parent", ["ground"], initial_value="ground",
                                                  hint="the link a new joint is added to (after a finger: its tip)")
             self.new_joint_type = gui.add_dropdown("New joint type", JOINT_TYPES, initial_value="revolute")
             self.add_joint_button = gui.add_button("Add joint at the parent link's end")
             self.add_joint_button.on_click(ctx.guarded(lambda _: self.add_joint()))
-        with gui.add_folder("Links", expand_by_default=False):
-            self.link_name = gui.add_text("New fixed link", "palm2")
-            self.add_link_button = gui.add_button("Add fixed link")
-            self.add_link_button.on_click(ctx.guarded(lambda _: ctx.do(lambda: s.add_link(self.link_name.value))))
-            self.link_pick = gui.add_dropdown("Fixed link to delete", [NONE], initial_value=NONE)
-            self.delete_link_button = gui.add_button("Delete link")
-            self.delete_link_button.on_click(ctx.guarded(lambda _: ctx.do(lambda: s.delete_link(self.link_pick.value))))
-        with gui.add_folder("Files", expand_by_default=False):
-            self.upload = gui.add_upload_button("Upload model JSON", mime_type="application/json")
-            self.upload.on_upload(ctx.guarded(lambda _: self.uploaded()))
-            self.download = gui.add_button("Download model JSON")
-            self.download.on_click(ctx.guarded(lambda _: self.send_model()))
 
     # ---------------------------------------------------------------- panel
     def refresh(self) -> None:
@@ -291,14 +386,7 @@ class BuildPanel:
         s = self.ctx.session
         with self.quiet():
             links = s.link_names()
-            self.new_link.options = [NEAREST] + links
-            if self.new_link.value not in self.new_link.options:
-                self.new_link.value = NEAREST
-            base = s.base_link()
-            fixed = [base] + [n for n in s.fixed_link_names() if n != base]
-            if list(self.finger_base.options) != fixed:  # another model: its base link (a new model's palm)
-                self.finger_base.options = fixed
-                self.finger_base.value = base
+            self.adding.refresh(s)
             self.joint_parent.options = links
             if self.joint_parent.value not in links:
                 self.joint_parent.value = links[-1]
@@ -306,7 +394,7 @@ class BuildPanel:
             self.joints.set_options("parent", links)
             self.contacts.set_names(s.contact_names())
             self.joints.set_names(s.joint_names())
-            self.link_pick.options = [NONE] + [link["name"] for link in s.model.get("links", [])]
+            self.links.refresh(s)
         self.contacts.sync()
         self.joints.sync()
         if self.hover.enabled:  # a planar model's preview keeps to the plane
@@ -329,28 +417,10 @@ class BuildPanel:
         scene = self.ctx.scene
         return 0.25 * (float(np.linalg.norm(scene.mesh.extents)) if scene.mesh is not None else 1.0)
 
-    def _new_contact(self) -> dict:
-        model = self.new_model_pick.value
-        opts: dict[str, Any] = {"model": model, "friction": float(number(self.new_mu.value, "Friction μ (new)", 0.0))}
-        compliance = {"force": float(number(self.new_cf.value, "Compliance force (new)", 1e-12))}
-        if transmits_torsion(model):
-            compliance["torque"] = float(number(self.new_ct.value, "Compliance torque (new)", 1e-12))
-            opts["torsional_friction"] = float(number(self.new_torsion.value, "Torsional friction (new)", 0.0))
-        opts["compliance"] = compliance
-        if not has_friction(model):
-            opts["friction"] = 0.0
-        return opts
-
-    # ------------------------------------------------------------- new model
     def new_model(self) -> None:
-        ctx = self.ctx
-        mass = float(number(self.nm_mass.value, "Mass (kg)", 1e-12))
-        try:
-            model = blank_model(self.nm_name.value, self.nm_shape.value, number(self.nm_size.value, "Size"), mass,
-                                self.nm_load.value, self.nm_length.value)
-        except ValueError as exc:
-            raise InputError(str(exc)) from None
-        ctx.load_new_model(lambda: ctx.session.new_model(model))
+        """The *New model* folder's model replaces the current one (undoable)."""
+        model = self.new.model()
+        self.ctx.load_new_model(lambda: self.ctx.session.new_model(model))
 
     # ---------------------------------------------------------------- clicks
     def scene_click(self, event: viser.SceneNodePointerEvent) -> None:
@@ -366,13 +436,12 @@ class BuildPanel:
         s = ctx.session
         before = set(s.link_names())
         if mode == "finger":
-            joints = int(number(self.finger_joints.value, "Joints per finger", 1, 6))
-            stiffness = float(number(self.new_stiffness.value, "Joint stiffness (new)", 1e-12))
-            ctx.do(lambda: s.add_finger(point, normal, joints, self._segment(), self.finger_base.value,
-                                        self._new_contact(), stiffness))
+            joints, stiffness = self.adding.finger_joints(), self.adding.joint_stiffness()
+            ctx.do(lambda: s.add_finger(point, normal, joints, self._segment(), self.adding.base.value,
+                                        self.adding.contact(), stiffness))
         elif mode == "contact":
-            link = s.nearest_link(point) if self.new_link.value == NEAREST else self.new_link.value
-            opts = self._new_contact()
+            link = s.nearest_link(point) if self.adding.link.value == NEAREST else self.adding.link.value
+            opts = self.adding.contact()
             ctx.do(lambda: s.add_contact(point, normal, link, opts["model"], friction=opts["friction"],
                                          torsional_friction=opts.get("torsional_friction"),
                                          compliance=opts["compliance"]))
@@ -418,7 +487,7 @@ class BuildPanel:
     def _add_joint_at(self, origin) -> None:
         s = self.ctx.session
         parent = self.joint_parent.value
-        stiffness = float(number(self.new_stiffness.value, "Joint stiffness (new)", 1e-12))
+        stiffness = self.adding.joint_stiffness()
         axis = self._new_axis(parent)
         self.ctx.do(lambda: s.add_chained_joint(parent, origin, axis, self.new_joint_type.value, stiffness))
 
@@ -443,7 +512,7 @@ class BuildPanel:
     def draw_gizmo(self) -> None:
         """A gizmo on the selected contact (drag to move; the normal stays) or joint (drag to move the
         origin, rotate to turn the axis)."""
-        scene = self.ctx.scene
+        scene, s = self.ctx.scene, self.ctx.session
         scene.remove_gizmo()
         if any(box.value for box in self.mode.values()):  # adding on click: a gizmo would catch the clicks
             return
@@ -452,31 +521,14 @@ class BuildPanel:
             if c is not None:
                 name = c["name"]
                 scene.show_gizmo(name, np.asarray(c["position"], float), rotations=False,
-                                 on_release=lambda p, _R: self.ctx.do(lambda: self._moved(name, position=p)))
+                                 on_release=lambda p, _R: self.ctx.do(lambda: move_item(s, name, position=p)))
         elif self.joints.selected is not None:
             j = self.joints.item()
             if j is not None:
                 name, axis0 = j["name"], np.asarray(j["axis"], float)
                 scene.show_gizmo(name, np.asarray(j.get("origin", [0, 0, 0]), float), rotations=True,
                                  on_release=lambda p, R: self.ctx.do(
-                                     lambda: self._moved(name, origin=p, axis=(R @ axis0).tolist())))
-
-    def _moved(self, name: str, **fields: Any) -> bool:
-        """Contact (``position``) or joint (``origin``, ``axis``) ``name`` moved (gizmo or field)."""
-        s = self.ctx.session
-        point = list(fields.get("position", fields.get("origin")))
-        if s.planar:  # a planar model's points stay in z = 0
-            point[2] = 0.0
-        kind = "contacts" if "position" in fields else "joints"
-        fields["position" if kind == "contacts" else "origin"] = point
-        return s.update_item(kind, name, **fields)
-
-    def _set_compliance(self, name: str, which: str, value) -> bool:
-        s = self.ctx.session
-        c = s.item("contacts", name)
-        comp = dict(c.get("compliance") or {})
-        comp[which] = float(number(value, f"Compliance {which}", 1e-12))
-        return s.update_item("contacts", name, compliance=comp)
+                                     lambda: move_item(s, name, origin=p, axis=(R @ axis0).tolist())))
 
     # ----------------------------------------------------------------- files
     def uploaded(self) -> None:
@@ -498,4 +550,3 @@ class BuildPanel:
         s = self.ctx.session
         self.ctx.client.send_file_download(s.file_name(), json.dumps(s.model, indent=2).encode(),
                                            save_immediately=True)
-
