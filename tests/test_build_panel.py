@@ -9,22 +9,9 @@ from __future__ import annotations
 from types import SimpleNamespace
 
 import numpy as np
-import pytest
-import viser
 
-from grasp_explorer.frontend.app import free_port
 from grasp_explorer.frontend.panels.build import NEAREST, NONE
-from grasp_explorer.frontend.tab import Tab
-from test_scene_frames import FakeClient
-
-
-@pytest.fixture()
-def tab():
-    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
-    tab = Tab(FakeClient(server))
-    yield tab
-    tab.close()
-    server.stop()
+from test_scene_frames import tab  # noqa: F401 - the fixture: a Tab on a FakeClient (one per module)
 
 
 def click(tab, point, inward) -> None:
