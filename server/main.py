@@ -16,15 +16,15 @@ from __future__ import annotations
 import os
 import secrets
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Any, Literal, Optional
+from typing import TYPE_CHECKING, Any, Optional
 
-from fastapi import FastAPI, Request
-from fastapi.responses import RedirectResponse, Response
-from pydantic import BaseModel, ConfigDict, Field
+from fastapi import FastAPI
+from fastapi.responses import RedirectResponse
+from pydantic import BaseModel
 
 from .api import ApiSettings, create_app
-from .api.responses import BOUNDED_RESPONSES
-from .api.schemas import Basis, PresetId, Vector
+from .api.routes import export as export_route
+from .api.routes.export import EXPORT_ASK, ExportHtmlRequest
 from .engine import Limits
 from .guard import (BODY_TIMEOUT, HEADER_TIMEOUT, IDLE_TIMEOUT, KEEP_ALIVE_TIMEOUT, MIN_CONNECTIONS_PER_ADDRESS,
                     MIN_WEBSOCKETS_PER_ADDRESS, PER_ADDRESS_SHARE, WS_IDLE_TIMEOUT, Access, AccessGuard,
@@ -100,55 +100,6 @@ def build_app(settings: ApiSettings = ApiSettings(), explorer: bool = True,
     return app
 
 
-class ExportHtmlOptions(BaseModel):
-    """What ``POST /api/export/html`` draws and records besides the state."""
-
-    model_config = ConfigDict(extra="forbid")
-    #: Also record the closed loop's step response to the set-point step Δq(y) (the Dynamics tab's transient).
-    transient: bool = False
-    #: Its horizon in seconds (None: until the slowest mode has decayed by e^-8) and samples.
-    horizon: Optional[float] = Field(default=None, ge=1e-3, le=1e4)
-    samples: int = Field(default=300, ge=20, le=2000)
-    #: The arrow families drawn: t, t_p, E, P.
-    arrows: list[Literal["t", "t_p", "E", "P"]] = Field(default_factory=lambda: ["t"], max_length=4)
-    #: The Δq/Δu magnification (None: automatic, as the Animate tab).
-    magnification: Optional[float] = Field(default=None, ge=0, le=1e12)
-    #: The label groups shown (the others hidden); None: the explorer's defaults (all but moving links
-    #: and force magnitudes).
-    labels: Optional[list[Literal["contacts", "joints", "fixed", "links", "forces", "magnitudes"]]] = Field(
-        default=None, max_length=6)
-    #: The camera: one of the View panel's views (None: the fitted view, as the explorer opens a model).
-    view: Optional[Literal["fit", "front", "side", "top", "model"]] = None
-    #: Viser's dark page.
-    dark: bool = False
-
-
-class ExportHtmlRequest(BaseModel):
-    """A state of the explorer to export: exactly one of ``model`` (a model object) or ``preset``, the
-    active internal forces y, the preloads z (in ``basis``: the engine's E and P, or the model's printed
-    ``paper_basis``) and the wrench (default: zeros, zeros, the model's load)."""
-
-    # The schema says "exactly one of" as api.schemas.exactly_one_of(model="object", preset="string") does.
-    model_config = ConfigDict(extra="forbid", json_schema_extra={"oneOf": [
-        {"required": ["model"], "properties": {"model": {"type": "object"}}},
-        {"required": ["preset"], "properties": {"preset": {"type": "string"}}}]})
-    model: Optional[dict[str, Any]] = None
-    preset: Optional[PresetId] = None
-    y: Optional[Vector] = None
-    z: Optional[Vector] = None
-    wrench: Optional[Vector] = Field(default=None, max_length=6)
-    basis: Basis = "engine"
-    options: ExportHtmlOptions = Field(default_factory=ExportHtmlOptions)
-
-    def model_post_init(self, context: Any) -> None:
-        """A ``model`` nested deeper than a model may be is a 422 (the route would fail to send it to a
-        worker: pickling recurses), as JSON nested too deeply for the decoder is."""
-        from .engine.errors import MAX_JSON_DEPTH, json_depth, nested_json_text
-
-        if self.model is not None and json_depth(self.model, MAX_JSON_DEPTH) > MAX_JSON_DEPTH:
-            raise ValueError(nested_json_text("the model", f"the {MAX_JSON_DEPTH} levels a model may have", "a model"))
-
-
 def export_viser_server():
     """The Viser server that exports are drawn on (:class:`~grasp_explorer.frontend.export.HtmlExporter`):
     on a free loopback port, guarded as the explorer's own server is, by a door whose secret nobody is
@@ -169,56 +120,39 @@ def use_exporter():
     return EXPORTER
 
 
+class ExplorerHtmlExport:
+    """The explorer's exporter (:mod:`grasp_explorer.frontend.export`) as ``POST /api/export/html``
+    takes it (:class:`grasp_explorer.api.routes.export.HtmlExport`)."""
+
+    @property
+    def worker(self):
+        return export_in_worker  # top-level: it is sent to a worker process
+
+    @staticmethod
+    def request(body: ExportHtmlRequest, model: dict[str, Any]) -> Any:
+        from .frontend.export import ExportRequest, TransientSpec, arrows_of, check_export_size, labels_of
+
+        opts = body.options
+        req = ExportRequest(
+            model=model, preset=body.preset, y=body.y, z=body.z, wrench=body.wrench, basis=body.basis,
+            arrows=arrows_of(opts.arrows), labels=None if opts.labels is None else labels_of(opts.labels),
+            view=opts.view, magnification=opts.magnification,
+            transient=TransientSpec(horizon=opts.horizon, samples=opts.samples) if opts.transient else None,
+            dark=opts.dark)
+        check_export_size(req.model)  # before any work is admitted
+        return req
+
+
 def add_export_route(app: FastAPI, explorer: bool = True) -> None:
-    """``POST /api/export/html``: the explorer's export (:mod:`grasp_explorer.frontend.export`) over
-    HTTP.  Added here, not in the API package, because it draws with the explorer's scene.  With the
-    ``explorer`` its Share tab exports too: the exporter gets its server factory now."""
+    """``POST /api/export/html`` (:mod:`grasp_explorer.api.routes.export`) with the explorer's exporter
+    given to it here, because it draws with the explorer's scene.  With the ``explorer`` its Share tab
+    exports too: the exporter gets its server factory now."""
     if explorer:
         use_exporter()
     else:  # imported now (it imports viser), not by the first export on the event loop
         from .frontend import export  # noqa: F401
-    from .api.errors import ERROR_RESPONSES
-    from .engine import ModelError
-
-    @app.post("/api/export/html", tags=["export"], response_class=Response,
-              responses={200: {"description": "One self-contained HTML file (an attachment) that draws the scene "
-                                              "and plays its animation offline, with no server",
-                               "content": {"text/html": {"schema": {"type": "string"}}}},
-                         **BOUNDED_RESPONSES, **ERROR_RESPONSES})
-    async def export_html(body: ExportHtmlRequest, request: Request) -> Response:
-        """The scene of a model at (y, z, wrench) with the Δq/Δu animation (and, with ``options.transient``,
-        the closed loop's step response) as ONE self-contained HTML file that plays offline in any browser
-        (Viser's embedded player and scene recording, with the model's name, the state, what is shown and
-        the legend over it). About 0.85-1 MB for the presets; models of at most 100 contacts and 100 joints;
-        files over the server's response limit get 422."""
-        from .frontend.export import ExportRequest, TransientSpec, arrows_of, check_export_size, labels_of
-
-        given = [name for name in ("model", "preset") if getattr(body, name) is not None]
-        if len(given) != 1:
-            raise ModelError.single((), "give exactly one of 'model' or 'preset'"
-                                        + (f" (got {', '.join(given)})" if given else ""))
-        presets = request.app.state.presets
-        if body.preset is not None and body.preset not in presets.raw:
-            raise ModelError.single(("preset",), f"no preset {body.preset!r} (see GET /api/models)")
-        opts = body.options
-        req = ExportRequest(
-            model=body.model if body.model is not None else presets.raw[body.preset], preset=body.preset,
-            y=body.y, z=body.z, wrench=body.wrench, basis=body.basis, arrows=arrows_of(opts.arrows),
-            labels=None if opts.labels is None else labels_of(opts.labels), view=opts.view,
-            magnification=opts.magnification,
-            transient=TransientSpec(horizon=opts.horizon, samples=opts.samples) if opts.transient else None,
-            dark=opts.dark)
-        check_export_size(req.model)  # before any work is admitted
-        settings = request.app.state.settings
-        bounds = request.app.state.bounds
-        result, name = await bounds.run(request, export_in_worker, req, settings.limits,
-                                        settings.max_response_bytes, ask=EXPORT_ASK)
-        return Response(result.html, media_type="text/html; charset=utf-8",
-                        headers={"Content-Disposition": f'attachment; filename="{name}.html"'})
-
-
-#: What to ask for less of, when an export is past the deadline.
-EXPORT_ASK = "fewer contacts and joints, fewer transient samples, or no transient"
+    app.state.html_export = ExplorerHtmlExport()
+    app.include_router(export_route.router)
 
 
 def export_in_worker(req: Any, limits: Limits, max_bytes: int) -> tuple[Any, str]:

@@ -214,7 +214,7 @@ def test_rest_takes_the_basis_labels_and_view(client):
     from grasp_explorer.engine import decompose, load_model
     from grasp_explorer.engine.paper_basis import from_paper
     from grasp_explorer.frontend.scene import LABEL_GROUPS, NAMED_VIEWS
-    from grasp_explorer.main import ExportHtmlOptions
+    from grasp_explorer.api.routes.export import ExportHtmlOptions
 
     hand = "bicchi_7_2_two_joint_hand"
     r = client.post("/api/export/html", json={"preset": hand, "y": [-0.3, 0], "basis": "paper",

@@ -4,8 +4,9 @@ Layering: :mod:`grasp_explorer.api` imports the engine (:mod:`grasp_explorer.eng
 and nothing of the frontend; the process that serves both composes them
 (:mod:`grasp_explorer.main`).  The pieces:
 
-* :mod:`.routes`: the routes, one ``APIRouter`` per group;
-* :mod:`.dependencies`: the presets and the System a request names (``Given``);
+* :mod:`.routes`: the routes, one ``APIRouter`` per group (the export route's exporter is given by
+  the composition root);
+* :mod:`.dependencies`: the presets and the System a request names;
 * :mod:`.errors`: one exception handler per error type, and their documentation;
 * :mod:`.schemas`: the request bodies, and the response models derived from the
   engine's result classes; :mod:`.responses`: how a route sends a document;

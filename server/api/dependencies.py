@@ -1,22 +1,17 @@
-"""What the routes are given (FastAPI dependencies): the presets, and the System a request names.
+"""What the routes are given: the presets (read once), and the System a request names.
 
-An analysis route takes ``given: Given[SomeRequest]``: the validated body and the
-:class:`~grasp_explorer.engine.System` its system fields name (``model`` |
-``matrices`` + ``load`` | ``preset``, with ``rtol``).  Problems raise
-:class:`~grasp_explorer.engine.ModelError` with field paths relative to the body,
+:func:`system_of` resolves a body's system fields (``model`` | ``matrices`` + ``load`` |
+``preset``) to a :class:`~grasp_explorer.engine.System`, in the server or in a worker
+(:mod:`grasp_explorer.api.admission`); :func:`decomposition` decomposes it at the body's ``rtol``.
+Problems raise :class:`~grasp_explorer.engine.ModelError` with field paths relative to the body,
 which :mod:`grasp_explorer.api.errors` turns into a 422 under ``"body"``.
-
-(No ``from __future__ import annotations`` here: FastAPI reads the dependency's
-``body`` annotation, a class chosen at run time.)
 """
 
-import functools
 import re
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Any, Optional
+from typing import Any, Optional
 
-from fastapi import Depends, Request
+from fastapi import Request
 
 from ..engine import Decomposition, Limits, Model, ModelError, System, decompose, load_model
 from ..engine.linalg import DEFAULT_RTOL
@@ -88,34 +83,6 @@ def system_of(spec: SystemSpec, presets: Presets, limits: Limits) -> System:
     return load_under(presets.models[spec.preset], limits, ("preset",))
 
 
-@dataclass(frozen=True)
-class Given:
-    """What an analysis route is given: its validated ``body`` and the ``system`` it names.
-
-    ``Given[SomeRequest]`` is the route parameter's annotation (a dependency that
-    validates a ``SomeRequest`` body, a :class:`SystemSpec`, and resolves its system).
-    """
-
-    body: Any
-    system: System
-
-    @property
-    def rtol(self) -> float:
-        """The body's ``rtol`` (or the default)."""
-        return self.body.rtol or DEFAULT_RTOL
-
-    def decompose(self) -> Decomposition:
-        """The system's decomposition at the body's ``rtol``."""
-        return decompose(self.system, rtol=self.rtol)
-
-    def __class_getitem__(cls, request_model: type) -> Any:
-        return Annotated[Given, Depends(_given(request_model))]
-
-
-@functools.cache
-def _given(request_model: type):
-    def given(body: request_model, request: Request) -> Given:  # type: ignore[valid-type]
-        return Given(body, system_of(body, app_presets(request), app_limits(request)))
-
-    given.__doc__ = f"The {request_model.__name__} body and the System it names."
-    return given
+def decomposition(body: Any, system: System) -> Decomposition:
+    """The decomposition of the ``system`` a body names at the body's ``rtol`` (or the default)."""
+    return decompose(system, rtol=body.rtol or DEFAULT_RTOL)

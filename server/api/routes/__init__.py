@@ -3,7 +3,9 @@
 * :mod:`.models`: ``GET /api/health``, ``GET /api/models``, ``GET /api/models/{id}``;
 * :mod:`.analysis`: ``POST /api/decompose``, ``/api/command``, ``/api/optimize``;
 * :mod:`.dynamics`: ``POST /api/dynamics``, ``/api/simulate``;
-* :mod:`.validate`: ``POST /api/validate``.
+* :mod:`.validate`: ``POST /api/validate``;
+* :mod:`.export`: ``POST /api/export/html``, not in :data:`ROUTERS`: the composition root
+  (:mod:`grasp_explorer.main`) includes it with the explorer's exporter.
 
 The analysis routes are ``async``: a small system is computed in Starlette's thread pool,
 a large one in a worker process under a deadline (:mod:`grasp_explorer.api.admission`), and

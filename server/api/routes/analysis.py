@@ -15,7 +15,7 @@ from ...engine import ModelError, System, command, project_active_force, respond
 from ...engine.optimize import optimize
 from ...engine.paper_basis import engine_coordinates
 from ..admission import engine_response
-from ..dependencies import Given
+from ..dependencies import decomposition
 from ..openapi import preset_examples
 from ..responses import check_numbers, document_json, responses
 from ..schemas import CommandRequest, DecomposeRequest, DecompositionOut, OptimizeOut, OptimizeRequest, ResponseOut
@@ -46,13 +46,13 @@ def decompose_json(body: DecomposeRequest, system: System, max_bytes: int) -> by
 
     # K is t x t and A, E, P together at least t x 2(t - d), whatever the ranks turn out to be.
     check_numbers(t * (3 * t + q + 1), max_bytes, loc, what, ask(t * (3 * t + q + 1) * 16))
-    dec = Given(body, system).decompose()
+    dec = decomposition(body, system)
     return document_json(dec.to_dict(extras=body.extras), max_bytes=max_bytes, loc=loc, what=what, ask=ask)
 
 
 def command_json(body: CommandRequest, system: System, max_bytes: int) -> bytes:
     """The Response JSON of a command (``y``, ``active_force`` or ``dq``)."""
-    dec = Given(body, system).decompose()
+    dec = decomposition(body, system)
     chosen = [name for name in ("y", "active_force", "dq") if getattr(body, name) is not None]
     if len(chosen) > 1:
         raise ModelError.single((), f"give one of 'y', 'active_force' or 'dq', not {' and '.join(chosen)}")
@@ -77,7 +77,7 @@ def command_json(body: CommandRequest, system: System, max_bytes: int) -> bytes:
 
 def optimize_json(body: OptimizeRequest, system: System, max_bytes: int) -> bytes:
     """The OptimizationResult JSON (with ``over_A`` when ``compare``)."""
-    dec = Given(body, system).decompose()
+    dec = decomposition(body, system)
     kwargs = dict(objective=body.objective, cone=body.cone, facets=body.facets, f_min=body.f_min,
                   f_max=body.f_max, z=body.z, wrench=body.wrench, solver=body.solver,
                   W=None if body.W is None else np.asarray(body.W, dtype=float))

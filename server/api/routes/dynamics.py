@@ -7,7 +7,7 @@ from ...engine import ModelError, System, command
 from ...engine.dynamics import dynamic_model, dynamics_analysis, step_response
 from ...engine.paper_basis import engine_coordinates
 from ..admission import engine_response
-from ..dependencies import Given
+from ..dependencies import decomposition
 from ..openapi import preset_examples
 from ..responses import TYPICAL_BYTES_PER_NUMBER, check_numbers, document_json, responses
 from ..schemas import DynamicsOut, DynamicsRequest, SimulateOut, SimulateRequest
@@ -39,7 +39,7 @@ def simulate_json(body: SimulateRequest, system: System, max_bytes: int) -> byte
 
     check_numbers(body.samples * per_sample, max_bytes, ("samples",), what,
                   ask(body.samples * per_sample * TYPICAL_BYTES_PER_NUMBER))
-    dec = Given(body, system).decompose() if body.y is not None or body.basis == "paper" else None
+    dec = decomposition(body, system) if body.y is not None or body.basis == "paper" else None
     y, _ = engine_coordinates(dec, body.basis, body.y)  # a 422 naming 'basis' without a usable paper basis
     dq = body.dq if y is None else command(system, dec, y).dq
     tr = step_response(dynamic_model(system), dq, body.wrench_step, body.horizon, body.samples)
