@@ -6,7 +6,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test bench clean lock upgrade
+.PHONY: run test test-fast bench clean lock upgrade
 
 # Installs are reproducible: every package (pip and setuptools too) at the exact version in $(LOCK).
 # The editable install builds with the venv's locked setuptools (no build isolation, which would
@@ -35,6 +35,10 @@ export GRASP_EXPLORER_TEST_WAIT_FACTOR
 
 test: $(STAMP) $(CHROMIUM)
 	GRASP_EXPLORER_LOCK=$(LOCK) $(BIN)/python -m pytest -q
+
+# The quick check while editing: every test but the browser's and the slow ones (markers in pyproject.toml).
+test-fast: $(STAMP)
+	GRASP_EXPLORER_LOCK=$(LOCK) $(BIN)/python -m pytest -q -m "not browser and not slow"
 
 # `make lock` resolves the newest versions that pyproject.toml allows into $(LOCK), in a scratch venv;
 # `make upgrade` does that and then installs the new lock and runs the whole suite. Run it as a

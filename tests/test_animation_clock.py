@@ -9,7 +9,7 @@ import threading
 import time
 
 from grasp_explorer.frontend.animation import CLOCK, FRAME_BUDGET, FRAME_DT, Animator
-from helpers import wait_for
+from support import wait_for
 
 
 def animator(lock=None):

@@ -11,7 +11,7 @@ import httpx
 import numpy as np
 import pytest
 
-from conftest import LiveServer
+from support import LiveServer
 from grasp_explorer.api import ApiSettings
 from grasp_explorer.engine import command, decompose, load_model, respond
 from grasp_explorer.main import build_app
@@ -22,8 +22,8 @@ BASE = json.loads(preset_path("bicchi_7_3_three_joint_limb").read_text())
 
 
 @pytest.fixture(scope="module")
-def client(live_server):
-    with httpx.Client(base_url=live_server.url, timeout=60) as c:
+def client(app_server):
+    with httpx.Client(base_url=app_server[1].url, timeout=60) as c:
         yield c
 
 
@@ -236,14 +236,14 @@ def test_limits_are_configurable():
         assert c.post("/api/decompose", json={"preset": "bicchi_7_3_three_joint_limb"}).status_code == 200
 
 
-def test_concurrent_clients_get_their_own_answers(client, live_server):
+def test_concurrent_clients_get_their_own_answers(client, app_server):
     jobs = [(pid, k) for pid in PRESETS for k in range(3)]
 
     def one(job):
         pid, k = job
         dec = decompose(load_model(preset_path(pid)))
         y = (k + 1) * np.ones(dec.dims["e"])
-        with httpx.Client(base_url=live_server.url, timeout=60) as c:
+        with httpx.Client(base_url=app_server[1].url, timeout=60) as c:
             got = c.post("/api/command", json={"preset": pid, "y": y.tolist()}).json()
         return got, command(dec.system, dec, y).to_dict()
 

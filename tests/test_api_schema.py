@@ -23,8 +23,8 @@ OPERATIONS = ["GET /api/health", "GET /api/models", "GET /api/models/{model_id}"
 
 
 @pytest.fixture(scope="module")
-def api_schema(live_server):
-    return schemathesis.openapi.from_url(f"{live_server.url}/openapi.json")
+def api_schema(app_server):
+    return schemathesis.openapi.from_url(f"{app_server[1].url}/openapi.json")
 
 
 def test_schema_lists_every_operation(api_schema):

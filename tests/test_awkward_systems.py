@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from helpers import assert_same_span, max_angle
+from support import assert_same_span, max_angle
 from grasp_explorer.engine import command, decompose, load_model
 
 MODELS = Path(__file__).resolve().parents[1] / "models"

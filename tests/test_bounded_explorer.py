@@ -4,7 +4,7 @@ A model larger than the server's in-process size (``in_process_components``, 40 
 components; every preset is smaller) is decomposed in a worker process, admitted into one of the
 heavy slots the REST API uses and stopped at its deadline: past 0.3 s a modal says "Computing …"
 with a *Cancel* button meanwhile, *Cancel* and closing the tab stop the worker, and a refusal leaves the
-tab on its last valid state with a message.  Each tab is a scripted client (``tests/viser_wire.py``)
+tab on its last valid state with a message.  Each tab is a scripted client (``tests/support/viser_wire.py``)
 that speaks Viser's wire protocol through the real relay; the model arrives as an upload does
 (:meth:`Tab.load_new_model` with ``origin="upload"``) or by a ``?model=`` link.
 """
@@ -15,14 +15,14 @@ import threading
 
 import pytest
 
-from conftest import LiveServer
+from support import LiveServer
 from grasp_explorer.api import ApiSettings
 from grasp_explorer.engine.random_systems import random_model
 from grasp_explorer.frontend.compute import model_components
 from grasp_explorer.frontend.panels.explore import MAX_SLIDERS
 from grasp_explorer.main import build_app
-from helpers import wait_for, wait_s
-from viser_wire import WireClient
+from support import wait_for, wait_s
+from support.viser_wire import WireClient
 
 #: 200 "complete" contacts: t = 1200, the issue's model (seconds of work in a worker).
 BIG = random_model(11, 200, 30, models=["complete"])
@@ -204,7 +204,7 @@ def test_in_the_browser_a_large_upload_says_computing_and_can_be_cancelled(brows
     uploaded again and left alone, it loads (85_large_upload_loaded.png)."""
     import json
 
-    from test_gui import open_tab, shot
+    from support import open_tab, shot
 
     app, server = _served(ApiSettings())
     path = tmp_path / "big_grasp.json"

@@ -10,7 +10,6 @@ from __future__ import annotations
 import gc
 import json
 import os
-import socket
 import subprocess
 import sys
 import threading
@@ -21,8 +20,8 @@ from pathlib import Path
 import httpx
 import numpy as np
 import pytest
-import uvicorn
 
+from support import LiveServer, free_port
 from grasp_explorer.api import ApiSettings, create_app
 from grasp_explorer.engine import decompose, load_model
 from grasp_explorer.engine.random_systems import random_model
@@ -52,12 +51,6 @@ from grasp_explorer.main import build_app
 settings = ApiSettings(**json.loads(sys.argv[2]))
 uvicorn.run(build_app(settings, explorer=False), host="127.0.0.1", port=int(sys.argv[1]), log_level="warning")
 """
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
 
 
 def _wait_until_up(proc: subprocess.Popen, url: str) -> None:
@@ -373,28 +366,6 @@ def test_validate_and_errors_of_a_model_computed_in_a_worker(server):
         assert r.status_code == 200 and r.json()["closed_loop_asymptotically_stable"] in (True, False)
 
 
-class _Served:
-    """An application under uvicorn in a thread, with its lifespan (so its shutdown runs)."""
-
-    def __init__(self, app):
-        self.sock = socket.socket()
-        self.sock.bind(("127.0.0.1", 0))
-        self.url = f"http://127.0.0.1:{self.sock.getsockname()[1]}"
-        self.server = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="on"))
-        self.thread = threading.Thread(target=self.server.run, kwargs={"sockets": [self.sock]}, daemon=True)
-
-    def __enter__(self):
-        self.thread.start()
-        while not self.server.started:
-            time.sleep(0.02)
-        return self
-
-    def __exit__(self, *exc):
-        self.server.should_exit = True
-        self.thread.join(10)
-        self.sock.close()
-
-
 def _alive(pid: int) -> bool:
     st = _stat(pid)
     return st is not None and st[0] != "Z"
@@ -408,7 +379,7 @@ def test_apps_start_workers_lazily_and_stop_them_on_shutdown():
     for _ in range(3):  # every preset through a worker: in_process_components=0
         app = create_app(ApiSettings(in_process_components=0, worker_processes=1, max_heavy=1))
         pool = app.state.bounds.pool
-        with _Served(app) as srv:
+        with LiveServer(app, lifespan="on") as srv:  # its lifespan: its shutdown runs
             assert httpx.get(srv.url + "/api/health").status_code == 200 and not pool.started
             r = httpx.post(srv.url + "/api/decompose", json=SMALL, timeout=30)
             assert r.status_code == 200
@@ -418,20 +389,10 @@ def test_apps_start_workers_lazily_and_stop_them_on_shutdown():
         assert not pool.started and not any(_alive(p) for p in pids)
     # An application dropped without a shutdown (lifespan off) stops its workers when collected.
     app = create_app(ApiSettings(in_process_components=0, worker_processes=1))
-    sock = socket.socket()
-    sock.bind(("127.0.0.1", 0))
-    server = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="off"))
-    thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
-    thread.start()
-    while not server.started:
-        time.sleep(0.02)
-    url = f"http://127.0.0.1:{sock.getsockname()[1]}"
-    assert httpx.post(url + "/api/decompose", json=SMALL, timeout=30).status_code == 200
-    dropped = app.state.bounds.pool.pids()
-    server.should_exit = True
-    thread.join(10)
-    sock.close()
-    del app, server, thread
+    with LiveServer(app) as srv:
+        assert httpx.post(srv.url + "/api/decompose", json=SMALL, timeout=30).status_code == 200
+        dropped = app.state.bounds.pool.pids()
+    del app, srv
     gc.collect()
     time.sleep(0.2)
     assert dropped and not any(_alive(p) for p in dropped)

@@ -7,28 +7,20 @@ import json
 import time
 
 import numpy as np
-import pytest
 
-from conftest import LiveServer
-from grasp_explorer.api import ApiSettings
+from grasp_explorer.frontend.app import ExplorerSettings
 from grasp_explorer.frontend.text import md_text
-from grasp_explorer.main import build_app
 from grasp_explorer.presets import preset_path
-from helpers import wait_ms, wait_s
-from test_gui import dims_text, open_tab, opened_tab, row_input, shot, wait_for
+from support import wait_ms, wait_s
+from support import dims_text, open_tab, opened_tab, row_input, shot, wait_for
 
 MAX_SESSIONS = 3
 MAX_UPLOAD = 64 * 1024
 
 
-@pytest.fixture(scope="module")
-def small_server():
-    from grasp_explorer.frontend.app import ExplorerSettings
+#: The module's server (conftest's ``app_server``): few sessions, small uploads.
+APP_SERVER = dict(explorer_settings=ExplorerSettings(max_sessions=MAX_SESSIONS, max_upload_bytes=MAX_UPLOAD))
 
-    app = build_app(ApiSettings(), explorer_settings=ExplorerSettings(max_sessions=MAX_SESSIONS,
-                                                                       max_upload_bytes=MAX_UPLOAD))
-    with LiveServer(app) as srv:
-        yield app, srv
 
 
 def sessions(srv) -> dict:
@@ -42,8 +34,8 @@ def open_session(browser, app, srv):
     return opened_tab(app, lambda: open_tab(browser, srv.url))
 
 
-def test_a_full_server_turns_a_tab_away_and_takes_it_after_one_closes(browser, small_server):
-    app, srv = small_server
+def test_a_full_server_turns_a_tab_away_and_takes_it_after_one_closes(browser, app_server):
+    app, srv = app_server
     exp = app.state.explorer
     assert wait_for(lambda: exp.sessions == 0, 10)
     pages = [open_tab(browser, srv.url) for _ in range(MAX_SESSIONS)]
@@ -71,8 +63,8 @@ def test_a_full_server_turns_a_tab_away_and_takes_it_after_one_closes(browser, s
     assert wait_for(lambda: exp.sessions == 0, 10)
 
 
-def test_a_huge_upload_is_refused_and_changes_nothing(browser, small_server, tmp_path):
-    app, srv = small_server
+def test_a_huge_upload_is_refused_and_changes_nothing(browser, app_server, tmp_path):
+    app, srv = app_server
     page, tab = open_session(browser, app, srv)
     model_before = json.dumps(tab.session.model, sort_keys=True)
     page.get_by_role("tab", name="Build").click()
@@ -97,8 +89,8 @@ def test_a_huge_upload_is_refused_and_changes_nothing(browser, small_server, tmp
     page.close()
 
 
-def test_an_engine_error_inside_a_callback_is_shown_and_the_tab_recovers(browser, small_server):
-    app, srv = small_server
+def test_an_engine_error_inside_a_callback_is_shown_and_the_tab_recovers(browser, app_server):
+    app, srv = app_server
     page, tab = open_session(browser, app, srv)
     other_page, other = open_session(browser, app, srv)
     real = type(tab.session).response
@@ -129,10 +121,10 @@ def test_an_engine_error_inside_a_callback_is_shown_and_the_tab_recovers(browser
     other_page.close()
 
 
-def test_bad_numbers_from_a_client_are_refused_with_a_message(browser, small_server):
+def test_bad_numbers_from_a_client_are_refused_with_a_message(browser, app_server):
     """Viser casts what a client sends but checks no range: NaN, infinity and out-of-range values
     reaching a callback are refused by the explorer, naming the field."""
-    app, srv = small_server
+    app, srv = app_server
     page, tab = open_session(browser, app, srv)
     y = tab.session.y.copy()
     for bad in (float("nan"), float("inf"), 1e300, "abc"):
@@ -147,10 +139,10 @@ def test_bad_numbers_from_a_client_are_refused_with_a_message(browser, small_ser
     page.close()
 
 
-def test_closing_a_tab_mid_animation_frees_it_and_disturbs_no_one(browser, small_server):
+def test_closing_a_tab_mid_animation_frees_it_and_disturbs_no_one(browser, app_server):
     from grasp_explorer.frontend.animation import FRAME_SLOTS
 
-    app, srv = small_server
+    app, srv = app_server
     exp = app.state.explorer
     page, tab = open_session(browser, app, srv)
     stay_page, stay = open_session(browser, app, srv)

@@ -3,7 +3,7 @@
 Issue 7.  One :class:`~conftest.LiveServer` serving ``build_app()`` (explorer and
 API on one loopback port).  Thirty sessions are open together: a few real
 Chromium pages (driven as in ``test_gui.py``) and scripted websocket clients
-(:mod:`viser_wire`, which speak the browser's wire protocol through the same
+(:mod:`support.viser_wire`, which speak the browser's wire protocol through the same
 relay).  Every session moves its own y1 slider to a value no other session uses,
 some change the preset, and most of them animate (Play Δq/Δu on the Animate tab,
 Play transient on the Dynamics tab) while threads post models to
@@ -45,14 +45,11 @@ from concurrent.futures import ThreadPoolExecutor
 
 import httpx
 import numpy as np
-import pytest
 
-from conftest import LiveServer
 from grasp_explorer.engine import decompose, load_model
-from grasp_explorer.main import build_app
 from grasp_explorer.presets import DEFAULT_MODEL, preset_path
-from helpers import wait_connected, wait_ms, wait_s
-from viser_wire import WireClient, WireError, camera_message, close_all, rss_kib
+from support import wait_connected, wait_for, wait_ms, wait_s
+from support.viser_wire import WireClient, WireError, camera_message, close_all, rss_kib
 
 #: Sessions open at once: real Chromium pages + scripted clients.  Three pages: with software WebGL
 #: each page costs seconds of CPU to start, more with every page already open (on the 2-core
@@ -116,15 +113,6 @@ def _dq_head(pid: str, y1: float) -> str:
     s.y = y
     dq = s.response().dq
     return f"Δq (set-point) = ({dq[0]:.3g}" + ("," if dq.size > 1 else ")")
-
-
-def _wait_for(predicate, timeout: float, step: float = 0.02) -> bool:
-    deadline = time.monotonic() + wait_s(timeout)
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(step)
-    return bool(predicate())
 
 
 def _anim_alive(tab) -> bool:
@@ -199,17 +187,9 @@ def _round_trip(c: WireClient, tab, value: float, timeout: float = 30.0) -> floa
     t0 = time.perf_counter()
     c.set_value("y1 (", value)
     c.wait_for_change("| contact |", old, timeout=timeout)
-    if not _wait_for(lambda: tab.session.y[0] == value, timeout):
+    if not wait_for(lambda: tab.session.y[0] == value, timeout):
         raise AssertionError(f"{c.name}: server-side y1 = {tab.session.y[0]}, sent {value}")
     return time.perf_counter() - t0
-
-
-# ============================================================================= fixtures
-@pytest.fixture(scope="module")
-def classroom():
-    app = build_app()
-    with LiveServer(app) as srv:
-        yield app, srv
 
 
 def _tabs(app) -> dict:
@@ -226,7 +206,7 @@ def test_the_wire_client_speaks_viser_s_format():
     from viser import _messages as M
     from viser.infra._infra import _append_aligned_buffers
 
-    from viser_wire import decode_frame, encode_message
+    from support.viser_wire import decode_frame, encode_message
 
     click = M.GuiUpdateMessage("a-button", {"value": True})
     back = M.Message.deserialize(encode_message(click))
@@ -251,12 +231,12 @@ def test_the_wire_client_speaks_viser_s_format():
     np.testing.assert_array_equal(got[1]["props"]["colors"].reshape(2, 2, 3), colors)
 
 
-def test_thirty_sessions_edit_and_animate_without_cross_talk_or_stalls(browser, classroom):
-    app, srv = classroom
+def test_thirty_sessions_edit_and_animate_without_cross_talk_or_stalls(browser, app_server):
+    app, srv = app_server
     tabs = _tabs(app)
     refs = _classroom(browser, app, srv)  # a function of its own, so that none of its locals holds a Tab
     # ---- bounded memory: every session freed once its client has gone.
-    assert _wait_for(lambda: not tabs, FREED_WITHIN_S), f"{len(tabs)} sessions left after every client closed"
+    assert wait_for(lambda: not tabs, FREED_WITHIN_S), f"{len(tabs)} sessions left after every client closed"
     _assert_all_freed(app, refs)
 
 
@@ -278,7 +258,7 @@ def _open_pages(browser, url: str, n: int) -> list:
 
 def _classroom(browser, app, srv) -> list[weakref.ref]:
     """Thirty sessions edit and animate (the checks of the first test); returns weak references to their Tabs."""
-    from test_gui import row_input
+    from support import row_input
 
     tabs = _tabs(app)
     assert not tabs, "the module's server must start empty"
@@ -298,7 +278,7 @@ def _classroom(browser, app, srv) -> list[weakref.ref]:
         phase("clients")
         ids = [c.server_id() for c in clients]
         assert len(set(ids)) == n_wire
-        assert _wait_for(lambda: len(tabs) == SESSIONS, 10), f"{len(tabs)} sessions, expected {SESSIONS}"
+        assert wait_for(lambda: len(tabs) == SESSIONS, 10), f"{len(tabs)} sessions, expected {SESSIONS}"
         page_ids = sorted(set(tabs) - set(ids))
         assert len(page_ids) == PAGES
         refs = [weakref.ref(o) for t in tabs.values() for o in (t, t.client)]
@@ -333,7 +313,7 @@ def _classroom(browser, app, srv) -> list[weakref.ref]:
             # each page's value lands in exactly one server-side session, one of the pages'
             page_tab_ids = []
             for y in page_y:
-                assert _wait_for(lambda: sum(tabs[cid].session.y[0] == y for cid in page_ids) == 1, 15), \
+                assert wait_for(lambda: sum(tabs[cid].session.y[0] == y for cid in page_ids) == 1, 15), \
                     (y, [tabs[cid].session.y[0] for cid in page_ids])
                 page_tab_ids.append(next(cid for cid in page_ids if tabs[cid].session.y[0] == y))
             assert sorted(page_tab_ids) == page_ids
@@ -367,7 +347,7 @@ def _classroom(browser, app, srv) -> list[weakref.ref]:
             for t in threads:
                 t.start()
             animating_tabs = [tabs[cid] for cid in [ids[i] for i in animators] + page_tab_ids]
-            assert _wait_for(lambda: sum(map(_anim_alive, animating_tabs)) >= len(animators) // 2, 15), \
+            assert wait_for(lambda: sum(map(_anim_alive, animating_tabs)) >= len(animators) // 2, 15), \
                 f"only {sum(map(_anim_alive, animating_tabs))} of {len(animating_tabs)} sessions animate"
             phase("animations started")
             t_end = time.monotonic() + ANIMATE_S
@@ -389,7 +369,7 @@ def _classroom(browser, app, srv) -> list[weakref.ref]:
             for i in quiet:
                 clients[i].set_value("y1 (", y_of[i])
                 clients[i].wait_for_markdown(_dq_head(preset_of[i], y_of[i]), timeout=30)
-            assert _wait_for(lambda: not any(_anim_alive(t) for t in tabs.values()), 30), "animations did not end"
+            assert wait_for(lambda: not any(_anim_alive(t) for t in tabs.values()), 30), "animations did not end"
         assert not anim_errors, anim_errors[:3]
 
         # ---- REST: every reply 200 with the right dims, none failed under the load.
@@ -470,13 +450,13 @@ def _assert_all_freed(app, refs: list[weakref.ref], timeout: float = 5.0) -> Non
                              f"(the first is referred to by: {holders[:8]})")
 
 
-def test_stalled_then_dropped_client_mid_animation_spares_the_others_and_frees_its_tab(classroom):
+def test_stalled_then_dropped_client_mid_animation_spares_the_others_and_frees_its_tab(app_server):
     """Two faults of one client while its transient plays: it stops reading (a frozen tab, a sleeping
     laptop: TCP flow control pushes back through the relay into viser, which coalesces what it cannot
     send), then its TCP connection drops without a close frame.  Another session animates meanwhile."""
-    app, srv = classroom
+    app, srv = app_server
     tabs = _tabs(app)
-    assert _wait_for(lambda: not tabs, FREED_WITHIN_S)
+    assert wait_for(lambda: not tabs, FREED_WITHIN_S)
     victim, witness = _connect_many(srv.url, 2, "fault")
     try:
         vid, wid = victim.server_id(), witness.server_id()
@@ -488,7 +468,7 @@ def test_stalled_then_dropped_client_mid_animation_spares_the_others_and_frees_i
         witness.wait_for_markdown(_dq_head(DEFAULT_MODEL, 0.2))
         victim.click("Play transient")
         witness.click("Play Δq/Δu")
-        assert _wait_for(lambda: _anim_alive(tabs[vid]) and tabs[vid].dynamics.run is not None, 10)
+        assert wait_for(lambda: _anim_alive(tabs[vid]) and tabs[vid].dynamics.run is not None, 10)
         # ---- stalled: the victim reads nothing for 3 s while its session keeps animating.
         victim.pause_reading()
         stall = []
@@ -504,34 +484,34 @@ def test_stalled_then_dropped_client_mid_animation_spares_the_others_and_frees_i
         assert vid in tabs  # a slow client is not a gone one
         # ---- dropped: TCP gone, no close frame, while the session animates.
         victim.click("Play transient")
-        assert _wait_for(lambda: _anim_alive(tabs[vid]), 10)
+        assert wait_for(lambda: _anim_alive(tabs[vid]), 10)
         victim.abort()
-        assert _wait_for(lambda: vid not in tabs, FREED_WITHIN_S), "the dropped client's session was not freed"
+        assert wait_for(lambda: vid not in tabs, FREED_WITHIN_S), "the dropped client's session was not freed"
         # ... and the witness keeps answering and animating.
         assert _round_trip(witness, wtab, 0.25) < ROUND_TRIP_MAX_S
-        assert _wait_for(lambda: not _anim_alive(tabs[wid]), 10)  # (a Play while one runs is ignored)
+        assert wait_for(lambda: not _anim_alive(tabs[wid]), 10)  # (a Play while one runs is ignored)
         frames_before = witness.frames
         witness.click("Play Δq/Δu")
-        assert _wait_for(lambda: witness.frames > frames_before + 10, 10), "the witness stopped receiving frames"
+        assert wait_for(lambda: witness.frames > frames_before + 10, 10), "the witness stopped receiving frames"
         assert wid in tabs and wtab.session.y[0] == 0.25
         assert witness.error is None and not witness.closed
         del wtab
     finally:
         close_all([witness])
-    assert _wait_for(lambda: not tabs, FREED_WITHIN_S)
+    assert wait_for(lambda: not tabs, FREED_WITHIN_S)
     _assert_all_freed(app, refs)
 
 
-def test_memory_is_bounded_after_many_sessions_open_and_close(classroom):
-    app, srv = classroom
+def test_memory_is_bounded_after_many_sessions_open_and_close(app_server):
+    app, srv = app_server
     tabs = _tabs(app)
-    assert _wait_for(lambda: not tabs, FREED_WITHIN_S)
+    assert wait_for(lambda: not tabs, FREED_WITHIN_S)
     refs: list[weakref.ref] = []
 
     def wave(n: int) -> int:
         """Open ``n`` sessions at once, move a slider on each, close them all: the RSS once they are freed."""
         cs = _connect_many(srv.url, n, "churn")
-        assert _wait_for(lambda: len(tabs) == n, 10), len(tabs)
+        assert wait_for(lambda: len(tabs) == n, 10), len(tabs)
         refs.extend(weakref.ref(o) for t in list(tabs.values()) for o in (t, t.client))
         # each session does something before it goes: a slider move (a redraw) on every one
         for k, c in enumerate(cs):
@@ -539,7 +519,7 @@ def test_memory_is_bounded_after_many_sessions_open_and_close(classroom):
         for k, c in enumerate(cs):
             c.wait_for_markdown(_dq_head(DEFAULT_MODEL, 0.01 * (k + 1)), timeout=30)
         close_all(cs)
-        assert _wait_for(lambda: not tabs, FREED_WITHIN_S), f"{len(tabs)} sessions left after a wave closed"
+        assert wait_for(lambda: not tabs, FREED_WITHIN_S), f"{len(tabs)} sessions left after a wave closed"
         gc.collect()
         return rss_kib()
 

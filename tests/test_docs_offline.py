@@ -6,9 +6,9 @@ from __future__ import annotations
 
 from urllib.parse import urlparse
 
-from conftest import ARTIFACTS, LiveServer
+from support import ARTIFACTS, LiveServer
 from grasp_explorer.main import build_app
-from helpers import wait_ms
+from support import wait_ms
 
 
 def _block_all_but_loopback(page, blocked: list[tuple[str, str]]) -> None:

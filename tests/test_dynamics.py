@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.linalg import null_space
 
-from helpers import assert_same_span
+from support import assert_same_span
 from grasp_explorer.engine import ModelError, decompose, load_model, respond
 from grasp_explorer.engine.dynamics import (
     dynamic_model, object_mass_matrix, reproducible, rigid_body_motions, stability, step_response, transfer,

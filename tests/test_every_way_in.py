@@ -21,7 +21,6 @@ from grasp_explorer.frontend.text import md_text
 from grasp_explorer.frontend.uploads import read_json_upload
 from grasp_explorer.main import build_app
 from grasp_explorer.presets import preset_path
-from test_gui import app_server  # noqa: F401 - a fixture
 
 DEEP_ARRAYS = "[" * 100_000 + "]" * 100_000
 DEEP_OBJECTS = '{"a":' * 100_000 + "1" + "}" * 100_000
@@ -91,7 +90,7 @@ def tab():
 
     from grasp_explorer.frontend.app import free_port
     from grasp_explorer.frontend.tab import Tab
-    from test_scene_frames import FakeClient
+    from support import FakeClient
 
     server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
     tab = Tab(FakeClient(server))
@@ -128,8 +127,8 @@ def test_the_sweep_tab_says_a_table_is_nested_too_deeply(tab):
 
 
 def test_a_deeply_nested_upload_shows_the_message_in_the_browser(browser, app_server, tmp_path):
-    from helpers import wait_ms
-    from test_gui import open_tab, shot, tab_of
+    from support import wait_ms
+    from support import open_tab, shot, tab_of
 
     app, srv = app_server
     page = open_tab(browser, srv.url)
@@ -305,7 +304,7 @@ def test_a_tab_stores_its_links_under_its_own_id():
     from grasp_explorer.frontend.app import free_port
     from grasp_explorer.frontend.panels.teach import Classroom, PresenterRegistry
     from grasp_explorer.frontend.tab import Tab
-    from test_scene_frames import FakeClient
+    from support import FakeClient
 
     server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
     store = ModelStore()

@@ -17,7 +17,7 @@ import pytest
 import zstandard
 import httpx
 
-from conftest import LiveServer
+from support import LiveServer
 from grasp_explorer.api import ApiSettings
 from grasp_explorer.cli import main
 from grasp_explorer.frontend import export
@@ -278,7 +278,7 @@ def test_the_share_tab_exports_in_the_basis_its_sliders_show():
     from grasp_explorer.frontend.app import free_port
     from grasp_explorer.frontend.export import caption, session_for
     from grasp_explorer.frontend.tab import Tab
-    from test_scene_frames import FakeClient
+    from support import FakeClient
 
     server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
     tab = Tab(FakeClient(server))

@@ -12,106 +12,15 @@ import time
 import numpy as np
 import pytest
 
-from conftest import ARTIFACTS, LiveServer
+from support import (choose, dims_text, open_on_preset, open_tab, row_input, row_of, screen_point, shot, tab_of,
+                     table_cell, wait_for)
 from grasp_explorer.engine import decompose, load_model
-from grasp_explorer.main import build_app
 from grasp_explorer.presets import DEFAULT_MODEL, preset_ids, preset_path
-import helpers
-
-
-@pytest.fixture(scope="module")
-def app_server():
-    app = build_app()
-    with LiveServer(app) as srv:
-        yield app, srv
-
-
-def dims_text(pid: str) -> str:
-    d = decompose(load_model(preset_path(pid))).dims
-    return f"dims: t={d['t']} q={d['q']} h={d['h']} e={d['e']} p={d['p']}"
-
-
-
-def wait_for(predicate, timeout: float = 15.0) -> bool:
-    """:func:`helpers.wait_for` at the pace of a browser test (polled every 50 ms, 15 s by default,
-    scaled by the wait factor)."""
-    return helpers.wait_for(predicate, timeout, interval=0.05)
-
-
-def open_tab(browser, url, size: tuple[int, int] = (1920, 1080), shows: str = "dims: t="):
-    """A new page on ``url``, connected and showing ``shows``, with the "software WebGL" notice closed.
-    ``browser``: a Browser (``size`` is the viewport; 1920×1080 is a classroom projector) or a
-    BrowserContext (its own viewport).  A page slow to connect is reloaded once
-    (:func:`helpers.wait_connected`)."""
-    if hasattr(browser, "new_context"):
-        page = browser.new_page(viewport={"width": size[0], "height": size[1]})
-    else:
-        page = browser.new_page()
-    page.goto(url)
-    helpers.wait_connected(page)
-    page.get_by_text(shows).first.wait_for(timeout=helpers.wait_ms(30_000))
-    # Close the "software WebGL" notice headless Chromium gets, so the screenshots show the scene.
-    notice = page.locator(".mantine-Notification-closeButton")
-    if notice.count():
-        notice.first.click()
-    return page
-
-
-def opened_tab(app, open_page):
-    """``open_page()`` (a page that opens a tab) and the server-side Tab it opened: ``(page, tab)``."""
-    tabs = app.state.explorer.tabs
-    before = set(tabs)
-    page = open_page()
-    # One new Tab (the session of a first load that was reloaded by open_tab is freed meanwhile).
-    assert wait_for(lambda: len(set(tabs) - before) == 1, 15), set(tabs) - before
-    (cid,) = set(tabs) - before
-    return page, tabs[cid]
-
-
-def shot(page, name: str) -> None:
-    ARTIFACTS.mkdir(parents=True, exist_ok=True)
-    time.sleep(0.5)  # let the canvas render the last update
-    page.screenshot(path=str(ARTIFACTS / f"{name}.png"))
-
-
-def choose(page, label: str, option: str) -> None:
-    page.get_by_label(label, exact=True).first.click()
-    page.get_by_role("option", name=option, exact=True).click()
-
-
-def row_of(page, label: str):
-    """The panel row (label and control) whose label text starts with ``label``."""
-    lab = page.get_by_text(label, exact=False).first
-    return lab.locator("xpath=ancestor::div[contains(@class,'mantine-Flex-root')][1]")
-
-
-def row_input(page, label: str):
-    """The number input of a slider or number field whose label text starts with ``label``."""
-    return row_of(page, label).locator("input.mantine-NumberInput-input").first
-
-
-def table_cell(page, contact: str, column: int):
-    """Text of a cell of the contact-force table (columns: contact, model, normal, tangential, …)."""
-    row = page.get_by_role("row").filter(has=page.get_by_role("cell", name=contact, exact=True)).first
-    return row.get_by_role("cell").nth(column)
-
-
-def tab_of(app, page_index: int = -1):
-    tabs = list(app.state.explorer.tabs.values())
-    return tabs[page_index]
-
-
-def open_on_preset(browser, app, srv, pid: str):
-    """A new tab showing preset ``pid``: (page, its server-side Tab)."""
-    page = open_tab(browser, srv.url)
-    tab = tab_of(app)
-    choose(page, "Preset", pid)
-    page.get_by_text(dims_text(pid)).first.wait_for(timeout=helpers.wait_ms(15_000))
-    return page, tab
+import support
 
 
 def test_a_page_slow_to_connect_is_reloaded_once_then_fails_saying_so(browser, app_server):
-    """helpers.wait_connected: a first load that never connects (served blank here) is reported and
+    """support.wait_connected: a first load that never connects (served blank here) is reported and
     reloaded once; a page that does not connect after the reload either fails, saying it was retried."""
     app, srv = app_server
     page = browser.new_page()
@@ -126,25 +35,25 @@ def test_a_page_slow_to_connect_is_reloaded_once_then_fails_saying_so(browser, a
 
     page.route(srv.url + "/", blank_first)
     page.goto(srv.url + "/")
-    with pytest.warns(helpers.SlowPageWarning, match=r"not connected after .* s; reloading once"):
-        helpers.wait_connected(page, timeout=5)
+    with pytest.warns(support.SlowPageWarning, match=r"not connected after .* s; reloading once"):
+        support.wait_connected(page, timeout=5)
     assert len(loads) == 2
     page.unroute(srv.url + "/")
     page.route(srv.url + "/", lambda route: route.fulfill(status=200, content_type="text/html", body="<p>never</p>"))
     page.reload()
-    with pytest.warns(helpers.SlowPageWarning), pytest.raises(AssertionError, match="nor within .* of one reload"):
-        helpers.wait_connected(page, timeout=0.5)
+    with pytest.warns(support.SlowPageWarning), pytest.raises(AssertionError, match="nor within .* of one reload"):
+        support.wait_connected(page, timeout=0.5)
     page.close()
 
 
 def test_every_preset_shows_its_dims(browser, app_server):
     app, srv = app_server
     page = open_tab(browser, srv.url)
-    page.get_by_text(dims_text(DEFAULT_MODEL)).first.wait_for(timeout=helpers.wait_ms(15_000))
+    page.get_by_text(dims_text(DEFAULT_MODEL)).first.wait_for(timeout=support.wait_ms(15_000))
     shot(page, "01_default_model")
     for pid in preset_ids():
         choose(page, "Preset", pid)
-        page.get_by_text(dims_text(pid)).first.wait_for(timeout=helpers.wait_ms(15_000))
+        page.get_by_text(dims_text(pid)).first.wait_for(timeout=support.wait_ms(15_000))
         shot(page, f"02_preset_{pid}")
     page.close()
 
@@ -154,7 +63,7 @@ def test_slider_changes_the_contact_table_as_the_engine_predicts(browser, app_se
     page = open_tab(browser, srv.url)
     pid = "bicchi_7_1_simple_gripper"
     choose(page, "Preset", pid)
-    page.get_by_text(dims_text(pid)).first.wait_for(timeout=helpers.wait_ms(15_000))
+    page.get_by_text(dims_text(pid)).first.wait_for(timeout=support.wait_ms(15_000))
     system = load_model(preset_path(pid))
     dec = decompose(system)
     from grasp_explorer.engine import command
@@ -195,7 +104,7 @@ def test_play_animation(browser, app_server):
     scale = max(np.abs(v).max() for v in (resp.dq, resp.du, resp.dq_actual))
     shown = fmt_vector(dq, scale)
     assert "e-16" not in shown and "e-17" not in shown  # rounding noise is shown as 0
-    page.get_by_text("Δq (set-point) = (" + shown + ")").first.wait_for(timeout=helpers.wait_ms(5_000))
+    page.get_by_text("Δq (set-point) = (" + shown + ")").first.wait_for(timeout=support.wait_ms(5_000))
     page.get_by_role("button", name="Play Δq/Δu").click()
     assert wait_for(lambda: tab.animator.busy, 10)
     # c3 sits on the last link of the arm: it moves while the animation plays ...
@@ -205,21 +114,6 @@ def test_play_animation(browser, app_server):
     # ... and comes back to rest at the end.
     np.testing.assert_allclose(tab.scene.contact_handles["c3"].position, rest, atol=1e-6)
     page.close()
-
-
-def screen_point(tab, bb: dict, point) -> tuple[float, float]:
-    """Where ``point`` (display units) appears on the canvas ``bb``, from the client's camera."""
-    cam = tab.client.camera
-    pos, target = np.asarray(cam.position, float), np.asarray(cam.look_at, float)
-    f = (target - pos) / np.linalg.norm(target - pos)
-    right = np.cross(f, np.asarray(cam.up_direction, float))
-    right /= np.linalg.norm(right)
-    up = np.cross(right, f)
-    rel = np.asarray(point, float) - pos
-    focal = 0.5 * bb["height"] / np.tan(0.5 * float(cam.fov))
-    depth = rel @ f
-    return (bb["x"] + bb["width"] / 2 + focal * (rel @ right) / depth,
-            bb["y"] + bb["height"] / 2 - focal * (rel @ up) / depth)
 
 
 def test_add_contact_by_clicking_the_object(browser, app_server):
@@ -241,11 +135,11 @@ def test_add_contact_by_clicking_the_object(browser, app_server):
     page.mouse.click(x, y)
     assert wait_for(lambda: tab.session.dims["t"] > before["t"], 10), "no contact was added"
     d = tab.session.dims
-    page.get_by_text(f"dims: t={d['t']} q={d['q']} h={d['h']} e={d['e']} p={d['p']}").first.wait_for(timeout=helpers.wait_ms(10_000))
+    page.get_by_text(f"dims: t={d['t']} q={d['q']} h={d['h']} e={d['e']} p={d['p']}").first.wait_for(timeout=support.wait_ms(10_000))
     shot(page, "05_contact_added")
     # Undo restores the previous system.
     page.get_by_role("button", name="Undo last edit").click()
-    page.get_by_text(dims_text(DEFAULT_MODEL)).first.wait_for(timeout=helpers.wait_ms(10_000))
+    page.get_by_text(dims_text(DEFAULT_MODEL)).first.wait_for(timeout=support.wait_ms(10_000))
     page.close()
 
 
@@ -260,10 +154,10 @@ def test_invalid_edit_shows_the_engine_message_and_keeps_the_picture(browser, ap
     box.fill("chest")
     box.press("Enter")
     page.get_by_role("button", name="Add fixed link").click()
-    page.get_by_text("Invalid edit").first.wait_for(timeout=helpers.wait_ms(10_000))
-    page.get_by_text(re.compile(r"duplicate name 'chest'")).first.wait_for(timeout=helpers.wait_ms(5_000))
+    page.get_by_text("Invalid edit").first.wait_for(timeout=support.wait_ms(10_000))
+    page.get_by_text(re.compile(r"duplicate name 'chest'")).first.wait_for(timeout=support.wait_ms(5_000))
     assert tab.session.model is before
-    page.get_by_text(dims_text(DEFAULT_MODEL)).first.wait_for(timeout=helpers.wait_ms(5_000))
+    page.get_by_text(dims_text(DEFAULT_MODEL)).first.wait_for(timeout=support.wait_ms(5_000))
     shot(page, "06_invalid_edit")
     page.close()
 
@@ -273,8 +167,8 @@ def test_two_tabs_keep_independent_state(browser, app_server):
     one = open_tab(browser, srv.url)
     two = open_tab(browser, srv.url)
     choose(one, "Preset", "bicchi_7_1_simple_gripper")
-    one.get_by_text(dims_text("bicchi_7_1_simple_gripper")).first.wait_for(timeout=helpers.wait_ms(15_000))
-    two.get_by_text(dims_text(DEFAULT_MODEL)).first.wait_for(timeout=helpers.wait_ms(5_000))
+    one.get_by_text(dims_text("bicchi_7_1_simple_gripper")).first.wait_for(timeout=support.wait_ms(15_000))
+    two.get_by_text(dims_text(DEFAULT_MODEL)).first.wait_for(timeout=support.wait_ms(5_000))
     assert two.get_by_text(dims_text("bicchi_7_1_simple_gripper")).count() == 0
     shot(one, "07_tab_one")
     shot(two, "07_tab_two")
@@ -297,16 +191,16 @@ def test_upload_and_download_model_json(browser, app_server, tmp_path):
     path = tmp_path / "mine.json"
     path.write_text(json.dumps(model))
     page.locator("input[type=file]").first.set_input_files(str(path))
-    page.get_by_text("my uploaded grasp").first.wait_for(timeout=helpers.wait_ms(15_000))
-    page.get_by_text(dims_text("kerr_roth_7_5")).first.wait_for(timeout=helpers.wait_ms(5_000))
-    with page.expect_download(timeout=helpers.wait_ms(15_000)) as dl:
+    page.get_by_text("my uploaded grasp").first.wait_for(timeout=support.wait_ms(15_000))
+    page.get_by_text(dims_text("kerr_roth_7_5")).first.wait_for(timeout=support.wait_ms(5_000))
+    with page.expect_download(timeout=support.wait_ms(15_000)) as dl:
         page.get_by_role("button", name="Download model JSON").click()
     assert json.loads(open(dl.value.path()).read()) == tab.session.model == model
     # A broken upload is refused with a message; the uploaded model stays.
     bad = tmp_path / "bad.json"
     bad.write_text('{"contacts": [')
     page.locator("input[type=file]").first.set_input_files(str(bad))
-    page.get_by_text("not a JSON file").first.wait_for(timeout=helpers.wait_ms(10_000))
+    page.get_by_text("not a JSON file").first.wait_for(timeout=support.wait_ms(10_000))
     assert tab.session.model == model
     shot(page, "08_upload_refused")
     page.close()
@@ -323,7 +217,7 @@ def test_select_and_move_a_contact(browser, app_server):
     # Change the contact's model from the panel: t changes (soft finger 4 -> hard finger 3 components).
     choose(page, "Contact model", "hard_finger")
     assert wait_for(lambda: tab.session.dims["t"] == 11, 10)
-    page.get_by_text("dims: t=11").first.wait_for(timeout=helpers.wait_ms(10_000))
+    page.get_by_text("dims: t=11").first.wait_for(timeout=support.wait_ms(10_000))
     # Move it along x with the position field.
     x = row_of(page, "Contact position").locator("input").first
     x.fill("5")
@@ -331,7 +225,7 @@ def test_select_and_move_a_contact(browser, app_server):
     assert wait_for(lambda: tab.session.model["contacts"][1]["position"][0] == 5.0, 10)
     page.get_by_role("button", name="Delete contact").click()
     assert wait_for(lambda: len(tab.session.model["contacts"]) == 2, 10)
-    page.get_by_text("dims: t=8").first.wait_for(timeout=helpers.wait_ms(10_000))
+    page.get_by_text("dims: t=8").first.wait_for(timeout=support.wait_ms(10_000))
     page.close()
 
 
@@ -346,7 +240,7 @@ def test_optimize_sets_the_sliders_and_compares_with_ker_G(browser, app_server):
     page.get_by_label("Compare with the optimum over ker G (A)").check()
     assert wait_for(lambda: tab.optimize.compare.value and tab.optimize.objective.value == "max_margin")
     page.get_by_role("button", name="Optimise y").click()
-    page.get_by_text("Feasible").first.wait_for(timeout=helpers.wait_ms(15_000))
+    page.get_by_text("Feasible").first.wait_for(timeout=support.wait_ms(15_000))
     system = load_model(preset_path(pid))
     ref = optimize(system, decompose(system), objective="max_margin")
     assert wait_for(lambda: np.allclose(tab.session.y, ref.y, atol=1e-6), 10)
@@ -372,8 +266,8 @@ def test_dynamics_tab_plays_a_transient_and_plots_it(browser, app_server):
     box.press("Enter")
     assert wait_for(lambda: tab.session.y[0] == -0.1, 10)
     page.get_by_role("tab", name="Dynamics").click()
-    page.get_by_text("#Γ_uc + #E + #Γ_r = 2 + 1 + 1 = 4").first.wait_for(timeout=helpers.wait_ms(10_000))
-    page.get_by_text("closed loop asymptotically stable").first.wait_for(timeout=helpers.wait_ms(5_000))
+    page.get_by_text("#Γ_uc + #E + #Γ_r = 2 + 1 + 1 = 4").first.wait_for(timeout=support.wait_ms(10_000))
+    page.get_by_text("closed loop asymptotically stable").first.wait_for(timeout=support.wait_ms(5_000))
     # The redundant motion folds finger 1 while its fingertip stays on the disk (to first order: the
     # joints turn by up to 0.35 rad, the tip drifts by the second-order term only).
     tip = np.array(tab.scene.contact_handles["c1"].position)
@@ -393,12 +287,12 @@ def test_dynamics_tab_plays_a_transient_and_plots_it(browser, app_server):
                                                        tab.scene.k * np.array([1.0, 0.0, 0.0]))) > 1e-3, 10)
     assert wait_for(lambda: not tab.animator.busy, 30)
     # ... the plots are drawn in the panel (uPlot canvases with one legend entry per series) ...
-    page.locator(".uplot").first.wait_for(timeout=helpers.wait_ms(10_000))
+    page.locator(".uplot").first.wait_for(timeout=support.wait_ms(10_000))
     assert page.locator(".uplot").count() == 3
-    page.get_by_text("c1 f_n").first.wait_for(timeout=helpers.wait_ms(5_000))
-    page.get_by_text("Contact normal forces").first.wait_for(timeout=helpers.wait_ms(5_000))
-    page.get_by_text("steady state = quasi-static t").first.wait_for(timeout=helpers.wait_ms(5_000))
-    helpers.scroll_to(page.locator(".uplot").first)
+    page.get_by_text("c1 f_n").first.wait_for(timeout=support.wait_ms(5_000))
+    page.get_by_text("Contact normal forces").first.wait_for(timeout=support.wait_ms(5_000))
+    page.get_by_text("steady state = quasi-static t").first.wait_for(timeout=support.wait_ms(5_000))
+    support.scroll_to(page.locator(".uplot").first)
     shot(page, "12_dynamics_transient")
     # ... and the final picture is the quasi-static answer: the table shows command(y).
     ref = Session.from_preset(pid)

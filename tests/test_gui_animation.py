@@ -11,20 +11,11 @@ import numpy as np
 import pytest
 import trimesh
 
-from conftest import LiveServer
 from grasp_explorer.frontend.geometry import link_frames, quaternion_matrix
-from grasp_explorer.main import build_app
 from grasp_explorer.presets import preset_ids
 
-from helpers import wait_ms
-from test_gui import choose, dims_text, open_tab, row_input, shot, tab_of, wait_for
-
-
-@pytest.fixture(scope="module")
-def app_server():
-    app = build_app()
-    with LiveServer(app) as srv:
-        yield app, srv
+from support import wait_ms
+from support import choose, dims_text, open_tab, row_input, shot, tab_of, wait_for
 
 
 def open_big(browser, url):

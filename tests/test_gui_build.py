@@ -12,23 +12,13 @@ import json
 import time
 
 import numpy as np
-import pytest
 
-from conftest import LiveServer
-from helpers import assert_same_span, scroll_to, wait_ms
-from test_gui import open_tab, screen_point, shot, tab_of, wait_for
+from support import assert_same_span, scroll_to, wait_ms
+from support import open_tab, screen_point, shot, tab_of, wait_for
 from grasp_explorer.engine import decompose, load_model
-from grasp_explorer.main import build_app
 from grasp_explorer.presets import DEFAULT_MODEL, preset_path
 
 SIZE = (1920, 1080)
-
-
-@pytest.fixture(scope="module")
-def app_server():
-    app = build_app()
-    with LiveServer(app) as srv:
-        yield app, srv
 
 
 class Counter:

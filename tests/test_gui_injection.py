@@ -31,14 +31,14 @@ from urllib.parse import quote
 import httpx
 import pytest
 
-from conftest import LiveServer
+from support import LiveServer
 from grasp_explorer import csp
 from grasp_explorer.frontend.text import WORD_JOINER
 from grasp_explorer.guard import Access
 from grasp_explorer.main import build_app
 from grasp_explorer.presets import read_preset
-from helpers import wait_ms, wait_s
-from test_gui import choose, dims_text, open_tab, opened_tab, row_of, shot, wait_for
+from support import wait_ms, wait_s
+from support import choose, dims_text, open_tab, opened_tab, row_of, shot, wait_for
 
 HAND = "bicchi_7_2_two_joint_hand"
 SIZE = {"width": 1920, "height": 1080}
@@ -60,13 +60,6 @@ VIOLATIONS = ("window.__violations = [];"
 
 
 # ------------------------------------------------------------------------------------------- servers
-@pytest.fixture(scope="module")
-def app_server():
-    app = build_app()
-    with LiveServer(app) as srv:
-        yield app, srv
-
-
 class OtherOrigin:
     """Another origin (another port of loopback) serving a script that sets ``__pwned`` and a page
     that runs it; it records every path asked for."""

@@ -8,21 +8,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from conftest import LiveServer
-from grasp_explorer.main import build_app
 from grasp_explorer.presets import DEFAULT_MODEL
-from helpers import wait_ms
-from test_gui import dims_text, open_tab, opened_tab, row_input, shot, wait_for
+from support import wait_ms
+from support import dims_text, open_tab, opened_tab, row_input, shot, wait_for
 
 HAND = "bicchi_7_2_two_joint_hand"
 SIZE = {"width": 1920, "height": 1080}
-
-
-@pytest.fixture(scope="module")
-def app_server():
-    app = build_app()
-    with LiveServer(app) as srv:
-        yield app, srv
 
 
 @pytest.fixture
@@ -147,7 +138,7 @@ def test_no_query_stops_a_tab_from_opening(app_server, odd):
     """Whatever a client puts in the page's query (characters a URI may not hold, a broken escape, a
     query over the limit), the relay still reaches Viser and the tab opens, with a message naming the
     parameter (scripted websocket clients, which send what a browser would not)."""
-    from viser_wire import WireClient
+    from support.viser_wire import WireClient
 
     _, srv = app_server
     with WireClient.connect(f"{srv.url}/?preset={HAND}&{odd}&end=") as c:

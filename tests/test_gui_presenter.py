@@ -10,15 +10,12 @@ import threading
 import time
 
 import numpy as np
-import pytest
 
-from conftest import LiveServer
-from grasp_explorer.api import ApiSettings
 from grasp_explorer.frontend.app import ExplorerSettings
-from grasp_explorer.main import MAX_WS_FRAME, build_app
+from grasp_explorer.main import MAX_WS_FRAME
 from grasp_explorer.presets import DEFAULT_MODEL
-from helpers import wait_ms, wait_s
-from test_gui import choose, dims_text, open_tab, opened_tab, row_input, row_of, shot, wait_for
+from support import wait_ms, wait_s
+from support import choose, dims_text, open_tab, opened_tab, row_input, row_of, shot, wait_for
 
 TOKEN = "teach-me-1234"
 HAND = "bicchi_7_2_two_joint_hand"
@@ -30,12 +27,8 @@ GRIPPER = "bicchi_7_1_simple_gripper"
 DEADLINE = wait_s(1.0)
 
 
-@pytest.fixture(scope="module")
-def app_server():
-    app = build_app(ApiSettings(), explorer_settings=ExplorerSettings(max_frame_bytes=MAX_WS_FRAME,
-                                                                      presenter_token=TOKEN))
-    with LiveServer(app) as srv:
-        yield app, srv
+#: The module's server (conftest's ``app_server``): a presenter token.
+APP_SERVER = dict(explorer_settings=ExplorerSettings(max_frame_bytes=MAX_WS_FRAME, presenter_token=TOKEN))
 
 
 #: The pages' size while the test times them (small: less software WebGL to draw on a busy machine);

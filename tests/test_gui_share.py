@@ -16,22 +16,14 @@ import io
 import shutil
 
 import numpy as np
-import pytest
 from PIL import Image
 
-from conftest import ARTIFACTS, LiveServer
+from support import ARTIFACTS, LiveServer
 from grasp_explorer.frontend.figure import BACKGROUNDS, layout
 from grasp_explorer.frontend.scene import COLORS
 from grasp_explorer.main import build_app
-from helpers import wait_ms
-from test_gui import choose, dims_text, open_tab, row_input, tab_of, wait_for
-
-
-@pytest.fixture(scope="module")
-def app_server():
-    app = build_app()
-    with LiveServer(app) as srv:
-        yield app, srv
+from support import wait_ms
+from support import choose, dims_text, open_tab, row_input, tab_of, wait_for
 
 
 def set_number(page, label: str, value) -> None:

@@ -26,21 +26,12 @@ import re
 import numpy as np
 import pytest
 
-from conftest import LiveServer
 from grasp_explorer.engine import decompose, load_model
-from grasp_explorer.main import build_app
 from grasp_explorer.sweeps import SweepTable, run_sweep
-from helpers import scroll_to, wait_ms
-from test_gui import choose, open_tab, shot, tab_of, wait_for
+from support import scroll_to, wait_ms
+from support import choose, open_tab, shot, tab_of, wait_for
 
 NODE = "/world/sweep/points"
-
-
-@pytest.fixture(scope="module")
-def app_server():
-    app = build_app()
-    with LiveServer(app) as srv:
-        yield app, srv
 
 
 @pytest.fixture(scope="module")

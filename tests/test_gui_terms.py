@@ -11,29 +11,19 @@ from __future__ import annotations
 import re
 
 import numpy as np
-import pytest
 
-from conftest import LiveServer
 from grasp_explorer.engine import command, decompose, load_model
 from grasp_explorer.engine.paper_basis import from_paper
-from grasp_explorer.main import build_app
 from grasp_explorer.presets import preset_path
 from grasp_explorer.frontend.tab import PROPERTIES, TERMS
-from helpers import scroll_to, wait_ms
-from test_gui import choose, dims_text, open_tab, row_input, row_of, shot, tab_of, wait_for
+from support import scroll_to, wait_ms
+from support import choose, dims_text, open_tab, row_input, row_of, shot, tab_of, wait_for
 
 PID = "bicchi_7_2_two_joint_hand"
 # §7.2's printed t (shared/paper_examples.md) and its tolerance: the paper's ±1.7 is the exact ±1.646
 # off by its misprinted t_p entry (see tests/test_paper_examples.py).
 PRINTED_T = [0, 0.22, 0, 0, -0.61, -1.7, 0, -0.61, 1.7, 0, 0, 0]
 PRINTED_TOL = 6e-2
-
-
-@pytest.fixture(scope="module")
-def app_server():
-    app = build_app()
-    with LiveServer(app) as srv:
-        yield app, srv
 
 
 def t_line(page) -> list[float]:

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from scipy.linalg import null_space, orth
 
-from helpers import assert_same_span
+from support import assert_same_span
 from grasp_explorer.engine.decomposition import (active_internal_forces_direct, active_internal_forces_nullspace,
                                                  preload_forces_nullspace)
 from grasp_explorer.engine import (command, decompose,

@@ -6,13 +6,12 @@ The server is ``grasp-explorer serve`` in a subprocess (:class:`test_access.Serv
 limits and short idle timeouts (scaled by the wait factor: they are waits, not what is asserted).
 Other clients are simulated by binding client sockets to other loopback addresses (127.0.0.2,
 127.0.0.3, ...: on Linux all of 127/8 is this machine's).  Every wait is on a condition, bounded by
-:func:`helpers.wait_s`.
+:func:`support.wait_s`.
 """
 
 from __future__ import annotations
 
 import socket
-import threading
 import time
 from typing import Optional
 
@@ -23,9 +22,8 @@ from viser import _messages as M
 from websockets.exceptions import InvalidStatus
 from websockets.sync.client import connect as ws_connect
 
-from helpers import wait_for, wait_s
-from test_access import ServerProcess, free_port, no_asgi_errors
-from viser_wire import SUBPROTOCOL, WireClient, encode_message
+from support import LiveServer, ServerProcess, free_port, no_asgi_errors, wait_for, wait_s
+from support.viser_wire import SUBPROTOCOL, WireClient, encode_message
 
 #: The server's limits: 80 connections, 20 per address (a quarter: given, as on loopback ``serve`` sets no
 #: per-address cap of its own); 40 sessions, so 45 websockets, 12 per address (a quarter, rounded up).
@@ -357,8 +355,6 @@ def test_an_ipv6_host_the_server_serves_is_served(slots):
 def test_the_machine_s_ipv6_addresses_are_served_on_a_wildcard_address(monkeypatch):
     """A server on every interface serves the names its start-up lists (``machine_names``, here made to
     include ``fd00::2``): the same ServeOptions as ``serve``, the API alone, on a loopback socket."""
-    import uvicorn
-
     from grasp_explorer import guard
     from grasp_explorer.main import ServeOptions, build_app
 
@@ -368,14 +364,7 @@ def test_the_machine_s_ipv6_addresses_are_served_on_a_wildcard_address(monkeypat
     access = options.access()
     assert "fd00::2" in access.allow_hosts
     config = {k: v for k, v in options.uvicorn_config().items() if k not in ("host", "port", "log_level")}
-    server = uvicorn.Server(uvicorn.Config(build_app(options.api_settings(), explorer=False, access=access),
-                                           log_level="warning", lifespan="off", **config))
-    sock = socket.socket()
-    sock.bind(("127.0.0.1", port))
-    thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
-    thread.start()
-    try:
-        assert wait_for(lambda: server.started, 20)
+    with LiveServer(build_app(options.api_settings(), explorer=False, access=access), port=port, **config):
         bearer = {"Authorization": "Bearer a-test-token-123"}
         with httpx.Client(trust_env=False, timeout=10) as c:
             for host in ("[fd00::2]", f"[fd00::2]:{port}", "pc1.lab.example", f"192.0.2.2:{port}"):
@@ -384,10 +373,6 @@ def test_the_machine_s_ipv6_addresses_are_served_on_a_wildcard_address(monkeypat
             for host in ("[fd00::3]", f"[2001:db8::2]:{port}", "fd00::2"):
                 r = c.get(f"http://127.0.0.1:{port}/api/models", headers={**bearer, "Host": host})
                 assert r.status_code == 403, (host, r.status_code)
-    finally:
-        server.should_exit = True
-        thread.join(timeout=wait_s(10))
-        sock.close()
 
 
 # ----------------------------------------------------------------------------- the rules, unit by unit

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from helpers import assert_same_span
+from support import assert_same_span
 from grasp_explorer.engine import command, decompose, load_model
 from grasp_explorer.engine.random_systems import random_model
 

@@ -352,8 +352,8 @@ def test_session_reads_and_sets_y_in_either_basis():
 
 # ------------------------------------------------------------------ REST
 @pytest.fixture(scope="module")
-def client(live_server):
-    with httpx.Client(base_url=live_server.url, timeout=60) as c:
+def client(app_server):
+    with httpx.Client(base_url=app_server[1].url, timeout=60) as c:
         yield c
 
 

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from helpers import assert_in_span, assert_same_span
+from support import assert_in_span, assert_same_span
 from grasp_explorer.engine import command, decompose, load_model
 
 MODELS = Path(__file__).resolve().parents[1] / "models"

@@ -9,7 +9,7 @@ import json
 import numpy as np
 import pytest
 
-from helpers import assert_same_span
+from support import assert_same_span
 from grasp_explorer.engine import ModelError, command, decompose, load_model, respond
 from grasp_explorer.engine.dynamics import dynamic_model, reproducible, rigid_body_motions, stability, step_response
 
@@ -109,7 +109,7 @@ def test_planar_bad_input(edit, loc):
 
 
 # ------------------------------------------------------------------ the 1996 presets (Table 3)
-from helpers import assert_in_span  # noqa: E402
+from support import assert_in_span  # noqa: E402
 from grasp_explorer.engine.optimize import contact_operators, ferrari_canny, optimize  # noqa: E402
 from grasp_explorer.presets import preset_path  # noqa: E402
 

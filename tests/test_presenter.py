@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from grasp_explorer.frontend.presenter import INTERVALS, PresenterError, PresenterRegistry
-from helpers import wait_for as eventually
+from support import wait_for as eventually
 
 
 class Tab:
@@ -200,7 +200,7 @@ def test_two_tabs_in_one_process_follow_model_sliders_arrows_and_animations():
     from grasp_explorer.frontend.model_store import ModelStore
     from grasp_explorer.frontend.panels.teach import Classroom
     from grasp_explorer.frontend.tab import Tab
-    from test_scene_frames import FakeClient
+    from support import FakeClient
 
     servers = [viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False) for _ in range(2)]
     classroom = Classroom(PresenterRegistry(), ModelStore())

@@ -13,9 +13,9 @@ import time
 
 import pytest
 
-from helpers import wait_connected, wait_ms
-from test_access import ServerProcess, free_port, get, no_asgi_errors, ws_open
-from viser_wire import WireClient
+from support import wait_connected, wait_ms
+from support import ServerProcess, free_port, get, no_asgi_errors, ws_open
+from support.viser_wire import WireClient
 
 PROXY_VARIABLES = ("http_proxy", "https_proxy", "all_proxy", "ws_proxy", "wss_proxy", "socks_proxy", "ftp_proxy")
 

@@ -12,7 +12,7 @@ from types import SimpleNamespace
 import httpx
 import pytest
 
-from conftest import LiveServer
+from support import LiveServer
 from grasp_explorer.api import ApiSettings, create_app
 from grasp_explorer.presets import preset_path
 

@@ -7,35 +7,21 @@ tests/artifacts/.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 
-from conftest import ARTIFACTS, LiveServer
 from grasp_explorer.frontend.geometry import quaternion_matrix
 from grasp_explorer.frontend.scene import ARROW_STUB, LABEL_PX, LEADER_PX, PANEL_PX
-from grasp_explorer.main import build_app
 from grasp_explorer.presets import DEFAULT_MODEL, preset_ids
-from helpers import settled_screenshot, wait_connected, wait_ms
-from test_gui import wait_for
+from support import ARTIFACTS, open_tab, settled_screenshot, shot, tab_of, wait_for, wait_ms
 
 
 @pytest.fixture(scope="module")
-def page_and_tab(browser):
-    app = build_app()
-    with LiveServer(app) as srv:
-        page = browser.new_page(viewport={"width": 1920, "height": 1080})
-        page.goto(srv.url)
-        wait_connected(page)
-        page.get_by_text("dims: t=").first.wait_for(timeout=wait_ms(30_000))
-        notice = page.locator(".mantine-Notification-closeButton")
-        if notice.count():
-            notice.first.click()
-        tab = list(app.state.explorer.tabs.values())[-1]
-        yield page, tab
-        page.close()
-
+def page_and_tab(browser, app_server):
+    app, srv = app_server
+    page = open_tab(browser, srv.url, (1920, 1080))
+    yield page, tab_of(app)
+    page.close()
 
 
 def choose(page, tab, pid: str) -> None:
@@ -113,7 +99,7 @@ def test_presets_one_after_another(page_and_tab):
     ids = preset_ids()
     order = ids + ids[-2::-3] + [DEFAULT_MODEL]
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
-    shot = set()
+    shown = set()
     for pid in order:
         if pid == tab.session.preset:
             continue
@@ -126,10 +112,9 @@ def test_presets_one_after_another(page_and_tab):
                 tb, cb, hb = boxes[b]
                 assert not np.all(np.abs(ca - cb) < ha + hb), f"{pid}: labels {ta!r} and {tb!r} overlap"
         assert object_fill(tab) > 0.25, pid
-        if pid not in shot:
-            shot.add(pid)
-            time.sleep(0.6)
-            page.screenshot(path=str(ARTIFACTS / f"scene_default_{pid}.png"))
+        if pid not in shown:
+            shown.add(pid)
+            shot(page, f"scene_default_{pid}")
 
 
 def test_fixed_links_apart(page_and_tab):

@@ -15,22 +15,7 @@ from grasp_explorer.frontend import scene as scene_module
 from grasp_explorer.frontend.scene import quat
 from grasp_explorer.frontend.tab import Tab
 from grasp_explorer.presets import preset_ids
-
-
-class FakeClient:
-    """What a Tab uses of a ``viser.ClientHandle``, on a server's own scene and gui."""
-
-    def __init__(self, server: viser.ViserServer) -> None:
-        self._server = server
-        self.scene, self.gui = server.scene, server.gui
-        self.camera = type("FakeCamera", (), {})()
-        self.client_id = 1
-
-    def atomic(self):
-        return self._server.atomic()
-
-    def send_file_download(self, *args, **kwargs) -> None:
-        pass
+from support import FakeClient
 
 
 @pytest.fixture(scope="module")

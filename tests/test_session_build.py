@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from helpers import assert_same_span
+from support import assert_same_span
 from grasp_explorer.engine import decompose, load_model
 from grasp_explorer.frontend.build_tools import (LOADS, blank_model, draft_system, edited_name, file_stem,
                                                  finger_joints, free_origin)

@@ -69,7 +69,7 @@ import websockets
 import zstandard
 from viser import _messages as M
 from websockets.sync.client import connect as ws_connect
-from helpers import wait_s
+from .waits import wait_s
 
 SUBPROTOCOL = f"viser-v{viser.__version__}"
 #: The same limit as viser's server and the explorer's relay.
