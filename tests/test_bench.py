@@ -1,4 +1,6 @@
-"""The benchmark script runs and reports its targets (timings themselves are not tested)."""
+"""Smoke test of bench/bench_decompose.py: it runs and gives each of its targets a verdict line (PASS or
+FAIL).  Which verdict is not asserted: it passes whether a target is met or not, since timings on a
+shared two-core machine are no test (`make bench` measures them; README, "Tests and benchmark")."""
 
 from __future__ import annotations
 
@@ -6,6 +8,10 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.slow  # a benchmark script in a subprocess
 
 BENCH = Path(__file__).resolve().parent.parent / "bench" / "bench_decompose.py"
 SUMMARY_PREFIXES = (
@@ -15,7 +21,7 @@ SUMMARY_PREFIXES = (
 )
 
 
-def test_bench_quick_runs_and_reports_targets() -> None:
+def test_smoke_bench_decompose_runs_and_gives_every_target_a_verdict() -> None:
     proc = subprocess.run(
         [sys.executable, str(BENCH), "--quick"],
         capture_output=True, text=True, encoding="utf-8", timeout=120, cwd=BENCH.parent.parent,

@@ -1,13 +1,18 @@
-"""The API benchmark runs and reports (its figures are not asserted: timings are not tests)."""
+"""Smoke test of bench/bench_api.py: it runs and reports (its figures and target are not asserted: timings
+on a shared machine are no test)."""
 
 import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
+pytestmark = pytest.mark.slow  # a benchmark script in a subprocess
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_api_benchmark_runs_quick():
+def test_smoke_bench_api_runs_and_reports():
     out = subprocess.run([sys.executable, "bench/bench_api.py", "--quick"], cwd=ROOT, capture_output=True,
                          text=True, timeout=300)
     assert out.returncode == 0, out.stderr

@@ -1,4 +1,5 @@
-"""The classroom benchmark runs and reports (its figures are not asserted: timings are not tests)."""
+"""Smoke test of bench/bench_classroom.py: it runs and reports (its figures are not asserted: timings on a
+shared machine are no test)."""
 
 from __future__ import annotations
 
@@ -7,12 +8,16 @@ import subprocess
 import sys
 from pathlib import Path
 
-from test_bench_explorer import check_animating_line
+import pytest
+
+from support.bench import check_animating_line
+
+pytestmark = pytest.mark.slow  # a benchmark script in a subprocess
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_classroom_benchmark_runs_quick() -> None:
+def test_smoke_bench_classroom_runs_and_reports() -> None:
     proc = subprocess.run(
         [sys.executable, "bench/bench_classroom.py", "--quick"], cwd=ROOT, capture_output=True, text=True,
         encoding="utf-8", timeout=180,

@@ -1,38 +1,26 @@
-"""The explorer latency benchmark runs and reports (its timings are not asserted: timings are not tests)."""
+"""Smoke test of bench/bench_explorer.py: it runs and reports, its targets with a verdict (PASS or FAIL, which
+is not asserted: timings on a shared machine are no test)."""
 
 from __future__ import annotations
 
 import os
-import re
 import subprocess
 import sys
 from pathlib import Path
+
+import pytest
+
+from support.bench import check_animating_line
+
+pytestmark = pytest.mark.slow  # a benchmark script in a subprocess
 
 ROOT = Path(__file__).resolve().parents[1]
 SUMMARY_PREFIX = "server-side edit → scene < 30 ms for every preset: "
 TWO_TABS_PREFIX = "two tabs keep their own sessions: "
 FRAME_PREFIX = "animation frame ≤ 1 ms of server time for every preset: "
-#: The line both explorer benchmarks end their animation figures with (bench_classroom.summary_line).
-ANIMATING = re.compile(r"animating tabs: (\d+), frames/s per tab median ([\d.]+) min ([\d.]+) \(during the REST batch "
-                       r"median ([\d.]+) min ([\d.]+)\); frame cost ([\d.]+) ms per frame \(server CPU\); REST p99 "
-                       r"animating/idle ([\d.]+)x \(([\d.]+) ms / ([\d.]+) ms\); budget (\d+) frames/s in all, at most "
-                       r"(\d+) per tab")
 
 
-def check_animating_line(lines: list[str], tabs: int) -> None:
-    """The summary of animating tabs is there once, with figures of this run: every tab drew frames, a frame
-    cost something, and the ratio is the two p99s'."""
-    found = [m for m in map(ANIMATING.fullmatch, lines) if m]
-    assert len(found) == 1, "no (or more than one) 'animating tabs:' line:\n" + "\n".join(lines)
-    n, median, low, median_rest, low_rest, cost, ratio, busy, idle, rate, per_tab = (float(g) for g in found[0].groups())
-    assert n == tabs
-    assert median >= low > 0, "a tab drew no frame"
-    assert median_rest >= low_rest >= 0
-    assert cost > 0 and busy > 0 and idle > 0 and rate > 0 and per_tab > 0
-    assert abs(ratio - busy / idle) <= 0.01 + 0.01 * ratio, (ratio, busy, idle)
-
-
-def test_explorer_benchmark_runs_quick() -> None:
+def test_smoke_bench_explorer_runs_and_reports() -> None:
     proc = subprocess.run(
         [sys.executable, "bench/bench_explorer.py", "--quick"], cwd=ROOT, capture_output=True, text=True,
         encoding="utf-8", timeout=120,

@@ -1,4 +1,5 @@
-"""The optimize() benchmark runs and reports its summary lines (timings themselves are not tested)."""
+"""Smoke test of bench/bench_optimize.py: it runs and reports its summary lines, its target with a verdict
+(PASS or FAIL, which is not asserted: timings on a shared machine are no test)."""
 
 from __future__ import annotations
 
@@ -7,13 +8,17 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
+pytestmark = pytest.mark.slow  # a benchmark script in a subprocess
+
 ROOT = Path(__file__).resolve().parents[1]
 FASTEST_PREFIX = "fastest pyramid solver by median over presets: "
 TARGET_PREFIX = "≤ 10 contacts under 1 ms (default solver, whole call): "
 SOLVERS = ("daqp", "quadprog", "clarabel")
 
 
-def test_bench_optimize_quick_runs_and_reports() -> None:
+def test_smoke_bench_optimize_runs_and_reports() -> None:
     proc = subprocess.run(
         [sys.executable, "bench/bench_optimize.py", "--quick"], cwd=ROOT, capture_output=True, text=True,
         encoding="utf-8", timeout=180,

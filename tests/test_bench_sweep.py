@@ -1,13 +1,18 @@
-"""The sweep benchmark runs with --quick and reports every mode on every sweep (timings are not asserted)."""
+"""Smoke test of bench/bench_sweep.py: with --quick it runs and reports every mode on every sweep, the sweeps' answers
+agreeing (timings are not asserted)."""
 
 import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
+pytestmark = pytest.mark.slow  # a benchmark script in a subprocess
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_sweep_benchmark_runs_quick():
+def test_smoke_bench_sweep_runs_and_reports_every_mode():
     out = subprocess.run([sys.executable, "bench/bench_sweep.py", "--quick"], cwd=ROOT, capture_output=True,
                          text=True, timeout=240)
     assert out.returncode == 0, out.stderr

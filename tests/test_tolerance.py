@@ -17,6 +17,7 @@ from grasp_explorer.engine.optimize import contact_operators, friction_margins, 
 from grasp_explorer.frontend.inputs import round_up
 from grasp_explorer.frontend.session import Session
 from grasp_explorer.presets import preset_ids, preset_path
+from support import wait_for
 
 
 def test_cone_tolerance_scales_with_the_forces():
@@ -92,20 +93,19 @@ def test_animator_loops_until_stopped_and_ends_on_its_last_frame():
     a, closed, errors = _animator()
     phases = []
     a.start(0.2, phases.append, loop=True)
-    time.sleep(0.7)
+    # It goes round more than once: the phase falls back to the start, and it keeps playing.
+    assert wait_for(lambda: sum(b < c for c, b in zip(phases, phases[1:])) >= 2, 10), phases
     assert a.busy, "a looping animation keeps playing"
     a.stop()
     a.thread.join(2)
     assert not a.busy and phases[-1] == 1.0 and not errors
-    # It went round more than once: the phase fell back to the start.
-    assert any(b < c for c, b in zip(phases, phases[1:]))
 
 
 def test_animator_pause_resume_and_speed():
     a, closed, errors = _animator()
     phases = []
     a.start(1.0, phases.append)
-    time.sleep(0.2)
+    assert wait_for(lambda: phases and phases[-1] > 0.1, 10), phases
     a.pause()
     time.sleep(0.1)
     held = len(phases), phases[-1]
@@ -115,14 +115,15 @@ def test_animator_pause_resume_and_speed():
     a.speed = 4.0
     a.thread.join(2)
     assert not a.busy and phases[-1] == 1.0
-    # 0.2 s at speed 1, then 0.8 s of phase at speed 4 (0.2 s): the 0.4 s pause did not count.
+    # Some phase at speed 1, the rest at speed 4: the 0.4 s pause did not count.
     assert not errors
 
 
 def test_a_looping_animation_stops_when_its_tab_closes():
     a, closed, errors = _animator()
-    a.start(0.1, lambda phase: None, loop=True)
-    time.sleep(0.3)
+    phases = []
+    a.start(0.1, phases.append, loop=True)
+    assert wait_for(lambda: any(b < c for c, b in zip(phases, phases[1:])), 10), phases  # it has looped
     closed.set()
     a.thread.join(2)
     assert not a.busy

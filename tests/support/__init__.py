@@ -7,7 +7,8 @@
   fixture of conftest.py serves one per module) and :func:`free_port`;
 * :mod:`.processes`: ``grasp-explorer serve`` in a subprocess (:class:`ServerProcess`) and its clients;
 * :mod:`.browser`: the browser tests' helpers (opening a tab, its rows, screenshots);
-* :mod:`.fakes`: a stand-in Viser client; :mod:`.viser_wire`: a scripted client of Viser's websocket.
+* :mod:`.fakes`: a stand-in Viser client; :mod:`.viser_wire`: a scripted client of Viser's websocket;
+* :mod:`.bench`: what the benchmarks' smoke tests read in their reports.
 """
 
 from .browser import (ARTIFACTS, CHROMIUM_ARGS, ScaledBrowser, SlowPageWarning, choose, dims_text, open_on_preset,
