@@ -27,6 +27,8 @@ from support import (EXE, ROOT, ServerProcess, free_port, get, no_asgi_errors, w
                      ws_open)
 from support.viser_wire import SUBPROTOCOL, WireClient, camera_message, encode_message
 
+pytestmark = pytest.mark.slow  # grasp-explorer serve subprocesses and their timeouts
+
 
 def primary_address() -> Optional[str]:
     """This machine's non-loopback IPv4 address, if it has one (no packet is sent)."""

@@ -24,6 +24,8 @@ from grasp_explorer.main import build_app
 from support import wait_for, wait_s
 from support.viser_wire import WireClient
 
+pytestmark = pytest.mark.slow  # uploads past the deadline, in worker processes
+
 #: 200 "complete" contacts: t = 1200, the issue's model (seconds of work in a worker).
 BIG = random_model(11, 200, 30, models=["complete"])
 #: Past the in-process size (t = 45 > 40), decomposed in milliseconds.

@@ -21,7 +21,7 @@ import httpx
 import numpy as np
 import pytest
 
-from support import LiveServer, free_port
+from support import LiveServer, free_port, wait_for
 from grasp_explorer.api import ApiSettings, create_app
 from grasp_explorer.engine import decompose, load_model
 from grasp_explorer.engine.random_systems import random_model
@@ -48,6 +48,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import uvicorn
 from grasp_explorer.api import ApiSettings
 from grasp_explorer.main import build_app
+
+pytestmark = pytest.mark.slow  # worker pools, deadlines and crowds of clients
 settings = ApiSettings(**json.loads(sys.argv[2]))
 uvicorn.run(build_app(settings, explorer=False), host="127.0.0.1", port=int(sys.argv[1]), log_level="warning")
 """
@@ -394,8 +396,7 @@ def test_apps_start_workers_lazily_and_stop_them_on_shutdown():
         dropped = app.state.bounds.pool.pids()
     del app, srv
     gc.collect()
-    time.sleep(0.2)
-    assert dropped and not any(_alive(p) for p in dropped)
+    assert dropped and wait_for(lambda: not any(_alive(p) for p in dropped), 10), [p for p in dropped if _alive(p)]
     left = {p.pid for p in multiprocessing.active_children() if p.name == "grasp-explorer-worker"}
     assert not left & set(pids + dropped)
 
@@ -414,17 +415,15 @@ def test_workers_exit_when_the_server_is_killed_mid_computation():
                 pass
 
         threading.Thread(target=post, daemon=True).start()
-        deadline = time.monotonic() + 20
-        while len(tree(proc.pid)) < 5 and time.monotonic() < deadline:  # server, tracker, fork server, workers
-            time.sleep(0.1)
-        time.sleep(0.5)
+        wait_for(lambda: len(tree(proc.pid)) >= 5, 20, interval=0.1)  # server, tracker, fork server, workers
+        time.sleep(0.5)  # the request reaches its worker, which computes when the server is killed
         family = tree(proc.pid)
         assert len(family) >= 5, family
     finally:
         proc.kill()
         proc.wait()
-    time.sleep(1.0)
-    assert not [pid for pid in family if _alive(pid)]  # the computing worker too, not only the idle ones
+    # The computing worker too, not only the idle ones.
+    assert wait_for(lambda: not [pid for pid in family if _alive(pid)], 10), [pid for pid in family if _alive(pid)]
 
 
 def test_the_pool_directly_errors_deadline_and_recycling():

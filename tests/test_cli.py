@@ -15,6 +15,8 @@ import pytest
 from grasp_explorer.engine import decompose, load_model
 from grasp_explorer.presets import DEFAULT_MODEL, preset_ids, preset_path
 
+pytestmark = pytest.mark.slow  # the command in a subprocess, a Python start-up each
+
 ROOT = Path(__file__).resolve().parents[1]
 EXE = shutil.which("grasp-explorer", path=str(Path(sys.executable).parent))
 

@@ -46,6 +46,8 @@ import urllib.request
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 DOCKERFILE = ROOT / "Dockerfile"
 HADOLINT = Path(sys.executable).parent / "hadolint"
@@ -455,6 +457,7 @@ def test_dockerignore_keeps_local_state_out_of_the_context():
         assert not ignored(PurePosixPath(path), pats), path
 
 
+@pytest.mark.slow  # the image's RUN steps replayed in a fresh venv
 def test_the_images_commands_work(tmp_path):
     """Replay the build in a fresh venv, run the CMD outside the repository, run the HEALTHCHECK."""
     t0 = time.monotonic()

@@ -25,6 +25,8 @@ from websockets.sync.client import connect as ws_connect
 from support import LiveServer, ServerProcess, free_port, no_asgi_errors, wait_for, wait_s
 from support.viser_wire import SUBPROTOCOL, WireClient, encode_message
 
+pytestmark = pytest.mark.slow  # a grasp-explorer serve subprocess, floods and idle timeouts
+
 #: The server's limits: 80 connections, 20 per address (a quarter: given, as on loopback ``serve`` sets no
 #: per-address cap of its own); 40 sessions, so 45 websockets, 12 per address (a quarter, rounded up).
 MAX_CONNECTIONS = 80

@@ -851,6 +851,7 @@ def test_ferrari_canny_invariant_under_base_rotation(seed):
         assert fc(s2) == pytest.approx(fc(s1), rel=1e-6)
 
 
+@pytest.mark.slow
 def test_ferrari_canny_robust_to_qhull_precision():
     system, _ = preset("two_arm_hug")
     reference = fc(system, 16)

@@ -242,6 +242,7 @@ def test_importing_the_package_leaves_the_process_alone(tmp_path):
     assert out.stdout.split() == ["True", "False", "True", "False"], out.stdout
 
 
+@pytest.mark.slow
 def test_the_command_chooses_single_threaded_blas(tmp_path):
     env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_NUM_THREADS"}
     code = "import os, grasp_explorer.cli; print(os.environ.get('OPENBLAS_NUM_THREADS'))"
@@ -277,6 +278,7 @@ def wheel(tmp_path_factory) -> Path:
     return path
 
 
+@pytest.mark.slow
 def test_the_wheel_has_one_top_level_package(wheel):
     with zipfile.ZipFile(wheel) as z:
         names = z.namelist()
@@ -301,6 +303,7 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+@pytest.mark.slow
 def test_the_wheel_installed_outside_the_repository_imports_and_serves(wheel, tmp_path):
     """A fresh venv (the test venv's site-packages lent for the dependencies only, through a .pth)."""
     venv = tmp_path / "venv"

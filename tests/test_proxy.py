@@ -17,6 +17,8 @@ from support import wait_connected, wait_ms
 from support import ServerProcess, free_port, get, no_asgi_errors, ws_open
 from support.viser_wire import WireClient
 
+pytestmark = pytest.mark.slow  # a grasp-explorer serve subprocess
+
 PROXY_VARIABLES = ("http_proxy", "https_proxy", "all_proxy", "ws_proxy", "wss_proxy", "socks_proxy", "ftp_proxy")
 
 

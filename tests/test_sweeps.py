@@ -827,6 +827,7 @@ ISSUE_SWEEP = _axis_sweep(ALL_OUTPUTS, points=7, extra=[{**STIFF, "values": [1.0
                                                          {"kind": "friction", "values": [0.3, 1.0]}])
 
 
+@pytest.mark.slow
 def test_a_small_sweep_on_a_local_cluster_gives_the_same_table_as_the_serial_loop(cluster):
     calls = []
     serial = run_sweep(ISSUE_SWEEP, serial=True, progress=False)
@@ -845,6 +846,7 @@ def test_a_small_sweep_on_a_local_cluster_gives_the_same_table_as_the_serial_loo
 
 
 @pytest.mark.filterwarnings("ignore:Port 8787 is already in use:UserWarning")
+@pytest.mark.slow
 def test_run_sweep_on_its_own_local_cluster():
     """The default: run_sweep starts (and closes) a LocalCluster of ``workers`` processes."""
     spec = EVAL_SWEEPS["planar surface, load"]
@@ -908,6 +910,7 @@ CLI_SWEEP = _sweep(base={"preset": PLANAR}, parameters=[{"kind": "contact_surfac
                    sampling={"points": 5}, outputs=["dims", "properties", "t_p", "optimal"])
 
 
+@pytest.mark.slow
 def test_cli_sweep_serial_and_on_a_local_cluster(tmp_path):
     spec = tmp_path / "sweep.json"
     spec.write_text(json.dumps(CLI_SWEEP))
