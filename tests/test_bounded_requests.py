@@ -27,6 +27,8 @@ from grasp_explorer.engine import decompose, load_model
 from grasp_explorer.engine.random_systems import random_model
 from grasp_explorer.presets import preset_path
 
+pytestmark = pytest.mark.slow  # worker pools, deadlines and crowds of clients
+
 ROOT = Path(__file__).resolve().parents[1]
 DEADLINE = 2.0
 #: Cores a server and its workers may use at idle (reading /proc costs a little).
@@ -48,8 +50,6 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import uvicorn
 from grasp_explorer.api import ApiSettings
 from grasp_explorer.main import build_app
-
-pytestmark = pytest.mark.slow  # worker pools, deadlines and crowds of clients
 settings = ApiSettings(**json.loads(sys.argv[2]))
 uvicorn.run(build_app(settings, explorer=False), host="127.0.0.1", port=int(sys.argv[1]), log_level="warning")
 """

@@ -45,11 +45,14 @@ from concurrent.futures import ThreadPoolExecutor
 
 import httpx
 import numpy as np
+import pytest
 
 from grasp_explorer.engine import decompose, load_model
 from grasp_explorer.presets import DEFAULT_MODEL, preset_path
 from support import wait_connected, wait_for, wait_ms, wait_s
 from support.viser_wire import WireClient, WireError, camera_message, close_all, rss_kib
+
+pytestmark = pytest.mark.slow  # thirty sessions, hundreds opened and closed
 
 #: Sessions open at once: real Chromium pages + scripted clients.  Three pages: with software WebGL
 #: each page costs seconds of CPU to start, more with every page already open (on the 2-core
