@@ -4,16 +4,12 @@ shared two-core machine are no test (`make bench` measures them; README, "Tests 
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-from pathlib import Path
-
 import pytest
+
+from support.bench import run_bench
 
 pytestmark = pytest.mark.slow  # a benchmark script in a subprocess
 
-BENCH = Path(__file__).resolve().parent.parent / "bench" / "bench_decompose.py"
 SUMMARY_PREFIXES = (
     "§7 presets median < 150 µs: ",
     "baseline/engine ratio ≥ 3 on §7 presets: ",
@@ -22,11 +18,7 @@ SUMMARY_PREFIXES = (
 
 
 def test_smoke_bench_decompose_runs_and_gives_every_target_a_verdict() -> None:
-    proc = subprocess.run(
-        [sys.executable, str(BENCH), "--quick"],
-        capture_output=True, text=True, encoding="utf-8", timeout=120, cwd=BENCH.parent.parent,
-        env={**os.environ, "PYTHONIOENCODING": "utf-8"},  # the report uses µ, §, ≥
-    )
+    proc = run_bench("bench_decompose.py", timeout=120)
     assert proc.returncode == 0, proc.stderr
     lines = [line.strip() for line in proc.stdout.splitlines()]
     for prefix in SUMMARY_PREFIXES:

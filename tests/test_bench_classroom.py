@@ -3,26 +3,15 @@ shared machine are no test)."""
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-from pathlib import Path
-
 import pytest
 
-from support.bench import check_animating_line
+from support.bench import check_animating_line, run_bench
 
 pytestmark = pytest.mark.slow  # a benchmark script in a subprocess
 
-ROOT = Path(__file__).resolve().parents[1]
-
 
 def test_smoke_bench_classroom_runs_and_reports() -> None:
-    proc = subprocess.run(
-        [sys.executable, "bench/bench_classroom.py", "--quick"], cwd=ROOT, capture_output=True, text=True,
-        encoding="utf-8", timeout=180,
-        env={**os.environ, "PYTHONIOENCODING": "utf-8"},  # the report uses → and —
-    )
+    proc = run_bench("bench_classroom.py", timeout=180)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     out = proc.stdout
     for line in ("POST /api/decompose, 32 concurrent clients:", "(a) no explorer session open",

@@ -1,21 +1,16 @@
 """Smoke test of bench/bench_dynamics.py: it runs and reports a row per preset (timings are not asserted)."""
 
-import subprocess
-import sys
-from pathlib import Path
-
 import pytest
+
+from support.bench import run_bench
 
 from grasp_explorer.presets import preset_ids
 
 pytestmark = pytest.mark.slow  # a benchmark script in a subprocess
 
-ROOT = Path(__file__).resolve().parents[1]
-
 
 def test_smoke_bench_dynamics_runs_and_reports_every_preset():
-    out = subprocess.run([sys.executable, "bench/bench_dynamics.py", "--quick"], cwd=ROOT, capture_output=True,
-                         text=True, timeout=180)
+    out = run_bench("bench_dynamics.py", timeout=180)
     assert out.returncode == 0, out.stderr
     for pid in preset_ids():
         assert pid in out.stdout

@@ -3,14 +3,11 @@ is not asserted: timings on a shared machine are no test)."""
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
-from support.bench import check_animating_line
+from support.bench import check_animating_line, run_bench
 
 pytestmark = pytest.mark.slow  # a benchmark script in a subprocess
 
@@ -21,11 +18,7 @@ FRAME_PREFIX = "animation frame ≤ 1 ms of server time for every preset: "
 
 
 def test_smoke_bench_explorer_runs_and_reports() -> None:
-    proc = subprocess.run(
-        [sys.executable, "bench/bench_explorer.py", "--quick"], cwd=ROOT, capture_output=True, text=True,
-        encoding="utf-8", timeout=120,
-        env={**os.environ, "PYTHONIOENCODING": "utf-8"},  # the report uses → and —
-    )
+    proc = run_bench("bench_explorer.py", timeout=120)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     lines = [line.strip() for line in proc.stdout.splitlines()]
 

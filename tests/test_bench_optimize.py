@@ -3,12 +3,11 @@
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+
+from support.bench import run_bench
 
 pytestmark = pytest.mark.slow  # a benchmark script in a subprocess
 
@@ -19,11 +18,7 @@ SOLVERS = ("daqp", "quadprog", "clarabel")
 
 
 def test_smoke_bench_optimize_runs_and_reports() -> None:
-    proc = subprocess.run(
-        [sys.executable, "bench/bench_optimize.py", "--quick"], cwd=ROOT, capture_output=True, text=True,
-        encoding="utf-8", timeout=180,
-        env={**os.environ, "PYTHONIOENCODING": "utf-8"},  # the report uses ≤, µ, ×, ↳
-    )
+    proc = run_bench("bench_optimize.py", timeout=180)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     lines = [line.strip() for line in proc.stdout.splitlines()]
 

@@ -1,20 +1,15 @@
 """Smoke test of bench/bench_sweep.py: with --quick it runs and reports every mode on every sweep, the sweeps' answers
 agreeing (timings are not asserted)."""
 
-import subprocess
-import sys
-from pathlib import Path
-
 import pytest
+
+from support.bench import run_bench
 
 pytestmark = pytest.mark.slow  # a benchmark script in a subprocess
 
-ROOT = Path(__file__).resolve().parents[1]
-
 
 def test_smoke_bench_sweep_runs_and_reports_every_mode():
-    out = subprocess.run([sys.executable, "bench/bench_sweep.py", "--quick"], cwd=ROOT, capture_output=True,
-                         text=True, timeout=240)
+    out = run_bench("bench_sweep.py", timeout=240)
     assert out.returncode == 0, out.stderr
     text = out.stdout
     for sweep in ("gripper surface (t=12, q=1)", "power grasp surface (t=36, q=11)", "gripper surface + optimal"):

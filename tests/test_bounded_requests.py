@@ -55,18 +55,17 @@ uvicorn.run(build_app(settings, explorer=False), host="127.0.0.1", port=int(sys.
 """
 
 
+def _healthy(url: str) -> bool:
+    try:
+        return httpx.get(url + "/api/health", timeout=1).status_code == 200
+    except httpx.HTTPError:
+        return False
+
+
 def _wait_until_up(proc: subprocess.Popen, url: str) -> None:
-    deadline = time.monotonic() + 60
-    while True:
-        try:
-            if httpx.get(url + "/api/health", timeout=1).status_code == 200:
-                return
-        except httpx.HTTPError:
-            pass
-        if time.monotonic() > deadline or proc.poll() is not None:
-            proc.kill()
-            raise RuntimeError("the server did not start")
-        time.sleep(0.1)
+    if not wait_for(lambda: proc.poll() is not None or _healthy(url), 60, interval=0.1) or proc.poll() is not None:
+        proc.kill()
+        raise RuntimeError("the server did not start")
 
 
 @pytest.fixture(scope="module")

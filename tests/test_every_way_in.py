@@ -86,17 +86,10 @@ def test_a_model_nested_too_deeply_is_not_stored():
 
 @pytest.fixture(scope="module")
 def tab():
-    import viser
+    from support import offline_tab
 
-    from grasp_explorer.frontend.app import free_port
-    from grasp_explorer.frontend.tab import Tab
-    from support import FakeClient
-
-    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
-    tab = Tab(FakeClient(server))
-    yield tab
-    tab.close()
-    server.stop()
+    with offline_tab() as tab:
+        yield tab
 
 
 def upload_to(tab, panel, name: str, data: bytes) -> str:

@@ -273,16 +273,10 @@ def test_cli_takes_the_basis_labels_and_view(tmp_path, capsys):
 def test_the_share_tab_exports_in_the_basis_its_sliders_show():
     """A tab that shows §7.2's sliders in the paper's basis exports y as the paper prints it (the caption
     gives both bases); with a preload, which §7.2 prints no basis for, it exports in the engine's."""
-    import viser
-
-    from grasp_explorer.frontend.app import free_port
     from grasp_explorer.frontend.export import caption, session_for
-    from grasp_explorer.frontend.tab import Tab
-    from support import FakeClient
+    from support import offline_tab
 
-    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
-    tab = Tab(FakeClient(server))
-    try:
+    with offline_tab() as tab:
         tab.do(lambda: tab.session.load_preset("bicchi_7_2_two_joint_hand"), camera=True)
         s = tab.session
         s.shown_basis = "paper"
@@ -297,6 +291,3 @@ def test_the_share_tab_exports_in_the_basis_its_sliders_show():
         req = tab.share.request()
         assert req.basis == "engine" and np.allclose(req.y, s.y) and np.allclose(req.z, s.z)
         assert np.allclose(session_for(req).response().t, s.response().t)
-    finally:
-        tab.close()
-        server.stop()

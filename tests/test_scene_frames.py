@@ -7,24 +7,18 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import viser
 
-from grasp_explorer.frontend.app import free_port
 from grasp_explorer.frontend.geometry import LinkKinematics, link_frames, quaternions, rotation
 from grasp_explorer.frontend import scene as scene_module
 from grasp_explorer.frontend.scene import quat
-from grasp_explorer.frontend.tab import Tab
 from grasp_explorer.presets import preset_ids
-from support import FakeClient
+from support import offline_tab
 
 
 @pytest.fixture(scope="module")
 def tab():
-    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
-    tab = Tab(FakeClient(server))
-    yield tab
-    tab.close()
-    server.stop()
+    with offline_tab() as tab:
+        yield tab
 
 
 @pytest.mark.parametrize("pid", preset_ids())
