@@ -4,7 +4,6 @@ mid-animation. Real browsers (Playwright + Debian's Chromium) on a server with s
 from __future__ import annotations
 
 import json
-import time
 
 import numpy as np
 
@@ -168,4 +167,3 @@ def test_closing_a_tab_mid_animation_frees_it_and_disturbs_no_one(browser, app_s
     stay_page.get_by_text(dims_text("bicchi_7_4_limb_and_chest")).first.wait_for(timeout=wait_ms(5_000))
     stay_page.close()
     assert wait_for(lambda: exp.sessions == 0, 10)
-    time.sleep(0.1)
