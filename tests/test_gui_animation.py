@@ -238,7 +238,8 @@ def test_screenshot_mid_animation(browser, app_server, pid, name):
     if not wait_for(lambda: tab.animator.busy, 3):  # a long panel still settling may swallow the click
         tab.guarded(tab.animate.play)()
     assert wait_for(lambda: tab.animator.busy, 10), tab.error_md.content
-    time.sleep(0.75)  # about the peak of the 1.6 s play
+    # About the peak of the 1.6 s play: 0.75 s of it played (the animation's time, whatever the machine's load).
+    assert wait_for(lambda: tab.animator.thread is not None and tab.animator.thread.played >= 0.75, 10)
     tab.animator.pause()
     shot(page, f"14_animation_peak_{name}")
     tab.animator.stop()

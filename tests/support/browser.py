@@ -153,10 +153,17 @@ def opened_tab(app, open_page):
     return page, tabs[cid]
 
 
-def painted(page) -> None:
+#: Two animation frames, or a second if the page draws none (a page in the background gets no frame).
+_TWO_FRAMES = """() => Promise.race([
+    new Promise(done => requestAnimationFrame(() => requestAnimationFrame(() => done(true)))),
+    new Promise(done => setTimeout(() => done(false), 1000))])"""
+
+
+def painted(page) -> bool:
     """Wait until ``page`` has run two more animation frames (``requestAnimationFrame`` twice): the frame
-    that draws what the page has received and one after it, so a screenshot shows the last update."""
-    page.evaluate("() => new Promise(done => requestAnimationFrame(() => requestAnimationFrame(() => done(true))))")
+    that draws what the page has received and one after it, so a screenshot shows the last update.
+    False if no frame came within a second (a page that draws nothing)."""
+    return bool(page.evaluate(_TWO_FRAMES))
 
 
 def shot(page, name: str) -> None:
