@@ -23,8 +23,8 @@ import pytest
 import websockets
 from websockets.exceptions import InvalidStatus
 
-from support import (EXE, ROOT, ServerProcess, free_port, get, no_asgi_errors, wait_connected, wait_ms, wait_s,
-                     ws_open)
+from support import (EXE, ROOT, ServerProcess, free_port, get, no_asgi_errors, wait_connected, wait_for, wait_ms,
+                     wait_s, ws_open)
 from support.viser_wire import SUBPROTOCOL, WireClient, camera_message, encode_message
 
 pytestmark = pytest.mark.slow  # grasp-explorer serve subprocesses and their timeouts
@@ -157,10 +157,9 @@ def test_connections_past_the_cap_get_503_until_some_close(limited):
         r = get(limited.url + "/api/models", timeout=5)
         assert r.status_code == 503 and r.headers["retry-after"].isdigit(), r.status_code
         assert get(limited.url + "/api/health", timeout=5).status_code == 200
-        t0 = time.monotonic()  # the header timeout frees them
-        while get(limited.url + "/api/models", timeout=5).status_code != 200:
-            assert time.monotonic() - t0 < wait_s(HEADER_TIMEOUT + 5)
-            time.sleep(0.2)
+        # The header timeout frees them.
+        assert wait_for(lambda: get(limited.url + "/api/models", timeout=5).status_code == 200, HEADER_TIMEOUT + 5,
+                        interval=0.2)
     finally:
         for s in idle:
             s.close()
@@ -180,18 +179,13 @@ def test_bare_websockets_count_against_the_session_limit(limited):
         assert time.monotonic() - t0 < 5
         assert get(limited.url + "/api/sessions").json()["websockets_refused"] >= 1
         bare.pop().close()  # one leaves: the next gets in
-        t0 = time.monotonic()
-        while get(limited.url + "/api/sessions").json()["websockets"] >= MAX_WEBSOCKETS:
-            assert time.monotonic() - t0 < 10
-            time.sleep(0.1)
+        assert wait_for(lambda: get(limited.url + "/api/sessions").json()["websockets"] < MAX_WEBSOCKETS, 10,
+                        interval=0.1)
         bare.append(ws_open(limited.ws_url()))
     finally:
         for ws in bare:
             ws.close()
-    t0 = time.monotonic()
-    while get(limited.url + "/api/sessions").json()["websockets"]:
-        assert time.monotonic() - t0 < 10
-        time.sleep(0.1)
+    assert wait_for(lambda: not get(limited.url + "/api/sessions").json()["websockets"], 10, interval=0.1)
     # A real session still gets in afterwards.
     with WireClient.connect(limited.url) as c:
         assert c.markdown("dims: t=")
@@ -246,10 +240,7 @@ def test_a_client_that_vanishes_mid_stream_leaves_no_error_in_the_log(limited):
                   b"Sec-WebSocket-Protocol: " + SUBPROTOCOL.encode() + b"\r\n\r\n")
         s.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, b"\x01\x00\x00\x00\x00\x00\x00\x00")
         s.close()
-    t0 = time.monotonic()
-    while get(limited.url + "/api/sessions").json()["websockets"]:
-        assert time.monotonic() - t0 < 15
-        time.sleep(0.2)
+    assert wait_for(lambda: not get(limited.url + "/api/sessions").json()["websockets"], 15, interval=0.2)
     time.sleep(0.5)
     no_asgi_errors(limited)
     assert limited.health() == 200

@@ -9,11 +9,10 @@ clients (the browser, httpx with ``trust_env=False``) connect directly.
 
 from __future__ import annotations
 
-import time
 
 import pytest
 
-from support import wait_connected, wait_ms
+from support import wait_connected, wait_for, wait_ms
 from support import ServerProcess, free_port, get, no_asgi_errors, ws_open
 from support.viser_wire import WireClient
 
@@ -58,10 +57,7 @@ def test_the_rest_api_and_a_scripted_client_work_behind_a_proxy(proxied):
     assert r.status_code == 200
     with WireClient.connect(proxied.url) as c:  # the relay, from a client that sends no Origin
         assert c.markdown("dims: t=")
-    t0 = time.monotonic()
-    while get(proxied.url + "/api/sessions").json()["websockets"]:
-        assert time.monotonic() - t0 < 10
-        time.sleep(0.1)
+    assert wait_for(lambda: not get(proxied.url + "/api/sessions").json()["websockets"], 10, interval=0.1)
     ws_open(proxied.ws_url()).close()
 
 
