@@ -1,13 +1,15 @@
-"""The benchmark script runs and reports its targets (timings themselves are not tested)."""
+"""Smoke test of bench/bench_decompose.py: it runs and gives each of its targets a verdict line (PASS or
+FAIL).  Which verdict is not asserted: it passes whether a target is met or not, since timings on a
+shared two-core machine are no test (`make bench` measures them; README, "Tests and benchmark")."""
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-from pathlib import Path
+import pytest
 
-BENCH = Path(__file__).resolve().parent.parent / "bench" / "bench_decompose.py"
+from support.bench import run_bench
+
+pytestmark = pytest.mark.slow  # a benchmark script in a subprocess
+
 SUMMARY_PREFIXES = (
     "§7 presets median < 150 µs: ",
     "baseline/engine ratio ≥ 3 on §7 presets: ",
@@ -15,12 +17,8 @@ SUMMARY_PREFIXES = (
 )
 
 
-def test_bench_quick_runs_and_reports_targets() -> None:
-    proc = subprocess.run(
-        [sys.executable, str(BENCH), "--quick"],
-        capture_output=True, text=True, encoding="utf-8", timeout=120, cwd=BENCH.parent.parent,
-        env={**os.environ, "PYTHONIOENCODING": "utf-8"},  # the report uses µ, §, ≥
-    )
+def test_smoke_bench_decompose_runs_and_gives_every_target_a_verdict() -> None:
+    proc = run_bench("bench_decompose.py", timeout=120)
     assert proc.returncode == 0, proc.stderr
     lines = [line.strip() for line in proc.stdout.splitlines()]
     for prefix in SUMMARY_PREFIXES:

@@ -1,11 +1,15 @@
-"""The optimize() benchmark runs and reports its summary lines (timings themselves are not tested)."""
+"""Smoke test of bench/bench_optimize.py: it runs and reports its summary lines, its target with a verdict
+(PASS or FAIL, which is not asserted: timings on a shared machine are no test)."""
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 from pathlib import Path
+
+import pytest
+
+from support.bench import run_bench
+
+pytestmark = pytest.mark.slow  # a benchmark script in a subprocess
 
 ROOT = Path(__file__).resolve().parents[1]
 FASTEST_PREFIX = "fastest pyramid solver by median over presets: "
@@ -13,12 +17,8 @@ TARGET_PREFIX = "≤ 10 contacts under 1 ms (default solver, whole call): "
 SOLVERS = ("daqp", "quadprog", "clarabel")
 
 
-def test_bench_optimize_quick_runs_and_reports() -> None:
-    proc = subprocess.run(
-        [sys.executable, "bench/bench_optimize.py", "--quick"], cwd=ROOT, capture_output=True, text=True,
-        encoding="utf-8", timeout=180,
-        env={**os.environ, "PYTHONIOENCODING": "utf-8"},  # the report uses ≤, µ, ×, ↳
-    )
+def test_smoke_bench_optimize_runs_and_reports() -> None:
+    proc = run_bench("bench_optimize.py", timeout=180)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     lines = [line.strip() for line in proc.stdout.splitlines()]
 

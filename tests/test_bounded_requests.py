@@ -10,7 +10,6 @@ from __future__ import annotations
 import gc
 import json
 import os
-import socket
 import subprocess
 import sys
 import threading
@@ -21,12 +20,14 @@ from pathlib import Path
 import httpx
 import numpy as np
 import pytest
-import uvicorn
 
+from support import LiveServer, free_port, wait_for
 from grasp_explorer.api import ApiSettings, create_app
 from grasp_explorer.engine import decompose, load_model
 from grasp_explorer.engine.random_systems import random_model
 from grasp_explorer.presets import preset_path
+
+pytestmark = pytest.mark.slow  # worker pools, deadlines and crowds of clients
 
 ROOT = Path(__file__).resolve().parents[1]
 DEADLINE = 2.0
@@ -54,24 +55,17 @@ uvicorn.run(build_app(settings, explorer=False), host="127.0.0.1", port=int(sys.
 """
 
 
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+def _healthy(url: str) -> bool:
+    try:
+        return httpx.get(url + "/api/health", timeout=1).status_code == 200
+    except httpx.HTTPError:
+        return False
 
 
 def _wait_until_up(proc: subprocess.Popen, url: str) -> None:
-    deadline = time.monotonic() + 60
-    while True:
-        try:
-            if httpx.get(url + "/api/health", timeout=1).status_code == 200:
-                return
-        except httpx.HTTPError:
-            pass
-        if time.monotonic() > deadline or proc.poll() is not None:
-            proc.kill()
-            raise RuntimeError("the server did not start")
-        time.sleep(0.1)
+    if not wait_for(lambda: proc.poll() is not None or _healthy(url), 60, interval=0.1) or proc.poll() is not None:
+        proc.kill()
+        raise RuntimeError("the server did not start")
 
 
 @pytest.fixture(scope="module")
@@ -373,28 +367,6 @@ def test_validate_and_errors_of_a_model_computed_in_a_worker(server):
         assert r.status_code == 200 and r.json()["closed_loop_asymptotically_stable"] in (True, False)
 
 
-class _Served:
-    """An application under uvicorn in a thread, with its lifespan (so its shutdown runs)."""
-
-    def __init__(self, app):
-        self.sock = socket.socket()
-        self.sock.bind(("127.0.0.1", 0))
-        self.url = f"http://127.0.0.1:{self.sock.getsockname()[1]}"
-        self.server = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="on"))
-        self.thread = threading.Thread(target=self.server.run, kwargs={"sockets": [self.sock]}, daemon=True)
-
-    def __enter__(self):
-        self.thread.start()
-        while not self.server.started:
-            time.sleep(0.02)
-        return self
-
-    def __exit__(self, *exc):
-        self.server.should_exit = True
-        self.thread.join(10)
-        self.sock.close()
-
-
 def _alive(pid: int) -> bool:
     st = _stat(pid)
     return st is not None and st[0] != "Z"
@@ -408,7 +380,7 @@ def test_apps_start_workers_lazily_and_stop_them_on_shutdown():
     for _ in range(3):  # every preset through a worker: in_process_components=0
         app = create_app(ApiSettings(in_process_components=0, worker_processes=1, max_heavy=1))
         pool = app.state.bounds.pool
-        with _Served(app) as srv:
+        with LiveServer(app, lifespan="on") as srv:  # its lifespan: its shutdown runs
             assert httpx.get(srv.url + "/api/health").status_code == 200 and not pool.started
             r = httpx.post(srv.url + "/api/decompose", json=SMALL, timeout=30)
             assert r.status_code == 200
@@ -418,23 +390,12 @@ def test_apps_start_workers_lazily_and_stop_them_on_shutdown():
         assert not pool.started and not any(_alive(p) for p in pids)
     # An application dropped without a shutdown (lifespan off) stops its workers when collected.
     app = create_app(ApiSettings(in_process_components=0, worker_processes=1))
-    sock = socket.socket()
-    sock.bind(("127.0.0.1", 0))
-    server = uvicorn.Server(uvicorn.Config(app, log_level="warning", lifespan="off"))
-    thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
-    thread.start()
-    while not server.started:
-        time.sleep(0.02)
-    url = f"http://127.0.0.1:{sock.getsockname()[1]}"
-    assert httpx.post(url + "/api/decompose", json=SMALL, timeout=30).status_code == 200
-    dropped = app.state.bounds.pool.pids()
-    server.should_exit = True
-    thread.join(10)
-    sock.close()
-    del app, server, thread
+    with LiveServer(app) as srv:
+        assert httpx.post(srv.url + "/api/decompose", json=SMALL, timeout=30).status_code == 200
+        dropped = app.state.bounds.pool.pids()
+    del app, srv
     gc.collect()
-    time.sleep(0.2)
-    assert dropped and not any(_alive(p) for p in dropped)
+    assert dropped and wait_for(lambda: not any(_alive(p) for p in dropped), 10), [p for p in dropped if _alive(p)]
     left = {p.pid for p in multiprocessing.active_children() if p.name == "grasp-explorer-worker"}
     assert not left & set(pids + dropped)
 
@@ -453,17 +414,15 @@ def test_workers_exit_when_the_server_is_killed_mid_computation():
                 pass
 
         threading.Thread(target=post, daemon=True).start()
-        deadline = time.monotonic() + 20
-        while len(tree(proc.pid)) < 5 and time.monotonic() < deadline:  # server, tracker, fork server, workers
-            time.sleep(0.1)
-        time.sleep(0.5)
+        wait_for(lambda: len(tree(proc.pid)) >= 5, 20, interval=0.1)  # server, tracker, fork server, workers
+        time.sleep(0.5)  # the request reaches its worker, which computes when the server is killed
         family = tree(proc.pid)
         assert len(family) >= 5, family
     finally:
         proc.kill()
         proc.wait()
-    time.sleep(1.0)
-    assert not [pid for pid in family if _alive(pid)]  # the computing worker too, not only the idle ones
+    # The computing worker too, not only the idle ones.
+    assert wait_for(lambda: not [pid for pid in family if _alive(pid)], 10), [pid for pid in family if _alive(pid)]
 
 
 def test_the_pool_directly_errors_deadline_and_recycling():
