@@ -52,6 +52,7 @@ from .motion import session_sample_magnification, swing_gain
 from .scene import (COLORS, FAMILIES, FOV, LABEL_GROUPS, LABELS_OFF, NAMED_VIEWS, Arrows, CameraView, Scene,
                     basis_color)
 from .session import Session
+from .view_state import ViewState
 
 #: The canvas the exported scene is laid out for (labels, fitted view): a 1920×1080 projector.
 EXPORT_CANVAS = (1920, 1080)
@@ -278,7 +279,7 @@ def caption(s: Session, arrows: Arrows, labels: Optional[dict[str, bool]] = None
 class _ExportCamera:
     """The stand-in client's camera: the pose :class:`Scene` sets (nothing is sent from here) and the
     export canvas's size.  The recording's camera is Viser's *initial* camera, sent by the scene's own
-    ``_set_reset_view`` (``Scene.set_camera(..., reset=True)``): the player replays the recording from
+    ``set_initial_camera`` (``Scene.set_camera(..., reset=True)``): the player replays the recording from
     its start at every loop, and a live camera pose would pull a viewer who has orbited back each time."""
 
     def __init__(self) -> None:
@@ -378,10 +379,11 @@ def _labels(req: ExportRequest) -> dict[str, bool]:
 
 def _record(client: _ExportClient, s: Session, req: ExportRequest, serializer) -> tuple[int, float, str]:
     """Draw ``req``'s scene on the stand-in client and record its animation: (frames, seconds, what plays)."""
-    scene = Scene(client, s, lambda fn: fn, lambda event: None)
+    view_state = ViewState()
+    scene = Scene(client, s, view_state, lambda fn: fn, lambda event: None)
     scene.draw_static(camera=True)
     for group, on in _labels(req).items():
-        if scene.label_on.get(group) != on:
+        if view_state.labels.get(group) != on:
             scene.set_labels(group, on)
     view = req.camera if req.camera is not None else (None if req.view is None else scene.named_view(req.view))
     if view is not None:
@@ -389,7 +391,7 @@ def _record(client: _ExportClient, s: Session, req: ExportRequest, serializer) -
     resp = s.response()
     arrows = req.arrows
     compare = None if req.compare_t is None else np.asarray(req.compare_t, float)
-    scene.draw_forces(resp.t, arrows, compare_t=compare)
+    scene.draw_forces(s.force_frame(resp.t, compare), arrows)
     serializer.insert_sleep(HOLD_S)
     frames, elapsed = 0, HOLD_S
     # The Δq/Δu swing of the Animate tab (AnimatePanel.prepare): the actual motion, out and back.
@@ -407,12 +409,12 @@ def _record(client: _ExportClient, s: Session, req: ExportRequest, serializer) -
     peak = max(force_scale(t_end), force_scale(t_p), 1e-12)
     for i in range(FRAMES + 1):
         a = 0.5 * (1.0 - math.cos(2.0 * math.pi * i / FRAMES))
-        scene.show_pose(a * gain * dq, a * gain * du, t_p + a * (t_end - t_p), arrows,
+        scene.show_pose(a * gain * dq, a * gain * du, s.force_frame(t_p + a * (t_end - t_p)), arrows,
                         None if ghost is None else a * gain * ghost, peak)
         serializer.insert_sleep(FRAME_DT)
         frames, elapsed = frames + 1, elapsed + FRAME_DT
     scene.clear_ghost()
-    scene.draw_forces(resp.t, arrows, compare_t=compare)
+    scene.draw_forces(s.force_frame(resp.t, compare), arrows)
     serializer.insert_sleep(GAP_S)
     elapsed += GAP_S
     motion = f"plays: Δq/Δu (actual motion{', set-point ghost' if ghost is not None else ''}, ×{gain:.3g})"
@@ -430,7 +432,7 @@ def _record(client: _ExportClient, s: Session, req: ExportRequest, serializer) -
         n = tr.time.size
         for i in range(TRANSIENT_FRAMES + 1):
             k = int(round(i / TRANSIENT_FRAMES * (n - 1)))
-            scene.show_pose(amp * tr.dq[k], amp * tr.du[k], tr.t[k], arrows, None, tpeak)
+            scene.show_pose(amp * tr.dq[k], amp * tr.du[k], s.force_frame(tr.t[k]), arrows, None, tpeak)
             serializer.insert_sleep(FRAME_DT)
             frames, elapsed = frames + 1, elapsed + FRAME_DT
         serializer.insert_sleep(HOLD_S)

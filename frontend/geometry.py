@@ -4,15 +4,20 @@ numpy and trimesh only.  ``shape_mesh`` turns a model's ``object.shape`` into a
 trimesh; ``forward_kinematics`` moves every link by a joint displacement along
 the joint tree (revolute: a rotation about the axis through the origin,
 prismatic: a translation along the axis); ``pick_surface`` intersects a click
-ray with the object and returns the point and the *inward* face normal.
+ray with the object and returns the point and the *inward* face normal; ``quat`` and
+``quaternions`` turn rotation matrices into the (w, x, y, z) quaternions a pose is sent as;
+``capsules``, ``cylinder``, ``shaded`` and ``feature_edges`` are the mechanism's and the object's
+meshes as the scene (:mod:`grasp_explorer.frontend.scene`) draws them.
 """
 
 from __future__ import annotations
 
 import functools
+import hashlib
+import math
 import re
 from pathlib import Path
-from typing import Optional
+from typing import Callable, Optional
 
 import numpy as np
 import trimesh
@@ -269,7 +274,7 @@ _EYE3 = np.eye(3)
 
 def quaternions(R: np.ndarray) -> np.ndarray:
     """Unit quaternions (w, x, y, z) of a stack of rotation matrices ``(n, 3, 3)``, as ``(n, 4)`` (the same
-    branches, and so the same signs, as the scene's per-matrix ``quat``)."""
+    branches, and so the same signs, as :func:`quat`)."""
     R = np.asarray(R, float)
     q = np.empty((len(R), 4))
     tr = R[:, 0, 0] + R[:, 1, 1] + R[:, 2, 2]
@@ -281,21 +286,108 @@ def quaternions(R: np.ndarray) -> np.ndarray:
         q[:, 3] = (R[:, 1, 0] - R[:, 0, 1]) / s
         return q
     for n, m in enumerate(R):
-        q[n] = _quat(m)
+        q[n] = quat(m)
     return q
 
 
-def _quat(R: np.ndarray) -> tuple[float, float, float, float]:
-    """One matrix's quaternion, branch by branch as the scene's ``quat`` (which this module cannot import)."""
+def quat(R: np.ndarray) -> tuple[float, float, float, float]:
+    """Quaternion (w, x, y, z) of a rotation matrix (fast, for per-frame poses; :func:`quaternions`'
+    branches, one matrix at a time)."""
     tr = R[0, 0] + R[1, 1] + R[2, 2]
     if tr > 0:
         s = 2.0 * np.sqrt(tr + 1.0)
-        return 0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s
-    if R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
+        q = (0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s)
+    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
         s = 2.0 * np.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
-        return (R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s
-    if R[1, 1] > R[2, 2]:
+        q = ((R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s)
+    elif R[1, 1] > R[2, 2]:
         s = 2.0 * np.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
-        return (R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s
-    s = 2.0 * np.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
-    return (R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s
+        q = ((R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s)
+    else:
+        s = 2.0 * np.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
+        q = ((R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s)
+    return tuple(float(v) for v in q)
+
+
+def rotation_quat(x: float, y: float, z: float) -> tuple[float, float, float, float]:
+    """``quat(rotation_vector((x, y, z)))`` in plain floats: (cos θ/2, sin θ/2 · axis) for a rotation by θ
+    below a right angle (an object's small motion), the matrix's quaternion beyond."""
+    angle = math.sqrt(x * x + y * y + z * z)
+    if angle < 1e-15:
+        return 1.0, 0.0, 0.0, 0.0
+    if angle > 0.5 * math.pi:
+        return quat(rotation_vector(np.array([x, y, z])))
+    s = math.sin(0.5 * angle) / angle
+    return math.cos(0.5 * angle), s * x, s * y, s * z
+
+
+def unit(v: np.ndarray) -> np.ndarray:
+    """``v`` scaled to length 1 (a zero vector stays as it is)."""
+    n = float(np.linalg.norm(v))
+    return v / n if n > 1e-15 else v
+
+
+def perpendicular(v: np.ndarray) -> np.ndarray:
+    """A unit vector perpendicular to ``v``."""
+    return unit(np.cross(v, [1.0, 0, 0] if abs(v[0]) < 0.9 else [0, 1.0, 0]))
+
+
+# --- meshes of the mechanism (cached: an edit redraws the same links and joints) ---------------------
+
+_MESHES: dict[tuple, trimesh.Trimesh] = {}
+
+
+def cached_mesh(key: tuple, build: Callable[[], trimesh.Trimesh]) -> trimesh.Trimesh:
+    """``build()``, remembered under ``key``."""
+    mesh = _MESHES.get(key)
+    if mesh is None:
+        if len(_MESHES) > 512:
+            _MESHES.clear()
+        mesh = _MESHES[key] = build()
+    return mesh
+
+
+def capsules(segments: list[tuple[np.ndarray, np.ndarray]], radius: float) -> trimesh.Trimesh:
+    """Solid capsules (a cylinder and two balls) along ``segments`` (cached)."""
+    key = ("capsules", round(radius, 12), tuple(tuple(np.round(np.concatenate([a, b]), 12)) for a, b in segments))
+    return cached_mesh(key, lambda: _build_capsules(segments, radius))
+
+
+def cylinder(radius: float, a: np.ndarray, b: np.ndarray) -> trimesh.Trimesh:
+    """A joint's cylinder from ``a`` to ``b`` (cached)."""
+    key = ("cylinder", round(radius, 12), tuple(np.round(np.concatenate([a, b]), 12)))
+    return cached_mesh(key, lambda: trimesh.creation.cylinder(radius=radius, segment=np.array([a, b]), sections=24))
+
+
+def _build_capsules(segments: list[tuple[np.ndarray, np.ndarray]], radius: float) -> trimesh.Trimesh:
+    parts = []
+    for a, b in segments:
+        if np.linalg.norm(b - a) > 1e-9:
+            parts.append(trimesh.creation.cylinder(radius=radius, segment=np.array([a, b]), sections=20))
+        for p in (a, b):
+            parts.append(trimesh.creation.icosphere(subdivisions=1, radius=radius * 1.05).apply_translation(p))
+    return trimesh.util.concatenate(parts)
+
+
+#: Faces meeting at more than this are drawn apart (shading) and outlined (edges).
+SHARP_ANGLE = np.radians(25)
+
+
+def shaded(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
+    """``mesh`` with its vertices split where faces meet at more than 25°, so that each flat face is
+    shaded as one and a curved surface stays smooth (cached)."""
+    key = ("shaded", len(mesh.vertices), hashlib.blake2b(np.ascontiguousarray(mesh.vertices).tobytes()
+                                                          + np.ascontiguousarray(mesh.faces).tobytes()).digest())
+    try:
+        return cached_mesh(key, lambda: trimesh.graph.smooth_shade(mesh, angle=SHARP_ANGLE, facet_minarea=None))
+    except Exception:  # noqa: BLE001 - an odd mesh: drawn as it is
+        return mesh
+
+
+def feature_edges(mesh: trimesh.Trimesh) -> np.ndarray:
+    """The mesh's sharp edges (adjacent faces at more than 25°), as segments (the mesh's units)."""
+    try:
+        sharp = mesh.face_adjacency_angles > SHARP_ANGLE
+        return mesh.vertices[mesh.face_adjacency_edges[sharp]]
+    except Exception:  # noqa: BLE001 - an odd mesh: no outline
+        return np.zeros((0, 2, 3))

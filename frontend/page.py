@@ -1,5 +1,5 @@
 """Messages to one browser tab that viser's client API does not offer: raw viser messages (such as
-the camera's "Reset View" pose, :func:`grasp_explorer.frontend.scene._set_reset_view`) and scripts run
+the camera's "Reset View" pose, :func:`grasp_explorer.frontend.scene.nodes.set_initial_camera`) and scripts run
 in the page (:func:`run_js`: the clipboard, presentation mode, the Build tab's hover preview)."""
 
 from __future__ import annotations

@@ -34,6 +34,7 @@ from .panels.sweep import SweepPanel
 from .panels.teach import Classroom, TeachPanel
 from .panels.view import ViewPanel
 from .scene import Scene
+from .view_state import ViewState
 from .session import Session
 from .text import MAX_MESSAGE, md_text
 
@@ -112,7 +113,9 @@ class Tab:
         self.cancel = Cancel()
         self.quiet = Quiet()
         self._error_kind: Optional[str] = None  # what the message shown is about: "edit" or "callback"
-        self.scene = Scene(client, self.session, self.guarded, lambda event: self.build.scene_click(event))
+        self.view_state = ViewState()
+        self.scene = Scene(client, self.session, self.view_state, self.guarded,
+                           lambda event: self.build.scene_click(event))
         self.animator = Animator(f"animation-{client.client_id}", self.lock, client.atomic, lambda: self.closed,
                                  lambda text: self.show_error(text, edit=False))
         gui = client.gui
@@ -322,7 +325,9 @@ class Tab:
                 resp = dataclasses.replace(resp, t=np.asarray(t, float))
             if where is None and self.dynamics.leave_sample():  # back to rest after a transient
                 self.scene.draw_rest()
-            rows = self.scene.draw_forces(resp.t, self.explore.arrows(), where, peak, self.optimize.compare_t)
+            frame = self.session.force_frame(resp.t, self.optimize.compare_t)
+            self.scene.draw_forces(frame, self.explore.arrows(), where, peak)
+            rows = frame.rows
             self.explore.show_table(rows, resp.t)
             self.animate.show_response(resp)
             if t is None and getattr(self, "teach", None) is not None:

@@ -58,10 +58,10 @@ class Recorder:
         scene = tab.scene
         self.original = scene.show_pose
 
-        def show_pose(dq, du, t, arrows, ghost_dq=None, peak=None):
-            rows = self.original(dq, du, t, arrows, ghost_dq, peak)
+        def show_pose(dq, du, frame, arrows, ghost=None, peak=None):
+            self.original(dq, du, frame, arrows, ghost, peak)
             names = [c["name"] for c in tab.session.model["contacts"]]
-            arrows_t = getattr(scene, "_arrow_nodes", {}).get("t")
+            arrows_t = scene.forces.arrow_nodes.get("t")
             self.samples.append({
                 "dq": np.array(dq, float), "du": np.array(du, float),
                 "contacts": {n: world_of_contact(scene, n) for n in names},
@@ -71,7 +71,6 @@ class Recorder:
                 "tips": None if arrows_t is None or not arrows_t.visible else np.array(arrows_t.points),
                 "object": (np.array(scene.obj_handle.position, float), quaternion_matrix(scene.obj_handle.wxyz)),
             })
-            return rows
         scene.show_pose = show_pose
 
     def close(self) -> None:

@@ -241,7 +241,7 @@ def test_a_follower_gets_the_labels_the_paper_s_basis_the_comparison_and_the_tra
     teacher.get_by_text("Labels", exact=True).first.click()
     teacher.get_by_label("Label moving links").check()
     choose(teacher, "Basis", "paper")
-    assert wait_for(lambda: s_tab.scene.label_on["links"] and s_tab.session.shown_basis == "paper", 10)
+    assert wait_for(lambda: s_tab.view_state.labels["links"] and s_tab.session.shown_basis == "paper", 10)
     student.get_by_text("Labels", exact=True).first.click()
     assert wait_for(lambda: student.get_by_label("Label moving links").is_checked(), 10)
     assert wait_for(lambda: student.get_by_label("Basis", exact=True).first.input_value() == "paper", 10)

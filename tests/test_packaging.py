@@ -8,7 +8,8 @@
   checks that again when the session ends.
 * Every module's imports, parsed with :mod:`ast`: the graph is acyclic, the engine
   imports nothing of the API, the frontend or the composition root, and the API and
-  the frontend import nothing of each other.
+  the frontend import nothing of each other, and the scene (``frontend/scene/``) imports neither the
+  session nor the panels nor the tab.
 * ``import grasp_explorer`` leaves the process alone: no numpy, no environment change.
 """
 
@@ -162,6 +163,9 @@ UPPER = ("grasp_explorer.api", "grasp_explorer.frontend", "grasp_explorer.main",
     ("grasp_explorer.engine", UPPER + ("grasp_explorer.sweeps", "grasp_explorer.presets", "grasp_explorer.report")),
     ("grasp_explorer.api", ("grasp_explorer.frontend", "grasp_explorer.main", "grasp_explorer.cli")),
     ("grasp_explorer.frontend", ("grasp_explorer.api", "grasp_explorer.main", "grasp_explorer.cli")),
+    # The scene draws what it is given (a SceneSource, a ViewState, a ForceFrame): no session, panel or tab.
+    ("grasp_explorer.frontend.scene", ("grasp_explorer.frontend.session", "grasp_explorer.frontend.panels",
+                                       "grasp_explorer.frontend.tab")),
 ])
 def test_dependencies_point_down(layer, forbidden):
     bad = sorted((name, target) for name, targets in GRAPH.items() if in_layer(name, layer)

@@ -223,7 +223,7 @@ def test_two_tabs_in_one_process_follow_model_sliders_arrows_and_animations():
         # The label groups shown and the basis the sliders use go too (the physical state stays).
         teacher.view.boxes["links"].value = True
         teacher.explore.basis_in.value = "paper"
-        assert eventually(lambda: student.scene.label_on["links"] and student.view.boxes["links"].value
+        assert eventually(lambda: student.view_state.labels["links"] and student.view.boxes["links"].value
                           and student.session.shown_basis == "paper" and student.explore.basis("y") == "paper"
                           and student.explore.basis_in.value == "paper")
         assert list(student.session.y) == [0.25, -0.5]

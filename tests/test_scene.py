@@ -185,12 +185,12 @@ def test_show_pose_moves_attached_nodes(page_and_tab):
     rest = {n: h.position.copy() for n, h in scene.contact_handles.items()}
     nodes_before = set(scene_nodes(tab))
     with tab.lock, tab.client.atomic():
-        rows = scene.show_pose(np.array([0.2, -0.2]), np.zeros(6), tab.session.response().t, tab.explore.arrows(),
-                               ghost_dq=np.array([0.3, -0.3]))
-    assert len(rows) == len(tab.session.model["contacts"])
+        frame = tab.session.force_frame()
+        scene.show_pose(np.array([0.2, -0.2]), np.zeros(6), frame, tab.explore.arrows(), ghost=np.array([0.3, -0.3]))
+    assert len(frame.rows) == len(tab.session.model["contacts"])
     moved = [n for n in rest if np.linalg.norm(scene.contact_handles[n].position - rest[n]) > 1e-3]
     assert sorted(moved) == ["c2", "c3"]
-    arrows = scene._arrow_nodes["t"]
+    arrows = scene.forces.arrow_nodes["t"]
     ends = np.asarray(arrows.points).reshape(-1, 3)  # tails and tips: a push ends at its contact, a pull starts there
     for name in moved:  # an arrow still sits at its contact
         d = np.linalg.norm(ends - scene.contact_handles[name].position, axis=1).min()
@@ -262,13 +262,13 @@ def test_labels_on_their_elements_inside_the_canvas(page_and_tab):
 
 def t_arrows(tab) -> np.ndarray:
     """The arrows of t drawn now: (n, 2, 3) tails and tips, display units."""
-    h = tab.scene._arrow_nodes.get("t")
+    h = tab.scene.forces.arrow_nodes.get("t")
     return np.asarray(h.points, float) if h is not None and h.visible else np.zeros((0, 2, 3))
 
 
 def contact_forces(tab) -> np.ndarray:
     """Each contact's force on the object for the current t (contacts × 3)."""
-    return np.einsum("nij,j->ni", tab.scene._F, tab.session.response().t)
+    return np.einsum("nij,j->ni", tab.scene.mech.F, tab.session.response().t)
 
 
 def outside_object(tab, x: np.ndarray) -> np.ndarray:
@@ -298,11 +298,11 @@ def test_small_forces_read_as_arrows_outside_the_object(page_and_tab):
     assert lengths.min() >= ARROW_STUB - 1e-6, lengths
     for u in np.linspace(0.0, 1.0, 25):
         assert outside_object(tab, pts[:, 0] + u * (pts[:, 1] - pts[:, 0])).min() > 0.0, u
-    n = scene._normals
+    n = scene.mech.normals
     c1 = [c["name"] for c in s.model["contacts"]].index("c1")
     assert F[c1] @ n[c1] < 0  # adhesive: the force on the object points out of it
     tail, tip = pts[c1]
-    assert np.linalg.norm(tail - scene._where[c1]) < 0.3  # starts at c1 (past its cone and block) ...
+    assert np.linalg.norm(tail - scene.mech.where[c1]) < 0.3  # starts at c1 (past its cone and block) ...
     assert (tip - tail) @ n[c1] < -0.9 * np.linalg.norm(tip - tail)  # ... and points away from the object
     page.screenshot(path=str(ARTIFACTS / "scene_small_forces_7_4.png"))
     for pid in ("two_arm_hug", "three_finger_power_grasp", "bicchi_7_1_simple_gripper"):
@@ -332,7 +332,7 @@ def test_arrow_beside_its_link(page_and_tab):
     geo = s.system.geometry
     i = [c["name"] for c in s.model["contacts"]].index("c2")
     j = [jt["name"] for jt in s.model["joints"]].index("f2_j1")
-    joint, contact = scene.k * geo.joint_origins[j], scene._where[i]
+    joint, contact = scene.k * geo.joint_origins[j], scene.mech.where[i]
     link_dir = (joint - contact) / np.linalg.norm(joint - contact)
     f = contact_forces(tab)[i]
     assert -f / np.linalg.norm(f) @ link_dir > np.cos(np.radians(10))  # the arrow would lie on the link

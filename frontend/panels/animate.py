@@ -127,7 +127,7 @@ class AnimatePanel:
 
         def frame(phase: float) -> None:
             a = 0.5 * (1.0 - math.cos(2.0 * math.pi * phase))  # 0 -> 1 -> 0, smooth when looping
-            scene.show_pose(a * dq, a * du, t_p + a * dt, arrows, None if ghost is None else a * ghost, peak)
+            scene.show_pose(a * dq, a * du, ctx.session.force_frame(t_p + a * dt), arrows, None if ghost is None else a * ghost, peak)
 
         def done() -> None:
             if ctx.animator.closed():

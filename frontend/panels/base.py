@@ -18,6 +18,7 @@ from ..animation import Animator
 from ..compute import Compute
 from ..scene import Arrows, Scene
 from ..session import Session
+from ..view_state import ViewState
 
 
 class TabContext(Protocol):
@@ -35,6 +36,10 @@ class TabContext(Protocol):
 
     @property
     def scene(self) -> Scene: ...
+
+    @property
+    def view_state(self) -> ViewState:
+        """What the tab shows besides the system: arrows, label groups, comparison, basis."""
 
     @property
     def animator(self) -> Animator: ...

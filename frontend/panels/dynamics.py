@@ -116,7 +116,7 @@ class DynamicsPanel:
 
         def frame(phase: float) -> None:
             a = math.sin(4 * math.pi * phase)
-            scene.show_pose(a * dq, a * du, t, arrows)
+            scene.show_pose(a * dq, a * du, ctx.session.force_frame(t), arrows)
 
         def done() -> None:
             if not ctx.animator.closed():
@@ -183,7 +183,7 @@ class DynamicsPanel:
             shown[0] = k
             self.time_slider.value = times[k]
             self.at_sample = True
-            scene.show_pose(dqs[k], dus[k], ts[k], arrows, None, peak)
+            scene.show_pose(dqs[k], dus[k], ctx.session.force_frame(ts[k]), arrows, None, peak)
 
         def done() -> None:
             self.playing = False

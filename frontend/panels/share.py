@@ -97,7 +97,7 @@ class SharePanel:
                 if s.decomposition is None:
                     raise InputError("Save figure: the model is not complete yet (Build tab): nothing to draw")
                 compare = getattr(getattr(ctx, "optimize", None), "compare_t", None)
-                cap = caption(s, ctx.arrows(), dict(scene.label_on), compare=compare is not None)
+                cap = caption(s, ctx.arrows(), dict(ctx.view_state.labels), compare=compare is not None)
                 name = file_name(s)
                 spots = scene.label_points()
             # The labels where the render puts them (the camera moved with the position, so the look-at too).
@@ -161,7 +161,7 @@ class SharePanel:
             return ExportRequest(model=copy.deepcopy(s.model), preset=s.preset, y=s.y_in(basis).tolist(),
                                  z=s.z_in(basis).tolist() if s.z.any() else None, basis=basis,
                                  wrench=None if s.wrench is None else list(map(float, s.wrench)),
-                                 arrows=ctx.arrows(), labels=dict(scene.label_on), camera=view,
+                                 arrows=ctx.arrows(), labels=dict(ctx.view_state.labels), camera=view,
                                  magnification=magnification, ghost=ghost, transient=transient,
                                  dark=bool(self.dark_page.value),
                                  compare_t=None if compare is None else list(map(float, compare)))

@@ -253,7 +253,7 @@ class TeachPanel:
                      "w": None if s.wrench is None else [float(v) for v in s.wrench]}
             a = tab.explore.arrows()
             arrows = {"shown": sorted(a.shown), "basis": a.basis, "gain": a.gain,
-                      "coordinates": s.shown_basis, "labels": dict(sorted(tab.scene.label_on.items())),
+                      "coordinates": s.shown_basis, "labels": dict(sorted(tab.view_state.labels.items())),
                       "compare": None if tab.optimize.compare_t is None else [float(v) for v in tab.optimize.compare_t]}
         for kind, payload in (("state", state), ("arrows", arrows)):
             if self._published.get(kind) != payload:
@@ -407,7 +407,7 @@ class TeachPanel:
         tab, ex = self.tab, self.tab.explore
         compare = tab.optimize.compare_t
         return (tuple(bool(b.value) for b in ex.show.values()), ex.basis_pick.value, float(ex.gain.value),
-                tuple(sorted(tab.scene.label_on.items())), None if compare is None else tuple(map(float, compare)),
+                tuple(sorted(tab.view_state.labels.items())), None if compare is None else tuple(map(float, compare)),
                 tab.session.shown_basis)
 
     def _receive_arrows(self, payload: dict) -> None:
@@ -424,7 +424,7 @@ class TeachPanel:
                 ex.basis_pick.value = payload["basis"]
             ex.gain.value = float(number(payload["gain"], "Arrow scale", 0.1, 5.0))
             for group, on in payload.get("labels", {}).items():
-                if group in tab.scene.label_on and tab.scene.label_on[group] != bool(on):
+                if group in tab.view_state.labels and tab.view_state.labels[group] != bool(on):
                     tab.scene.set_labels(group, bool(on))
             tab.view.refresh()
             compare = payload.get("compare")  # the Optimise tab's optimum over ker G (cyan arrows)

@@ -20,15 +20,15 @@ class ViewPanel:
         with gui.add_folder("Labels", expand_by_default=False):
             self.boxes = {}
             for key, label in LABEL_GROUPS:
-                box = gui.add_checkbox(f"Label {label}", initial_value=ctx.scene.label_on[key])
+                box = gui.add_checkbox(f"Label {label}", initial_value=ctx.view_state.labels[key])
                 box.on_update(ctx.guarded(lambda ev, key=key: self.labels(key, bool(ev.target.value))))
                 self.boxes[key] = box
 
     def refresh(self) -> None:
         """The checkboxes show which label groups the scene draws (a new model sets its defaults)."""
         for key, box in self.boxes.items():
-            if box.value != self.ctx.scene.label_on[key]:
-                box.value = self.ctx.scene.label_on[key]
+            if box.value != self.ctx.view_state.labels[key]:
+                box.value = self.ctx.view_state.labels[key]
 
     def view(self, which: str) -> None:
         """Move the camera to one of VIEWS."""
@@ -39,7 +39,7 @@ class ViewPanel:
     def labels(self, group: str, on: bool) -> None:
         """Show or hide a label group (magnitudes are drawn with the forces)."""
         with self.ctx.lock:
-            if self.ctx.scene.label_on[group] == on:
+            if self.ctx.view_state.labels[group] == on:
                 return
             self.ctx.scene.set_labels(group, on)
             if group in ("forces", "magnitudes"):

@@ -44,11 +44,11 @@ from viser import _messages
 from grasp_explorer.engine.contacts import component_direction, has_friction
 from grasp_explorer.engine.linalg import first_minimum
 
-from .geometry import (LinkKinematics, friction_cone, quaternion_matrix, quaternions, rotation_vector,
+from grasp_explorer.frontend.geometry import (LinkKinematics, friction_cone, quaternion_matrix, quaternions, rotation_vector,
                        shape_mesh)
-from .page import queue_of
-from .session import Session
-from .view_state import FAMILIES, LABEL_GROUPS, LABELS_OFF, Arrows, ContactRow  # noqa: F401 - re-exported
+from grasp_explorer.frontend.page import queue_of
+from grasp_explorer.frontend.session import Session
+from grasp_explorer.frontend.view_state import FAMILIES, LABEL_GROUPS, LABELS_OFF, Arrows, ContactRow  # noqa: F401 - re-exported
 
 COLORS = {
     "t": (220, 40, 40), "t_p": (40, 90, 220), "E": (20, 160, 60), "P": (200, 120, 0),
