@@ -41,12 +41,6 @@ def rotation_vector(phi: np.ndarray) -> np.ndarray:
     return np.eye(3) if angle < 1e-15 else rotation(phi / angle, angle)
 
 
-def wxyz(R: np.ndarray) -> tuple[float, float, float, float]:
-    """Quaternion (w, x, y, z) of a rotation matrix."""
-    q = trimesh.transformations.quaternion_from_matrix(np.block([[R, np.zeros((3, 1))], [np.zeros((1, 3)), 1]]))
-    return tuple(float(v) for v in q)
-
-
 def quaternion_matrix(q) -> np.ndarray:
     """Rotation matrix of the unit quaternion ``q = (w, x, y, z)``."""
     return trimesh.transformations.quaternion_matrix(np.asarray(q, dtype=float))[:3, :3]

@@ -24,8 +24,8 @@ from .nodes import NodeSet, alive, resend_position, shown, world_position
 from .style import COLORS, COST_TIE, EXACT_PUSH_LABELS, LABEL_ORDER, LABEL_RESEND_S, LEADER_PX, SceneStyle
 
 #: The 16 directions and the rings (pixels beyond an element's glyph) a label's candidate places are on.
-_DIRS = np.stack([np.cos(np.linspace(0.0, 2 * np.pi, 16, endpoint=False)),
-                  np.sin(np.linspace(0.0, 2 * np.pi, 16, endpoint=False))], 1)
+_ANGLES = np.linspace(0.0, 2 * np.pi, 16, endpoint=False)
+_DIRS = np.stack([np.cos(_ANGLES), np.sin(_ANGLES)], 1)
 _RINGS = np.array([6.0, 18.0, 34.0, 54.0, 80.0, 112.0, 150.0, 200.0])
 
 
