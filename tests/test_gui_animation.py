@@ -85,7 +85,9 @@ def play_and_record(page, tab) -> Recorder:
     rec = Recorder(tab)
     try:
         page.get_by_role("button", name="Play Δq/Δu").click()
-        assert wait_for(lambda: tab.animator.busy, 10)
+        # Started: busy, or (the click returning only once the browser has rendered the 1.6 s swing,
+        # as on a loaded machine) its frames already drawn.
+        assert wait_for(lambda: tab.animator.busy or rec.samples, 10)
         assert wait_for(lambda: not tab.animator.busy, 20)
     finally:
         rec.close()
