@@ -215,9 +215,11 @@ def _num(x: float, scale: float) -> str:
 
 
 def caption(s: Session, arrows: Arrows, labels: Optional[dict[str, bool]] = None, compare: bool = False,
-            motion: Optional[str] = None) -> Caption:
+            motion: Optional[str] = None, coordinates: Optional[str] = None) -> Caption:
     """The caption of the session's state: model and preset, y, z and the wrench with their units, what
-    is shown (arrows, label groups, ``motion``: what plays) and the legend of the arrows as drawn."""
+    is shown (arrows, label groups, ``motion``: what plays) and the legend of the arrows as drawn;
+    ``coordinates``: the basis the tab shows y and z in (default the session's ``shown_basis``)."""
+    coordinates = s.shown_basis if coordinates is None else coordinates
     dec, units = s.decomposition, s.system.units
     f, length = units["force"], units["length"]
     values = []
@@ -229,7 +231,7 @@ def caption(s: Session, arrows: Arrows, labels: Optional[dict[str, bool]] = None
         for k in range(vec.size):
             values.append(f"{key}{k + 1} ({anchors[k]}) = {_num(vec[k], scale)} {us[k]}")
         paper = "E" if key == "y" else "P"
-        if vec.size and s.shown_basis == "paper" and s.paper_basis_usable_for(key):
+        if vec.size and coordinates == "paper" and s.paper_basis_usable_for(key):
             printed, pus = (s.y_in if key == "y" else s.z_in)("paper"), coordinate_units(dec, paper, paper=True)
             pscale = max(force_scale(printed), 1e-300)
             values.append(f"{key} in the paper's basis = (" + ", ".join(

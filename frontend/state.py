@@ -102,10 +102,11 @@ BASES: dict[str, Basis] = {
 }
 
 
-def link_basis(session: Session) -> str:
-    """The basis a link of ``session`` gives y and z in: the one its Explore tab shows (``shown_basis``)
-    when that can express every nonzero y and z of it (a paper may print E but no P), else the engine's."""
-    basis = session.shown_basis
+def link_basis(session: Session, shown: Optional[str] = None) -> str:
+    """The basis a link of ``session`` gives y and z in: the one its Explore tab shows (``shown``: the
+    tab's view state's ``coordinates``; default the session's ``shown_basis``) when that can express every
+    nonzero y and z of it (a paper may print E but no P), else the engine's."""
+    basis = session.shown_basis if shown is None else shown
     if basis == "engine" or session.decomposition is None or not session.paper_basis_usable_for("y"):
         return "engine"  # (the sliders show the engine's basis when the printed E is not usable)
     for kind, vec in (("y", session.y), ("z", session.z)):

@@ -4,7 +4,14 @@
 (:mod:`grasp_explorer.frontend.panels`), owns the :class:`~grasp_explorer.frontend.scene.Scene`
 and the :class:`~grasp_explorer.frontend.animation.Animator`, wraps every callback so that
 an error is shown in the panel instead of taking the tab down, runs edits and orchestrates
-the redraws.  The panels reach it through :class:`~grasp_explorer.frontend.panels.base.TabContext`.
+the redraws.  The panels reach it through :class:`~grasp_explorer.frontend.panels.base.TabContext`
+and write what they choose to show into its :class:`~grasp_explorer.frontend.view_state.ViewState`
+(``view_state``), which the tab reads.
+
+A redraw of the forces (:meth:`Tab.redraw_forces`) computes the response once (the engine's
+``command``, Bicchi eq. 26, 31) and the :class:`~grasp_explorer.frontend.view_state.ForceFrame`
+once (t, t_p = −G_K^R w, the contact rows), and hands that frame to the scene and the contact
+table, the response to the Animate panel, and the picture to a presenter's followers.
 """
 
 from __future__ import annotations
@@ -22,6 +29,7 @@ from grasp_explorer.presets import DEFAULT_MODEL, preset_ids
 from .animation import Animator
 from .compute import LIMITS, Cancel, Compute, ComputeCancelled, LocalCompute, decompose_model, model_components
 from .export import export_html
+from .follower import stop_and_wait
 from .inputs import InputError
 from .panels.animate import AnimatePanel
 from .panels.base import Quiet
@@ -36,6 +44,7 @@ from .panels.view import ViewPanel
 from .scene import Scene
 from .session import Session
 from .text import MAX_MESSAGE, md_text
+from .view_state import ViewState
 
 LOG = logging.getLogger("grasp_explorer.explorer")
 P = TypeVar("P")
@@ -112,7 +121,11 @@ class Tab:
         self.cancel = Cancel()
         self.quiet = Quiet()
         self._error_kind: Optional[str] = None  # what the message shown is about: "edit" or "callback"
+        #: What this tab shows besides the system: its panels write it, the tab and the scene read it.
+        self.view_state = ViewState()
         self.scene = Scene(client, self.session, self.guarded, lambda event: self.build.scene_click(event))
+        # The scene's label groups are the view state's (the scene's split, reading view.labels, removes this).
+        self.scene.label_on = self.view_state.labels
         self.animator = Animator(f"animation-{client.client_id}", self.lock, client.atomic, lambda: self.closed,
                                  lambda text: self.show_error(text, edit=False))
         gui = client.gui
@@ -238,7 +251,7 @@ class Tab:
                     self.show_error(self.session.error)
                     return
                 self.show_error(None)
-                self.optimize.compare_t = None
+                self.view_state.compare_t = None  # the optimum belongs to the system before the edit
                 self.redraw(camera=camera)
             except Exception as exc:  # noqa: BLE001 - shown to the user, the tab keeps working
                 self.show_error(f"internal error ({type(exc).__name__}): {exc}")
@@ -261,17 +274,72 @@ class Tab:
             raise InputError(f"Preset: no preset named {pid!r}")
         self.load_new_model(lambda: self.session.load_preset(pid))
 
+    # ------------------------------------------------- presenting, following
     def presented(self, what: str, **info: object) -> None:
-        """An animation was started, stopped or paused (``what``: play, motion, transient, stop, pause):
-        a presenting tab's followers do the same (see :mod:`grasp_explorer.frontend.presenter`)."""
+        """An animation was started, stopped or paused (``what``: play, motion, transient, stop, pause;
+        ``info``: its settings): a presenting tab's followers do the same (see
+        :mod:`grasp_explorer.frontend.presenter`)."""
         teach = getattr(self, "teach", None)
         if teach is not None:
-            teach.animation(what, **info)
+            teach.publisher.animation(what, **info)
 
+    def view_changed(self) -> None:
+        """A panel changed the view state without a redraw of the forces (a label group): a presenter
+        passes it on."""
+        teach = getattr(self, "teach", None)
+        if teach is not None:
+            teach.publisher.changed()
+
+    def replay(self, what: str, settings: dict) -> None:
+        """Start the animation ``what`` (play: Animate tab; motion, transient: Dynamics tab) with the
+        ``settings`` a presenter's panel played it with."""
+        if what == "play":
+            self.animate.replay(settings)
+        elif what in ("motion", "transient"):
+            self.dynamics.replay(what, settings)
+
+    def show_sample(self, time: float) -> None:
+        """The instant ``time`` (s) of the transient this tab played last (a tab that has none ignores
+        it), its *Time* slider too; a copy still playing is stopped first (its presenter has)."""
+        d = self.dynamics
+        if d.run is None:
+            return
+        if d.playing:
+            stop_and_wait(self.animator)
+        d.show_time(float(time), slider=True)
+
+    def show_view(self, view: ViewState) -> None:
+        """Show ``view`` (a presenter's): its label groups, arrows, comparison and coordinates go into
+        this tab's view state, the panels' widgets show them, and the forces are redrawn."""
+        with self.lock, self.client.atomic():
+            mine = self.view_state
+            for group, on in view.labels.items():
+                if group in mine.labels and mine.labels[group] != on:
+                    self.scene.set_labels(group, on)  # (the nodes; it writes mine.labels too)
+                    mine.labels[group] = on
+            mine.arrows, mine.compare_t = view.arrows, view.compare_t
+            self.explore.show_arrows(view.arrows)
+            self.view.refresh()
+            if view.coordinates != mine.coordinates:  # the sliders in the presenter's basis (t stays)
+                mine.coordinates = view.coordinates
+                self.explore.refresh()
+                self.explore.rebuild_sliders()
+            self.redraw_forces()
+
+    # ----------------------------------------------------------------- state
     def set_y(self, y: np.ndarray) -> None:
         """Set the active internal forces y (the sliders follow) and redraw the forces."""
         with self.lock:
             self.session.y = y
+            self.show_state()
+
+    def show_state(self, wrench: bool = False) -> None:
+        """The session's y and z (with ``wrench``: and its wrench) were set from outside the sliders
+        (the Optimise tab, a presenter): the sliders and the wrench fields show them, the forces are
+        redrawn."""
+        with self.lock, self.client.atomic():
+            if wrench:
+                self.explore.refresh()  # the wrench fields
             self.explore.rebuild_sliders()
             self.redraw_forces()
 
@@ -280,7 +348,7 @@ class Tab:
         """Everything, for a new system: the panels, the scene (with ``camera``: aimed again), the forces."""
         with self.lock, self.client.atomic():
             if getattr(self, "teach", None) is not None:
-                self.teach.changed()  # a presenter's followers start on the new system at once
+                self.teach.publisher.changed()  # a presenter's followers start on the new system at once
             self.refresh_panels()
             self.scene.draw_static(camera)
             self.view.refresh()
@@ -306,27 +374,28 @@ class Tab:
         self.explore.rebuild_sliders()
         self.dynamics.refresh()
 
-    def arrows(self):
-        """The arrows chosen on the Explore tab (what an animation draws)."""
-        return self.explore.arrows()
-
     def redraw_forces(self, t: Optional[np.ndarray] = None, where: Optional[dict[str, np.ndarray]] = None,
                       peak: Optional[float] = None) -> None:
         """Arrows, cones and the table for the sliders' t, or for ``t`` (a transient's sample) with
-        the contacts drawn at ``where`` and the arrows scaled to ``peak``."""
+        the contacts drawn at ``where`` and the arrows scaled to ``peak``.
+
+        The engine is asked once (the response: Δq, Δu and t, Bicchi eq. 26, 31) and the frame built
+        once (t, t_p = −G_K^R w and the contact rows): the scene, the table, the Animate panel and a
+        presenter's followers share them."""
         with self.lock:
-            if self.session.decomposition is None:  # a draft: no forces (the panels' show_draft said so)
+            s, view = self.session, self.view_state
+            if s.decomposition is None:  # a draft: no forces (the panels' show_draft said so)
                 return
-            resp = self.session.response()
-            if t is not None:
-                resp = dataclasses.replace(resp, t=np.asarray(t, float))
+            resp = s.response()
+            frame = s.force_frame(resp.t if t is None else t, view.compare_t)
             if where is None and self.dynamics.leave_sample():  # back to rest after a transient
                 self.scene.draw_rest()
-            rows = self.scene.draw_forces(resp.t, self.explore.arrows(), where, peak, self.optimize.compare_t)
-            self.explore.show_table(rows, resp.t)
+            # The scene's split: self.scene.draw_forces(frame, view.arrows, where, peak)
+            self.scene.draw_forces(frame.t, view.arrows, where, peak, frame.compare_t)
+            self.explore.show_table(frame.rows, frame.t)
             self.animate.show_response(resp)
             if t is None and getattr(self, "teach", None) is not None:
-                self.teach.changed()  # a presenter passes the sliders' picture on
+                self.teach.publisher.changed()  # a presenter passes the sliders' picture on
 
 
 #: What each count of the header's "dims:" line is (Bicchi 1993; Prattichizzo & Bicchi 1996).

@@ -97,3 +97,9 @@ class ForceFrame:
     t_p: np.ndarray
     rows: Sequence[ContactRow]
     compare_t: Optional[np.ndarray] = None
+
+
+def basis_choices(e: int, p: int) -> list[str]:
+    """The Explore tab's *Basis vector* choices for a system with ``e`` active and ``p`` preload basis
+    vectors (Bicchi eq. 25, 27): "all", then E1 … Ee, then P1 … Pp."""
+    return ["all"] + [f"E{k + 1}" for k in range(e)] + [f"P{k + 1}" for k in range(p)]

@@ -285,7 +285,7 @@ def test_the_share_tab_exports_in_the_basis_its_sliders_show():
     try:
         tab.do(lambda: tab.session.load_preset("bicchi_7_2_two_joint_hand"), camera=True)
         s = tab.session
-        s.shown_basis = "paper"
+        tab.view_state.coordinates = "paper"  # the Explore tab's basis (the tab's view state)
         s.set_y_in("paper", [-0.3, 0.0])
         req = tab.share.request()
         assert req.basis == "paper" and np.allclose(req.y, [-0.3, 0.0]) and req.z is None

@@ -355,7 +355,7 @@ def test_optimize_sets_the_sliders_and_compares_with_ker_G(browser, app_server):
     for contact in ("c1", "c2"):
         assert wait_for(lambda: table_cell(page, contact, 6).inner_text().strip() == "✓", 10)
     assert abs(float(row_input(page, "y1 (").input_value()) - ref.y[0]) < 1e-3 * max(1.0, abs(ref.y[0]))
-    assert tab.optimize.compare_t is not None
+    assert tab.view_state.compare_t is not None
     shot(page, "10_optimised")
     page.close()
 

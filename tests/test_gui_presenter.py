@@ -241,7 +241,7 @@ def test_a_follower_gets_the_labels_the_paper_s_basis_the_comparison_and_the_tra
     teacher.get_by_text("Labels", exact=True).first.click()
     teacher.get_by_label("Label moving links").check()
     choose(teacher, "Basis", "paper")
-    assert wait_for(lambda: s_tab.scene.label_on["links"] and s_tab.session.shown_basis == "paper", 10)
+    assert wait_for(lambda: s_tab.view_state.labels["links"] and s_tab.view_state.coordinates == "paper", 10)
     student.get_by_text("Labels", exact=True).first.click()
     assert wait_for(lambda: student.get_by_label("Label moving links").is_checked(), 10)
     assert wait_for(lambda: student.get_by_label("Basis", exact=True).first.input_value() == "paper", 10)
@@ -252,8 +252,8 @@ def test_a_follower_gets_the_labels_the_paper_s_basis_the_comparison_and_the_tra
     teacher.get_by_role("tab", name="Optimise").click()
     teacher.get_by_label("Compare with the optimum over ker G (A)").check()
     teacher.get_by_role("button", name="Optimise y").click()
-    assert wait_for(lambda: t_tab.optimize.compare_t is not None and s_tab.optimize.compare_t is not None
-                    and np.allclose(s_tab.optimize.compare_t, t_tab.optimize.compare_t), 10)
+    assert wait_for(lambda: t_tab.view_state.compare_t is not None and s_tab.view_state.compare_t is not None
+                    and np.allclose(s_tab.view_state.compare_t, t_tab.view_state.compare_t), 10)
     projector_shot(student, "63_presenter_follower_paper_basis_labels")
     # The transient, then a scrub of its Time slider.
     teacher.get_by_role("tab", name="Dynamics").click()

@@ -73,7 +73,7 @@ def test_save_figure_downloads_the_png_asked_for(browser, app_server):
     set_number(page, "y1 (", 1.0)
     assert wait_for(lambda: tab.session.y[0] == 1.0, 10)
     page.get_by_label("Show load share t_p").check()
-    assert wait_for(lambda: "t_p" in tab.arrows().shown, 10)
+    assert wait_for(lambda: "t_p" in tab.view_state.arrows.shown, 10)
     wait_fitted(tab)
     page.get_by_role("tab", name="Share").click()
     for size, background, name in (((1920, 1080), "white", "50_figure_white"), ((1920, 1080), "dark", "51_figure_dark"),

@@ -75,7 +75,7 @@ def test_terms_units_and_the_paper_basis(browser, app_server):
     # The paper's basis: the sliders become y_paper (the printed columns), the physical state is kept.
     choose(page, "Basis", "paper")
     row_of(page, "y1 (paper E1, N)").wait_for(timeout=wait_ms(10_000))
-    assert wait_for(lambda: tab.session.shown_basis == "paper")
+    assert wait_for(lambda: tab.view_state.coordinates == "paper")
     box = row_input(page, "y1 (")
     box.fill("-0.3")
     box.press("Enter")

@@ -223,16 +223,16 @@ def test_two_tabs_in_one_process_follow_model_sliders_arrows_and_animations():
         # The label groups shown and the basis the sliders use go too (the physical state stays).
         teacher.view.boxes["links"].value = True
         teacher.explore.basis_in.value = "paper"
-        assert eventually(lambda: student.scene.label_on["links"] and student.view.boxes["links"].value
-                          and student.session.shown_basis == "paper" and student.explore.basis("y") == "paper"
+        assert eventually(lambda: student.view_state.labels["links"] and student.view.boxes["links"].value
+                          and student.view_state.coordinates == "paper" and student.explore.basis("y") == "paper"
                           and student.explore.basis_in.value == "paper")
         assert list(student.session.y) == [0.25, -0.5]
         # Optimise with the comparison over ker G: the follower draws the same cyan arrows.
         teacher.optimize.compare.value = True
         teacher.optimize.solve()
-        assert teacher.optimize.compare_t is not None
-        assert eventually(lambda: student.optimize.compare_t is not None
-                          and np.allclose(student.optimize.compare_t, teacher.optimize.compare_t)
+        assert teacher.view_state.compare_t is not None
+        assert eventually(lambda: student.view_state.compare_t is not None
+                          and np.allclose(student.view_state.compare_t, teacher.view_state.compare_t)
                           and np.allclose(student.session.y, teacher.session.y))
         motion = teacher.session.dynamics().basis_motions()[0]
         teacher.dynamics.play_motion(motion)
@@ -257,11 +257,11 @@ def test_two_tabs_in_one_process_follow_model_sliders_arrows_and_animations():
             assert np.allclose(handle.position, moved[name])
         # A copy of an unchanged state or arrows choice (kinds are delivered apart) keeps that instant.
         s = student.session
-        student.teach._receive_state({"y": list(s.y), "z": list(s.z),
-                                      "w": None if s.wrench is None else list(s.wrench)})
+        student.teach.receive("state", {"y": list(s.y), "z": list(s.z),
+                                        "w": None if s.wrench is None else list(s.wrench)})
         assert student.dynamics.at_sample
-        arrows = teacher.teach._published["arrows"]
-        student.teach._receive_arrows(arrows)
+        arrows = teacher.teach.publisher.published["arrows"]
+        student.teach.receive("arrows", arrows)
         assert student.dynamics.at_sample and student.dynamics.time_slider.value == at
         student.teach.detach()
         kept = list(student.session.y)

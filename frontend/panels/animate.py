@@ -98,9 +98,24 @@ class AnimatePanel:
         ctx = self.ctx
         if ctx.animator.busy:
             return
-        ctx.presented("play")
+        ctx.presented("play", **self.settings())
         frame, done, options = self.prepare()
         ctx.animator.start(FRAMES * FRAME_DT, frame, done, **options)
+
+    def settings(self) -> dict:
+        """What a play uses of the panel (a presenter's followers play with the same): the joint motion,
+        the magnification (automatic or typed) and the playback's loop and speed."""
+        return dict(motion_kind=self.motion_kind.value, auto=bool(self.auto.value), magnify=float(self.magnify.value),
+                    **self.playback.options())
+
+    def replay(self, settings: dict) -> None:
+        """Play Δq/Δu with a presenter's :meth:`settings`."""
+        with self.quiet():
+            self.motion_kind.value = settings["motion_kind"]
+            self.auto.value = settings["auto"]
+            self.magnify.value = settings["magnify"]
+        self.playback.apply(settings)
+        self.play()
 
     def prepare(self) -> tuple[Callable[[float], None], Callable[[], None], dict]:
         """Everything an animation of the current sliders needs, computed once: ``frame(phase)`` (phase
@@ -121,7 +136,7 @@ class AnimatePanel:
             t_p = -s.decomposition.GKR @ w
             dt = t_end - t_p
             peak = max(force_scale(t_end), force_scale(t_p), 1e-12)
-            arrows = ctx.arrows()
+            arrows = ctx.view_state.arrows
             options = self.playback.options()
         scene = ctx.scene
 

@@ -2,7 +2,9 @@
 
 Each module of this package builds one tab of the panel (inside the tab's container) and owns
 its widgets and callbacks; it reaches the rest of the explorer only through a
-:class:`TabContext` (the tab, :class:`grasp_explorer.frontend.tab.Tab`, is one).
+:class:`TabContext` (the tab, :class:`grasp_explorer.frontend.tab.Tab`, is one) and its
+:class:`~grasp_explorer.frontend.view_state.ViewState`: no panel imports the tab or another panel
+(tests/test_packaging.py checks it).
 """
 
 from __future__ import annotations
@@ -16,8 +18,9 @@ import viser
 
 from ..animation import Animator
 from ..compute import Compute
-from ..scene import Arrows, Scene
+from ..scene import Scene
 from ..session import Session
+from ..view_state import ViewState
 
 
 class TabContext(Protocol):
@@ -37,6 +40,15 @@ class TabContext(Protocol):
     def scene(self) -> Scene: ...
 
     @property
+    def view_state(self) -> ViewState:
+        """What the tab shows besides the system (arrows, labels, comparison, coordinates): a panel
+        writes its part when its widgets change; the tab and the other panels read it."""
+
+    @property
+    def closed(self) -> bool:
+        """The browser tab has gone."""
+
+    @property
     def animator(self) -> Animator: ...
 
     def guarded(self, fn: Callable[..., None]) -> Callable[..., None]:
@@ -48,18 +60,28 @@ class TabContext(Protocol):
     def load_new_model(self, action: Callable[[], object]) -> None:
         """Run an edit that loads another model (a preset, an upload): the sweep is unloaded."""
 
-    def show_error(self, text: Optional[str], edit: bool = True) -> None:
-        """Show (``None``: hide) a message about an edit (``edit``) or a callback."""
+    def show_error(self, text: Optional[str], edit: bool = True, sticky: bool = False) -> None:
+        """Show (``None``: hide) a message about an edit (``edit``) or a callback (``sticky``: it stays
+        until the next edit or message)."""
 
     def redraw_forces(self, t: Optional[np.ndarray] = None, where: Optional[dict[str, np.ndarray]] = None,
                       peak: Optional[float] = None) -> None:
         """Arrows, cones and tables for the sliders' t, or for ``t`` drawn at ``where`` scaled to ``peak``."""
 
-    def arrows(self) -> Arrows:
-        """The arrows chosen on the Explore tab (what an animation draws)."""
-
     def set_y(self, y: np.ndarray) -> None:
         """Set the active internal forces y (the sliders follow) and redraw the forces."""
+
+    def show_state(self, wrench: bool = False) -> None:
+        """The session's y and z (with ``wrench``: and w) were set from outside the sliders: the sliders
+        (and the wrench fields) show them and the forces are redrawn."""
+
+    def show_view(self, view: ViewState) -> None:
+        """Show ``view`` (another view state: a presenter's): the panels' widgets and the scene show it,
+        the forces are redrawn."""
+
+    def view_changed(self) -> None:
+        """A panel changed the view state without redrawing the forces (a label group): a presenter
+        passes it on."""
 
     @property
     def compute(self) -> Compute:
@@ -73,8 +95,15 @@ class TabContext(Protocol):
         """The HTML export of ``request`` (an ExportRequest), made in a worker under the bounds."""
 
     def presented(self, what: str, **info: object) -> None:
-        """An animation started, stopped or paused (play, motion, transient, stop, pause): a presenter's
-        followers do the same."""
+        """An animation started, stopped or paused (play, motion, transient, stop, pause; ``info``: the
+        settings it plays with, as the panel's :meth:`settings` gives them): a presenter's followers do
+        the same."""
+
+    def replay(self, what: str, settings: dict) -> None:
+        """Start the animation ``what`` (play, motion, transient) with a presenter's ``settings``."""
+
+    def show_sample(self, time: float) -> None:
+        """Show the instant ``time`` (s) of the transient played last (none: nothing), its *Time* slider too."""
 
 
 class Quiet:

@@ -105,12 +105,12 @@ class DynamicsPanel:
         ctx = self.ctx
         if ctx.animator.busy:
             return
-        ctx.presented("motion", label=motion.label)
+        ctx.presented("motion", label=motion.label, **self.playback.options())
         with ctx.lock:
             amp = self._amplitude(motion.dq[None, :], motion.du[None, :])
             dq, du = amp * np.asarray(motion.dq, float), amp * np.asarray(motion.du, float)
             t = np.asarray(ctx.session.response().t, float)  # a rigid-body motion changes no force
-            arrows = ctx.arrows()
+            arrows = ctx.view_state.arrows
             options = self.playback.options()
         scene = ctx.scene
 
@@ -130,7 +130,7 @@ class DynamicsPanel:
         ctx = self.ctx
         if ctx.animator.busy:
             return
-        ctx.presented("transient")
+        ctx.presented("transient", **self.transient_settings())
         with ctx.lock:
             s = ctx.session
             kind = self.step_kind.value
@@ -165,7 +165,7 @@ class DynamicsPanel:
             self.time_slider.max = float(tr.time[-1])
             self.time_slider.step = float(tr.time[-1]) / 1000
             self.time_slider.disabled = False
-            arrows = ctx.arrows()
+            arrows = ctx.view_state.arrows
             options = self.playback.options()
             gain, peak = self._gain, self._peak
             dqs, dus, ts = gain * tr.dq, gain * tr.du, tr.t  # precomputed: a frame only picks a sample
@@ -191,6 +191,31 @@ class DynamicsPanel:
                 with ctx.lock:
                     self._show_sample(run, tr.time.size - 1)  # the table shows the final sample
         ctx.animator.start(TRANSIENT_FRAMES * FRAME_DT, frame, done, **options)
+
+    def transient_settings(self) -> dict:
+        """What a transient uses of the panel (a presenter's followers play the same): the step, its
+        wrench, the horizon, the samples and the playback's loop and speed."""
+        return dict(step_kind=self.step_kind.value, step_force=tuple(self.step_force.value),
+                    step_moment=tuple(self.step_moment.value), horizon=float(self.horizon.value),
+                    samples=int(self.samples.value), **self.playback.options())
+
+    def replay(self, what: str, settings: dict) -> None:
+        """Play what a presenter played: a rigid-body motion (``what`` "motion", by its ``label``) or the
+        transient (``what`` "transient", with its :meth:`transient_settings`)."""
+        if what == "motion":
+            self.playback.apply(settings)
+            with self.ctx.lock:
+                motions = {m.label: m for m in self.ctx.session.dynamics().basis_motions()}
+            if settings.get("label") in motions:
+                self.play_motion(motions[settings["label"]])
+            return
+        self.step_kind.value = settings["step_kind"]
+        self.step_force.value = tuple(settings["step_force"])
+        self.step_moment.value = tuple(settings["step_moment"])
+        self.horizon.value = settings["horizon"]
+        self.samples.value = settings["samples"]
+        self.playback.apply(settings)
+        self.play_transient()
 
     def _time_changed(self) -> None:
         if self.playing or self.run is None or self.quiet.on:

@@ -1,7 +1,12 @@
-"""The *Explore* tab: the lesson, the y and z sliders, the external wrench, which arrows to draw and the contact-force table."""
+"""The *Explore* tab: the lesson, the y and z sliders, the external wrench, which arrows to draw and the contact-force table.
+
+It writes the tab's view state (:class:`~grasp_explorer.frontend.view_state.ViewState`): the arrows
+chosen (``arrows``) and the basis the sliders show (``coordinates``); the tab reads them.
+"""
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Optional, Union
 
 import numpy as np
@@ -11,8 +16,7 @@ from grasp_explorer.engine.contacts import zero_small
 from grasp_explorer.engine.paper_basis import coordinate_units
 
 from ..inputs import InputError, number, round_up
-from ..scene import FAMILIES, Arrows
-from ..session import ContactRow
+from ..view_state import FAMILIES, Arrows, ContactRow, basis_choices
 from ..text import md_attr, md_lesson, md_text, plain_text
 from .base import Quiet, TabContext
 
@@ -74,7 +78,7 @@ class ExplorePanel:
     def basis(self, kind: str = "y") -> str:
         """The basis the ``kind`` sliders show: "paper" when chosen and the model's printed basis is usable."""
         s = self.ctx.session
-        return "paper" if s.shown_basis == "paper" and s.paper_basis_usable_for(kind) else "engine"
+        return "paper" if self.ctx.view_state.coordinates == "paper" and s.paper_basis_usable_for(kind) else "engine"
 
     def _basis_changed(self) -> None:
         if self.quiet.on:
@@ -83,7 +87,7 @@ class ExplorePanel:
         if choice not in ("engine", "paper"):
             raise InputError(f"Basis: must be 'engine' or 'paper', not {choice!r}")
         with self.ctx.lock:
-            self.ctx.session.shown_basis = choice  # the physical state (y, z, t) stays
+            self.ctx.view_state.coordinates = choice  # the physical state (y, z, t) stays
             self.rebuild_sliders()
             self.ctx.redraw_forces()
 
@@ -116,13 +120,27 @@ class ExplorePanel:
             ctx.redraw_forces()
 
     def _arrows_changed(self) -> None:
-        if not self.quiet.on:
+        if self.quiet.on:
+            return
+        with self.ctx.lock:
+            self.ctx.view_state.arrows = self.arrows()
             self.ctx.redraw_forces()
 
     def arrows(self) -> Arrows:
         """The arrows chosen (the arrow scale checked)."""
         return Arrows(shown=frozenset(key for key, box in self.show.items() if box.value),
                       basis=self.basis_pick.value, gain=float(number(self.gain.value, "Arrow scale", 0.1, 5.0)))
+
+    def show_arrows(self, arrows: Arrows) -> None:
+        """The Arrows folder shows ``arrows`` (the tab's view state set from elsewhere: a presenter)."""
+        with self.quiet():
+            for key, box in self.show.items():
+                if bool(box.value) != (key in arrows.shown):
+                    box.value = key in arrows.shown
+            if self.basis_pick.value != arrows.basis and arrows.basis in self.basis_pick.options:
+                self.basis_pick.value = arrows.basis
+            if float(self.gain.value) != arrows.gain:
+                self.gain.value = arrows.gain
 
     # ---------------------------------------------------------------- redraw
     def refresh(self) -> None:
@@ -132,10 +150,12 @@ class ExplorePanel:
         with self.quiet():
             self.basis_in.visible = s.paper_basis_usable
             self.basis_in.value = self.basis("y")
-            basis = ["all"] + [f"E{k + 1}" for k in range(s.dims["e"])] + [f"P{k + 1}" for k in range(s.dims["p"])]
+            basis = basis_choices(s.dims["e"], s.dims["p"])
             self.basis_pick.options = basis
             if self.basis_pick.value not in basis:
                 self.basis_pick.value = "all"
+                view = self.ctx.view_state
+                view.arrows = replace(view.arrows, basis="all")
             w = s.spatial(s.system.wrench if s.wrench is None else s.wrench)
             self.force_in.value = tuple(float(v) for v in w[:3])
             self.moment_in.value = tuple(float(v) for v in w[3:6])

@@ -1,9 +1,8 @@
 """The *Optimise* tab (Bicchi 1993, §6): sets y to the active internal force that keeps every contact
-in its friction cone at least cost, optionally compared with the optimum over all of ker G."""
+in its friction cone at least cost, optionally compared with the optimum over all of ker G (written
+into the tab's view state, ``compare_t``, drawn in cyan until the next edit)."""
 
 from __future__ import annotations
-
-from typing import Optional
 
 import numpy as np
 
@@ -22,8 +21,6 @@ class OptimizePanel:
     def __init__(self, ctx: TabContext) -> None:
         self.ctx = ctx
         self._draft = DraftHold()
-        #: The optimum over ker G of the last run (drawn in cyan), until the next edit.
-        self.compare_t: Optional[np.ndarray] = None
         gui = ctx.client.gui
         self.objective = gui.add_dropdown("Objective", ["torque", "min_squeeze", "max_margin"], initial_value="torque")
         self.cone = gui.add_dropdown("Friction cone", ["pyramid", "exact"], initial_value="pyramid")
@@ -63,7 +60,7 @@ class OptimizePanel:
                 ctx.show_error(str(exc), edit=False)
                 return
             ctx.show_error(None)
-            self.compare_t = None if over_a is None else over_a.t
+            ctx.view_state.compare_t = None if over_a is None else np.asarray(over_a.t, float)
             q = res.quality
             bad = ", ".join(md_text(name) for name in sorted({v["contact"] for v in res.violated})) or "none"
             y_scale = force_scale(res.y)
@@ -91,7 +88,7 @@ class OptimizePanel:
     def show_draft(self, line: str) -> None:
         """A draft (no contacts yet): nothing to optimise; *Optimise y* waits for a contact."""
         self.result_md.content = line
-        self.compare_t = None
+        self.ctx.view_state.compare_t = None
         self._draft.hold(self.button)
 
     def end_draft(self) -> None:

@@ -30,6 +30,11 @@ class PlaybackControls:
         """``loop`` and ``speed`` for :meth:`Animator.start`."""
         return {"loop": bool(self.loop.value), "speed": self.speed_value()}
 
+    def apply(self, options: dict) -> None:
+        """Set the loop and the speed from :meth:`options` (a presenter's; missing: no loop, speed 1)."""
+        self.loop.value = bool(options.get("loop", False))
+        self.speed.value = float(options.get("speed", 1.0))
+
     def speed_value(self) -> float:
         return float(number(self.speed.value, "Speed", *SPEEDS))
 

@@ -96,8 +96,9 @@ class SharePanel:
                 s, scene = ctx.session, ctx.scene
                 if s.decomposition is None:
                     raise InputError("Save figure: the model is not complete yet (Build tab): nothing to draw")
-                compare = getattr(getattr(ctx, "optimize", None), "compare_t", None)
-                cap = caption(s, ctx.arrows(), dict(scene.label_on), compare=compare is not None)
+                view = ctx.view_state
+                cap = caption(s, view.arrows, dict(view.labels), compare=view.compare_t is not None,
+                              coordinates=view.coordinates)
                 name = file_name(s)
                 spots = scene.label_points()
             # The labels where the render puts them (the camera moved with the position, so the look-at too).
@@ -131,7 +132,7 @@ class SharePanel:
         set-point ghost and the transient (the Dynamics tab's last run, or its settings when ticked)."""
         ctx = self.ctx
         with ctx.lock:
-            s, scene = ctx.session, ctx.scene
+            s = ctx.session
             if s.decomposition is None:
                 raise InputError("Export HTML: the model is not complete yet (Build tab): nothing to export")
             cam = ctx.client.camera
@@ -156,12 +157,13 @@ class SharePanel:
                                           else None, horizon=float(tr.time[-1]), samples=int(tr.time.size))
             elif self.with_transient.value:
                 transient = TransientSpec()
-            compare = getattr(getattr(ctx, "optimize", None), "compare_t", None)
-            basis = link_basis(s)  # y and z as the sliders show them, as a link gives them (the caption too)
+            shown = ctx.view_state
+            compare = shown.compare_t
+            basis = link_basis(s, shown.coordinates)  # y and z as the sliders show them, as a link gives them
             return ExportRequest(model=copy.deepcopy(s.model), preset=s.preset, y=s.y_in(basis).tolist(),
                                  z=s.z_in(basis).tolist() if s.z.any() else None, basis=basis,
                                  wrench=None if s.wrench is None else list(map(float, s.wrench)),
-                                 arrows=ctx.arrows(), labels=dict(scene.label_on), camera=view,
+                                 arrows=shown.arrows, labels=dict(shown.labels), camera=view,
                                  magnification=magnification, ghost=ghost, transient=transient,
                                  dark=bool(self.dark_page.value),
                                  compare_t=None if compare is None else list(map(float, compare)))

@@ -1,8 +1,10 @@
-"""The *View* and *Labels* folders at the top of the panel: camera presets and which labels the scene shows."""
+"""The *View* and *Labels* folders at the top of the panel: camera presets and which labels the scene shows
+(the label groups of the tab's view state, ``labels``)."""
 
 from __future__ import annotations
 
-from ..scene import LABEL_GROUPS, NAMED_VIEWS
+from ..scene import NAMED_VIEWS
+from ..view_state import LABEL_GROUPS
 from .base import TabContext
 
 VIEWS = tuple(name.capitalize() for name in NAMED_VIEWS)
@@ -20,15 +22,16 @@ class ViewPanel:
         with gui.add_folder("Labels", expand_by_default=False):
             self.boxes = {}
             for key, label in LABEL_GROUPS:
-                box = gui.add_checkbox(f"Label {label}", initial_value=ctx.scene.label_on[key])
+                box = gui.add_checkbox(f"Label {label}", initial_value=ctx.view_state.label_on(key))
                 box.on_update(ctx.guarded(lambda ev, key=key: self.labels(key, bool(ev.target.value))))
                 self.boxes[key] = box
 
     def refresh(self) -> None:
         """The checkboxes show which label groups the scene draws (a new model sets its defaults)."""
+        view = self.ctx.view_state
         for key, box in self.boxes.items():
-            if box.value != self.ctx.scene.label_on[key]:
-                box.value = self.ctx.scene.label_on[key]
+            if box.value != view.label_on(key):
+                box.value = view.label_on(key)
 
     def view(self, which: str) -> None:
         """Move the camera to one of VIEWS."""
@@ -38,13 +41,13 @@ class ViewPanel:
 
     def labels(self, group: str, on: bool) -> None:
         """Show or hide a label group (magnitudes are drawn with the forces)."""
-        with self.ctx.lock:
-            if self.ctx.scene.label_on[group] == on:
+        ctx = self.ctx
+        with ctx.lock:
+            if ctx.view_state.label_on(group) == on:
                 return
-            self.ctx.scene.set_labels(group, on)
+            ctx.scene.set_labels(group, on)  # the nodes of the group shown or hidden
+            ctx.view_state.labels[group] = on
             if group in ("forces", "magnitudes"):
-                self.ctx.redraw_forces()  # the force labels (a presenter passes them on from there)
+                ctx.redraw_forces()  # the force labels (a presenter passes them on from there)
                 return
-        teach = getattr(self.ctx, "teach", None)
-        if teach is not None:
-            teach.changed()  # a presenter passes the labels on
+        ctx.view_changed()  # a presenter passes the labels on
