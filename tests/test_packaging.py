@@ -8,7 +8,8 @@
   checks that again when the session ends.
 * Every module's imports, parsed with :mod:`ast`: the graph is acyclic, the engine
   imports nothing of the API, the frontend or the composition root, and the API and
-  the frontend import nothing of each other.
+  the frontend import nothing of each other; the explorer's panels import neither the
+  tab nor each other (only their shared ``base`` and ``playback``).
 * ``import grasp_explorer`` leaves the process alone: no numpy, no environment change.
 """
 
@@ -167,6 +168,33 @@ def test_dependencies_point_down(layer, forbidden):
     bad = sorted((name, target) for name, targets in GRAPH.items() if in_layer(name, layer)
                  for target in targets if any(in_layer(target, f) for f in forbidden))
     assert not bad, f"{layer} imports what sits above it: {bad}"
+
+
+PANELS = "grasp_explorer.frontend.panels"
+#: What the panels share (their TabContext, the playback controls): the one part of the package a panel imports.
+PANEL_PARTS = (f"{PANELS}.base", f"{PANELS}.playback")
+
+
+def panel_imports_out_of_bounds(graph: dict[str, set[str]]) -> list[tuple[str, str]]:
+    """The imports of ``graph`` by which a panel (a module of the panels' package) reaches the tab or
+    another panel (the shared parts of PANEL_PARTS and the package itself excepted)."""
+    return sorted((name, target) for name, targets in graph.items() if in_layer(name, PANELS)
+                  for target in targets
+                  if target == "grasp_explorer.frontend.tab"
+                  or (in_layer(target, PANELS) and target not in PANEL_PARTS + (PANELS,)))
+
+
+def test_panels_import_neither_the_tab_nor_each_other():
+    """A panel reaches its tab through TabContext and its ViewState only (panels/base.py)."""
+    assert {f"{PANELS}.explore", f"{PANELS}.teach", *PANEL_PARTS} <= set(MODULES)
+    assert panel_imports_out_of_bounds(GRAPH) == []
+
+
+def test_the_panel_rule_can_fail():
+    fake = {f"{PANELS}.teach": {"grasp_explorer.frontend.tab", f"{PANELS}.base"},
+            f"{PANELS}.view": {f"{PANELS}.explore", f"{PANELS}.playback"}}
+    assert panel_imports_out_of_bounds(fake) == [(f"{PANELS}.teach", "grasp_explorer.frontend.tab"),
+                                                 (f"{PANELS}.view", f"{PANELS}.explore")]
 
 
 def test_the_engine_imports_no_web_framework():
