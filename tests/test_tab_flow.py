@@ -1,0 +1,252 @@
+"""The slider-to-arrows flow of one tab, and the follower through its protocol.
+
+* One slider change asks the engine once (the response, Bicchi eq. 26, 31) and builds the force
+  frame once (t, t_p = −G_K^R w, the contact rows): the scene, the table, the Animate panel and a
+  presenter's publishing share them; the Explore panel's arrows are read from the tab's view state,
+  not from its widgets.
+* :class:`~grasp_explorer.frontend.follower.Follower` and
+  :class:`~grasp_explorer.frontend.follower.Publisher` work with any object satisfying their
+  protocols (here a small fake, no Tab, no viser).
+"""
+
+from __future__ import annotations
+
+import inspect
+import threading
+from collections import Counter
+
+import numpy as np
+import pytest
+import viser
+
+from grasp_explorer.frontend.app import free_port
+from grasp_explorer.frontend.follower import Follower, Publisher, arrows_payload, followed_view, view_key
+from grasp_explorer.frontend.presenter import PresenterRegistry
+from grasp_explorer.frontend.scene import CameraView, Scene
+from grasp_explorer.frontend.session import Session
+from grasp_explorer.frontend.tab import Tab
+from grasp_explorer.frontend.view_state import Arrows, ForceFrame, ViewState
+from grasp_explorer.presets import read_preset
+from helpers import wait_for
+from test_scene_frames import FakeClient
+
+PRESET = "bicchi_7_3_three_joint_limb"
+#: The scene draws a ForceFrame handed to it (the scene's split); before it, it computes its own rows.
+SCENE_DRAWS_FRAMES = "frame" in inspect.signature(Scene.draw_forces).parameters
+
+
+@pytest.fixture(scope="module")
+def tab():
+    server = viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False)
+    tab = Tab(FakeClient(server))
+    tab.do(lambda: tab.session.load_preset(PRESET), camera=True)
+    tab.teach.toggle_presenting()  # the publishing after the drawing is part of the flow
+    yield tab
+    tab.close()
+    server.stop()
+
+
+def counting(monkeypatch, obj, names, calls: Counter) -> None:
+    """Count the calls of ``obj``'s methods ``names`` (instance attributes wrapping them)."""
+    for name in names:
+        method = getattr(obj, name)
+
+        def wrapped(*args, _method=method, _name=name, **kwargs):
+            calls[_name] += 1
+            return _method(*args, **kwargs)
+        monkeypatch.setattr(obj, name, wrapped)
+
+
+def slider_change(tab, monkeypatch, value: float) -> Counter:
+    calls: Counter = Counter()
+    counting(monkeypatch, tab.session, ("response", "force_frame", "load_share", "contact_rows"), calls)
+    counting(monkeypatch, tab.explore, ("arrows", "show_table"), calls)
+    counting(monkeypatch, tab.animate, ("show_response",), calls)
+    counting(monkeypatch, tab.teach.publisher, ("changed",), calls)
+    tab.guarded(lambda: tab.explore.set_slider("y", 0, value))()
+    assert tab.error_md.visible is False
+    monkeypatch.undo()
+    return calls
+
+
+def test_a_slider_change_asks_the_engine_once_and_builds_one_frame(tab, monkeypatch):
+    before = tab.session.response().t
+    calls = slider_change(tab, monkeypatch, 0.3)
+    assert tab.session.y[0] == 0.3 and not np.allclose(tab.session.response().t, before)
+    assert calls["response"] == 1  # the engine's command (eq. 26, 31), once
+    assert calls["force_frame"] == 1 and calls["load_share"] == 1  # t_p = −G_K^R w, once (eq. 31)
+    assert calls["show_table"] == 1 and calls["show_response"] == 1 and calls["changed"] == 1
+    assert calls["arrows"] == 0  # the arrows come from the view state, not from the Explore panel's widgets
+    published = tab.teach.publisher.published
+    assert published["state"]["y"][0] == 0.3 and published["arrows"] == arrows_payload(tab.view_state)
+
+
+@pytest.mark.xfail(not SCENE_DRAWS_FRAMES, strict=True,
+                   reason="until the scene's split, Scene.draw_forces computes the contact rows itself")
+def test_a_slider_change_computes_the_contact_rows_once(tab, monkeypatch):
+    frames = []
+    draw = tab.scene.draw_forces
+
+    def recording(frame, *args, **kwargs):
+        frames.append(frame)
+        return draw(frame, *args, **kwargs)
+    with monkeypatch.context() as m:
+        m.setattr(tab.scene, "draw_forces", recording)
+        calls = slider_change(tab, m, -0.2)
+    assert calls["contact_rows"] == 1 and calls["force_frame"] == 1
+    assert len(frames) == 1 and isinstance(frames[0], ForceFrame)
+
+
+def test_the_table_shows_the_frame_the_scene_drew(tab, monkeypatch):
+    shown = []
+    table = tab.explore.show_table
+    monkeypatch.setattr(tab.explore, "show_table", lambda rows, t=None: (shown.append((rows, t)), table(rows, t)))
+    tab.guarded(lambda: tab.explore.set_slider("y", 1, 0.1))()
+    (rows, t), = shown
+    expected = tab.session.contact_rows(tab.session.response().t)
+    assert np.allclose(t, tab.session.response().t)
+    assert [(r.name, r.normal_force, r.inside) for r in rows] == [(r.name, r.normal_force, r.inside) for r in expected]
+
+
+def test_the_arrows_choice_is_written_into_the_view_state(tab):
+    tab.explore.show["E"].value = True
+    tab.explore.basis_pick.value = "E1"
+    assert tab.view_state.arrows.shown == frozenset({"t", "E"}) and tab.view_state.arrows.basis == "E1"
+    tab.explore.show["E"].value = False
+    tab.explore.basis_pick.value = "all"
+    assert tab.view_state.arrows == Arrows(frozenset({"t"}), "all", 1.0)
+    tab.view.boxes["links"].value = True
+    assert tab.view_state.labels["links"] and tab.teach.publisher.published["arrows"]["labels"]["links"]
+    tab.view.boxes["links"].value = False
+
+
+# ------------------------------------------------------------- a non-Tab follower
+class FakeAnimator:
+    def __init__(self) -> None:
+        self.calls: list[str] = []
+        self.thread = None
+
+    def stop(self) -> None:
+        self.calls.append("stop")
+
+    def pause(self) -> None:
+        self.calls.append("pause")
+
+    def resume(self) -> None:
+        self.calls.append("resume")
+
+
+class FakeScene:
+    def __init__(self) -> None:
+        self.views: list[CameraView] = []
+
+    def set_camera(self, view: CameraView, reset: bool = False) -> None:
+        self.views.append(view)
+
+
+class FakeCamera:
+    position, look_at, up_direction = (1.0, 2.0, 3.0), (0.0, 0.0, 0.0), (0.0, 0.0, 1.0)
+
+
+class FakeClientHandle:
+    camera = FakeCamera()
+
+
+class Followed:
+    """Satisfies FollowedTab (and PresentedTab) with a Session and records what it is asked."""
+
+    def __init__(self, preset: str = "bicchi_7_2_two_joint_hand") -> None:
+        self.session = Session.from_preset(preset)
+        self.lock = threading.RLock()
+        self.view_state = ViewState()
+        self.closed = False
+        self.animator = FakeAnimator()
+        self.scene = FakeScene()
+        self.client = FakeClientHandle()
+        self.asked: list[tuple] = []
+
+    def show_error(self, text, edit=True, sticky=False) -> None:
+        self.asked.append(("error", text))
+
+    def load_new_model(self, action) -> None:
+        action()
+        self.asked.append(("model", self.session.preset))
+
+    def show_state(self, wrench: bool = False) -> None:
+        self.asked.append(("state", wrench))
+
+    def show_view(self, view: ViewState) -> None:
+        self.view_state = view
+        self.asked.append(("view", view_key(view)))
+
+    def replay(self, what: str, settings: dict) -> None:
+        self.asked.append(("replay", what, settings.get("speed")))
+
+    def show_sample(self, time: float) -> None:
+        self.asked.append(("sample", time))
+
+
+def test_the_follower_applies_each_kind_to_an_object_that_is_no_tab():
+    tab = Followed()
+    f = Follower(tab)
+    f.receive("model", {"preset": PRESET, "model": read_preset(PRESET)})
+    assert tab.asked == [("model", PRESET)] and tab.session.preset == PRESET
+    y = [0.25, -0.5]
+    state = {"y": y, "z": [0.0] * tab.session.dims["p"], "w": [0.0, -1.0, 0.0, 0.0, 0.0, 0.0]}
+    f.receive("state", state)
+    f.receive("state", dict(state))  # a copy of an unchanged state: nothing to show again
+    f.receive("state", {"y": [1.0], "z": [], "w": None})  # another model's state: ignored
+    assert tab.asked[1:] == [("state", True)] and list(tab.session.y) == y and tab.session.wrench[1] == -1.0
+    shown = ViewState(Arrows(frozenset({"t", "E"}), "E2", 2.0), compare_t=np.ones(tab.session.dims["t"]),
+                      coordinates="paper")
+    shown.labels["links"] = True
+    payload = arrows_payload(shown)
+    f.receive("arrows", payload)
+    f.receive("arrows", dict(payload))  # unchanged: not shown again (a transient's sample stays)
+    assert tab.asked[2:] == [("view", view_key(shown))] and tab.view_state.labels["links"]
+    odd = followed_view({**payload, "basis": "E9", "compare": [1.0], "coordinates": "other"}, tab.view_state,
+                        tab.session.dims)
+    assert odd.arrows.basis == "E2" and odd.compare_t is None and odd.coordinates == "paper"
+    f.receive("camera", {"position": [1, 2, 3], "target": [0, 0, 0], "up": [0, 0, 1]})
+    assert tab.scene.views == [CameraView((1, 2, 3), (0, 0, 0), (0, 0, 1))]
+    f.receive("animation", {"what": "pause", "paused": True})
+    f.receive("animation", {"what": "play", "speed": 2.0})
+    f.receive("sample", {"time": 0.5})
+    assert tab.animator.calls == ["stop", "pause", "stop"]  # (a new model stops the animation too)
+    assert tab.asked[3:] == [("replay", "play", 2.0), ("sample", 0.5)]
+    f.receive("nonsense", {})
+    assert tab.asked[-1][0] == "error" and "nonsense not applied" in tab.asked[-1][1]
+    tab.closed = True
+    f.receive("sample", {"time": 0.1})  # a closed tab applies nothing
+    assert tab.asked[-1][0] == "error"
+
+
+def test_a_publisher_on_a_non_tab_reaches_a_follower_on_another():
+    registry = PresenterRegistry(intervals={kind: 0.0 for kind in ("model", "state", "arrows", "camera", "sample",
+                                                                    "animation")})
+    presenter, follower_tab = Followed(PRESET), Followed()
+
+    class Listener:
+        follower = Follower(follower_tab)
+
+        def receive(self, kind, payload):
+            self.follower.receive(kind, payload)
+
+        def released(self, message): ...
+
+        def presenters_changed(self): ...
+
+    publisher = Publisher(registry, 1, presenter)
+    try:
+        publisher.start("teacher", "", Listener())
+        presenter.session.y = np.array([0.1, 0.2])
+        presenter.view_state.arrows = Arrows(frozenset({"t_p"}), "all", 1.5)
+        registry.follow(2, 1, Listener())
+        publisher.changed()
+        assert wait_for(lambda: follower_tab.view_state.arrows == presenter.view_state.arrows, 10)
+        assert wait_for(lambda: list(follower_tab.session.y) == [0.1, 0.2], 10)
+        assert follower_tab.session.preset == PRESET
+        assert follower_tab.scene.views and follower_tab.scene.views[-1].position == FakeCamera.position
+    finally:
+        publisher.stop()
+        registry.close()
