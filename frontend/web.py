@@ -32,7 +32,7 @@ from __future__ import annotations
 import asyncio
 import inspect
 from pathlib import Path
-from typing import TYPE_CHECKING, Callable
+from typing import TYPE_CHECKING, Callable, Optional
 from urllib.parse import quote
 
 import websockets
@@ -48,7 +48,7 @@ from .state import MAX_QUERY_CHARS
 from .viser_page import CLIENT_BUILD, page_policy
 
 if TYPE_CHECKING:
-    from .app import Explorer
+    from .app import ConnectionBudget, Explorer
 
 MAX_FRAME = 50 * 1024 * 1024
 
@@ -103,9 +103,7 @@ def mount_explorer(app: FastAPI, explorer: "Explorer") -> None:
     headers = {csp.HEADER: page_policy(index_html), "X-Content-Type-Options": "nosniff"}
     assets = {p.relative_to(CLIENT_BUILD).as_posix(): p for p in CLIENT_BUILD.rglob("*")
               if p.is_file() and p.name != "index.html"}
-    upstream_url = f"ws://127.0.0.1:{explorer.port}"
-    proof = {RELAY_HEADER: explorer.relay_secret}
-    budget = explorer.connections
+    relay = Relay(f"ws://127.0.0.1:{explorer.port}", {RELAY_HEADER: explorer.relay_secret}, explorer.connections)
 
     @app.get("/", include_in_schema=False, response_class=HTMLResponse)
     def explorer_page() -> HTMLResponse:
@@ -115,14 +113,28 @@ def mount_explorer(app: FastAPI, explorer: "Explorer") -> None:
         app.add_api_route(f"/{rel}", _file_route(path), include_in_schema=False, methods=["GET"])
 
     @app.websocket("/")
-    async def relay(ws: WebSocket) -> None:
+    async def relay_socket(ws: WebSocket) -> None:
+        await relay.serve(ws)
+
+
+class Relay:
+    """The ``/`` websocket: each browser's connection relayed to Viser's server at ``upstream_url``,
+    showing it ``proof`` (the explorer's secret), counted against ``budget`` (the explorer's
+    connections) from the moment it opens."""
+
+    def __init__(self, upstream_url: str, proof: dict[str, str], budget: "ConnectionBudget") -> None:
+        self.upstream_url, self.proof, self.budget = upstream_url, proof, budget
+
+    async def serve(self, ws: WebSocket) -> None:
+        """One browser's websocket: refused without Viser's subprotocol (1002) or past the budget (503),
+        else relayed until either side closes; its place in the budget is freed once."""
         protocols = [p.strip() for p in ws.headers.get("sec-websocket-protocol", "").split(",") if p.strip()]
         chosen = next((p for p in protocols if p.startswith("viser-v")), None)
         if chosen is None:
             await _quietly(ws.close(code=1002))
             return
         address = ws.client.host if ws.client is not None else None
-        refused = budget.admit(address)
+        refused = self.budget.admit(address)
         if refused is not None:
             await _refuse(ws, 503, refused, {"Retry-After": "30"})
             return
@@ -132,21 +144,21 @@ def mount_explorer(app: FastAPI, explorer: "Explorer") -> None:
             nonlocal released
             if not released:
                 released = True
-                budget.release(address, idle=idle)
+                self.budget.release(address, idle=idle)
 
         try:
-            await _relay(ws, chosen, release)
+            await self._relay(ws, chosen, release)
         finally:
             release()
 
-    async def _relay(ws: WebSocket, chosen: str, release: Callable[[bool], None]) -> None:
-        """Relay ``ws`` to Viser's server.  A browser that has sent nothing within the budget's
-        ``first_message_timeout`` is closed (1008), its place freed first (``release(True)``)."""
+    async def _open(self, ws: WebSocket, chosen: str):
+        """The connection to Viser's server for ``ws`` (its query and ``Origin`` passed on), ``ws``
+        accepted; None (``ws`` closed, 1011, or gone) if either fails."""
         # (A longer query is refused by the tab, with a message; anything a URI may not hold is quoted,
         # so that no query stops the relay's own connection.)
         query = quote(ws.url.query[:MAX_QUERY_CHARS + 1], safe="=&%+,.-_~:;!*'()/?@$")
-        url = f"{upstream_url}/?{query}" if query else upstream_url
-        headers = dict(proof)
+        url = f"{self.upstream_url}/?{query}" if query else self.upstream_url
+        headers = dict(self.proof)
         origin = ws.headers.get("origin", "")
         if origin and len(origin) <= 300:
             headers[ORIGIN_HEADER] = origin
@@ -155,56 +167,73 @@ def mount_explorer(app: FastAPI, explorer: "Explorer") -> None:
                                       open_timeout=10, additional_headers=headers, **NO_PROXY)
         except (OSError, asyncio.TimeoutError, websockets.WebSocketException):
             await _quietly(ws.close(code=1011))
-            return
+            return None
         try:
             await ws.accept(subprotocol=upstream.subprotocol or chosen)
         except GONE:  # the browser left while the relay connected
             await upstream.close()
+            return None
+        return upstream
+
+    async def _relay(self, ws: WebSocket, chosen: str, release: Callable[[bool], None]) -> None:
+        """Relay ``ws`` to Viser's server.  A browser that has sent nothing within the budget's
+        ``first_message_timeout`` is closed (1008), its place freed first (``release(True)``)."""
+        upstream = await self._open(ws, chosen)
+        if upstream is None:
             return
-
-        timeout = budget.first_message_timeout
+        timeout = self.budget.first_message_timeout
+        to_viser = asyncio.create_task(_browser_to_viser(ws, upstream, timeout))
+        tasks = [to_viser, asyncio.create_task(_viser_to_browser(ws, upstream))]
         idle = False
-
-        async def browser_to_viser() -> None:
-            nonlocal idle
-            if timeout is not None:  # the browser's first message (Viser's client: its camera report)
-                try:
-                    msg = await asyncio.wait_for(ws.receive(), timeout)
-                except asyncio.TimeoutError:
-                    idle = True
-                    return
-            else:
-                msg = await ws.receive()
-            while True:
-                if msg["type"] == "websocket.disconnect":
-                    return
-                data = msg.get("bytes")
-                await upstream.send(data if data is not None else msg.get("text", ""))
-                msg = await ws.receive()
-
-        async def viser_to_browser() -> None:
-            async for data in upstream:
-                if isinstance(data, bytes):
-                    await ws.send_bytes(data)
-                else:
-                    await ws.send_text(data)
-
-        tasks = [asyncio.create_task(browser_to_viser()), asyncio.create_task(viser_to_browser())]
         try:
             await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
         finally:
+            idle = to_viser.done() and not to_viser.cancelled() and to_viser.exception() is None and to_viser.result()
             if idle:  # its place is free from now on, however long closing it takes
                 release(True)
             for task in tasks:
                 task.cancel()
             await asyncio.gather(*tasks, return_exceptions=True)  # a gone browser or Viser: nothing to report
             await _quietly(upstream.close())
-            if ws.client_state == WebSocketState.CONNECTED and ws.application_state == WebSocketState.CONNECTED:
-                if idle:
-                    await _quietly(ws.close(code=IDLE_CLOSE_CODE, reason=idle_close_reason(timeout)))
-                else:
-                    code = upstream.close_code
-                    await _quietly(ws.close(code=code if code in _SENDABLE else 1000))
+            await _close_browser(ws, upstream, idle, timeout)
+
+
+async def _browser_to_viser(ws: WebSocket, upstream, timeout: Optional[float]) -> bool:
+    """Pass the browser's messages on to Viser's server until the browser leaves; True (idle) if its first
+    message (Viser's client: its camera report) did not come within ``timeout`` seconds."""
+    if timeout is not None:
+        try:
+            msg = await asyncio.wait_for(ws.receive(), timeout)
+        except asyncio.TimeoutError:
+            return True
+    else:
+        msg = await ws.receive()
+    while True:
+        if msg["type"] == "websocket.disconnect":
+            return False
+        data = msg.get("bytes")
+        await upstream.send(data if data is not None else msg.get("text", ""))
+        msg = await ws.receive()
+
+
+async def _viser_to_browser(ws: WebSocket, upstream) -> None:
+    """Pass Viser's messages on to the browser until Viser's server closes."""
+    async for data in upstream:
+        if isinstance(data, bytes):
+            await ws.send_bytes(data)
+        else:
+            await ws.send_text(data)
+
+
+async def _close_browser(ws: WebSocket, upstream, idle: bool, timeout: Optional[float]) -> None:
+    """Close the browser's websocket if it is still open: an ``idle`` one with IDLE_CLOSE_CODE, another
+    with Viser's close code (when a server may send it)."""
+    if ws.client_state == WebSocketState.CONNECTED and ws.application_state == WebSocketState.CONNECTED:
+        if idle:
+            await _quietly(ws.close(code=IDLE_CLOSE_CODE, reason=idle_close_reason(timeout)))
+        else:
+            code = upstream.close_code
+            await _quietly(ws.close(code=code if code in _SENDABLE else 1000))
 
 
 #: Close codes a server may send on (1005, 1006 and 1015 only describe a close, they are not sent).
