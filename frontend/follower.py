@@ -53,17 +53,21 @@ class PresentedTab(Protocol):
     def session(self) -> Session: ...
 
     @property
-    def lock(self) -> threading.RLock: ...
+    def lock(self) -> threading.RLock:
+        """Held by every callback that reads or changes the session."""
 
     @property
-    def view_state(self) -> ViewState: ...
+    def view_state(self) -> ViewState:
+        """What the tab shows besides the system (arrows, labels, comparison, coordinates): its panels
+        write their part when their widgets change; the tab reads it."""
 
 
 class FollowedTab(PresentedTab, Protocol):
     """What a :class:`Follower` asks of the tab that follows (the Tab is one; tests use others)."""
 
     @property
-    def closed(self) -> bool: ...
+    def closed(self) -> bool:
+        """The browser tab has gone."""
 
     @property
     def animator(self) -> Animator: ...
