@@ -2,47 +2,31 @@
 
 Each module of this package builds one tab of the panel (inside the tab's container) and owns
 its widgets and callbacks; it reaches the rest of the explorer only through a
-:class:`TabContext` (the tab, :class:`grasp_explorer.frontend.tab.Tab`, is one).
+:class:`TabContext` (the tab, :class:`grasp_explorer.frontend.tab.Tab`, is one) and its
+:class:`~grasp_explorer.frontend.view_state.ViewState`: no panel imports the tab or another panel
+(tests/test_packaging.py checks it).
 """
 
 from __future__ import annotations
 
-import threading
 from contextlib import contextmanager
 from typing import Any, Callable, Iterator, Optional, Protocol
 
 import numpy as np
-import viser
 
-from ..animation import Animator
 from ..compute import Compute
-from ..scene import Arrows, Scene
-from ..session import Session
-from ..view_state import ViewState
+from ..follower import FollowedTab
+from ..scene import Scene
 
 
-class TabContext(Protocol):
-    """One tab as its panels see it."""
-
-    @property
-    def client(self) -> viser.ClientHandle: ...
-
-    @property
-    def session(self) -> Session: ...
-
-    @property
-    def lock(self) -> threading.RLock:
-        """Held by every callback that reads or changes the session."""
+class TabContext(FollowedTab, Protocol):
+    """One tab as its panels see it: what a follower asks of a tab (:class:`~grasp_explorer.frontend.
+    follower.FollowedTab`: ``client``, ``session``, ``lock`` (held by every callback that reads or
+    changes the session), ``view_state``, ``closed``, ``animator``, ``show_error``, ``load_new_model``,
+    ``show_state``, ``show_view``, ``replay``, ``show_sample``), and the following."""
 
     @property
     def scene(self) -> Scene: ...
-
-    @property
-    def view_state(self) -> ViewState:
-        """What the tab shows besides the system: arrows, label groups, comparison, basis."""
-
-    @property
-    def animator(self) -> Animator: ...
 
     def guarded(self, fn: Callable[..., None]) -> Callable[..., None]:
         """``fn`` as a widget callback: an error is shown in the panel, never raised."""
@@ -50,21 +34,16 @@ class TabContext(Protocol):
     def do(self, action: Callable[[], object], camera: bool = False) -> None:
         """Run an edit of the session; redraw everything on success, show the engine's message otherwise."""
 
-    def load_new_model(self, action: Callable[[], object]) -> None:
-        """Run an edit that loads another model (a preset, an upload): the sweep is unloaded."""
-
-    def show_error(self, text: Optional[str], edit: bool = True) -> None:
-        """Show (``None``: hide) a message about an edit (``edit``) or a callback."""
-
     def redraw_forces(self, t: Optional[np.ndarray] = None, where: Optional[dict[str, np.ndarray]] = None,
                       peak: Optional[float] = None) -> None:
         """Arrows, cones and tables for the sliders' t, or for ``t`` drawn at ``where`` scaled to ``peak``."""
 
-    def arrows(self) -> Arrows:
-        """The arrows chosen on the Explore tab (what an animation draws)."""
-
     def set_y(self, y: np.ndarray) -> None:
         """Set the active internal forces y (the sliders follow) and redraw the forces."""
+
+    def view_changed(self) -> None:
+        """A panel changed the view state without redrawing the forces (a label group): a presenter
+        passes it on."""
 
     @property
     def compute(self) -> Compute:
@@ -78,8 +57,9 @@ class TabContext(Protocol):
         """The HTML export of ``request`` (an ExportRequest), made in a worker under the bounds."""
 
     def presented(self, what: str, **info: object) -> None:
-        """An animation started, stopped or paused (play, motion, transient, stop, pause): a presenter's
-        followers do the same."""
+        """An animation started, stopped or paused (play, motion, transient, stop, pause; ``info``: the
+        settings it plays with, as the panel's ``settings`` gives them): a presenter's followers do
+        the same."""
 
 
 class Quiet:
