@@ -44,6 +44,14 @@ def app_server(request):
         yield app, srv
 
 
+@pytest.fixture(scope="module")
+def tab():
+    """A :class:`~grasp_explorer.frontend.tab.Tab` on a Viser server no browser connects to
+    (:func:`support.offline_tab`), one per test module (a module may define its own ``tab``)."""
+    with support.offline_tab() as tab:
+        yield tab
+
+
 @pytest.fixture(scope="session")
 def browser():
     """Debian's Chromium driven by Playwright, headless ($GRASP_EXPLORER_CHROMIUM overrides the path),

@@ -11,7 +11,6 @@ from types import SimpleNamespace
 import numpy as np
 
 from grasp_explorer.frontend.panels.build import NEAREST, NONE
-from test_scene_frames import tab  # noqa: F401 - the fixture: a Tab on a FakeClient (one per module)
 
 
 def click(tab, point, inward) -> None:

@@ -4,21 +4,16 @@ from __future__ import annotations
 
 import json
 import math
-import shutil
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from grasp_explorer.engine import decompose, load_model
 from grasp_explorer.presets import DEFAULT_MODEL, preset_ids, preset_path
+from support import run_cli as run
 
 pytestmark = pytest.mark.slow  # the command in a subprocess, a Python start-up each
 
-ROOT = Path(__file__).resolve().parents[1]
-EXE = shutil.which("grasp-explorer", path=str(Path(sys.executable).parent))
 
 DECOMPOSITION_KEYS = {"dims", "layout", "G", "J", "K", "GKR", "A", "E", "P", "t_p", "properties", "warnings"}
 #: The presets that print their basis (``paper_basis``): their Decomposition JSON has that key too.
@@ -26,9 +21,6 @@ PAPER_BASIS_PRESETS = {"bicchi_7_1_simple_gripper", "bicchi_7_2_two_joint_hand",
                        "bicchi_7_4_limb_and_chest"} | {f"prattichizzo_1996_case_{k}" for k in (1, 2, 3, 4)}
 
 
-def run(*args: str) -> subprocess.CompletedProcess:
-    cmd = [EXE, *args] if EXE else [sys.executable, "-m", "grasp_explorer.cli", *args]
-    return subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=120)
 
 
 def test_default_run_prints_the_analysis_of_the_default_model():

@@ -84,14 +84,6 @@ def test_a_model_nested_too_deeply_is_not_stored():
         canonical_json({"a": nested(MAX_JSON_DEPTH)})
 
 
-@pytest.fixture(scope="module")
-def tab():
-    from support import offline_tab
-
-    with offline_tab() as tab:
-        yield tab
-
-
 def upload_to(tab, panel, name: str, data: bytes) -> str:
     """Upload ``data`` as ``name`` through ``panel``'s upload callback (guarded, as the button's);
     the panel's message."""

@@ -426,9 +426,9 @@ def test_rest_decomposition_carries_the_paper_basis(client):
 
 # ------------------------------------------------------------------ CLI
 def test_cli_command_in_the_paper_basis():
-    from test_cli import run
+    from support import run_cli
 
-    out = run("command", "bicchi_7_2_two_joint_hand", "--y=-0.3,0", "--basis", "paper", "--json")
+    out = run_cli("command", "bicchi_7_2_two_joint_hand", "--y=-0.3,0", "--basis", "paper", "--json")
     assert out.returncode == 0, out.stderr
     doc = json.loads(out.stdout)
     spec = PRINTED["bicchi_7_2_two_joint_hand"]
@@ -436,5 +436,5 @@ def test_cli_command_in_the_paper_basis():
     dec = decompose(load_model(preset_path("bicchi_7_2_two_joint_hand")))
     np.testing.assert_allclose(doc["in_paper_basis"]["y"], spec["y"], rtol=0,
                                atol=conversion_rounding(dec, np.abs(spec["y"]).max()))
-    out = run("command", "two_arm_hug", "--y=0", "--basis", "paper")
+    out = run_cli("command", "two_arm_hug", "--y=0", "--basis", "paper")
     assert out.returncode == 2 and "error: basis: the model gives no paper basis for E" in out.stderr

@@ -23,13 +23,7 @@ from grasp_explorer.frontend.scene import Scene, force_arrows
 from grasp_explorer.frontend.session import Session
 from grasp_explorer.frontend.view_state import ViewState
 from grasp_explorer.presets import preset_ids
-from support import FakeClient, offline_tab
-
-
-@pytest.fixture(scope="module")
-def tab():
-    with offline_tab() as tab:
-        yield tab
+from support import FakeClient
 
 
 @pytest.mark.parametrize("pid", preset_ids())

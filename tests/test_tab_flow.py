@@ -11,7 +11,6 @@
 
 from __future__ import annotations
 
-import inspect
 import threading
 from collections import Counter
 
@@ -22,17 +21,14 @@ import viser
 from grasp_explorer.frontend.app import free_port
 from grasp_explorer.frontend.follower import Follower, Publisher, arrows_payload, followed_view, view_key
 from grasp_explorer.frontend.presenter import PresenterRegistry
-from grasp_explorer.frontend.scene import CameraView, Scene
+from grasp_explorer.frontend.scene import CameraView
 from grasp_explorer.frontend.session import Session
 from grasp_explorer.frontend.tab import Tab
 from grasp_explorer.frontend.view_state import Arrows, ForceFrame, ViewState
 from grasp_explorer.presets import read_preset
-from helpers import wait_for
-from test_scene_frames import FakeClient
+from support import FakeClient, wait_for
 
 PRESET = "bicchi_7_3_three_joint_limb"
-#: The scene draws a ForceFrame handed to it (the scene's split); before it, it computes its own rows.
-SCENE_DRAWS_FRAMES = "frame" in inspect.signature(Scene.draw_forces).parameters
 
 
 @pytest.fixture(scope="module")
@@ -81,8 +77,6 @@ def test_a_slider_change_asks_the_engine_once_and_builds_one_frame(tab, monkeypa
     assert published["state"]["y"][0] == 0.3 and published["arrows"] == arrows_payload(tab.view_state)
 
 
-@pytest.mark.xfail(not SCENE_DRAWS_FRAMES, strict=True,
-                   reason="until the scene's split, Scene.draw_forces computes the contact rows itself")
 def test_a_slider_change_computes_the_contact_rows_once(tab, monkeypatch):
     frames = []
     draw = tab.scene.draw_forces

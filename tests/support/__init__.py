@@ -15,7 +15,7 @@ from .browser import (ARTIFACTS, CHROMIUM_ARGS, ScaledBrowser, SlowPageWarning, 
                       open_tab, opened_tab, painted, row_input, row_of, screen_point, scroll_to, settled_screenshot,
                       shot, tab_of, table_cell, wait_connected)
 from .fakes import FakeClient, offline_tab
-from .processes import EXE, ROOT, ServerProcess, get, no_asgi_errors, ws_open
+from .processes import EXE, ROOT, ServerProcess, get, no_asgi_errors, run_cli, ws_open
 from .servers import LiveServer, free_port
 from .spans import assert_in_span, assert_same_span, max_angle
 from .waits import (PLAYWRIGHT_DEFAULT_MS, WAIT_FACTOR_ENV, scale_default_timeouts, wait_factor, wait_for, wait_ms,

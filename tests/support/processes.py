@@ -115,3 +115,9 @@ def no_asgi_errors(server: ServerProcess) -> None:
     assert "Exception in ASGI application" not in log and "Traceback" not in log, log[-6000:]
 
 
+
+
+def run_cli(*args: str) -> subprocess.CompletedProcess:
+    """``grasp-explorer ARGS`` (the installed script, else ``python -m grasp_explorer.cli``), its output captured."""
+    cmd = [EXE, *args] if EXE else [sys.executable, "-m", "grasp_explorer.cli", *args]
+    return subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, timeout=120)
