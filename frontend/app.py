@@ -22,7 +22,6 @@ from __future__ import annotations
 import asyncio
 import hmac
 import http
-import ipaddress
 import re
 import secrets
 import socket
@@ -31,6 +30,8 @@ from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Optional
 
 import viser
+
+from grasp_explorer.addresses import client_address
 
 from .model_store import ModelStore
 from .panels.teach import THEME, Classroom
@@ -117,7 +118,7 @@ class ConnectionBudget:
     def admit(self, address: Optional[str] = None) -> Optional[str]:
         """Take a place for a websocket from ``address`` (the client's IP address; None: unknown, counted
         in all only): None, or why not (the text of the 503)."""
-        key = _address_key(address)
+        key = (client_address(address) or None)
         with self._lock:
             if self.open >= self.limit:
                 self.refused += 1
@@ -137,7 +138,7 @@ class ConnectionBudget:
     def release(self, address: Optional[str] = None, idle: bool = False) -> None:
         """Give back the place :meth:`admit` took for ``address`` (once per place; ``idle``: the websocket
         is being closed for sending nothing)."""
-        key = _address_key(address)
+        key = (client_address(address) or None)
         with self._lock:
             self.open = max(0, self.open - 1)
             self.closed_idle += bool(idle)
@@ -150,22 +151,9 @@ class ConnectionBudget:
 
     def from_address(self, address: str) -> int:
         """Websockets open from ``address``."""
-        key = _address_key(address)
+        key = (client_address(address) or None)
         with self._lock:
             return self._by_address.get(key, 0) if key is not None else 0
-
-
-def _address_key(address: Optional[str]) -> Optional[str]:
-    """A client's IP address as it is counted: an IPv4-mapped IPv6 address (a dual-stack socket's IPv4
-    client) as the IPv4 address (the same rule as :func:`grasp_explorer.guard.client_address`)."""
-    if not address:
-        return None
-    try:
-        ip = ipaddress.ip_address(address.split("%")[0])
-    except ValueError:
-        return address
-    mapped = getattr(ip, "ipv4_mapped", None)
-    return str(mapped if mapped is not None else ip)
 
 
 def idle_close_reason(seconds: float) -> str:

@@ -46,6 +46,7 @@ from dataclasses import dataclass
 from typing import Any, Iterable, NamedTuple, Optional, Sequence
 from urllib.parse import parse_qsl, quote, urlencode, urlsplit
 
+from .addresses import client_address  # noqa: F401 - also the guard's name for it
 from .csp import STATIC_POLICY
 
 #: The health check (Docker's HEALTHCHECK, load balancers): served without the token, and past the
@@ -470,19 +471,6 @@ def per_address_cap(total: int, share: float, floor: int) -> int:
     if not 0 < share <= 1:
         raise ValueError(f"a per-address share must be a number in (0, 1], not {share!r}")
     return min(total, max(floor, math.ceil(total * share)))
-
-
-def client_address(host: Optional[str]) -> str:
-    """The address a client is counted under: an IPv4-mapped IPv6 address (``::ffff:a.b.c.d``, a dual-stack
-    socket's IPv4 client) as its IPv4 address, others as given ('' when unknown, a Unix socket)."""
-    if not host:
-        return ""
-    try:
-        address = ipaddress.ip_address(host.split("%")[0])
-    except ValueError:
-        return host
-    mapped = getattr(address, "ipv4_mapped", None)
-    return str(mapped if mapped is not None else address)
 
 
 class ConnectionSlots:
