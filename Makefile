@@ -34,7 +34,7 @@ GRASP_EXPLORER_TEST_WAIT_FACTOR ?= 2
 export GRASP_EXPLORER_TEST_WAIT_FACTOR
 
 test: $(STAMP) $(CHROMIUM)
-	GRASP_EXPLORER_LOCK=$(LOCK) $(BIN)/python -m pytest -q
+	GRASP_EXPLORER_LOCK=$(LOCK) $(BIN)/python -m pytest -q --durations=30
 
 # The quick check while editing: every test but the browser's and the slow ones (markers in pyproject.toml).
 test-fast: $(STAMP)
