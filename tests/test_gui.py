@@ -109,7 +109,7 @@ def test_play_animation(browser, app_server):
     assert wait_for(lambda: tab.animator.busy, 10)
     # c3 sits on the last link of the arm: it moves while the animation plays ...
     assert wait_for(lambda: np.linalg.norm(np.subtract(tab.scene.contact_handles["c3"].position, rest)) > 1e-3, 5)
-    shot(page, "04_animation_midway")
+    shot(page, "04_animation_midway", moving=True)
     assert wait_for(lambda: not tab.animator.busy, 15)
     # ... and comes back to rest at the end.
     np.testing.assert_allclose(tab.scene.contact_handles["c3"].position, rest, atol=1e-6)

@@ -166,12 +166,18 @@ def painted(page) -> bool:
     return bool(page.evaluate(_TWO_FRAMES))
 
 
-def shot(page, name: str) -> None:
+def shot(page, name: str, moving: bool = False) -> None:
     """Save a screenshot of ``page`` as tests/artifacts/``name``.png (a person looks at them), once the
-    page has painted (:func:`painted`)."""
+    page has painted (:func:`painted`) and, unless the picture is ``moving`` (an animation caught
+    midway), once it has stopped changing: Viser's camera glides to a new view over a few frames, and a
+    picture taken during the glide shows a view the user never rests on (:func:`settled_screenshot`,
+    at most 3 s, scaled by the wait factor)."""
     ARTIFACTS.mkdir(parents=True, exist_ok=True)
     painted(page)
-    page.screenshot(path=str(ARTIFACTS / f"{name}.png"))
+    if moving:
+        page.screenshot(path=str(ARTIFACTS / f"{name}.png"))
+    else:
+        settled_screenshot(page, ARTIFACTS / f"{name}.png", timeout=3.0, interval=0.15)
 
 
 def choose(page, label: str, option: str) -> None:
