@@ -8,7 +8,7 @@ Run as ``python bench/bench_classroom.py [--quick]``.  The script starts
    32 concurrent clients (threads, one keep-alive connection each), with no
    explorer session open: requests per second over the batch, p50 and p99;
 2. opens 30 scripted explorer sessions plus one *probe* session
-   (``tests/viser_wire.py``: the browser's wire protocol through the same
+   (``tests/support/viser_wire.py``: the browser's wire protocol through the same
    websocket relay a browser uses) and reads the server's RSS;
 3. the 30 sessions animate (each plays Play Δq/Δu, or Play transient, again
    as soon as it ends): for a few seconds with nothing else going on, the frames
@@ -75,7 +75,7 @@ from bench_decompose import environment  # noqa: E402
 from grasp_explorer.engine import decompose, load_model  # noqa: E402
 from grasp_explorer.frontend.animation import FRAME_BUDGET, FRAME_DT  # noqa: E402
 from grasp_explorer.presets import DEFAULT_MODEL, preset_path  # noqa: E402
-from viser_wire import WireClient, close_all, rss_kib  # noqa: E402
+from support.viser_wire import WireClient, close_all, rss_kib  # noqa: E402
 
 REST_CLIENTS = 32
 
