@@ -256,12 +256,17 @@ def test_a_follower_gets_the_labels_the_paper_s_basis_the_comparison_and_the_tra
     assert wait_for(lambda: not t_tab.dynamics.playing and not s_tab.dynamics.playing, 30)
     end = float(t_tab.dynamics.run.transient.time[-1])
     at = round(end / 10, 2)
+    step = float(t_tab.dynamics.time_slider.step)
     box = row_input(teacher, "Time (s)")
+    # The page has the end of the play (the last update of the Time slider) before the user types: a
+    # value typed while that update is still on its way is overwritten by it (the clean-clone CI's failure).
+    assert wait_for(lambda: abs(float(t_tab.dynamics.time_slider.value) - end) <= step
+                    and abs(float(box.input_value() or "nan") - end) <= step, 10), \
+        f"the presenter's page shows Time {box.input_value()!r}, its slider {t_tab.dynamics.time_slider.value!r}, end {end!r}"
     box.fill(str(at))
     box.press("Enter")
     # The presenter's slider takes the typed time (as the browser's number input gives it back, within
     # a step of the slider), and the follower shows that same instant.
-    step = float(t_tab.dynamics.time_slider.step)
     assert wait_for(lambda: abs(float(t_tab.dynamics.time_slider.value) - at) <= step, 10), \
         f"presenter: Time {t_tab.dynamics.time_slider.value!r}; asked {at!r} of {end!r}"
     assert wait_for(lambda: s_tab.dynamics.time_slider.value == t_tab.dynamics.time_slider.value
