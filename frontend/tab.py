@@ -314,8 +314,7 @@ class Tab:
             mine = self.view_state
             for group, on in view.labels.items():
                 if group in mine.labels and mine.labels[group] != on:
-                    self.scene.set_labels(group, on)  # (the nodes; it writes mine.labels too)
-                    mine.labels[group] = on
+                    self.scene.set_labels(group, on)  # the nodes, and mine.labels (the scene's view is mine)
             mine.arrows, mine.compare_t = view.arrows, view.compare_t
             self.explore.show_arrows(view.arrows)
             self.view.refresh()

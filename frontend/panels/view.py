@@ -45,8 +45,7 @@ class ViewPanel:
         with ctx.lock:
             if ctx.view_state.label_on(group) == on:
                 return
-            ctx.scene.set_labels(group, on)  # the nodes of the group shown or hidden
-            ctx.view_state.labels[group] = on
+            ctx.scene.set_labels(group, on)  # the nodes shown or hidden, and the tab's view state written
             if group in ("forces", "magnitudes"):
                 ctx.redraw_forces()  # the force labels (a presenter passes them on from there)
                 return
