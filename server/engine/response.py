@@ -25,7 +25,8 @@ import numpy as np
 
 from .decomposition import Decomposition, LayoutEntry, decompose
 from .documents import Vector, optional, to_document
-from .paper_basis import _vector, paper_basis_usable, to_paper
+from .errors import ModelError
+from .paper_basis import _vector, engine_coordinates, paper_basis_usable, to_paper
 from .system import System
 
 
@@ -95,12 +96,17 @@ def command(
     y: Sequence[float],
     z: Optional[Sequence[float]] = None,
     wrench: Optional[Sequence[float]] = None,
+    basis: str = "engine",
 ) -> Response:
     """Realise the active internal force ``E y`` (with preload ``P z`` and load ``w``): the joint
     command ``Δq`` and object motion ``Δu`` of Bicchi eq. (26), and ``t = -G_K^R w + E y + P z`` (eq. 31).
 
     ``y`` has ``e`` entries (coordinates in ``decomposition.E``), ``z`` has ``p``
-    (default 0), ``wrench`` has ``d`` (default: the model's load).
+    (default 0), ``wrench`` has ``d`` (default: the model's load).  With ``basis="paper"``, ``y`` and
+    ``z`` are coordinates in the model's printed ``E`` and ``P`` (its ``paper_basis``, as the CLI's and
+    the REST API's ``basis``); a model without a usable printed basis gets a :class:`ModelError`
+    naming ``basis``.  The response's ``y``/``z`` are always in the engine's bases (and
+    ``in_paper_basis`` in the printed ones).
 
     §7.1's command, ``y = 0.01`` in the paper's basis ``(0 2 0 | 0 -1 0 | 0 -1 0 | 0 0 0)``
     (``E`` here has unit columns)::
@@ -110,8 +116,19 @@ def command(
         >>> r = command(s, decompose(s), [0.01 * 6 ** 0.5])
         >>> round(float(r.dq[0]), 4), [round(float(x), 2) for x in r.t[[1, 4, 7]]]
         (-0.02, [0.02, -0.51, -0.51])
+
+    §7.2's command as printed, ``y = (-0.3, 0)`` in the paper's basis::
+
+        >>> s = load_model("bicchi_7_2_two_joint_hand")
+        >>> r = command(s, decompose(s), [-0.3, 0.0], basis="paper")
+        >>> [round(float(v), 6) + 0.0 for v in r.in_paper_basis.y]
+        [-0.3, 0.0]
     """
     dec = decomposition
+    if basis not in ("engine", "paper"):
+        raise ModelError.single(("basis",), f"basis must be 'engine' or 'paper', not {basis!r}")
+    if basis == "paper":
+        y, z = engine_coordinates(dec, "paper", y, z)
     e, p = dec.E.shape[1], dec.P.shape[1]
     yv = _vector(y, e, "y")
     zv = np.zeros(p) if z is None else _vector(z, p, "z")

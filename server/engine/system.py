@@ -29,6 +29,7 @@ from .contacts import (PLANAR_ROWS, contact_directions, contact_layout, fits_pla
 from .errors import ModelError, PhysicsError, format_loc
 from .linalg import EPS, Definiteness, definiteness, equilibrated_cholesky
 from .model import Model
+from .presets import preset_ids, preset_path
 
 #: A direction whose norm differs from 1 by more than this is reported when normalised.
 UNIT_TOLERANCE = 1e-6
@@ -376,7 +377,7 @@ def _parse(source: Union[str, Path, Mapping[str, Any], Model]) -> Model:
     if isinstance(source, Model):
         return source
     if isinstance(source, (str, Path)):
-        path = Path(source)
+        path = _preset_or_path(source)
         try:
             text = path.read_text(encoding="utf-8")
         except (OSError, ValueError) as exc:  # ValueError: a NUL byte in the path, or not UTF-8
@@ -394,10 +395,26 @@ def _parse(source: Union[str, Path, Mapping[str, Any], Model]) -> Model:
         raise ModelError.from_pydantic(exc) from None
 
 
+def _preset_or_path(source: Union[str, Path]) -> Path:
+    """The file ``source`` names: a path, or the id of a shipped preset (:func:`~.presets.preset_ids`,
+    e.g. ``"bicchi_7_2_two_joint_hand"``) when no file of that name exists.  A bare name that is
+    neither gets a :class:`ModelError` listing the presets."""
+    path = Path(source)
+    if path.exists() or isinstance(source, Path) or path.suffix or len(path.parts) != 1:
+        return path
+    ids = preset_ids()
+    if str(source) in ids:
+        return preset_path(str(source))
+    raise ModelError.single((), f"no model file {str(source)!r} and no preset of that id "
+                                f"(presets: {', '.join(ids) or 'none installed'})")
+
+
 def load_model(
     source: Union[str, Path, Mapping[str, Any], Model], limits: Limits = Limits()
 ) -> System:
-    """Validate a model (a path to a JSON file, a dict, or a :class:`Model`) and build its :class:`System`.
+    """Validate a model (a path to a JSON file, a preset's id, a dict, or a :class:`Model`) and build
+    its :class:`System`.  A string that names no file but is the id of a shipped preset
+    (``grasp_explorer.presets.preset_ids()``) loads that preset: ``load_model("bicchi_7_2_two_joint_hand")``.
 
     Raises :class:`ModelError` listing every problem found (each with its field
     path) or :class:`PhysicsError` for a well-formed but impossible system.  The
@@ -407,6 +424,8 @@ def load_model(
     >>> s = load_model("models/bicchi_7_1_simple_gripper.json")
     >>> s.dims, s.J.T.tolist()[0][:3]
     (SystemDims(d=6, t=12, q=1), [0.0, -100.0, 0.0])
+    >>> load_model("bicchi_7_1_simple_gripper").dims == s.dims
+    True
     """
     model = _parse(source)
     if model.matrices is not None:
