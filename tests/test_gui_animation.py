@@ -198,10 +198,10 @@ def test_feasible_optimum_table_cones_and_optimiser_agree(browser, app_server):
         page.get_by_role("tab", name="Optimise").click()
         tab.optimize.result_md.content = ""
         page.get_by_role("button", name="Optimise y").click()
-        assert wait_for(lambda: tab.optimize.result_md.content.startswith(("**Feasible**", "**Infeasible**")), 15)
+        assert wait_for(lambda: tab.optimize.result_md.content.startswith(("**Feasible", "**Infeasible**")), 15)
         if pid == "bicchi_7_1_simple_gripper":
-            assert tab.optimize.result_md.content.startswith("**Feasible**")
-        if not tab.optimize.result_md.content.startswith("**Feasible**"):
+            assert tab.optimize.result_md.content.startswith("**Feasible")
+        if not tab.optimize.result_md.content.startswith("**Feasible"):
             continue
         page.get_by_text("Feasible", exact=False).first.wait_for(timeout=wait_ms(5_000))
         rows = tab.session.contact_rows()

@@ -22,7 +22,7 @@ from scipy.optimize import minimize
 from scipy.spatial.transform import Rotation
 
 from grasp_explorer.engine import ModelError, decompose, load_model
-from grasp_explorer.engine.optimize import contact_operators, ferrari_canny, optimize
+from grasp_explorer.engine.optimize import contact_operators, contacts_on_the_edge, ferrari_canny, optimize
 from grasp_explorer.engine.random_systems import random_model
 from grasp_explorer.presets import preset_ids, preset_path
 
@@ -925,3 +925,45 @@ def test_zero_torsional_friction(cone):
         c["torsional_friction"] = 1e-9
     s2, d2 = build(tiny)
     assert r.y == pytest.approx(optimize(s2, d2, cone=cone).y, rel=1e-4)
+
+
+# An optimum that leaves a contact unloaded or on its cone's surface says so (issue 24: a fresh grasp
+# reported "Feasible" with a friction margin of 0 rad).
+@pytest.mark.parametrize("pid", PRESETS)
+def test_an_optimum_on_the_edge_says_so_and_one_inside_does_not(pid):
+    s = load_model(preset_path(pid))
+    dec = decompose(s)
+    for objective in ("torque", "max_margin"):
+        res = optimize(s, dec, objective=objective)
+        if not res.feasible:
+            continue
+        unloaded, on_surface = contacts_on_the_edge(res.contacts)
+        said = [w for w in res.warnings if w.startswith("feasible only on the edge")]
+        assert bool(said) == bool(unloaded or on_surface), (objective, res.warnings)
+        for name in unloaded + on_surface:
+            assert name in said[0]
+        if objective == "max_margin" and res.cost > 1e-6 * max(1.0, float(np.abs(res.t).max())):
+            # A positive common margin: every contact presses, strictly inside its cone.
+            assert not said and min(m["margin"] for m in res.contacts) > 0, res.warnings
+
+
+def test_a_squeeze_asked_for_moves_the_optimum_off_the_edge():
+    s = load_model(preset_path("bicchi_7_1_simple_gripper"))
+    dec = decompose(s)
+    edge = optimize(s, dec, objective="torque")
+    assert contacts_on_the_edge(edge.contacts)[0] and any(w.startswith("feasible only on the edge") for w in edge.warnings)
+    squeezed = optimize(s, dec, objective="torque", f_min=0.05)
+    assert squeezed.feasible and not contacts_on_the_edge(squeezed.contacts)[0]
+
+
+def test_the_optimise_tab_says_feasible_only_on_the_edge(tab):
+    """The Optimise tab's verdict: "Feasible only on the edge" with the engine's reason, "Feasible" for
+    an optimum that keeps every contact strictly inside (an offline tab, no browser)."""
+    tab.do(lambda: tab.session.load_preset("bicchi_7_1_simple_gripper"), camera=True)
+    tab.optimize.objective.value = "torque"
+    tab.optimize.solve()
+    text = tab.optimize.result_md.content
+    assert text.startswith("**Feasible only on the edge**") and "c1 carries no normal force" in text, text
+    tab.optimize.objective.value = "max_margin"
+    tab.optimize.solve()
+    assert tab.optimize.result_md.content.startswith("**Feasible**"), tab.optimize.result_md.content

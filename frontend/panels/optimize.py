@@ -37,7 +37,7 @@ class OptimizePanel:
     def solve(self) -> None:
         """Optimise y with the panel's settings; the sliders and arrows show the optimum."""
         from grasp_explorer.engine import ModelError
-        from grasp_explorer.engine.optimize import optimize
+        from grasp_explorer.engine.optimize import contacts_on_the_edge, optimize
 
         ctx = self.ctx
         with ctx.lock:
@@ -65,7 +65,10 @@ class OptimizePanel:
             bad = ", ".join(md_text(name) for name in sorted({v["contact"] for v in res.violated})) or "none"
             y_scale = force_scale(res.y)
             cost = zero_small(res.cost, max(abs(res.cost), force_scale(res.t) ** 2))
-            lines = [f"**{'Feasible' if res.feasible else 'Infeasible'}** — {md_text(res.objective)}, "
+            unloaded, on_surface = contacts_on_the_edge(res.contacts) if res.feasible else ([], [])
+            verdict = ("Feasible only on the edge" if unloaded or on_surface else "Feasible") if res.feasible \
+                else "Infeasible"
+            lines = [f"**{verdict}** — {md_text(res.objective)}, "
                      f"{md_text(res.cone)} cone" + (f" ({res.facets} facets)" if res.cone == "pyramid" else "")
                      + f", solver {md_text(res.solver)}",
                      f"cost = {cost:.4g}; least friction margin = {zero_small(q['friction_margin'], 1.0):.3g} rad"

@@ -44,7 +44,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, NamedTuple, NotRequired, Optional, Sequence, TypedDict
+from typing import Any, Mapping, NamedTuple, NotRequired, Optional, Sequence, TypedDict
 
 import numpy as np
 import scipy.sparse as sp
@@ -180,6 +180,31 @@ def friction_margins(ops: ContactOperators, t: np.ndarray) -> list[dict[str, Any
         out.append({"contact": name, "model": ops.models[i], "normal_force": fn, "tangential_force": ft,
                     "torsion": mn, "margin": margin, "inside": bool(inside)})
     return out
+
+
+def contacts_on_the_edge(margins: Sequence[Mapping[str, Any]]) -> tuple[list[str], list[str]]:
+    """Of the contacts of :func:`friction_margins`, those that carry no normal force and those on
+    their cone's surface (friction margin 0 up to the cone tolerance, Bicchi §6): a feasible optimum
+    with either is feasible only on the edge (the slightest disturbance slips or lifts them).
+
+    The normal force counts as none below :func:`~.contacts.cone_tolerance` of the largest contact
+    force; the margin (an angle) as 0 below that tolerance over the contact's own force.
+
+    >>> contacts_on_the_edge([{"contact": "c1", "normal_force": 0.0, "tangential_force": 0.0, "margin": 0.0},
+    ...                       {"contact": "c2", "normal_force": 2.0, "tangential_force": 1.0, "margin": 0.0},
+    ...                       {"contact": "c3", "normal_force": 2.0, "tangential_force": 0.0, "margin": 0.3}])
+    (['c1'], ['c2'])
+    """
+    scale = max((max(abs(m["normal_force"]), abs(m["tangential_force"])) for m in margins), default=0.0)
+    tol = cone_tolerance(scale)
+    unloaded, on_surface = [], []
+    for m in margins:
+        fn, ft = float(m["normal_force"]), float(m["tangential_force"])
+        if fn <= tol:
+            unloaded.append(m["contact"])
+        elif float(m["margin"]) <= tol / max(math.hypot(fn, ft), tol):
+            on_surface.append(m["contact"])
+    return unloaded, on_surface
 
 
 @dataclass
@@ -614,6 +639,16 @@ def optimize(
             warnings.append("infeasible: no active internal force satisfies every constraint; "
                             "this is the least-violating choice")
     margins = friction_margins(ops, t)
+    if feasible:
+        unloaded, on_surface = contacts_on_the_edge(margins)
+        if unloaded or on_surface:
+            parts = ([f"{', '.join(unloaded)} carr{'ies' if len(unloaded) == 1 else 'y'} no normal force "
+                      "(touching without pressing)"] if unloaded else []) + \
+                    ([f"{', '.join(on_surface)} on the surface of {'its' if len(on_surface) == 1 else 'their'} "
+                      "friction cone (margin 0 rad)"] if on_surface else [])
+            warnings.append("feasible only on the edge: " + "; ".join(parts) + "; the slightest disturbance "
+                            "slips or lifts them. Ask for a squeeze: a minimum normal force f_min > 0, "
+                            "the objective max_margin, or preload z")
     violated = [{"contact": c, "constraint": k, "violation": float(-s)}
                 for (c, k), s in zip(cons.labels, slack) if s < -tol]
     if cons.cones:
