@@ -14,7 +14,8 @@ The recording (times in seconds of the file's clock; Viser's embedded player loo
 * the Δq/Δu animation of the Animate tab (the actual motion Δq − C_q Jᵀ E y and Δu, magnified, the
   arrows growing from t_p to t), :data:`~grasp_explorer.frontend.animation.FRAMES` frames;
 * with a transient: the closed loop's step response of the Dynamics tab, sampled in
-  :data:`~grasp_explorer.frontend.animation.TRANSIENT_FRAMES` frames, then held.
+  :data:`~grasp_explorer.frontend.animation.TRANSIENT_FRAMES` frames, its end held, then the still
+  picture again (as the tab shows it after a transient), held.
 
 The scenes of the explorer are per browser tab (``client.scene``), and the CLI and the REST API have
 no browser at all.  So every export draws its :class:`~grasp_explorer.frontend.scene.Scene` into a
@@ -437,6 +438,10 @@ def _record(client: _ExportClient, s: Session, req: ExportRequest, serializer) -
             scene.show_pose(amp * tr.dq[k], amp * tr.du[k], s.force_frame(tr.t[k]), arrows, None, tpeak)
             serializer.insert_sleep(FRAME_DT)
             frames, elapsed = frames + 1, elapsed + FRAME_DT
+        serializer.insert_sleep(HOLD_S)
+        elapsed += HOLD_S
+        scene.draw_rest()  # the still picture again, as the tab shows it after its transient
+        scene.draw_forces(s.force_frame(resp.t, compare), arrows)
         serializer.insert_sleep(HOLD_S)
         elapsed += HOLD_S
         motion += f", then the transient over {tr.time[-1]:.3g} s (×{amp:.3g})"

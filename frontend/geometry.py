@@ -262,6 +262,30 @@ class LinkKinematics:
                 p[rows] = (Rp @ pl[local][:, :, None])[:, :, 0] + p[par]
         return R, p
 
+    def frames_many(self, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`frames` of every row of ``dq`` (motions, q) at once: ``(motions, size, 3, 3)`` and
+        ``(motions, size, 3)``."""
+        dq = np.asarray(dq, float).reshape(len(dq), -1)
+        n = len(dq)
+        R = np.empty((n, self.size, 3, 3))
+        p = np.empty((n, self.size, 3))
+        R[:, 0], p[:, 0] = _EYE3, 0.0
+        if self.size == 1:
+            return R, p
+        th = dq[:, self._order][:, :, None, None]
+        Rl = _EYE3 + np.sin(th) * self._K + (1.0 - np.cos(th)) * self._K2
+        o = self._origin
+        pl = o - (Rl @ o[:, :, None])[..., 0] + th[..., 0] * self._slide
+        for rows, par in self._levels:
+            local = slice(rows.start - 1, rows.stop - 1)
+            if par is None:
+                R[:, rows], p[:, rows] = Rl[:, local], pl[:, local]
+            else:
+                Rp = R[:, par]
+                R[:, rows] = Rp @ Rl[:, local]
+                p[:, rows] = (Rp @ pl[:, local][..., None])[..., 0] + p[:, par]
+        return R, p
+
 
 _EYE3 = np.eye(3)
 

@@ -8,6 +8,16 @@ its link moves *relative to* the object's point under it: the contact spring's d
 :func:`auto_gain` picks the magnification that shows the largest displacement as a fixed
 fraction of the scene, keeping the contacts' deformation small, so the fingers press on the
 object instead of passing through it.
+
+That bound is first order; the scene draws finite motions (the links by the forward kinematics of
+gain·Δq, the object rotated by the rotation vector gain·Δφ), whose mismatch grows with the square of
+the gain.  :class:`DrawnContacts` computes each contact exactly as the scene draws it — its point on
+its link and the object's point under it — and :func:`keep_contact` lowers a magnification until, in
+every frame an animation can draw, no contact's two points are more than :data:`DEFORMATION_FRACTION`
+of the scene apart and no distance between two contacts changes by more than that either.  Every
+animation's automatic magnification goes through it: the Animate tab's swing (:func:`swing_gain`), the
+Dynamics tab's rigid-body motions and transients (:func:`session_sample_magnification`), their
+followers and the HTML export.
 """
 
 from __future__ import annotations
@@ -17,12 +27,17 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from .geometry import link_frames
+from .geometry import LinkKinematics, link_frames, rotation_vector
 
 #: The largest displacement of an automatically magnified motion, as a fraction of the scene's diagonal.
 AUTO_FRACTION = 0.10
 #: The largest deformation of a contact (its link's point against the object's), as a fraction of the scene.
 DEFORMATION_FRACTION = 0.03
+#: :func:`keep_contact` aims this far below its bound: a swing is checked at :data:`SWING_CHECKS`
+#: amplitudes, and the frames drawn between them may come a little closer to it.
+KEEP_MARGIN = 0.95
+#: Amplitudes (evenly spaced from 0 to 1) at which a swing's drawn mismatch is checked.
+SWING_CHECKS = 41
 
 
 @dataclass(frozen=True)
@@ -105,7 +120,75 @@ def swing_gain(model: dict, geometry, du6: np.ndarray, dq: np.ndarray, ghost: Op
     motions = [displacements(model, geometry, du6, dq, object_points)]
     if ghost is not None:
         motions.append(displacements(model, geometry, du6, ghost, object_points))
-    return auto_gain(extent, motions)
+    gain = auto_gain(extent, motions)
+    a = np.linspace(0.0, 1.0, SWING_CHECKS)[:, None]  # the swing draws a·gain·(Δq, Δu), a from 0 to 1
+    return keep_contact(DrawnContacts(model, geometry), a * np.asarray(dq, float)[None], a * np.asarray(du6, float)[None],
+                        gain, extent)
+
+
+class DrawnContacts:
+    """Each contact as the scene draws it after a motion (Δq, Δu): its point on its link, moved by the
+    link's pose (:class:`~grasp_explorer.frontend.geometry.LinkKinematics`, as
+    :meth:`~grasp_explorer.frontend.scene.mechanism.Mechanism.pose`), and the object's point under it,
+    moved by the finite rigid motion the object is drawn with (the rotation vector Δφ about the origin,
+    then the translation).  Model units."""
+
+    def __init__(self, model: dict, geometry) -> None:
+        self.kinematics = LinkKinematics(model)
+        row = self.kinematics.row
+        self.rows = np.array([row.get(link, 0) for link in geometry.contact_links], dtype=int)
+        self.rest = np.asarray(geometry.contact_positions, float).reshape(-1, 3)
+
+    def points(self, dq: np.ndarray, du6: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(on_links, on_object)``, each (contacts, 3): where the contacts are drawn on their links and
+        where the object's points under them are drawn, after ``dq`` and the object's 6-vector ``du6``."""
+        R, p = self.kinematics.frames(np.asarray(dq, float))
+        Rc = R[self.rows]
+        on_links = (Rc @ self.rest[:, :, None])[:, :, 0] + p[self.rows]
+        du6 = np.asarray(du6, float)
+        on_object = self.rest @ rotation_vector(du6[3:6]).T + du6[:3]
+        return on_links, on_object
+
+    def error(self, dq: np.ndarray, du6: np.ndarray) -> float:
+        """The worst, over the frames (rows of ``dq`` and ``du6``), of each contact's two points' distance
+        and of the change of the distance between two contacts (model units)."""
+        du6 = np.asarray(du6, float).reshape(-1, 6)
+        dq = np.asarray(dq, float).reshape(len(du6), -1)
+        iu = np.triu_indices(len(self.rest), 1)
+        rest = np.linalg.norm(self.rest[:, None] - self.rest[None], axis=2)[iu]
+        worst = 0.0
+        for start in range(0, len(du6), 256):  # in blocks: bounded memory for long transients
+            q, u = dq[start:start + 256], du6[start:start + 256]
+            R, p = self.kinematics.frames_many(q)
+            on_links = (R[:, self.rows] @ self.rest[None, :, :, None])[..., 0] + p[:, self.rows]
+            rot = np.array([rotation_vector(phi) for phi in u[:, 3:6]]).reshape(-1, 3, 3)
+            on_object = np.einsum("nij,cj->nci", rot, self.rest) + u[:, None, :3]
+            gap = np.linalg.norm(on_links - on_object, axis=2).max(initial=0.0)
+            apart = np.linalg.norm(on_links[:, :, None] - on_links[:, None], axis=3)[:, iu[0], iu[1]]
+            worst = max(worst, float(gap), float(np.abs(apart - rest).max(initial=0.0)))
+        return worst
+
+
+def keep_contact(drawn: DrawnContacts, dq: np.ndarray, du6: np.ndarray, gain: float, extent: float,
+                 fraction: float = DEFORMATION_FRACTION, tries: int = 40) -> float:
+    """The largest magnification up to ``gain`` found (by shrinking it) at which the frames
+    ``gain·(dq, du6)`` (rows: the frames an animation can draw) keep every contact's point on its link
+    within ``fraction`` of the scene's diagonal ``extent`` of the object's point under it, and every
+    distance between two contacts within that of its rest length (:meth:`DrawnContacts.error`, exact:
+    the second-order mismatch of finite rotations included).  ``gain`` itself when it already does.
+
+    The error of a magnification g is about a·g + b·g² (a: the contacts' first-order deformation, b:
+    the finite rotations'), so g·(bound / error) nearly meets the bound; it is repeated until it does.
+    """
+    limit = fraction * extent
+    target = KEEP_MARGIN * limit
+    g = float(gain)
+    for _ in range(tries):
+        err = drawn.error(g * np.asarray(dq, float), g * np.asarray(du6, float))
+        if err <= limit:
+            return g
+        g *= min(0.9, target / err)
+    return 0.0  # pragma: no cover - the error vanishes with the gain: forty shrinks reach it
 
 
 def sample_magnification(model: dict, du6: np.ndarray, dq: np.ndarray, extent: float) -> float:
@@ -124,9 +207,19 @@ def sample_magnification(model: dict, du6: np.ndarray, dq: np.ndarray, extent: f
     return min(gains) if gains else 1.0
 
 
-def session_sample_magnification(session, dq: np.ndarray, du: np.ndarray, extent: float) -> float:
+def session_sample_magnification(session, dq: np.ndarray, du: np.ndarray, extent: float,
+                                  swing: bool = False) -> float:
     """:func:`sample_magnification` of the samples ``dq`` (samples, q) and ``du`` (samples, the
-    session's object coordinates: 3 for a planar model, else 6), converted by ``session.spatial``."""
+    session's object coordinates: 3 for a planar model, else 6), converted by ``session.spatial``,
+    lowered by :func:`keep_contact` so that every sample drawn keeps its contacts.  With ``swing``,
+    the one sample is drawn at every amplitude from −1 to 1 (a rigid-body motion swung back and forth)."""
     du = np.asarray(du, float)
     du6 = np.array([session.spatial(row) for row in du]) if du.size else np.zeros((0, 6))
-    return sample_magnification(session.model, du6, dq, extent)
+    dq = np.asarray(dq, float).reshape(len(du6), -1)
+    gain = sample_magnification(session.model, du6, dq, extent)
+    if not len(du6):
+        return gain
+    if swing:
+        a = np.linspace(-1.0, 1.0, 2 * SWING_CHECKS - 1)[:, None]
+        dq, du6 = a * dq[:1], a * du6[:1]
+    return keep_contact(DrawnContacts(session.model, session.system.geometry), dq, du6, gain, extent)

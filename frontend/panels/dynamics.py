@@ -14,7 +14,7 @@ from grasp_explorer.engine.errors import error_text
 
 from ..animation import FRAME_DT, FRAMES, TRANSIENT_FRAMES
 from ..inputs import number
-from ..motion import session_sample_magnification
+from ..motion import DEFORMATION_FRACTION, session_sample_magnification
 from ..session import DynamicsSummary, Motion, Session, TransientRun
 from ..text import MAX_MESSAGE, md_text, plain_text
 from .base import DraftHold, Quiet, TabContext
@@ -107,7 +107,7 @@ class DynamicsPanel:
             return
         ctx.presented("motion", label=motion.label, **self.playback.options())
         with ctx.lock:
-            amp = self._amplitude(motion.dq[None, :], motion.du[None, :])
+            amp = self._amplitude(motion.dq[None, :], motion.du[None, :], swing=True)
             dq, du = amp * np.asarray(motion.dq, float), amp * np.asarray(motion.du, float)
             t = np.asarray(ctx.session.response().t, float)  # a rigid-body motion changes no force
             arrows = ctx.view_state.arrows
@@ -156,7 +156,8 @@ class DynamicsPanel:
                 lines.append("**The step is zero**: move a y slider (Explore tab) or set Δw, then play again.")
             lines += [f"Δq set-point step = ({_fmt(run.dq_ref)}); Δw = ({_fmt(run.wrench_step)})",
                       f"{tr.time.size} samples over {tr.time[-1]:.4g} s (exact discretisation, e^(A h)); "
-                      f"displacements drawn ×{self._gain:.3g}",
+                      f"displacements drawn ×{self._gain:.3g} (every contact within {100 * DEFORMATION_FRACTION:g} % of the scene of the "
+                      f"object); at the end the scene shows the sliders' state again, drag *Time* for an instant",
                       f"steady state = quasi-static t of eq. (31): max difference {err:.2g}; "
                       f"at the last sample {end:.2g} {md_text(s.system.units['force'])}"]
             self.transient_md.content = "  \n".join(lines)
@@ -185,11 +186,11 @@ class DynamicsPanel:
             self.at_sample = True
             scene.show_pose(dqs[k], dus[k], ctx.session.force_frame(ts[k]), arrows, None, peak)
 
-        def done() -> None:
+        def done() -> None:  # ended or stopped: the sliders' picture again (the Time slider shows an instant)
             self.playing = False
             if self.run is run and not ctx.animator.closed():
                 with ctx.lock:
-                    self._show_sample(run, tr.time.size - 1)  # the table shows the final sample
+                    ctx.redraw_forces()  # at a sample and not playing: back to rest (Tab.redraw_forces)
         ctx.animator.start(TRANSIENT_FRAMES * FRAME_DT, frame, done, **options)
 
     def transient_settings(self) -> dict:
@@ -243,10 +244,13 @@ class DynamicsPanel:
         where = self.ctx.scene.draw_mechanism(self._gain * tr.dq[k], self._gain * tr.du[k])
         self.ctx.redraw_forces(t=tr.t[k], where=where, peak=self._peak)
 
-    def _amplitude(self, dq: np.ndarray, du: np.ndarray) -> float:
+    def _amplitude(self, dq: np.ndarray, du: np.ndarray, swing: bool = False) -> float:
         """Magnification that shows the largest displacement in ``dq``/``du`` (rows: samples) as about
-        a tenth of the scene (translations) or 0.35 rad (rotations): :func:`~grasp_explorer.frontend.motion.sample_magnification`."""
-        return session_sample_magnification(self.ctx.session, dq, du, self.ctx.scene.extent / self.ctx.scene.k)
+        a tenth of the scene (translations) or 0.35 rad (rotations), lowered until every sample drawn
+        keeps its contacts (with ``swing``: the one row drawn at every amplitude in [−1, 1]):
+        :func:`~grasp_explorer.frontend.motion.session_sample_magnification`."""
+        return session_sample_magnification(self.ctx.session, dq, du, self.ctx.scene.extent / self.ctx.scene.k,
+                                            swing=swing)
 
     def _build_plots(self, run: TransientRun) -> None:
         from viser import uplot

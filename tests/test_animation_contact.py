@@ -1,0 +1,169 @@
+"""Issue 24: animations that keep contact.  Every animation of every preset (the Animate tab's swing,
+with and without the set-point ghost, the Dynamics tab's rigid-body motions and transients), and of
+seeded random systems, drawn on an offline tab: in every frame, read back from the scene's nodes, each
+contact's point on its link (the link frame's pose applied to the contact node) and the object's point
+under it (the object node's pose applied to the contact's rest point) are at most
+DEFORMATION_FRACTION of the scene's diagonal apart, no distance between two contacts changes by more
+than that, each contact node is its link's child at its rest place, and once the animation ends (or
+is stopped) every node is back where the static picture has it."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from grasp_explorer.engine.random_systems import random_model
+from grasp_explorer.frontend.geometry import quaternion_matrix
+from grasp_explorer.frontend.motion import DEFORMATION_FRACTION, DrawnContacts, keep_contact
+from grasp_explorer.presets import preset_ids
+
+#: The y the issue measured with, in the paper's basis (and 0.5 in every engine coordinate for all).
+PAPER_Y = {"bicchi_7_2_two_joint_hand": [-0.3, 0.0], "bicchi_7_4_limb_and_chest": [-3.0, 2.0, -3.0]}
+PHASES = 97  # frames drawn per animation (not a divisor of the checks' spacing)
+
+
+def drawn_contacts(tab) -> tuple[np.ndarray, np.ndarray]:
+    """(contact points on their links, the object's points under them), display units, from the nodes."""
+    scene, geo = tab.scene, tab.session.system.geometry
+    po, Ro = np.asarray(scene.obj_handle.position, float), quaternion_matrix(scene.obj_handle.wxyz)
+    on_link, on_object = [], []
+    for i, c in enumerate(tab.session.model["contacts"]):
+        node, rest = scene.contact_handles[c["name"]].node, scene.k * geo.contact_positions[i]
+        link = geo.contact_links[i]
+        # Each contact stays on its link: its node is the link frame's child, at its rest place on it.
+        np.testing.assert_allclose(np.asarray(node.position, float), rest, atol=1e-9 * scene.extent)
+        h = scene.link_handles.get(link)
+        if h is None:  # a fixed link's contact: in the world
+            assert node.name == f"/world/contacts/{c['name']}"
+            on_link.append(np.asarray(node.position, float))
+        else:
+            assert node.name == f"{h.name}/contacts/{c['name']}"
+            on_link.append(np.asarray(h.position, float) + quaternion_matrix(h.wxyz) @ rest)
+        on_object.append(po + Ro @ rest)
+    return np.array(on_link), np.array(on_object)
+
+
+def contact_error(on_link: np.ndarray, on_object: np.ndarray) -> tuple[float, float]:
+    """(the largest gap between a contact's two points, the largest change of a distance between two
+    contacts), display units (the object is rigid: its points keep their distances)."""
+    gap = float(np.linalg.norm(on_link - on_object, axis=1).max(initial=0.0))
+    change = max((abs(np.linalg.norm(on_link[i] - on_link[j]) - np.linalg.norm(on_object[i] - on_object[j]))
+                  for i, j in itertools.combinations(range(len(on_link)), 2)), default=0.0)
+    return gap, change
+
+
+def static_nodes(tab) -> dict:
+    scene = tab.scene
+    nodes = {n: (tuple(h.position), tuple(h.wxyz)) for n, h in scene.link_handles.items()}
+    nodes["object"] = (tuple(scene.obj_handle.position), tuple(scene.obj_handle.wxyz))
+    return nodes
+
+
+def assert_same_nodes(tab, static: dict, what: str) -> None:
+    now = static_nodes(tab)
+    for name, (p, q) in static.items():
+        np.testing.assert_allclose(now[name][0], p, atol=1e-9 * tab.scene.extent, err_msg=f"{what}: {name}")
+        np.testing.assert_allclose(np.abs(np.dot(now[name][1], q)), 1.0, atol=1e-9, err_msg=f"{what}: {name}")
+    assert not any(h.visible for h in tab.scene.ghost_handles.values()), what
+
+
+class Captured:
+    """The tab's animator, replaced: ``start`` keeps the frame and done callbacks (drawn by the test)."""
+
+    def __init__(self, tab) -> None:
+        self.frame = self.done = None
+        tab.animator.start = self.start
+
+    def start(self, duration, frame, done=None, **options) -> None:
+        self.frame, self.done = frame, done
+
+
+def check_animation(tab, captured: Captured, what: str, stop_at: float = 1.0) -> float:
+    """Draw the captured animation's frames up to ``stop_at`` (then its last frame and done(), as a stop
+    does), checking every frame; the largest gap or change, as a fraction of the scene."""
+    assert captured.frame is not None, f"{what}: nothing played"
+    extent, worst = tab.scene.extent, 0.0
+    for phase in np.linspace(0.0, stop_at, PHASES):
+        captured.frame(float(phase))
+        gap, change = contact_error(*drawn_contacts(tab))
+        worst = max(worst, gap / extent, change / extent)
+        assert gap <= DEFORMATION_FRACTION * extent, f"{what} at {phase:.3f}: a contact {gap / extent:.3f} off the object"
+        assert change <= DEFORMATION_FRACTION * extent, \
+            f"{what} at {phase:.3f}: a distance between contacts changes by {change / extent:.3f} of the scene"
+    captured.frame(1.0)  # a stopped animation draws its last frame, then done()
+    captured.done()
+    captured.frame = captured.done = None
+    return worst
+
+
+def states(tab, pid: str) -> list[tuple[str, np.ndarray]]:
+    s = tab.session
+    out = [("y=0.5", np.full(s.dims["e"], 0.5))]
+    if pid in PAPER_Y:
+        out.append(("paper y", s.to_engine("y", "paper", PAPER_Y[pid])))
+    return out
+
+
+def check_every_animation(tab, name: str) -> dict:
+    s = tab.session
+    captured = Captured(tab)
+    worst = {}
+    for label, y in states(tab, name):
+        tab.guarded(lambda: tab.set_y(y))()
+        static = static_nodes(tab)
+        for kind in tab.animate.motion_kind.options:  # the actual motion, and with the set-point ghost
+            tab.animate.motion_kind.value = kind
+            tab.animate.play()
+            worst[(label, "play", kind)] = check_animation(tab, captured, f"{name} {label} play {kind}")
+            assert_same_nodes(tab, static, f"{name} {label} after play")
+        tab.animate.motion_kind.value = tab.animate.motion_kind.options[0]
+        for stop_at in (1.0, 0.4):  # played to its end, and stopped on the way
+            tab.dynamics.play_transient()
+            what = f"{name} {label} transient (to {stop_at})"
+            worst[(label, "transient", stop_at)] = check_animation(tab, captured, what, stop_at)
+            assert not tab.dynamics.playing and not tab.dynamics.at_sample, what
+            assert_same_nodes(tab, static, f"after the {what}")
+        for m in s.dynamics().basis_motions():
+            tab.dynamics.play_motion(m)
+            worst[(label, m.label)] = check_animation(tab, captured, f"{name} {label} motion {m.label}")
+            assert_same_nodes(tab, static, f"{name} {label} after motion {m.label}")
+    return worst
+
+
+@pytest.mark.parametrize("pid", preset_ids())
+def test_every_animation_of_every_preset_keeps_contact(tab, pid):
+    tab.guarded(lambda: tab._preset_chosen(pid))()
+    assert tab.session.preset == pid
+    worst = check_every_animation(tab, pid)
+    # Something is shown moving: a magnification is not lowered to nothing.
+    assert max(worst.values()) > 0.2 * DEFORMATION_FRACTION, (pid, worst)
+
+
+@pytest.mark.parametrize("seed", [3, 8])
+def test_random_systems_keep_contact(tab, seed):
+    model = random_model(seed, 4, 5)
+    tab.guarded(lambda: tab.load_new_model(lambda: tab.session.load_model_dict(model)))()
+    assert tab.session.decomposition is not None
+    check_every_animation(tab, f"random {seed}")
+
+
+def test_keep_contact_bounds_the_drawn_second_order_error():
+    """A rigid-body motion has no first-order deformation, yet drawn at a large gain its finite rotations
+    part the contacts: keep_contact lowers the gain until the drawn error is within the bound."""
+    from grasp_explorer.frontend.session import Session
+
+    s = Session.from_preset("kerr_roth_7_5")
+    motion = max(s.dynamics().basis_motions(), key=lambda m: np.abs(s.spatial(m.du)[3:]).max())
+    drawn = DrawnContacts(s.model, s.system.geometry)
+    dq, du6 = np.asarray(motion.dq, float)[None], s.spatial(motion.du)[None]
+    assert np.abs(du6[0, 3:]).max() > 0.1 * np.linalg.norm(du6)  # the object turns
+    pts = s.system.geometry.contact_positions
+    extent = float(np.linalg.norm(pts.max(0) - pts.min(0)))
+    huge = 1.5 / float(np.abs(np.concatenate([dq[0], du6[0, 3:]])).max())  # rotations of 1.5 rad
+    assert drawn.error(huge * dq, huge * du6) > DEFORMATION_FRACTION * extent  # the error being bounded
+    g = keep_contact(drawn, dq, du6, huge, extent)
+    assert 0 < g < huge
+    assert drawn.error(g * dq, g * du6) <= DEFORMATION_FRACTION * extent
+    assert keep_contact(drawn, dq, du6, g, extent) == g  # a gain that keeps contact is kept
