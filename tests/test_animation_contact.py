@@ -167,3 +167,72 @@ def test_keep_contact_bounds_the_drawn_second_order_error():
     assert 0 < g < huge
     assert drawn.error(g * dq, g * du6) <= DEFORMATION_FRACTION * extent
     assert keep_contact(drawn, dq, du6, g, extent) == g  # a gain that keeps contact is kept
+
+
+def replay_poses(rec: dict) -> list[tuple[float, dict[str, tuple[np.ndarray, np.ndarray]]]]:
+    """The poses (position, rotation) of every scene node after each instant of an exported
+    recording, in time order (a node's pose composes none of its parents': see drawn_in_export)."""
+    poses: dict[str, list] = {}
+    out = []
+    messages = sorted(rec["messages"], key=lambda tm: tm[0])  # a stable sort: the order within an instant
+    for n, (t, m) in enumerate(messages):
+        name = m.get("name")
+        if m["type"] == "SetPositionMessage":
+            poses.setdefault(name, [np.zeros(3), np.eye(3)])[0] = np.asarray(m["position"], float)
+        elif m["type"] == "SetOrientationMessage":
+            poses.setdefault(name, [np.zeros(3), np.eye(3)])[1] = quaternion_matrix(m["wxyz"])
+        if n + 1 == len(messages) or messages[n + 1][0] != t:
+            out.append((t, {k: (v[0].copy(), v[1].copy()) for k, v in poses.items()}))
+    return out
+
+
+def drawn_in_export(poses: dict, model: dict) -> tuple[np.ndarray, np.ndarray]:
+    """(contact points on their links, the object's points under them) of one instant of an export:
+    a contact node's position is its place on its link frame (the link at rest is the identity)."""
+    on_link, on_object = [], []
+    po, Ro = poses.get("/world/object", (np.zeros(3), np.eye(3)))
+    for c in model["contacts"]:
+        name = next(n for n in poses if n.endswith(f"/contacts/{c['name']}"))
+        local = poses[name][0]
+        frame = name.rsplit("/contacts/", 1)[0]
+        p, R = poses.get(frame, (np.zeros(3), np.eye(3))) if frame.startswith("/world/links/") else (np.zeros(3), np.eye(3))
+        on_link.append(p + R @ local)
+        on_object.append(po + Ro @ local)
+    return np.array(on_link), np.array(on_object)
+
+
+@pytest.mark.parametrize("pid", sorted(PAPER_Y))
+def test_exported_animation_keeps_contact(pid, tmp_path):
+    """The frames embedded in an HTML export with the transient (§7.2 and §7.4 at the paper's y): every
+    instant keeps contact, and the file ends on its still picture."""
+    from test_export_html import recording
+
+    from grasp_explorer.frontend import export
+    from grasp_explorer.frontend.scene import Scene
+    from grasp_explorer.frontend.session import Session
+    from grasp_explorer.main import use_exporter
+    from grasp_explorer.presets import read_preset
+
+    use_exporter()
+    s = Session.from_preset(pid)
+    y = [float(v) for v in s.to_engine("y", "paper", PAPER_Y[pid])]
+    model = read_preset(pid)
+    page = export.export_html(export.ExportRequest(model=model, preset=pid, y=y,
+                                                   transient=export.TransientSpec())).html
+    (tmp_path / f"{pid}.html").write_text(page, encoding="utf-8")
+    instants = replay_poses(recording(page))
+    extent = Scene.extent.fget(None)  # the scene's diagonal, display units
+    assert len(instants) > 120
+    moved = 0.0
+    for t, poses in instants:
+        on_link, on_object = drawn_in_export(poses, model)
+        gap, change = contact_error(on_link, on_object)
+        assert gap <= DEFORMATION_FRACTION * extent, f"{pid} at {t:.3f} s: a contact {gap / extent:.3f} off the object"
+        assert change <= DEFORMATION_FRACTION * extent, f"{pid} at {t:.3f} s: contacts part by {change / extent:.3f}"
+        moved = max(moved, float(np.abs(on_link - drawn_in_export(instants[0][1], model)[0]).max()) / extent)
+    assert moved > 0.01, f"{pid}: nothing moves in the export ({moved:.4f})"
+    last = instants[-1][1]
+    for name, (p, R) in last.items():  # the still picture again: every moving node at rest
+        if name == "/world/object" or (name.startswith("/world/links/") and name.count("/") == 3):
+            np.testing.assert_allclose(p, 0.0, atol=1e-9 * extent, err_msg=name)
+            np.testing.assert_allclose(R, np.eye(3), atol=1e-9, err_msg=name)
