@@ -4,8 +4,9 @@ By default it plays the *actual* motion (Bicchi eq. 26): the joints move by
 Δq_actual = Δq − C_q Jᵀ E y and the object by Δu, while the contact forces grow from the load
 share t_p to t — the squeeze building up.  The set-point Δq, where the servos are told to go, can
 be chosen: it is drawn as a translucent ghost of the links, the actual motion still shown.
-The magnification is automatic (the largest displacement about 10 % of the scene, the contacts'
-deformation at most a few per cent: see :mod:`grasp_explorer.frontend.motion`) unless set by hand.
+The magnification is automatic (the largest displacement about 10 % of the scene, each contact as
+drawn — finite motions included — within 3 % of the scene of the object's point under it, and no
+distance between contacts changed by more: see :mod:`grasp_explorer.frontend.motion`) unless set by hand.
 """
 
 from __future__ import annotations
@@ -48,7 +49,8 @@ class AnimatePanel:
         self.motion_kind = gui.add_dropdown("Joint motion", MOTIONS, initial_value=MOTIONS[0])
         self.motion_kind.on_update(ctx.guarded(lambda _: self._settings_changed()))
         self.auto = gui.add_checkbox("Automatic magnification", initial_value=True,
-                                     hint="The largest displacement about 10 % of the scene")
+                                     hint="The largest displacement about 10 % of the scene, every contact "
+                                          "kept within 3 % of the scene of the object")
         self.auto.on_update(ctx.guarded(lambda _: self._settings_changed()))
         self.magnify = gui.add_number("Magnification", 1.0, min=0.0, max=MAX_GAIN, step=0.001)
         self.magnify.on_update(ctx.guarded(lambda _: self._magnify_typed()))
