@@ -236,3 +236,47 @@ def test_exported_animation_keeps_contact(pid, tmp_path):
         if name == "/world/object" or (name.startswith("/world/links/") and name.count("/") == 3):
             np.testing.assert_allclose(p, 0.0, atol=1e-9 * extent, err_msg=name)
             np.testing.assert_allclose(R, np.eye(3), atol=1e-9, err_msg=name)
+
+
+def test_a_follower_replays_keeping_contact():
+    """A presenter plays Δq/Δu and the transient on §7.2 at the paper's y: the follower's replays (its
+    own magnification, from the presenter's settings) keep contact in every frame and end static."""
+    import viser
+
+    from grasp_explorer.frontend.app import free_port
+    from grasp_explorer.frontend.model_store import ModelStore
+    from grasp_explorer.frontend.panels.teach import Classroom
+    from grasp_explorer.frontend.presenter import PresenterRegistry
+    from grasp_explorer.frontend.tab import Tab
+    from support import FakeClient, wait_for
+
+    pid = "bicchi_7_2_two_joint_hand"
+    servers = [viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False) for _ in range(2)]
+    classroom = Classroom(PresenterRegistry(), ModelStore())
+    a, b = FakeClient(servers[0]), FakeClient(servers[1])
+    b.client_id = 2
+    teacher, student = Tab(a, classroom=classroom), Tab(b, classroom=classroom)
+    try:
+        teacher.teach.toggle_presenting()
+        assert wait_for(lambda: student.teach.presenter_pick.value == "Presenter 1", 10)
+        student.teach.follow()
+        teacher.do(lambda: teacher.session.load_preset(pid), camera=True)
+        teacher.set_y(teacher.session.to_engine("y", "paper", PAPER_Y[pid]))
+        assert wait_for(lambda: student.session.preset == pid
+                        and np.allclose(student.session.y, teacher.session.y), 10)
+        Captured(teacher)  # the presenter's own frames are not drawn; it only publishes
+        captured = Captured(student)
+        static = static_nodes(student)
+        teacher.animate.play()
+        assert wait_for(lambda: captured.frame is not None, 10)
+        check_animation(student, captured, "follower's Play Δq/Δu")
+        assert_same_nodes(student, static, "follower after Play Δq/Δu")
+        teacher.dynamics.play_transient()
+        assert wait_for(lambda: captured.frame is not None, 10)
+        check_animation(student, captured, "follower's transient")
+        assert_same_nodes(student, static, "follower after the transient")
+    finally:
+        teacher.close()
+        student.close()
+        for server in servers:
+            server.stop()
