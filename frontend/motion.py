@@ -121,9 +121,20 @@ def swing_gain(model: dict, geometry, du6: np.ndarray, dq: np.ndarray, ghost: Op
     if ghost is not None:
         motions.append(displacements(model, geometry, du6, ghost, object_points))
     gain = auto_gain(extent, motions)
-    a = np.linspace(0.0, 1.0, SWING_CHECKS)[:, None]  # the swing draws a·gain·(Δq, Δu), a from 0 to 1
-    return keep_contact(DrawnContacts(model, geometry), a * np.asarray(dq, float)[None], a * np.asarray(du6, float)[None],
-                        gain, extent)
+    return keep_contact(DrawnContacts(model, geometry), *_swing_frames(dq, du6), gain, extent)
+
+
+def _swing_frames(dq: np.ndarray, du6: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The swing's frames before magnification: a·(Δq, Δu) for :data:`SWING_CHECKS` amplitudes a from 0 to 1."""
+    a = np.linspace(0.0, 1.0, SWING_CHECKS)[:, None]
+    return a * np.asarray(dq, float).ravel()[None], a * np.asarray(du6, float).ravel()[None]
+
+
+def swing_error(model: dict, geometry, du6: np.ndarray, dq: np.ndarray, gain: float) -> float:
+    """The largest drawn mismatch (:meth:`DrawnContacts.error`, model units) of the Animate tab's swing
+    of (``dq``, ``du6``) at magnification ``gain`` (a typed one, which :func:`keep_contact` does not lower)."""
+    dqs, du6s = _swing_frames(dq, du6)
+    return DrawnContacts(model, geometry).error(gain * dqs, gain * du6s)
 
 
 class DrawnContacts:

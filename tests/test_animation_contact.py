@@ -280,3 +280,21 @@ def test_a_follower_replays_keeping_contact():
         student.close()
         for server in servers:
             server.stop()
+
+
+def test_a_typed_magnification_that_breaks_contact_is_said(tab):
+    """A magnification typed by hand is played as typed; the Animate readout says when its drawn
+    contacts leave the object by more than the automatic bound, and says nothing when they do not."""
+    pid = "bicchi_7_2_two_joint_hand"
+    tab.guarded(lambda: tab._preset_chosen(pid))()
+    tab.guarded(lambda: tab.set_y(tab.session.to_engine("y", "paper", PAPER_Y[pid])))()
+    animate = tab.animate
+    auto = animate._auto_value
+    assert "leave the object" not in animate.response_md.content
+    animate.magnify.value = 4 * auto
+    assert not animate.auto.value
+    assert "leave the object" in animate.response_md.content, animate.response_md.content
+    animate.magnify.value = 0.5 * auto
+    assert "leave the object" not in animate.response_md.content
+    animate.auto.value = True
+    assert animate.magnify.value == pytest.approx(auto, rel=1e-3)

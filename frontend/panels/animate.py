@@ -21,7 +21,7 @@ from grasp_explorer.engine.contacts import force_scale, zero_small
 
 from ..animation import FRAME_DT, FRAMES
 from ..inputs import number
-from ..motion import swing_gain
+from ..motion import DEFORMATION_FRACTION, swing_error, swing_gain
 from .base import DraftHold, Quiet, TabContext
 from .playback import PlaybackControls
 
@@ -70,6 +70,8 @@ class AnimatePanel:
         if self.auto.value and abs(float(self.magnify.value) - self._auto_value) > 1e-9 * max(self._auto_value, 1.0):
             with self.quiet():
                 self.auto.value = False
+        if not self.auto.value:  # the readout says whether the typed value keeps contact
+            self._settings_changed()
 
     def set_point(self) -> bool:
         """The set-point Δq is chosen (drawn as a ghost)."""
@@ -172,7 +174,26 @@ class AnimatePanel:
         lines.append(f"Δu = ({fmt_vector(resp.du, scale)})")
         lines.append("Plays the actual motion" + (" with the set-point as a ghost" if self.set_point() else "")
                      + "; the arrows grow from t_p to t.")
+        typed = self._typed_mismatch(resp)
+        if typed is not None:
+            lines.append(f"**At this magnification the contacts drawn leave the object by up to {100 * typed:.0f} % "
+                         f"of the scene** (the automatic one keeps it within {100 * DEFORMATION_FRACTION:g} %).")
         self.response_md.content = "  \n".join(lines)
+
+    def _typed_mismatch(self, resp: Response) -> Optional[float]:
+        """A typed magnification's largest drawn contact mismatch as a fraction of the scene, when it is
+        above the automatic magnification's bound (None: automatic, or within the bound)."""
+        if self.auto.value:
+            return None
+        try:
+            gain = number(self.magnify.value, "Magnification", 0.0, MAX_GAIN)
+        except ValueError:
+            return None
+        s, scene = self.ctx.session, self.ctx.scene
+        dq, du, _ = self.motion(resp)
+        extent = scene.extent / scene.k
+        err = swing_error(s.model, s.system.geometry, s.spatial(du), dq, gain) / extent
+        return err if err > DEFORMATION_FRACTION else None
 
     # ----------------------------------------------------------------- draft
     def show_draft(self, line: str) -> None:

@@ -156,8 +156,9 @@ class DynamicsPanel:
                 lines.append("**The step is zero**: move a y slider (Explore tab) or set Δw, then play again.")
             lines += [f"Δq set-point step = ({_fmt(run.dq_ref)}); Δw = ({_fmt(run.wrench_step)})",
                       f"{tr.time.size} samples over {tr.time[-1]:.4g} s (exact discretisation, e^(A h)); "
-                      f"displacements drawn ×{self._gain:.3g} (every contact within {100 * DEFORMATION_FRACTION:g} % of the scene of the "
-                      f"object); at the end the scene shows the sliders' state again, drag *Time* for an instant",
+                      f"displacements drawn ×{self._gain:.3g} (every contact within "
+                      f"{100 * DEFORMATION_FRACTION:g} % of the scene of the object); at the end the scene "
+                      f"shows the sliders' state again, drag *Time* for an instant",
                       f"steady state = quasi-static t of eq. (31): max difference {err:.2g}; "
                       f"at the last sample {end:.2g} {md_text(s.system.units['force'])}"]
             self.transient_md.content = "  \n".join(lines)
