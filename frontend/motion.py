@@ -172,12 +172,23 @@ class DrawnContacts:
             q, u = dq[start:start + 256], du6[start:start + 256]
             R, p = self.kinematics.frames_many(q)
             on_links = (R[:, self.rows] @ self.rest[None, :, :, None])[..., 0] + p[:, self.rows]
-            rot = np.array([rotation_vector(phi) for phi in u[:, 3:6]]).reshape(-1, 3, 3)
+            rot = _rotations(u[:, 3:6])
             on_object = np.einsum("nij,cj->nci", rot, self.rest) + u[:, None, :3]
             gap = np.linalg.norm(on_links - on_object, axis=2).max(initial=0.0)
             apart = np.linalg.norm(on_links[:, :, None] - on_links[:, None], axis=3)[:, iu[0], iu[1]]
             worst = max(worst, float(gap), float(np.abs(apart - rest).max(initial=0.0)))
         return worst
+
+
+def _rotations(phi: np.ndarray) -> np.ndarray:
+    """The rotation matrices (n, 3, 3) of the rotation vectors ``phi`` (n, 3) (Rodrigues' formula, as
+    :func:`~grasp_explorer.frontend.geometry.rotation_vector`, for many at once)."""
+    angle = np.linalg.norm(phi, axis=1)
+    safe = np.where(angle > 1e-15, angle, 1.0)
+    x, y, z = (phi / safe[:, None]).T
+    K = np.zeros((len(phi), 3, 3))
+    K[:, 0, 1], K[:, 0, 2], K[:, 1, 0], K[:, 1, 2], K[:, 2, 0], K[:, 2, 1] = -z, y, z, -x, -y, x
+    return np.eye(3) + np.sin(angle)[:, None, None] * K + (1.0 - np.cos(angle))[:, None, None] * (K @ K)
 
 
 def keep_contact(drawn: DrawnContacts, dq: np.ndarray, du6: np.ndarray, gain: float, extent: float,

@@ -298,3 +298,28 @@ def test_a_typed_magnification_that_breaks_contact_is_said(tab):
     assert "leave the object" not in animate.response_md.content
     animate.auto.value = True
     assert animate.magnify.value == pytest.approx(auto, rel=1e-3)
+
+
+def test_drawn_contacts_are_the_scene_s_kinematics():
+    """DrawnContacts' batched error equals its one-motion points (LinkKinematics.frames_many is
+    frames row by row; the batched rotations are rotation_vector's), on a random system's motions."""
+    from grasp_explorer.frontend.session import Session
+
+    s = Session.from_preset("three_finger_power_grasp")
+    geo = s.system.geometry
+    drawn = DrawnContacts(s.model, geo)
+    rng = np.random.default_rng(5)
+    dq = rng.normal(scale=0.6, size=(7, s.dims["q"]))
+    du6 = np.hstack([rng.normal(scale=5.0, size=(7, 3)), rng.normal(scale=0.6, size=(7, 3))])
+    scale = float(np.abs(geo.contact_positions).max())
+    R, p = drawn.kinematics.frames_many(dq)
+    for n in range(7):
+        R1, p1 = drawn.kinematics.frames(dq[n])
+        np.testing.assert_allclose(R[n], R1, atol=1e-12)
+        np.testing.assert_allclose(p[n], p1, atol=1e-12 * scale)
+        one = drawn.error(dq[n:n + 1], du6[n:n + 1])
+        on_links, on_object = drawn.points(dq[n], du6[n])
+        gap = float(np.linalg.norm(on_links - on_object, axis=1).max())
+        assert gap <= one * (1 + 1e-9)
+    many = drawn.error(dq, du6)
+    assert many == pytest.approx(max(drawn.error(dq[n:n + 1], du6[n:n + 1]) for n in range(7)), rel=1e-9)
