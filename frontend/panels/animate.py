@@ -4,8 +4,9 @@ By default it plays the *actual* motion (Bicchi eq. 26): the joints move by
 Δq_actual = Δq − C_q Jᵀ E y and the object by Δu, while the contact forces grow from the load
 share t_p to t — the squeeze building up.  The set-point Δq, where the servos are told to go, can
 be chosen: it is drawn as a translucent ghost of the links, the actual motion still shown.
-The magnification is automatic (the largest displacement about 10 % of the scene, the contacts'
-deformation at most a few per cent: see :mod:`grasp_explorer.frontend.motion`) unless set by hand.
+The magnification is automatic (the largest displacement about 10 % of the scene, each contact as
+drawn — finite motions included — within 3 % of the scene of the object's point under it, and no
+distance between contacts changed by more: see :mod:`grasp_explorer.frontend.motion`) unless set by hand.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from grasp_explorer.engine.contacts import force_scale, zero_small
 
 from ..animation import FRAME_DT, FRAMES
 from ..inputs import number
-from ..motion import swing_gain
+from ..motion import DEFORMATION_FRACTION, swing_error, swing_gain
 from .base import DraftHold, Quiet, TabContext
 from .playback import PlaybackControls
 
@@ -48,7 +49,8 @@ class AnimatePanel:
         self.motion_kind = gui.add_dropdown("Joint motion", MOTIONS, initial_value=MOTIONS[0])
         self.motion_kind.on_update(ctx.guarded(lambda _: self._settings_changed()))
         self.auto = gui.add_checkbox("Automatic magnification", initial_value=True,
-                                     hint="The largest displacement about 10 % of the scene")
+                                     hint="The largest displacement about 10 % of the scene, every contact "
+                                          "kept within 3 % of the scene of the object")
         self.auto.on_update(ctx.guarded(lambda _: self._settings_changed()))
         self.magnify = gui.add_number("Magnification", 1.0, min=0.0, max=MAX_GAIN, step=0.001)
         self.magnify.on_update(ctx.guarded(lambda _: self._magnify_typed()))
@@ -68,6 +70,8 @@ class AnimatePanel:
         if self.auto.value and abs(float(self.magnify.value) - self._auto_value) > 1e-9 * max(self._auto_value, 1.0):
             with self.quiet():
                 self.auto.value = False
+        if not self.auto.value:  # the readout says whether the typed value keeps contact
+            self._settings_changed()
 
     def set_point(self) -> bool:
         """The set-point Δq is chosen (drawn as a ghost)."""
@@ -170,7 +174,26 @@ class AnimatePanel:
         lines.append(f"Δu = ({fmt_vector(resp.du, scale)})")
         lines.append("Plays the actual motion" + (" with the set-point as a ghost" if self.set_point() else "")
                      + "; the arrows grow from t_p to t.")
+        typed = self._typed_mismatch(resp)
+        if typed is not None:
+            lines.append(f"**At this magnification the contacts drawn leave the object by up to {100 * typed:.0f} % "
+                         f"of the scene** (the automatic one keeps it within {100 * DEFORMATION_FRACTION:g} %).")
         self.response_md.content = "  \n".join(lines)
+
+    def _typed_mismatch(self, resp: Response) -> Optional[float]:
+        """A typed magnification's largest drawn contact mismatch as a fraction of the scene, when it is
+        above the automatic magnification's bound (None: automatic, or within the bound)."""
+        if self.auto.value:
+            return None
+        try:
+            gain = number(self.magnify.value, "Magnification", 0.0, MAX_GAIN)
+        except ValueError:
+            return None
+        s, scene = self.ctx.session, self.ctx.scene
+        dq, du, _ = self.motion(resp)
+        extent = scene.extent / scene.k
+        err = swing_error(s.model, s.system.geometry, s.spatial(du), dq, gain) / extent
+        return err if err > DEFORMATION_FRACTION else None
 
     # ----------------------------------------------------------------- draft
     def show_draft(self, line: str) -> None:
