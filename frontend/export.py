@@ -254,10 +254,15 @@ def caption(s: Session, arrows: Arrows, labels: Optional[dict[str, bool]] = None
     if motion:
         shown.append(motion)
     legend: list[tuple[tuple[int, int, int], str]] = []
+    keys: list[str] = []  # what each entry stands for (a figure keeps only what it draws: Caption.drawn_only)
+
+    def entry(key: str, colour: tuple[int, int, int], text: str) -> None:
+        keys.append(key)
+        legend.append((colour, text))
     if "t" in arrows.shown:
-        legend.append((COLORS["t"], "total force t = t_p + E y + P z"))
+        entry("t", COLORS["t"], "total force t = t_p + E y + P z")
     if "t_p" in arrows.shown:
-        legend.append((COLORS["t_p"], "load share t_p = −G_K^R w"))
+        entry("t_p", COLORS["t_p"], "load share t_p = −G_K^R w")
     for key in ("E", "P"):
         if key not in arrows.shown:
             continue
@@ -265,16 +270,17 @@ def caption(s: Session, arrows: Arrows, labels: Optional[dict[str, bool]] = None
         anchors = dec.basis_labels(key)
         for k in range(n):
             if arrows.basis in ("all", f"{key}{k + 1}"):
-                legend.append((basis_color(key, k, n), f"{key}{k + 1} basis ({anchors[k]})"))
+                entry(f"{key}{k + 1}", basis_color(key, k, n), f"{key}{k + 1} basis ({anchors[k]})")
     if arrows.shown:
-        legend.append((COLORS["torque"], "contact torques (thin)"))
+        entry("torque", COLORS["torque"], "contact torques (thin)")
     if compare:
-        legend.append((COLORS["A"], "optimum over ker G"))
-    legend.append((COLORS["inside"], "cone: force inside, compressive"))
-    legend.append((COLORS["outside"], "cone: outside / pulling"))
+        entry("A", COLORS["A"], "optimum over ker G")
+    entry("inside", COLORS["inside"], "cone: force inside, compressive")
+    entry("outside", COLORS["outside"], "cone: outside / pulling")
     preset = f"preset {s.preset}" if s.preset else "uploaded or edited model"
     return Caption(title=s.system.name, subtitle=f"{preset} · lengths in {length}, forces in {f}",
-                   values=tuple(values), shown=tuple(shown), legend=tuple(legend))
+                   values=tuple(values), shown=tuple(shown), legend=tuple(legend),
+                   legend_keys=tuple(keys))
 
 
 # ------------------------------------------------------------ the recording

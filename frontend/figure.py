@@ -18,10 +18,11 @@ Nothing here knows about viser or the session: the explorer's Share tab
 from __future__ import annotations
 
 import io
-from dataclasses import dataclass, field
+import re
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 from pathlib import Path
-from typing import Optional, Sequence
+from typing import Callable, Collection, Optional, Sequence
 
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
@@ -57,6 +58,16 @@ class Caption:
     values: tuple[str, ...]
     shown: tuple[str, ...]
     legend: tuple[tuple[tuple[int, int, int], str], ...]
+    #: What each legend entry stands for (t, t_p, E1, P2, torque, A, inside, outside), in the legend's order,
+    #: or () for a legend that is not keyed (kept whole by :meth:`drawn_only`).
+    legend_keys: tuple[str, ...] = ()
+
+    def drawn_only(self, drawn: Collection[str]) -> "Caption":
+        """The caption with only the legend entries whose key is in ``drawn`` (what the picture draws)."""
+        if len(self.legend_keys) != len(self.legend):
+            return self
+        keep = [(entry, key) for entry, key in zip(self.legend, self.legend_keys) if key in drawn]
+        return replace(self, legend=tuple(e for e, _ in keep), legend_keys=tuple(k for _, k in keep))
 
 
 @dataclass(frozen=True)
@@ -142,12 +153,36 @@ def printable(text: str) -> str:
     return text if _font_path(False) is not None else text.translate(_ASCII)
 
 
-def _wrap(draw: ImageDraw.ImageDraw, text: str, fnt, width: float) -> list[str]:
-    """``text`` broken at spaces into lines no wider than ``width`` (a word longer than that stays whole)."""
-    words, lines, line = text.split(" "), [], ""
-    for w in words:
+#: A word that is a number ("3", "−0.5", "(−3", "1e-06,"), and one that reads as a unit ("N", "mm", "N·mm", "rad,").
+_NUMBER = re.compile(r"^[(\[]?[−+-]?(\d+\.?\d*|\.\d+)(e[−+-]?\d+)?[,;)\]]*$")
+_UNIT = re.compile(r"^[^\W\d_]{1,3}([·/][^\W\d_]{1,3})?[,;.)\]]*$")
+
+
+def pieces(text: str) -> list[str]:
+    """``text`` cut at the spaces a line may break at: never inside parentheses or brackets (a vector
+    "(−3 N, 2 N, −3 N)" stays whole), nor between a number (or a closing parenthesis) and the unit after it
+    ("1 N", "(0, 1, 0) N"); the pieces keep their inner spaces."""
+    out: list[str] = []
+    depth = 0
+    for word in text.split(" "):
+        glue = bool(out) and (depth > 0 or (_UNIT.match(word) is not None
+                                             and (_NUMBER.match(out[-1].rsplit(" ", 1)[-1]) is not None
+                                                  or out[-1].endswith((")", "]")))))
+        if glue:
+            out[-1] += " " + word
+        else:
+            out.append(word)
+        depth = max(0, depth + word.count("(") + word.count("[") - word.count(")") - word.count("]"))
+    return out
+
+
+def wrap(measure: Callable[[str], float], text: str, width: float) -> list[str]:
+    """``text`` broken into lines no wider than ``width`` (``measure``: a text's width) at the spaces
+    :func:`pieces` allows (a piece longer than that stays whole)."""
+    lines, line = [], ""
+    for w in pieces(text):
         trial = w if not line else f"{line} {w}"
-        if draw.textlength(trial, font=fnt) <= width or not line:
+        if measure(trial) <= width or not line:
             line = trial
         else:
             lines.append(line)
@@ -173,8 +208,31 @@ def _blocks(cap: Caption, sections: int = 3) -> list[tuple[str, str, Optional[tu
     return [(kind, printable(text), colour) for kind, text, colour in out]
 
 
-def _typeset(draw: ImageDraw.ImageDraw, cap: Caption, box: tuple[int, int, int, int], body: int, sections: int = 3):
-    """Lines placed in ``box`` at body size ``body``: ([(kind, text, colour, x, y, font)], bottom)."""
+#: A measure of text: the width of ``text`` at ``px`` pixels, bold or not.
+Measure = Callable[[str, int, bool], float]
+
+
+@dataclass(frozen=True)
+class Line:
+    """A line of the caption panel: its kind (title, sub, head, body, legend), text, swatch colour (the
+    first line of a legend entry), top-left corner, the size it is drawn at and the size of its kind."""
+
+    kind: str
+    text: str
+    colour: Optional[tuple[int, int, int]]
+    x: int
+    y: int
+    px: int
+    nominal: int
+
+    @property
+    def bold(self) -> bool:
+        return self.kind in ("title", "head")
+
+
+def typeset(measure: Measure, cap: Caption, box: tuple[int, int, int, int], body: int,
+            sections: int = 3) -> tuple[list[Line], int]:
+    """The caption's lines placed in ``box`` at body size ``body``, and the bottom of the last."""
     x0, y0, x1, _ = box
     pad = int(round(0.9 * body))
     left, right = x0 + pad, x1 - pad
@@ -184,20 +242,42 @@ def _typeset(draw: ImageDraw.ImageDraw, cap: Caption, box: tuple[int, int, int, 
              "body": int(round(0.88 * body)), "legend": int(round(0.88 * body))}
     for kind, text, colour in _blocks(cap, sections):
         px = max(sizes[kind], 8)
-        fnt = font(px, bold=kind in ("title", "head"))
+        bold = kind in ("title", "head")
         if kind == "head":
             y += int(round(0.55 * body))
         indent = int(round(1.5 * px)) if kind == "legend" else 0
         room = right - left - indent
-        for k, line in enumerate(_wrap(draw, text, fnt, room)):
-            lf, lpx = fnt, px
-            wide = draw.textlength(line, font=fnt)
-            if wide > room:  # one word wider than the panel (a small figure): that line smaller
+        for k, line in enumerate(wrap(lambda t: measure(t, px, bold), text, room)):
+            lpx = px
+            wide = measure(line, px, bold)
+            if wide > room:  # one piece wider than the panel (a small figure): that line smaller
                 lpx = max(4, int(px * room / wide))
-                lf = font(lpx, bold=kind in ("title", "head"))
-            placed.append((kind, line, colour if k == 0 else None, left + indent, y, lf, px))
+            placed.append(Line(kind, line, colour if k == 0 else None, left + indent, y, lpx, px))
             y += int(round(1.28 * px))
     return placed, y + pad
+
+
+def fit_caption(measure: Measure, cap: Caption, panel: tuple[int, int, int, int], width: int,
+                height: int) -> tuple[list[Line], int]:
+    """The caption typeset in ``panel`` of a ``width`` × ``height`` figure, and its body size: the body size
+    of a 1920×1080 figure scaled with the figure, shrunk until the caption fits; a figure too small for
+    all of it at MIN_BODY_PX keeps the title and the legend (then the state)."""
+    py1 = panel[3]
+    start = max(MIN_BODY_PX, int(round(BODY_PX * min(width / 1920, height / 1080))))
+    for sections in (3, 2, 1):
+        body = start
+        while True:
+            placed, bottom = typeset(measure, cap, panel, body, sections)
+            if bottom <= py1 or body <= MIN_BODY_PX:
+                break
+            body -= 1
+        if bottom <= py1:
+            break
+    return [p for p in placed if p.y + p.nominal <= py1], body  # (a legend longer than the panel: what fits)
+
+
+def _pil_measure(draw: ImageDraw.ImageDraw) -> Measure:
+    return lambda text, px, bold: draw.textlength(text, font=font(px, bold=bold))
 
 
 def compose(render: Optional[np.ndarray], width: int, height: int, cap: Caption,
@@ -233,30 +313,20 @@ def compose(render: Optional[np.ndarray], width: int, height: int, cap: Caption,
     px0, py0, px1, py1 = lay.panel
     panel_bg = tuple(int(0.94 * c + 0.06 * (255 - c)) for c in bg)
     draw.rectangle((px0, py0, px1 - 1, py1 - 1), fill=panel_bg)
-    # The body size of a 1920×1080 figure, scaled with the figure, shrunk until the caption fits; a
-    # figure too small for all of it at MIN_BODY_PX keeps the title and the legend (then the state).
-    start = max(MIN_BODY_PX, int(round(BODY_PX * min(width / 1920, height / 1080))))
-    for sections in (3, 2, 1):
-        body = start
-        while True:
-            placed, bottom = _typeset(draw, cap, lay.panel, body, sections)
-            if bottom <= py1 or body <= MIN_BODY_PX:
-                break
-            body -= 1
-        if bottom <= py1:
-            break
-    placed = [p for p in placed if p[4] + p[6] <= py1]  # (a legend longer than the panel: what fits)
+    placed, body = fit_caption(_pil_measure(draw), cap, lay.panel, width, height)
     text_boxes, swatches = [], []
-    for kind, line, colour, x, y, fnt, px in placed:
-        ink = dim if kind == "sub" else fg
-        draw.text((x, y), line, font=fnt, fill=ink)
-        text_boxes.append((line, tuple(int(v) for v in draw.textbbox((x, y), line, font=fnt))))
-        if kind == "legend" and colour is not None:
+    for ln in placed:
+        ink = dim if ln.kind == "sub" else fg
+        fnt = font(ln.px, bold=ln.bold)
+        draw.text((ln.x, ln.y), ln.text, font=fnt, fill=ink)
+        text_boxes.append((ln.text, tuple(int(v) for v in draw.textbbox((ln.x, ln.y), ln.text, font=fnt))))
+        if ln.kind == "legend" and ln.colour is not None:
+            px = ln.nominal
             s = int(round(0.95 * px))
-            top = y + int(round(0.12 * px))
-            sw = (x - int(round(1.5 * px)), top, x - int(round(1.5 * px)) + s, top + s)
-            draw.rectangle(sw, fill=tuple(colour))
-            swatches.append((tuple(colour), sw))
+            top = ln.y + int(round(0.12 * px))
+            sw = (ln.x - int(round(1.5 * px)), top, ln.x - int(round(1.5 * px)) + s, top + s)
+            draw.rectangle(sw, fill=tuple(ln.colour))
+            swatches.append((tuple(ln.colour), sw))
     return Figure(img, lay, text_boxes, swatches, body, label_boxes)
 
 
@@ -283,6 +353,53 @@ def figure_camera(position, look_at, up, fov: float, canvas: tuple[float, float]
     if bw / bh < visible / H:  # narrower: keep the horizontal extent of the visible part
         tan_half = tan_half * (visible / H) / (bw / bh)
     return pos - right * shift, float(2.0 * np.arctan(tan_half))
+
+
+#: The margin a framed figure keeps around what it shows, per side, as a share of the scene box.
+FRAME_MARGIN = 0.05
+
+
+def _basis(position, look_at, up) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The camera's forward, right and up unit vectors."""
+    f = np.asarray(look_at, float) - np.asarray(position, float)
+    f = f / max(float(np.linalg.norm(f)), 1e-300)
+    right = np.cross(f, np.asarray(up, float))
+    right = right / max(float(np.linalg.norm(right)), 1e-300)
+    return f, right, np.cross(right, f)
+
+
+def frame_camera(points, position, look_at, up, box: tuple[int, int], margin: float = FRAME_MARGIN
+                 ) -> tuple[np.ndarray, np.ndarray, float]:
+    """The camera (position, look-at, vertical field of view) looking the way the given one does that
+    frames ``points`` (n, 3) in a scene box of ``box`` = (w, h) pixels: moved sideways (in its own image
+    plane) until the points' projected bounding box is centred, backed off if a point is behind it or too
+    near, and its field of view narrowed or widened until that box fills the scene box but ``margin`` of
+    it on each side along the tighter axis."""
+    pts = np.asarray(points, float).reshape(-1, 3)
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    pos = np.asarray(position, float).copy()
+    f, right, true_up = _basis(position, look_at, up)
+    dist = max(float(np.linalg.norm(np.asarray(look_at, float) - pos)), 1e-9)
+    if not len(pts):
+        return pos, pos + dist * f, float(2.0 * np.arctan(np.tan(0.5 * 0.7)))
+    spread = max(float(np.linalg.norm(pts.max(0) - pts.min(0))), 1e-9)
+    nearest = float(((pts - pos) @ f).min())
+    if nearest < 0.25 * spread:  # a point behind the camera or at its lens: back off
+        pos -= f * (0.25 * spread - nearest)
+    for _ in range(12):  # centre the projected box (perspective: a few steps)
+        rel = pts - pos
+        d = rel @ f
+        u, v = (rel @ right) / d, (rel @ true_up) / d
+        cu, cv = 0.5 * (u.max() + u.min()), 0.5 * (v.max() + v.min())
+        if abs(cu) + abs(cv) <= 1e-9 * (np.ptp(u) + np.ptp(v) + 1e-300):
+            break
+        pos += (cu * right + cv * true_up) * float(np.median(d))
+    rel = pts - pos
+    d = rel @ f
+    u, v = np.abs(rel @ right) / d, np.abs(rel @ true_up) / d
+    w, h = box
+    tan_half = max(float(v.max()), float(u.max()) * h / w, 1e-6) / (1.0 - 2.0 * margin)
+    return pos, pos + dist * f, float(2.0 * np.arctan(tan_half))
 
 
 def project(points, position, look_at, up, fov: float, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:

@@ -16,6 +16,7 @@ from __future__ import annotations
 import copy
 import threading
 import time
+from typing import Optional
 
 import numpy as np
 
@@ -24,16 +25,18 @@ from grasp_explorer.engine.errors import error_text
 
 from ..compute import ComputeRefused
 from ..export import ExportBusy, ExportRequest, TransientSpec, caption, file_name
-from ..figure import (BACKGROUNDS, DEFAULT_SIZE, MAX_SIDE, MIN_SIDE, check_size, compose, figure_camera, project,
-                      scene_box)
+from ..figure import BACKGROUNDS, DEFAULT_SIZE, MAX_SIDE, MIN_SIDE, check_size, compose, frame_camera, project, scene_box
+from ..figure_vector import vector_figure
 from ..inputs import InputError
-from ..scene import FOV, CameraView, panel_cover
+from ..scene import FOV, CameraView, scene_picture
 from ..state import link_basis
 from ..text import MAX_MESSAGE, md_text
 from .base import TabContext
 
 #: Seconds the browser has to send its render of the figure.
 RENDER_TIMEOUT_S = 20.0
+#: The figure's formats: PNG (the browser's render), SVG and PDF (vector, drawn here), and their suffixes.
+FORMATS = {"PNG": "png", "SVG": "svg", "PDF": "pdf"}
 
 
 class SharePanel:
@@ -46,15 +49,19 @@ class SharePanel:
         self.last_labels: list[tuple[str, tuple[int, int, int, int]]] = []
         gui = ctx.client.gui
         with gui.add_folder("Save figure", expand_by_default=True):
-            gui.add_markdown("A PNG of the scene as the camera shows it, with the legend, the model's name and "
-                             f"preset, y, z and the wrench. Up to {MAX_SIDE} px a side.")
+            gui.add_markdown("The scene as the camera looks at it, framed on the object, mechanism and arrows, with "
+                             "the legend of what is drawn, the model's name and preset, y, z and the wrench. PNG: "
+                             "the render; SVG and PDF: vector (paths and text, editable). "
+                             f"Up to {MAX_SIDE} px a side.")
             self.width = gui.add_number("Width (px)", DEFAULT_SIZE[0], min=MIN_SIDE, max=MAX_SIDE, step=1,
                                         hint=f"{MIN_SIDE} to {MAX_SIDE} pixels")
             self.height = gui.add_number("Height (px)", DEFAULT_SIZE[1], min=MIN_SIDE, max=MAX_SIDE, step=1,
                                          hint=f"{MIN_SIDE} to {MAX_SIDE} pixels")
             self.background = gui.add_dropdown("Background", list(BACKGROUNDS), initial_value="white",
                                                hint="white for print and slides, dark for a dark slide")
-            self.figure_button = gui.add_button("Save figure", hint="Downloads the PNG")
+            self.format = gui.add_dropdown("Format", list(FORMATS), initial_value="PNG",
+                                           hint="PNG: the scene as rendered; SVG, PDF: vector, for papers")
+            self.figure_button = gui.add_button("Save figure", hint="Downloads the figure in the chosen format")
             self.figure_button.on_click(ctx.guarded(lambda _: self.save_figure()))
             self.figure_md = gui.add_markdown("")
         with gui.add_folder("Export HTML", expand_by_default=True):
@@ -69,29 +76,29 @@ class SharePanel:
 
     # --------------------------------------------------------------- figure
     def save_figure(self) -> None:
-        """Render the tab's view at the chosen size, compose the figure and send it to the browser."""
+        """Frame the tab's view on what the scene draws, compose the figure at the chosen size and format
+        and send it to the browser."""
         ctx = self.ctx
         try:
             width, height = check_size(self.width.value, self.height.value)
         except ValueError as exc:
             raise InputError(str(exc)) from None
-        background = str(self.background.value)
+        background, fmt = str(self.background.value), str(self.format.value)
         if background not in BACKGROUNDS:
             raise InputError(f"Background: choose one of {', '.join(BACKGROUNDS)}")
+        if fmt not in FORMATS:
+            raise InputError(f"Format: choose one of {', '.join(FORMATS)}")
         if not self._busy.acquire(blocking=False):
             self.figure_md.content = "A figure or an export is being made: wait for it."
             return
         try:
             cam = ctx.client.camera
             try:
-                canvas = (float(cam.image_width or 1920), float(cam.image_height or 1080))
                 look_at, up = np.asarray(cam.look_at, float), np.asarray(cam.up_direction, float)
-                eye, wxyz, cam_fov = np.asarray(cam.position, float), np.asarray(cam.wxyz, float), float(cam.fov or FOV)
+                eye, wxyz = np.asarray(cam.position, float), np.asarray(cam.wxyz, float)
             except AssertionError:  # viser: the browser has not reported its camera yet
                 raise InputError("Save figure: the browser has not reported its view yet; try again") from None
-            covered = panel_cover(canvas[0])
             box = scene_box(width, height)
-            position, fov = figure_camera(eye, look_at, up, cam_fov, canvas, covered, box)
             with ctx.lock:
                 s, scene = ctx.session, ctx.scene
                 if s.decomposition is None:
@@ -100,31 +107,55 @@ class SharePanel:
                 cap = caption(s, view.arrows, dict(view.labels), compare=view.compare_t is not None,
                               coordinates=view.coordinates)
                 name = file_name(s)
-                spots = scene.label_points()
-            # The labels where the render puts them (the camera moved with the position, so the look-at too).
-            where, ahead = project([p for _, _, p in spots], position, look_at + (position - eye), up, fov, box)
-            labels = [(text, float(x), float(y)) for (_, text, _), (x, y), ok in zip(spots, where, ahead) if ok]
-            self.figure_md.content = f"Rendering {width}×{height} …"
+                picture = scene_picture(scene)
+            # The browser's direction of view, the camera moved and zoomed onto what is drawn.
+            position, look, fov = frame_camera(picture.points(), eye, look_at, up, box)
+            fname = f"{name}_{width}x{height}_{background}.{FORMATS[fmt]}"
             t0 = time.monotonic()
-            try:
-                render = ctx.client.get_render(box[1], box[0], wxyz=wxyz, position=position, fov=fov,
-                                               transport_format="png", timeout=RENDER_TIMEOUT_S)
-            except TimeoutError:
-                self.figure_md.content = (f"**No figure:** the browser did not send its render within "
-                                          f"{RENDER_TIMEOUT_S:g} s. Try a smaller size, or again.")
-                return
-            except RuntimeError as exc:  # the tab disconnected meanwhile
-                self.figure_md.content = f"**No figure:** {md_text(exc, MAX_MESSAGE)}"
-                return
-            figure = compose(render, width, height, cap, background, labels)
-            self.last_labels = figure.labels
-            data = figure.png()
-            fname = f"{name}_{width}x{height}_{background}.png"
+            if fmt == "PNG":
+                data = self._png(picture, cap, (width, height), background, (position, look, up, fov, wxyz))
+                if data is None:
+                    return
+            else:
+                fig = vector_figure(picture, cap, width, height, (position, look, up, fov), background)
+                data = fig.svg() if fmt == "SVG" else fig.pdf()
             ctx.client.send_file_download(fname, data, save_immediately=True)
             self.figure_md.content = (f"Saved **{md_text(fname)}** ({width}×{height} px, {len(data) / 1024:.0f} KiB, "
                                       f"{time.monotonic() - t0:.1f} s).")
         finally:
             self._busy.release()
+
+    def _png(self, picture, cap, size: tuple[int, int], background: str, camera: tuple) -> Optional[bytes]:
+        """The PNG: the browser's render from ``camera`` (position, look-at, up, fov, wxyz) with the floor
+        grid hidden, composed with the caption (its legend what the picture draws) and the labels; None
+        (the panel says why) when the browser sends no render."""
+        ctx = self.ctx
+        width, height = size
+        position, look, up, fov, wxyz = camera
+        box = scene_box(width, height)
+        where, ahead = project([p for _, _, p in picture.labels], position, look, up, fov, box)
+        labels = [(text, float(x), float(y)) for (_, text, _), (x, y), ok in zip(picture.labels, where, ahead) if ok]
+        self.figure_md.content = f"Rendering {width}×{height} …"
+        grid = ctx.scene.nodes.get("/world/grid")
+        hid = grid is not None and bool(grid.visible)
+        try:
+            if hid:
+                grid.visible = False
+            render = ctx.client.get_render(box[1], box[0], wxyz=wxyz, position=position, fov=fov,
+                                           transport_format="png", timeout=RENDER_TIMEOUT_S)
+        except TimeoutError:
+            self.figure_md.content = (f"**No figure:** the browser did not send its render within "
+                                      f"{RENDER_TIMEOUT_S:g} s. Try a smaller size, or again.")
+            return None
+        except RuntimeError as exc:  # the tab disconnected meanwhile
+            self.figure_md.content = f"**No figure:** {md_text(exc, MAX_MESSAGE)}"
+            return None
+        finally:
+            if hid:
+                grid.visible = True
+        figure = compose(render, width, height, cap.drawn_only(picture.drawn()), background, labels)
+        self.last_labels = figure.labels
+        return figure.png()
 
     # --------------------------------------------------------------- export
     def request(self) -> ExportRequest:

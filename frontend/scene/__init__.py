@@ -10,8 +10,8 @@ The rooms: :mod:`.style` (colours and every number of the drawing, :class:`Scene
 (the node set and the few viser internals it needs), :mod:`.mechanism` (object, links, joints, fixed
 blocks, contacts, posing, the ghost), :mod:`.arrows` (the arrow rule, pure numpy), :mod:`.forces` (the
 arrows of a :class:`~grasp_explorer.frontend.view_state.ForceFrame`), :mod:`.labels` (the layout, with the
-pure :func:`place_labels`), :mod:`.camera` (views, fit, reset view, the projector), :mod:`.source` (what
-the scene reads of the session) and :mod:`.stage` (the :class:`Scene` composing them: lights, grid, gizmo).
+pure :func:`place_labels`), :mod:`.picture` (the drawing as primitives, for a vector figure),
+:mod:`.camera` (views, fit, reset view, the projector), :mod:`.source` (what the scene reads of the session) and :mod:`.stage` (the :class:`Scene` composing them: lights, grid, gizmo).
 
 The scene graph (stable names, so a redraw replaces nodes instead of stacking them):
 
@@ -39,6 +39,7 @@ from .arrows import ArrowRule, arrow_rule, force_arrow, force_arrows
 from .camera import Camera, CameraView, Projector, projector
 from .labels import LabelSpot, place_labels
 from .mechanism import ContactView
+from .picture import Picture, scene_picture
 from .source import SceneSource
 from .stage import Scene
 from .style import (ARROW_STUB, CHAIN_COLORS, COLORS, DEFAULT_FOV, FIXED_BOX, FOV, LABEL_MARGIN_PX, LABEL_PX,
@@ -47,7 +48,7 @@ from .style import (ARROW_STUB, CHAIN_COLORS, COLORS, DEFAULT_FOV, FIXED_BOX, FO
 
 __all__ = ["ARROW_STUB", "CHAIN_COLORS", "COLORS", "DEFAULT_FOV", "FAMILIES", "FIXED_BOX", "FOV", "LABEL_GROUPS",
            "LABEL_MARGIN_PX", "LABEL_PX", "LABEL_SCALE", "LABELS_OFF", "LEADER_PX", "LIGHTS", "LINK_ALONG_COS",
-           "LINK_CLEAR", "NAMED_VIEWS", "PANEL_PX", "STYLE", "ArrowRule", "Arrows", "Camera", "CameraView",
+           "LINK_CLEAR", "NAMED_VIEWS", "PANEL_PX", "STYLE", "ArrowRule", "Picture", "Arrows", "Camera", "CameraView",
            "ContactRow", "ContactView", "ForceFrame", "LabelSpot", "Projector", "Scene", "SceneSource",
            "SceneStyle", "ViewState", "arrow_rule", "basis_color", "force_arrow", "force_arrows", "panel_cover",
-           "place_labels", "projector"]
+           "place_labels", "projector", "scene_picture"]

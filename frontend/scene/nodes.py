@@ -204,3 +204,19 @@ def set_initial_camera(client: viser.ClientHandle, position: Any, target: Any, u
                     _messages.SetCameraPositionMessage(tuple(map(float, position)), initial=True)):
         object.__setattr__(message, "_cached_redundancy_key", type(message).__name__ + "-initial")
         queue(message)
+
+
+def node_pose(handle: Any) -> tuple[np.ndarray, np.ndarray]:
+    """``(position, rotation matrix)`` of ``handle``'s node in its parent's frame, as last sent."""
+    impl = handle._impl
+    return np.asarray(impl.position, float), quaternion_matrix(impl.wxyz)
+
+
+def arrow_props(handle: Any) -> tuple[np.ndarray, np.ndarray, float, float, float]:
+    """An arrows node's ``(points (n, 2, 3), colours (n, 3), shaft radius, head radius, head length)``."""
+    props = handle._impl.props
+    pts = np.asarray(props.points, float).reshape(-1, 2, 3)
+    cols = np.asarray(props.colors, int)
+    cols = np.broadcast_to(cols, (len(pts), 3)) if cols.ndim == 1 else cols.reshape(-1, 3)
+    return pts, cols, float(props.shaft_radius), float(props.head_radius), float(props.head_length)
+
