@@ -43,6 +43,32 @@ LABEL_PX = 32
 VISER_LABEL_PX = 24
 #: The caption panel's share of a landscape figure's width (of a portrait figure's height).
 PANEL_SHARE = 0.3
+#: Text sizes a figure can be made for: ``slide`` (read from the back of a room: a 34 px body on a 1920×1080
+#: figure, scaled with it) or ``paper`` (a body of PAPER_BODY_PT when the figure is printed PAPER_WIDTH_PT
+#: wide, a journal's column: 7 pt at 3.5 in, whatever its pixel size; the caption without its "Shown"
+#: lines, which the legend says).
+TEXT_SIZES = ("slide", "paper")
+PAPER_BODY_PT, PAPER_WIDTH_PT = 7.0, 252.0
+#: A paper's title, in body sizes (a slide's is TITLE_PX / BODY_PX).
+PAPER_TITLE = 1.3
+
+
+def body_size(width: int, height: int, text: str = "slide") -> int:
+    """The caption's body size (px) a ``width`` × ``height`` figure starts from (see :data:`TEXT_SIZES`)."""
+    if text not in TEXT_SIZES:
+        raise ValueError(f"Text size: choose one of {', '.join(TEXT_SIZES)}, not {text!r}")
+    if text == "paper":
+        return max(MIN_BODY_PX, int(round(width * PAPER_BODY_PT / PAPER_WIDTH_PT)))
+    return max(MIN_BODY_PX, int(round(BODY_PX * min(width / 1920, height / 1080))))
+
+
+def label_sizes(scene_height: float, body: int, text: str = "slide") -> list[float]:
+    """The sizes (px) a figure tries for the scene's labels, largest first: for a slide, LABEL_PX down to
+    viser's own per 1080 px of scene height; for a paper, 0.9 of the body size down to two thirds of it."""
+    if text == "paper":
+        return [body * k for k in (0.9, 0.82, 0.74, 0.68)]
+    unit = scene_height / 1080
+    return [px * unit for px in range(LABEL_PX, VISER_LABEL_PX - 1, -2)]
 
 _FONT_DIRS = ("/usr/share/fonts/truetype/dejavu", "/usr/share/fonts/dejavu", "/usr/share/fonts/TTF",
               "/usr/local/share/fonts", "/Library/Fonts", "C:/Windows/Fonts")
@@ -161,7 +187,8 @@ _UNIT = re.compile(r"^[^\W\d_]{1,3}([·/][^\W\d_]{1,3})?[,;.)\]]*$")
 def pieces(text: str) -> list[str]:
     """``text`` cut at the spaces a line may break at: never inside parentheses or brackets (a vector
     "(−3 N, 2 N, −3 N)" stays whole), nor between a number (or a closing parenthesis) and the unit after it
-    ("1 N", "(0, 1, 0) N"); the pieces keep their inner spaces."""
+    ("1 N", "(0, 1, 0) N"), nor before a last word of one or two letters; the pieces keep their inner
+    spaces."""
     out: list[str] = []
     depth = 0
     for word in text.split(" "):
@@ -173,6 +200,8 @@ def pieces(text: str) -> list[str]:
         else:
             out.append(word)
         depth = max(0, depth + word.count("(") + word.count("[") - word.count(")") - word.count("]"))
+    if len(out) > 1 and len(out[-1]) <= 2:  # no line of one letter at the end ("… + P" / "z")
+        out[-2:] = [f"{out[-2]} {out[-1]}"]
     return out
 
 
@@ -231,14 +260,15 @@ class Line:
 
 
 def typeset(measure: Measure, cap: Caption, box: tuple[int, int, int, int], body: int,
-            sections: int = 3) -> tuple[list[Line], int]:
-    """The caption's lines placed in ``box`` at body size ``body``, and the bottom of the last."""
+            sections: int = 3, title: float = TITLE_PX / BODY_PX) -> tuple[list[Line], int]:
+    """The caption's lines placed in ``box`` at body size ``body`` (the title ``title`` times it), and the
+    bottom of the last."""
     x0, y0, x1, _ = box
     pad = int(round(0.9 * body))
     left, right = x0 + pad, x1 - pad
     y = y0 + pad
     placed = []
-    sizes = {"title": int(round(body * TITLE_PX / BODY_PX)), "sub": int(round(0.8 * body)), "head": body,
+    sizes = {"title": int(round(body * title)), "sub": int(round(0.8 * body)), "head": body,
              "body": int(round(0.88 * body)), "legend": int(round(0.88 * body))}
     for kind, text, colour in _blocks(cap, sections):
         px = max(sizes[kind], 8)
@@ -258,16 +288,17 @@ def typeset(measure: Measure, cap: Caption, box: tuple[int, int, int, int], body
 
 
 def fit_caption(measure: Measure, cap: Caption, panel: tuple[int, int, int, int], width: int,
-                height: int) -> tuple[list[Line], int]:
+                height: int, text: str = "slide") -> tuple[list[Line], int]:
     """The caption typeset in ``panel`` of a ``width`` × ``height`` figure, and its body size: the body size
-    of a 1920×1080 figure scaled with the figure, shrunk until the caption fits; a figure too small for
+    the figure starts from (:func:`body_size`), shrunk until the caption fits; a figure too small for
     all of it at MIN_BODY_PX keeps the title and the legend (then the state)."""
     py1 = panel[3]
-    start = max(MIN_BODY_PX, int(round(BODY_PX * min(width / 1920, height / 1080))))
-    for sections in (3, 2, 1):
+    start = body_size(width, height, text)
+    for sections in (3, 2, 1) if text == "slide" else (2, 1):
         body = start
         while True:
-            placed, bottom = typeset(measure, cap, panel, body, sections)
+            placed, bottom = typeset(measure, cap, panel, body, sections, TITLE_PX / BODY_PX if text == "slide"
+                                     else PAPER_TITLE)
             if bottom <= py1 or body <= MIN_BODY_PX:
                 break
             body -= 1
@@ -281,12 +312,14 @@ def _pil_measure(draw: ImageDraw.ImageDraw) -> Measure:
 
 
 def compose(render: Optional[np.ndarray], width: int, height: int, cap: Caption,
-            background: str = "white", labels: Sequence[tuple[str, float, float]] = ()) -> Figure:
+            background: str = "white", labels: Sequence[tuple[str, float, float]] = (), text: str = "slide") -> Figure:
     """The figure: ``render`` (an (h, w, 4) RGBA or (h, w, 3) RGB array of the scene, or None for
     none) over the background in the scene box (scaled to fit it, keeping its aspect, if its size
     differs), the scene's ``labels`` (text and centre in the render's pixels, see :func:`project`)
-    drawn over it, each kept inside the scene box, and the caption panel."""
+    drawn over it, each kept inside the scene box, and the caption panel; its text sized for ``text``
+    (:data:`TEXT_SIZES`)."""
     width, height = check_size(width, height)
+    body_size(width, height, text)  # (a bad text size is refused before anything is drawn)
     if background not in BACKGROUNDS:
         raise ValueError(f"Background: choose one of {', '.join(BACKGROUNDS)}, not {background!r}")
     bg, fg, dim = BACKGROUNDS[background]
@@ -309,11 +342,12 @@ def compose(render: Optional[np.ndarray], width: int, height: int, cap: Caption,
         base.alpha_composite(scene)
         img.paste(base.convert("RGB"), (ox, oy))
     draw = ImageDraw.Draw(img)
-    label_boxes = _draw_labels(draw, labels, scale, ox, oy, lay.scene)
+    sizes = label_sizes(lay.scene[3] - lay.scene[1], body_size(width, height, text), text)
+    label_boxes = _draw_labels(draw, labels, scale, ox, oy, lay.scene, sizes)
     px0, py0, px1, py1 = lay.panel
     panel_bg = tuple(int(0.94 * c + 0.06 * (255 - c)) for c in bg)
     draw.rectangle((px0, py0, px1 - 1, py1 - 1), fill=panel_bg)
-    placed, body = fit_caption(_pil_measure(draw), cap, lay.panel, width, height)
+    placed, body = fit_caption(_pil_measure(draw), cap, lay.panel, width, height, text)
     text_boxes, swatches = [], []
     for ln in placed:
         ink = dim if ln.kind == "sub" else fg
@@ -423,14 +457,14 @@ def project(points, position, look_at, up, fov: float, size: tuple[int, int]) ->
 
 
 def _draw_labels(draw: ImageDraw.ImageDraw, labels: Sequence[tuple[str, float, float]], scale: float,
-                 ox: float, oy: float, box: tuple[int, int, int, int]) -> list[tuple[str, tuple[int, int, int, int]]]:
+                 ox: float, oy: float, box: tuple[int, int, int, int],
+                 sizes: Sequence[float] = ()) -> list[tuple[str, tuple[int, int, int, int]]]:
     """The scene's labels as viser draws them (black text on a white box), larger, centred where viser
     put them so that each covers viser's own (never moved, which would uncover it), kept inside
     ``box``.  A label that would overlap one drawn before is drawn smaller, down to viser's own size
     (the scene placed those apart)."""
     x0, y0, x1, y1 = box
-    unit = (y1 - y0) / 1080
-    sizes = [max(8, int(round(px * unit))) for px in range(LABEL_PX, VISER_LABEL_PX - 1, -2)]
+    sizes = [max(8, int(round(px))) for px in (sizes or label_sizes(y1 - y0, BODY_PX))]
     placed: list[tuple[str, tuple[int, int, int, int]]] = []
     for text, x, y in labels:
         if not text:

@@ -24,7 +24,7 @@ from typing import Optional
 
 import numpy as np
 
-from .figure import LABEL_PX, VISER_LABEL_PX, _basis
+from .figure import _basis
 from .scene.picture import Picture, cone_rim
 
 RGB = tuple[int, int, int]
@@ -259,13 +259,13 @@ def scene_marks(pic: Picture, view: View) -> list[Layer]:
             Layer("mechanism-and-forces", front)]
 
 
-def label_marks(pic: Picture, view: View, measure) -> list[Mark]:
+def label_marks(pic: Picture, view: View, measure, sizes) -> list[Mark]:
     """The scene's labels (black on white boxes) where the scene puts them, inside the scene box; one that
-    would overlap one drawn before is drawn smaller, down to the browser's size.  ``measure(text, px)``:
-    a text's width."""
+    would overlap one drawn before is drawn at the next of ``sizes`` (px, largest first).
+    ``measure(text, px)``: a text's width."""
     x0, y0, x1, y1 = view.box
     unit = (y1 - y0) / 1080.0
-    sizes = [max(6.0, px * unit) for px in range(LABEL_PX, VISER_LABEL_PX - 1, -2)]
+    sizes = [max(6.0, float(px)) for px in sizes]
     out: list[Mark] = []
     boxes: list[tuple[float, float, float, float]] = []
     for _group, text, pos in pic.labels:

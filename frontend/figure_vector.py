@@ -21,7 +21,7 @@ from xml.sax.saxutils import escape, quoteattr
 
 import numpy as np
 
-from .figure import BACKGROUNDS, Caption, Line, check_size, fit_caption, layout
+from .figure import BACKGROUNDS, Caption, Line, body_size, check_size, fit_caption, label_sizes, layout
 from .figure_marks import Layer, Mark, View, label_marks, scene_marks
 from .scene.picture import Picture
 
@@ -289,13 +289,14 @@ def _pdf_string(b: bytes) -> str:
     return "".join(out)
 
 
-def _caption_marks(cap: Caption, lay, width: int, height: int, background: str) -> tuple[list[Mark], list[Line]]:
+def _caption_marks(cap: Caption, lay, width: int, height: int, background: str, text: str
+                   ) -> tuple[list[Mark], list[Line]]:
     """The caption panel: its background, its lines (real text) and the legend's swatches."""
     bg, fg, dim = BACKGROUNDS[background]
     px0, py0, px1, py1 = lay.panel
     panel_bg = tuple(int(0.94 * c + 0.06 * (255 - c)) for c in bg)
     marks = [Mark("rect", np.array([[px0, py0], [px1, py1]], float), fill=panel_bg, role="caption-panel")]
-    placed, _ = fit_caption(lambda t, px, bold: text_width(t, px, bold), cap, lay.panel, width, height)
+    placed, _ = fit_caption(lambda t, px, bold: text_width(t, px, bold), cap, lay.panel, width, height, text)
     for ln in placed:
         marks.append(Mark("text", np.array([ln.x, ln.y + 0.8 * ln.px], float), fill=dim if ln.kind == "sub" else fg,
                           text=ln.text, size=ln.px, bold=ln.bold, role=f"caption-{ln.kind}"))
@@ -305,11 +306,13 @@ def _caption_marks(cap: Caption, lay, width: int, height: int, background: str) 
     return marks, placed
 
 
-def vector_figure(pic: Picture, cap: Caption, width: int, height: int, camera: tuple, background: str = "white"
-                  ) -> VectorFigure:
+def vector_figure(pic: Picture, cap: Caption, width: int, height: int, camera: tuple, background: str = "white",
+                  text: str = "slide") -> VectorFigure:
     """The figure of ``pic`` seen by ``camera`` = (position, look-at, up, fov) in the scene box of a ``width``
-    × ``height`` figure, with the caption's legend reduced to what the picture draws."""
+    × ``height`` figure, with the caption's legend reduced to what the picture draws, its text sized for
+    ``text`` (:data:`~grasp_explorer.frontend.figure.TEXT_SIZES`)."""
     width, height = check_size(width, height)
+    body = body_size(width, height, text)
     if background not in BACKGROUNDS:
         raise ValueError(f"Background: choose one of {', '.join(BACKGROUNDS)}, not {background!r}")
     lay = layout(width, height)
@@ -317,7 +320,8 @@ def vector_figure(pic: Picture, cap: Caption, width: int, height: int, camera: t
     position, look_at, up, fov = camera
     view = View(position, look_at, up, fov, (sx1 - sx0, sy1 - sy0), (sx0, sy0))
     layers = scene_marks(pic, view)
-    layers.append(Layer("labels", label_marks(pic, view, lambda t, px: text_width(t, px))))
-    caption, lines = _caption_marks(cap.drawn_only(pic.drawn()), lay, width, height, background)
+    sizes = label_sizes(sy1 - sy0, body, text)
+    layers.append(Layer("labels", label_marks(pic, view, lambda t, px: text_width(t, px), sizes)))
+    caption, lines = _caption_marks(cap.drawn_only(pic.drawn()), lay, width, height, background, text)
     layers.append(Layer("caption", caption))
     return VectorFigure(width, height, BACKGROUNDS[background][0], layers, title=cap.title, caption_lines=lines)

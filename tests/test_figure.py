@@ -187,3 +187,19 @@ def test_without_system_fonts_the_text_is_spelt_in_ascii(monkeypatch):
     finally:
         figure._font_path.cache_clear()
         figure.font.cache_clear()
+
+
+def test_text_for_a_paper_is_a_size_in_points_at_a_column_width():
+    from grasp_explorer.frontend.figure import PAPER_BODY_PT, PAPER_WIDTH_PT, body_size, label_sizes
+    for w, h in ((1000, 640), (2000, 1280), (640, 900)):
+        # 7 pt when printed 3.5 in wide, whatever the pixels (to the pixel's rounding).
+        assert abs(body_size(w, h, "paper") * PAPER_WIDTH_PT / w - PAPER_BODY_PT) <= 0.5 * PAPER_WIDTH_PT / w
+    assert body_size(1000, 640, "paper") > body_size(1000, 640, "slide")
+    assert max(label_sizes(416, 28, "paper")) < 28 < max(label_sizes(1080, 34, "slide"))
+    with pytest.raises(ValueError, match="Text size"):
+        body_size(1000, 640, "huge")
+    with pytest.raises(ValueError, match="Text size"):
+        compose(None, 1000, 640, CAP, text="huge")
+    # A paper's caption leaves out the "Shown" lines; a slide's keeps them.
+    assert "Shown" not in [t for t, _ in compose(None, 1000, 640, CAP, text="paper").text_boxes]
+    assert "Shown" in [t for t, _ in compose(None, 1920, 1080, CAP).text_boxes]

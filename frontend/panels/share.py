@@ -1,12 +1,16 @@
-"""The *Share* tab: take the picture away — *Save figure* (a PNG with its legend and values) and
-*Export HTML* (one self-contained file with the scene and its animations, that plays offline).
+"""The *Share* tab: take the picture away — *Save figure* (PNG, SVG or PDF, with its legend and values)
+and *Export HTML* (one self-contained file with the scene and its animations, that plays offline).
 
-*Save figure* asks the browser for a render of the tab's camera (Viser's ``get_render``, PNG, a
-transparent background; it works at sizes larger than the browser's window, up to 4096 px a side)
-and composes the figure with :func:`grasp_explorer.frontend.figure.compose`: the scene re-centred on
-what the browser shows beside its panel, and a caption panel with the model's name, the preset, y, z
-and the wrench (with units), what is shown and the legend.  The browser must answer within
-:data:`RENDER_TIMEOUT_S`, else the panel says so.  *Export HTML* exports the tab's state with
+*Save figure* keeps the browser's direction of view and frames the camera on what the scene draws
+(:func:`grasp_explorer.frontend.figure.frame_camera` on the primitives of
+:func:`grasp_explorer.frontend.scene.scene_picture`: the object, mechanism, cones and arrows).  A PNG is
+the browser's render from that camera (Viser's ``get_render``, PNG, a transparent background, the floor
+grid hidden meanwhile; it works at sizes larger than the browser's window, up to 4096 px a side),
+composed with :func:`grasp_explorer.frontend.figure.compose`; the browser must answer within
+:data:`RENDER_TIMEOUT_S`, else the panel says so.  An SVG or a PDF is drawn here, without the browser, by
+:func:`grasp_explorer.frontend.figure_vector.vector_figure` (vector paths and real text).  Either has a
+caption panel with the model's name, the preset, y, z and the wrench (with units), what is shown and the
+legend of what the picture draws.  *Export HTML* exports the tab's state with
 :func:`grasp_explorer.frontend.export.export_html`, the code the CLI and the REST API use, in a worker
 process under the server's bounds (a heavy slot, the deadline; the tab's *Cancel* stops it).
 """
@@ -25,7 +29,8 @@ from grasp_explorer.engine.errors import error_text
 
 from ..compute import ComputeRefused
 from ..export import ExportBusy, ExportRequest, TransientSpec, caption, file_name
-from ..figure import BACKGROUNDS, DEFAULT_SIZE, MAX_SIDE, MIN_SIDE, check_size, compose, frame_camera, project, scene_box
+from ..figure import (BACKGROUNDS, DEFAULT_SIZE, MAX_SIDE, MIN_SIDE, TEXT_SIZES, check_size, compose, frame_camera,
+                      project, scene_box)
 from ..figure_vector import vector_figure
 from ..inputs import InputError
 from ..scene import FOV, CameraView, scene_picture
@@ -59,6 +64,9 @@ class SharePanel:
                                          hint=f"{MIN_SIDE} to {MAX_SIDE} pixels")
             self.background = gui.add_dropdown("Background", list(BACKGROUNDS), initial_value="white",
                                                hint="white for print and slides, dark for a dark slide")
+            self.text_size = gui.add_dropdown("Text size", list(TEXT_SIZES), initial_value="slide",
+                                              hint="slide: read from the back of a room; paper: 8 pt when "
+                                                   "printed a column (3.5 in) wide")
             self.format = gui.add_dropdown("Format", list(FORMATS), initial_value="PNG",
                                            hint="PNG: the scene as rendered; SVG, PDF: vector, for papers")
             self.figure_button = gui.add_button("Save figure", hint="Downloads the figure in the chosen format")
@@ -83,7 +91,9 @@ class SharePanel:
             width, height = check_size(self.width.value, self.height.value)
         except ValueError as exc:
             raise InputError(str(exc)) from None
-        background, fmt = str(self.background.value), str(self.format.value)
+        background, fmt, text = str(self.background.value), str(self.format.value), str(self.text_size.value)
+        if text not in TEXT_SIZES:
+            raise InputError(f"Text size: choose one of {', '.join(TEXT_SIZES)}")
         if background not in BACKGROUNDS:
             raise InputError(f"Background: choose one of {', '.join(BACKGROUNDS)}")
         if fmt not in FORMATS:
@@ -113,11 +123,11 @@ class SharePanel:
             fname = f"{name}_{width}x{height}_{background}.{FORMATS[fmt]}"
             t0 = time.monotonic()
             if fmt == "PNG":
-                data = self._png(picture, cap, (width, height), background, (position, look, up, fov, wxyz))
+                data = self._png(picture, cap, (width, height), (background, text), (position, look, up, fov, wxyz))
                 if data is None:
                     return
             else:
-                fig = vector_figure(picture, cap, width, height, (position, look, up, fov), background)
+                fig = vector_figure(picture, cap, width, height, (position, look, up, fov), background, text)
                 data = fig.svg() if fmt == "SVG" else fig.pdf()
             ctx.client.send_file_download(fname, data, save_immediately=True)
             self.figure_md.content = (f"Saved **{md_text(fname)}** ({width}×{height} px, {len(data) / 1024:.0f} KiB, "
@@ -125,16 +135,18 @@ class SharePanel:
         finally:
             self._busy.release()
 
-    def _png(self, picture, cap, size: tuple[int, int], background: str, camera: tuple) -> Optional[bytes]:
+    def _png(self, picture, cap, size: tuple[int, int], style: tuple[str, str], camera: tuple) -> Optional[bytes]:
         """The PNG: the browser's render from ``camera`` (position, look-at, up, fov, wxyz) with the floor
-        grid hidden, composed with the caption (its legend what the picture draws) and the labels; None
-        (the panel says why) when the browser sends no render."""
+        grid hidden, composed with the caption (its legend what the picture draws) and the labels, on the
+        background and with the text size ``style``; None (the panel says why) when the browser sends no
+        render."""
         ctx = self.ctx
         width, height = size
+        background, text = style
         position, look, up, fov, wxyz = camera
         box = scene_box(width, height)
         where, ahead = project([p for _, _, p in picture.labels], position, look, up, fov, box)
-        labels = [(text, float(x), float(y)) for (_, text, _), (x, y), ok in zip(picture.labels, where, ahead) if ok]
+        labels = [(label, float(x), float(y)) for (_, label, _), (x, y), ok in zip(picture.labels, where, ahead) if ok]
         self.figure_md.content = f"Rendering {width}×{height} …"
         grid = ctx.scene.nodes.get("/world/grid")
         hid = grid is not None and bool(grid.visible)
@@ -153,7 +165,7 @@ class SharePanel:
         finally:
             if hid:
                 grid.visible = True
-        figure = compose(render, width, height, cap.drawn_only(picture.drawn()), background, labels)
+        figure = compose(render, width, height, cap.drawn_only(picture.drawn()), background, labels, text)
         self.last_labels = figure.labels
         return figure.png()
 
