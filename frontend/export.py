@@ -339,6 +339,22 @@ class HtmlExporter:
                     self._server.stop()
                 self._server = None
 
+    @contextlib.contextmanager
+    def scene_client(self):
+        """The private server's stand-in client, with its scene empty, for one drawing at a time (a
+        figure drawn without a browser: :mod:`grasp_explorer.frontend.figure_file`)."""
+        if not self._lock.acquire(timeout=LOCK_TIMEOUT_S):
+            raise ExportBusy(f"another export has been running for over {LOCK_TIMEOUT_S:g} s; try again")
+        try:
+            server = self._viser()
+            server.scene.reset()
+            try:
+                yield _ExportClient(server)
+            finally:
+                server.scene.reset()
+        finally:
+            self._lock.release()
+
     def export(self, req: ExportRequest, session: Optional[Session] = None,
                limits: Optional[Limits] = None) -> ExportResult:
         """The HTML file of ``req`` (ModelError for bad input, naming the field; PhysicsError if its

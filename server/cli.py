@@ -1,4 +1,4 @@
-"""Command line: ``grasp-explorer serve | analyze | command | models | sweep | export-html``.
+"""Command line: ``grasp-explorer serve | analyze | command | models | sweep | export-html | figure``.
 
 ``grasp-explorer`` with no arguments analyses the default preset.
 """
@@ -90,6 +90,26 @@ def _parser() -> argparse.ArgumentParser:
                    help="the camera: one of the View panel's views (default: fit, as the explorer opens a model)")
     x.add_argument("--dark", action="store_true", help="Viser's dark page")
     x.add_argument("-o", "--out", required=True, help="the .html file to write")
+    f = sub.add_parser("figure", help="write a model's scene as a vector figure (SVG or PDF) for a paper, as the "
+                                      "Share tab saves it")
+    src = f.add_mutually_exclusive_group(required=True)
+    src.add_argument("--preset", help="a preset id (see 'grasp-explorer models')")
+    src.add_argument("--model", help="a model JSON file")
+    f.add_argument("--y", help="active internal forces y, e.g. '1,0.5,0' (default zeros)")
+    f.add_argument("--z", help="preload coordinates z (default zeros)")
+    f.add_argument("--wrench", help="external wrench (default: the model's load)")
+    f.add_argument("--basis", choices=("engine", "paper"), default="engine",
+                   help="the basis of --y and --z: the engine's E and P, or the model's paper_basis (as printed)")
+    f.add_argument("--arrows", default="t", help="arrow families drawn, from t, t_p, E, P (default 't')")
+    f.add_argument("--labels", default=None, help="the label groups shown (as export-html's)")
+    f.add_argument("--view", choices=("fit", "front", "side", "top", "model"), default=None,
+                   help="the direction of view (default: fit); the figure is framed on what is drawn")
+    f.add_argument("--size", default="1000x640", help="WIDTHxHEIGHT in px (default 1000x640; 1 px = 0.75 pt)")
+    f.add_argument("--text", choices=("paper", "slide"), default="paper",
+                   help="text for a paper (7 pt at a 3.5 in column; default) or a slide")
+    f.add_argument("--format", choices=("svg", "pdf"), default=None, help="default: from the --out suffix")
+    f.add_argument("--dark", action="store_true", help="a dark background")
+    f.add_argument("-o", "--out", required=True, help="the .svg or .pdf file to write")
     w = sub.add_parser("sweep", help="run a parameter sweep (a sweep JSON file) on Dask and write its table")
     w.add_argument("sweep", help="the sweep file (JSON; see the README)")
     w.add_argument("--out", required=True, help="results table: .parquet (pyarrow) or .csv")
@@ -239,22 +259,10 @@ def _sweep(args) -> int:
 
 def _export_html(args) -> int:
     """``export-html``: the explorer's export (grasp_explorer.frontend.export), written to ``--out``."""
-    from .frontend.export import ExportRequest, TransientSpec, arrows_of, export_html, labels_of
+    from .frontend.export import export_html
     from .main import use_exporter
-    from .presets import read_preset
 
-    if args.preset is not None:
-        if args.preset not in preset_ids():
-            raise ModelError.single(("preset",), f"no preset {args.preset!r} (presets: {', '.join(preset_ids())})")
-        model = read_preset(args.preset)
-    else:
-        model = _read_json(Path(args.model), "model")
-    arrows = arrows_of([a for a in args.arrows.replace(",", " ").split() if a])
-    labels = None if args.labels is None else labels_of(
-        [g for g in args.labels.replace(",", " ").split() if g and g != "none"])
-    req = ExportRequest(model=model, preset=args.preset, y=_numbers(args.y), z=_numbers(args.z),
-                        wrench=_numbers(args.wrench), basis=args.basis, arrows=arrows, labels=labels, view=args.view,
-                        transient=TransientSpec() if args.transient else None, dark=args.dark)
+    req = _request_of(args)
     exporter = use_exporter()
     try:
         result = export_html(req)
@@ -269,6 +277,53 @@ def _export_html(args) -> int:
           f"(exported in {result.seconds:.2f} s); open it in any browser, no server needed")
     if args.y is None and not args.transient:
         print("note: y = 0, so the Δq/Δu animation does not move: give --y", file=sys.stderr)
+    return 0
+
+
+def _request_of(args):
+    """The ExportRequest of export-html's or figure's options."""
+    from .frontend.export import ExportRequest, TransientSpec, arrows_of, labels_of
+    from .presets import read_preset
+
+    if args.preset is not None:
+        if args.preset not in preset_ids():
+            raise ModelError.single(("preset",), f"no preset {args.preset!r} (presets: {', '.join(preset_ids())})")
+        model = read_preset(args.preset)
+    else:
+        model = _read_json(Path(args.model), "model")
+    arrows = arrows_of([a for a in args.arrows.replace(",", " ").split() if a])
+    labels = None if args.labels is None else labels_of(
+        [g for g in args.labels.replace(",", " ").split() if g and g != "none"])
+    return ExportRequest(model=model, preset=args.preset, y=_numbers(args.y), z=_numbers(args.z),
+                         wrench=_numbers(args.wrench), basis=args.basis, arrows=arrows, labels=labels, view=args.view,
+                         transient=TransientSpec() if getattr(args, "transient", False) else None, dark=args.dark)
+
+
+def _figure(args) -> int:
+    """``figure``: the Share tab's vector figure (grasp_explorer.frontend.figure_file), written to ``--out``."""
+    from .frontend.figure_file import FILE_FORMATS, figure_file
+    from .main import use_exporter
+
+    out = Path(args.out)
+    fmt = args.format or out.suffix.lower().lstrip(".")
+    if fmt not in FILE_FORMATS:
+        raise ModelError.single(("format",), f"give --format svg or pdf, or an --out ending in .svg or .pdf "
+                                             f"(not {out.name!r})")
+    try:
+        w, h = (int(v) for v in args.size.lower().split("x"))
+    except ValueError:
+        raise ModelError.single(("size",), f"must be WIDTHxHEIGHT in pixels, e.g. 1000x640, not {args.size!r}") from None
+    req = _request_of(args)
+    exporter = use_exporter()
+    try:
+        data = figure_file(req, fmt, (w, h), args.text)
+    finally:
+        exporter.stop()
+    try:
+        out.write_bytes(data)
+    except OSError as exc:
+        raise ModelError.single(("out",), f"cannot write {str(out)!r}: {exc.strerror or exc}") from None
+    print(f"{out}: {fmt.upper()}, {w}x{h} px ({w * 0.75:g}x{h * 0.75:g} pt), {len(data)} bytes")
     return 0
 
 
@@ -317,6 +372,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             return _serve(args)
         if args.cmd == "export-html":
             return _export_html(args)
+        if args.cmd == "figure":
+            return _figure(args)
         if args.cmd == "models":
             for pid in preset_ids():
                 dec = decompose(load_model(preset_path(pid)))

@@ -242,3 +242,38 @@ def test_the_share_tab_saves_svg_and_pdf(tab):
     finally:
         del tab.client.send_file_download
         tab.share.format.value, tab.share.text_size.value = "PNG", "slide"
+
+
+def test_the_cli_writes_a_figure_without_a_browser(tmp_path, capsys):
+    """``grasp-explorer figure``: the Share tab's vector figure from a preset, as SVG or PDF by the suffix."""
+    from grasp_explorer.cli import main
+
+    svg, pdf = tmp_path / "hand.svg", tmp_path / "hand.pdf"
+    args = ["--preset", "bicchi_7_2_two_joint_hand", "--y=-0.3,0", "--basis", "paper", "--arrows", "t,t_p"]
+    assert main(["figure", *args, "-o", str(svg)]) == 0
+    assert main(["figure", *args, "--size", "800x500", "--text", "slide", "-o", str(pdf)]) == 0
+    assert f"{svg}: SVG, 1000x640 px" in capsys.readouterr().out
+    root = ET.fromstring(svg.read_bytes())
+    assert root.get("width") == "1000" and root.get("height") == "640"
+    texts = svg_texts(svg.read_bytes())
+    assert {"c1", "c2", "c3"} <= set(texts) and any("load share" in t for t in texts)
+    # y in the paper's basis, its vector whole on one line.
+    assert any(re.search(r"\([−-]0\.3 N, 0 N\)", t) for t in texts), [t for t in texts if "N" in t]
+    check_pdf_structure(pdf.read_bytes())
+    assert b"/MediaBox [0 0 600 375]" in pdf.read_bytes()  # 800 × 500 px at 0.75 pt
+
+
+@pytest.mark.parametrize("args, field", [
+    (["--preset", "bicchi_7_2_two_joint_hand", "-o", "x.png"], "format"),
+    (["--preset", "bicchi_7_2_two_joint_hand", "--size", "10x10", "-o", "x.svg"], "size"),
+    (["--preset", "bicchi_7_2_two_joint_hand", "--size", "big", "-o", "x.svg"], "size"),
+    (["--preset", "no_such_preset", "-o", "x.svg"], "preset"),
+    (["--preset", "bicchi_7_2_two_joint_hand", "--y", "1,2,3", "-o", "x.svg"], "y"),
+])
+def test_the_cli_refuses_bad_figure_options_naming_the_field(tmp_path, capsys, monkeypatch, args, field):
+    from grasp_explorer.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["figure", *args]) == 2
+    assert re.match(rf"error: {field}\b", capsys.readouterr().err)
+    assert not list(tmp_path.iterdir())
