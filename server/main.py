@@ -128,6 +128,10 @@ class ExplorerHtmlExport:
     def worker(self):
         return export_in_worker  # top-level: it is sent to a worker process
 
+    @property
+    def figure_worker(self):
+        return figure_in_worker
+
     @staticmethod
     def request(body: ExportHtmlRequest, model: dict[str, Any]) -> Any:
         from .frontend.export import ExportRequest, TransientSpec, arrows_of, check_export_size, labels_of
@@ -136,9 +140,9 @@ class ExplorerHtmlExport:
         req = ExportRequest(
             model=model, preset=body.preset, y=body.y, z=body.z, wrench=body.wrench, basis=body.basis,
             arrows=arrows_of(opts.arrows), labels=None if opts.labels is None else labels_of(opts.labels),
-            view=opts.view, magnification=opts.magnification,
-            transient=TransientSpec(horizon=opts.horizon, samples=opts.samples) if opts.transient else None,
-            dark=opts.dark)
+            view=opts.view, magnification=getattr(opts, "magnification", None),
+            transient=TransientSpec(horizon=opts.horizon, samples=opts.samples) if getattr(opts, "transient", False)
+            else None, dark=opts.dark)
         check_export_size(req.model)  # before any work is admitted
         return req
 
@@ -164,6 +168,18 @@ def export_in_worker(req: Any, limits: Limits, max_bytes: int) -> tuple[Any, str
     use_exporter()
     session = session_for(req, limits)
     return export_html(req, session, max_bytes=max_bytes), file_name(session)
+
+
+def figure_in_worker(req: Any, limits: Limits, how: tuple) -> tuple[bytes, str]:
+    """A figure in a worker process (``POST /api/export/figure``): ``how`` = (format, width, height, text);
+    ``(the file's bytes, its name)``, drawn on the worker's own private Viser server."""
+    from .frontend.export import file_name, session_for
+    from .frontend.figure_file import figure_file
+
+    use_exporter()
+    fmt, width, height, text = how
+    session = session_for(req, limits)
+    return figure_file(req, fmt, (width, height), text, session=session), f"{file_name(session)}_{width}x{height}"
 
 
 class BoundedCompute:

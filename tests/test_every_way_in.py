@@ -155,6 +155,7 @@ def test_every_request_naming_a_system_says_exactly_one_of_in_its_schema(api):
     for path in SYSTEM_ROUTES:
         assert request_schema(openapi, path)["oneOf"] == SYSTEM_ONE_OF, path
     assert request_schema(openapi, "/api/export/html")["oneOf"] == EXPORT_ONE_OF
+    assert request_schema(openapi, "/api/export/figure")["oneOf"] == EXPORT_ONE_OF
     # Every request body with a preset says it (a route added later too).
     for path, ops in openapi["paths"].items():
         body = ops.get("post", {}).get("requestBody")
@@ -181,7 +182,7 @@ def test_the_schema_s_one_of_reads_a_body_as_the_server_does(api, body, valid):
     assert says_one_of is not valid, r.text
 
 
-@pytest.mark.parametrize("path", SYSTEM_ROUTES + ["/api/export/html"])
+@pytest.mark.parametrize("path", SYSTEM_ROUTES + ["/api/export/html", "/api/export/figure"])
 def test_an_empty_body_is_a_422_naming_what_is_missing(api, path):
     r = api.post(path, json={})
     assert r.status_code == 422, r.text

@@ -277,3 +277,44 @@ def test_the_cli_refuses_bad_figure_options_naming_the_field(tmp_path, capsys, m
     assert main(["figure", *args]) == 2
     assert re.match(rf"error: {field}\b", capsys.readouterr().err)
     assert not list(tmp_path.iterdir())
+
+
+@pytest.fixture(scope="module")
+def rest():
+    """The REST API alone, served on loopback (its heavy requests in worker processes)."""
+    import httpx
+
+    from grasp_explorer.main import build_app
+    from support import LiveServer
+
+    with LiveServer(build_app(explorer=False)) as srv, httpx.Client(base_url=srv.url, timeout=60) as c:
+        yield c
+
+
+def test_rest_answers_the_figure_with_its_media_type(rest):
+    body = {"preset": "bicchi_7_4_limb_and_chest", "y": [1, 0.5, 0],
+            "options": {"arrows": ["t", "t_p"], "width": 900, "height": 600}}
+    for fmt, media in (("svg", "image/svg+xml"), ("pdf", "application/pdf")):
+        r = rest.post("/api/export/figure", json={**body, "options": {**body["options"], "format": fmt}})
+        assert r.status_code == 200, r.text[:300]
+        assert r.headers["content-type"] == media
+        assert r.headers["content-disposition"] == f'attachment; filename="bicchi_7_4_limb_and_chest_900x600.{fmt}"'
+        if fmt == "svg":
+            texts = svg_texts(r.content)
+            assert {"c1", "c2", "c3"} <= set(texts) and any("load share" in t for t in texts)
+        else:
+            check_pdf_structure(r.content)
+
+
+@pytest.mark.parametrize("body, loc", [
+    ({}, ["body"]),
+    ({"preset": "no_such_preset"}, ["body", "preset"]),
+    ({"preset": "bicchi_7_4_limb_and_chest", "options": {"format": "png"}}, ["body", "options", "format"]),
+    ({"preset": "bicchi_7_4_limb_and_chest", "options": {"width": 5000}}, ["body", "options", "width"]),
+    ({"preset": "bicchi_7_4_limb_and_chest", "options": {"transient": True}}, ["body", "options", "transient"]),
+    ({"preset": "bicchi_7_4_limb_and_chest", "y": [1, 2]}, ["body", "y"]),
+])
+def test_rest_refuses_a_bad_figure_request_naming_the_field(rest, body, loc):
+    r = rest.post("/api/export/figure", json=body)
+    assert r.status_code == 422, r.text[:300]
+    assert loc in [p["loc"] for p in r.json()["detail"]], r.json()

@@ -1,4 +1,5 @@
-"""``POST /api/export/html``: a state of the explorer as one self-contained HTML file.
+"""``POST /api/export/html``: a state of the explorer as one self-contained HTML file; ``POST
+/api/export/figure``: the Share tab's vector figure of it (SVG or PDF).
 
 The file is drawn with the explorer's scene, which the API does not import (it imports nothing of
 the frontend): the composition root (:mod:`grasp_explorer.main`) gives the application an
@@ -72,12 +73,45 @@ class ExportHtmlRequest(BaseModel):
             raise ValueError(nested_json_text("the model", f"the {MAX_JSON_DEPTH} levels a model may have", "a model"))
 
 
+#: The figure's formats and their media types.
+FIGURE_TYPES = {"svg": "image/svg+xml", "pdf": "application/pdf"}
+
+
+class ExportFigureOptions(BaseModel):
+    """What ``POST /api/export/figure`` draws besides the state, and how."""
+
+    model_config = ConfigDict(extra="forbid")
+    #: SVG or PDF (vector paths and real text; 1 px = 0.75 pt in a PDF).
+    format: Literal["svg", "pdf"] = "svg"
+    #: The figure's size in px.
+    width: int = Field(default=1000, ge=320, le=4096)
+    height: int = Field(default=640, ge=320, le=4096)
+    #: Text for a paper (7 pt at a 3.5 in column) or for a slide.
+    text: Literal["paper", "slide"] = "paper"
+    arrows: list[Literal["t", "t_p", "E", "P"]] = Field(default_factory=lambda: ["t"], max_length=4)
+    labels: Optional[list[Literal["contacts", "joints", "fixed", "links", "forces", "magnitudes"]]] = Field(
+        default=None, max_length=6)
+    #: The direction of view: one of the View panel's views (None: the fitted view); framed on what is drawn.
+    view: Optional[Literal["fit", "front", "side", "top", "model"]] = None
+    #: A dark background.
+    dark: bool = False
+
+
+class ExportFigureRequest(ExportHtmlRequest):
+    """A state of the explorer to draw as a figure (as :class:`ExportHtmlRequest`), with its options."""
+
+    options: ExportFigureOptions = Field(default_factory=ExportFigureOptions)  # type: ignore[assignment]
+
+
 class HtmlExport(Protocol):
     """The explorer's exporter as the route uses it (given by the composition root)."""
 
     #: A top-level function (it is sent to a worker process): ``(request, limits, max_bytes)`` to
     #: ``(result, name)``, where ``result.html`` is the file and ``name`` its name without ``.html``.
     worker: Callable[[Any, Limits, int], tuple[Any, str]]
+
+    #: The same for a figure: ``(request, limits, (format, width, height, text))`` to ``(bytes, name)``.
+    figure_worker: Callable[[Any, Limits, tuple], tuple[bytes, str]]
 
     def request(self, body: ExportHtmlRequest, model: dict[str, Any]) -> Any:
         """The exporter's request for ``body`` drawn on ``model``, its size checked (a ModelError
@@ -101,6 +135,16 @@ async def export_html(body: ExportHtmlRequest, request: Request,
     (Viser's embedded player and scene recording, with the model's name, the state, what is shown and
     the legend over it). About 0.85-1 MB for the presets; models of at most 100 contacts and 100 joints;
     files over the server's response limit get 422."""
+    req = exporter.request(body, _model_of(body, request))
+    settings = request.app.state.settings
+    result, name = await request.app.state.bounds.run(request, exporter.worker, req, settings.limits,
+                                                      settings.max_response_bytes, ask=EXPORT_ASK)
+    return Response(result.html, media_type="text/html; charset=utf-8",
+                    headers={"Content-Disposition": f'attachment; filename="{name}.html"'})
+
+
+def _model_of(body: ExportHtmlRequest, request: Request) -> dict[str, Any]:
+    """The model a body names: its ``model`` or its ``preset`` (a ModelError unless exactly one is given)."""
     given = [name for name in ("model", "preset") if getattr(body, name) is not None]
     if len(given) != 1:
         raise ModelError.single((), "give exactly one of 'model' or 'preset'"
@@ -108,9 +152,25 @@ async def export_html(body: ExportHtmlRequest, request: Request,
     presets = request.app.state.presets
     if body.preset is not None and body.preset not in presets.raw:
         raise ModelError.single(("preset",), f"no preset {body.preset!r} (see GET /api/models)")
-    req = exporter.request(body, body.model if body.model is not None else presets.raw[body.preset])
+    return body.model if body.model is not None else presets.raw[body.preset]
+
+
+@router.post("/export/figure", response_class=Response,
+             responses={200: {"description": "The figure (an attachment): the scene framed on the object, "
+                                             "mechanism and arrows, with the legend of what is drawn and the "
+                                             "state, as SVG or PDF (vector paths and real text)",
+                              "content": {t: {"schema": {"type": "string"}} for t in FIGURE_TYPES.values()}},
+                        **BOUNDED_RESPONSES, **ERROR_RESPONSES})
+async def export_figure(body: ExportFigureRequest, request: Request,
+                        exporter: Annotated[HtmlExport, Depends(html_export)]) -> Response:
+    """The Share tab's vector figure of a model at (y, z, wrench): the scene seen from ``options.view``,
+    framed on what is drawn, with the caption (name, state, the legend of what is drawn) as SVG or PDF,
+    ``options.width`` × ``options.height`` px, text for a paper or a slide. Models of at most 100
+    contacts and 100 joints."""
+    req = exporter.request(body, _model_of(body, request))
+    opts = body.options
     settings = request.app.state.settings
-    result, name = await request.app.state.bounds.run(request, exporter.worker, req, settings.limits,
-                                                      settings.max_response_bytes, ask=EXPORT_ASK)
-    return Response(result.html, media_type="text/html; charset=utf-8",
-                    headers={"Content-Disposition": f'attachment; filename="{name}.html"'})
+    data, name = await request.app.state.bounds.run(request, exporter.figure_worker, req, settings.limits,
+                                                    (opts.format, opts.width, opts.height, opts.text), ask=EXPORT_ASK)
+    return Response(data, media_type=FIGURE_TYPES[opts.format],
+                    headers={"Content-Disposition": f'attachment; filename="{name}.{opts.format}"'})
