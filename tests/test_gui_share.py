@@ -7,7 +7,9 @@
   and plays its animation.
 
 Artefacts: tests/artifacts/50_figure_white.png, 51_figure_dark.png (the saved figures, 1920×1080),
-52_export_html.png (the exported file playing offline), saved_figure_7_1.png (for the README).
+52_export_html.png (the exported file playing offline), saved_figure_7_1.png (for the README);
+53_figure_svg.png, 54_figure_pdf.png, 55_figure_png_paper.png (SVG drawn by Chromium, PDF by pdftoppm,
+PNG: a paper column's figure, 1000×640), 56_share_tab_formats.png (the tab's choices).
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from grasp_explorer.frontend.figure import BACKGROUNDS, layout
 from grasp_explorer.frontend.scene import COLORS, scene_picture
 from grasp_explorer.main import build_app
 from support import wait_ms
-from support import choose, dims_text, open_tab, row_input, tab_of, wait_for
+from support import choose, dims_text, open_tab, row_input, shot, tab_of, wait_for
 
 
 def set_number(page, label: str, value) -> None:
@@ -219,6 +221,9 @@ def test_figures_for_papers_png_svg_and_pdf(browser, app_server, tmp_path):
     assert wait_for(lambda: (int(tab.share.width.value), int(tab.share.height.value)) == size, 10)
     choose(page, "Text size", "paper")
     assert wait_for(lambda: tab.share.text_size.value == "paper", 10)
+    choose(page, "Format", "SVG")
+    assert wait_for(lambda: tab.share.format.value == "SVG", 10)
+    shot(page, "56_share_tab_formats")  # the Share tab with its Format and Text size choices
     # PNG: the render without the grid.
     d = download(page, "PNG")
     assert d.suggested_filename == f"{pid}_1000x640_white.png"
