@@ -1,15 +1,19 @@
-"""A figure to take away: the scene as rendered, with its caption and legend, as one PNG (Pillow + numpy only).
+"""A figure to take away: its layout, caption and camera, and the PNG composed (Pillow + numpy only).
 
-:func:`compose` lays a figure of ``width`` × ``height`` pixels out as a caption panel and the scene:
-the panel (on the left of a landscape figure, at the bottom of a portrait one) gives the model's name
-and preset, the state (y, z and the wrench, with their units), what is shown and the legend (one
-swatch per arrow colour as drawn, and the cone colours); the scene is the browser's render of the
-tab's camera (RGBA with a transparent background, see :func:`scene_box`) laid over the chosen
-background (:data:`BACKGROUNDS`).  The text is sized for a 1920×1080 slide read from the back of a
-room (a 34 px body, 56 px title) and scales with the figure; it shrinks only when the panel cannot
-hold it.  Viser 1.1 draws the scene's labels into the WebGL canvas, so they come with the render, at
-the browser's 24 px; :func:`compose` draws them again, up to a third larger, over viser's (the same
-centres, from :func:`project`), so that they read from the back of a room too.
+:func:`layout` lays a figure of ``width`` × ``height`` pixels out as a caption panel and the scene: the
+panel (on the left of a landscape figure, at the bottom of a portrait one) gives the model's name and
+preset, the state (y, z and the wrench, with their units), what is shown and the legend (one swatch per
+arrow family and cone state that the picture draws: :meth:`Caption.drawn_only`).  :func:`typeset` and
+:func:`fit_caption` set its lines with any text measure (Pillow's fonts here, Helvetica's metrics in
+:mod:`grasp_explorer.frontend.figure_vector`), breaking them only where :func:`pieces` allows (never
+inside a parenthesised vector, nor between a number and its unit).  Text is sized for a slide (a 34 px
+body, 56 px title on 1920×1080, scaled with the figure) or for a paper (:data:`TEXT_SIZES`) and shrinks
+only when the panel cannot hold it.  :func:`frame_camera` keeps a camera's direction and frames what
+is drawn; :func:`project` is its pinhole.
+
+:func:`compose` makes the PNG: the browser's render of the framed camera (RGBA with a transparent
+background, see :func:`scene_box`) over the chosen background (:data:`BACKGROUNDS`), the scene's labels
+drawn again over viser's (the same centres, from :func:`project`), up to a third larger, and the panel.
 
 Nothing here knows about viser or the session: the explorer's Share tab
 (:mod:`grasp_explorer.frontend.panels.share`) renders and fills a :class:`Caption`.
@@ -363,30 +367,6 @@ def compose(render: Optional[np.ndarray], width: int, height: int, cap: Caption,
             swatches.append((tuple(ln.colour), sw))
     return Figure(img, lay, text_boxes, swatches, body, label_boxes)
 
-
-
-def figure_camera(position, look_at, up, fov: float, canvas: tuple[float, float], covered_px: float,
-                  box: tuple[int, int]) -> tuple[np.ndarray, float]:
-    """The camera (position, vertical field of view) that shows in a scene box of ``box`` = (w, h)
-    pixels what the browser shows in the part of its canvas (``canvas`` = (w, h)) that its panel does
-    not cover (``covered_px`` on the right): the camera moved sideways so that that part's centre is
-    the box's centre, and the field of view widened if the box is narrower than that part, so that
-    nothing seen in the browser is cut off.  The camera's orientation is kept."""
-    pos = np.asarray(position, float)
-    f = np.asarray(look_at, float) - pos
-    f = f / max(float(np.linalg.norm(f)), 1e-300)
-    right = np.cross(f, np.asarray(up, float))
-    right = right / max(float(np.linalg.norm(right)), 1e-300)
-    W, H = float(canvas[0]), float(canvas[1])
-    visible = max(W - covered_px, 1.0)
-    dist = float(np.linalg.norm(np.asarray(look_at, float) - pos))
-    tan_half = np.tan(0.5 * fov)
-    # The visible part's centre is covered/2 px left of the canvas centre: move the camera that much left.
-    shift = 0.5 * covered_px * 2.0 * tan_half * dist / H
-    bw, bh = box
-    if bw / bh < visible / H:  # narrower: keep the horizontal extent of the visible part
-        tan_half = tan_half * (visible / H) / (bw / bh)
-    return pos - right * shift, float(2.0 * np.arctan(tan_half))
 
 
 #: The margin a framed figure keeps around what it shows, per side, as a share of the scene box.

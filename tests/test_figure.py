@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from grasp_explorer.frontend.figure import (BACKGROUNDS, MAX_SIDE, MIN_SIDE, Caption, check_size, compose,
-                                            figure_camera, layout, project, scene_box)
+                                            layout, project, scene_box)
 
 CAP = Caption(title="§7.4 Three-joint limb and chest", subtitle="preset bicchi_7_4_limb_and_chest · lengths in mm, forces in N",
               values=("y1 (c1.fy) = 1 N", "y2 (c3.fz) = 0.5 N", "z1 (c3.mn) = 0 N·mm", "w force = (0, 1, 0) N",
@@ -103,40 +103,6 @@ def test_sizes_are_bounded_and_errors_name_the_field(w, h, field):
     assert check_size(MIN_SIDE, MAX_SIDE) == (MIN_SIDE, MAX_SIDE)
     with pytest.raises(ValueError, match="Background"):
         compose(None, 1920, 1080, CAP, "purple")
-
-
-def pinhole(point, position, look_at, up, fov, size):
-    """Pixel coordinates (from the image centre, x right, y up) of ``point`` for a pinhole camera."""
-    f = np.asarray(look_at, float) - position
-    f /= np.linalg.norm(f)
-    right = np.cross(f, up)
-    right /= np.linalg.norm(right)
-    true_up = np.cross(right, f)
-    rel = np.asarray(point, float) - position
-    focal = 0.5 * size[1] / np.tan(0.5 * fov)
-    return np.array([rel @ right, rel @ true_up]) * focal / (rel @ f)
-
-
-def test_figure_camera_centres_what_the_browser_shows_beside_its_panel():
-    position, look_at, up, fov = np.array([3.0, 2.0, 1.2]), np.array([0.1, 0.2, 0.0]), np.array([0.0, 0.0, 1.0]), 0.7
-    canvas, covered = (1920.0, 1080.0), 360.0
-    # The point seen at the centre of the visible part of the browser's canvas (at the look-at depth).
-    f = (look_at - position) / np.linalg.norm(look_at - position)
-    right = np.cross(f, up) / np.linalg.norm(np.cross(f, up))
-    dist = np.linalg.norm(look_at - position)
-    centre = look_at - right * (0.5 * covered) * 2 * np.tan(0.5 * fov) * dist / canvas[1]
-    assert np.allclose(pinhole(centre, position, look_at, up, fov, canvas), [-180.0, 0.0])
-    box = scene_box(1920, 1080)
-    new_pos, new_fov = figure_camera(position, look_at, up, fov, canvas, covered, box)
-    new_look = look_at + (new_pos - position)  # the orientation is kept
-    assert np.allclose(pinhole(centre, new_pos, new_look, up, new_fov, box), [0.0, 0.0], atol=1e-6)
-    # The box is narrower than the visible part: the field of view widens so its horizontal extent is kept.
-    half_w_before = (canvas[0] - covered) / canvas[1] * np.tan(0.5 * fov)
-    half_w_after = box[0] / box[1] * np.tan(0.5 * new_fov)
-    assert np.isclose(half_w_before, half_w_after)
-    # Nothing covered and the same aspect: the camera is the browser's.
-    same_pos, same_fov = figure_camera(position, look_at, up, fov, (1600.0, 900.0), 0.0, (1600, 900))
-    assert np.allclose(same_pos, position) and np.isclose(same_fov, fov)
 
 
 def test_project_is_a_pinhole_camera():
