@@ -138,9 +138,13 @@ def _object(pic: Picture, view: View, unit: float) -> tuple[list[Mark], list[Mar
 
 
 def _behind(q: np.ndarray, depth: np.ndarray, ftri: np.ndarray) -> np.ndarray:
-    """Which points (x, y) at ``depth`` the object's front surface (triangles ``ftri``) hides."""
+    """Which points (x, y) at ``depth`` the object's front surface (triangles ``ftri``) hides (in chunks of
+    points, so that a mesh of many faces needs a bounded amount of memory)."""
     if not len(ftri) or not len(q):
         return np.zeros(len(q), bool)
+    step = max(1, int(1_000_000 // len(ftri)))
+    if len(q) > step:
+        return np.concatenate([_behind(q[i:i + step], depth[i:i + step], ftri) for i in range(0, len(q), step)])
     a, b, c = ftri[:, 0, :2], ftri[:, 1, :2], ftri[:, 2, :2]
     v0, v1 = b - a, c - a
     den = v0[:, 0] * v1[:, 1] - v1[:, 0] * v0[:, 1]

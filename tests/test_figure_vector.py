@@ -318,3 +318,18 @@ def test_rest_refuses_a_bad_figure_request_naming_the_field(rest, body, loc):
     r = rest.post("/api/export/figure", json=body)
     assert r.status_code == 422, r.text[:300]
     assert loc in [p["loc"] for p in r.json()["detail"]], r.json()
+
+
+def test_behind_the_object_is_decided_along_the_ray_and_in_chunks():
+    """A point is behind the object's front surface iff a front triangle covers it and is nearer; a mesh
+    of many faces gives the same answer in chunks."""
+    from grasp_explorer.frontend.figure_marks import _behind
+
+    tri = np.array([[[0, 0, 5.0], [10, 0, 5.0], [0, 10, 5.0]]])  # one front triangle at depth 5
+    q = np.array([[1.0, 1.0], [1.0, 1.0], [9.0, 9.0]])
+    assert _behind(q, np.array([6.0, 4.0, 6.0]), tri).tolist() == [True, False, False]
+    rng = np.random.default_rng(1)
+    many = np.concatenate([rng.uniform(0, 100, (3000, 3, 2)), rng.uniform(1, 10, (3000, 3, 1))], axis=2)
+    pts, d = rng.uniform(0, 100, (900, 2)), rng.uniform(1, 10, 900)
+    whole = np.concatenate([_behind(pts[i:i + 1], d[i:i + 1], many) for i in range(len(pts))])
+    assert (_behind(pts, d, many) == whole).all() and whole.any() and not whole.all()
