@@ -33,7 +33,7 @@ from ..figure import (BACKGROUNDS, DEFAULT_SIZE, MAX_SIDE, MIN_SIDE, TEXT_SIZES,
                       project, scene_box)
 from ..figure_vector import vector_figure
 from ..inputs import InputError
-from ..scene import FOV, CameraView, scene_picture
+from ..scene import CameraView, scene_picture
 from ..state import link_basis
 from ..text import MAX_MESSAGE, md_text
 from .base import TabContext

@@ -11,7 +11,7 @@ Every colour is read from the drawing (or from :mod:`.style` at run time), so a 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Optional
+from typing import Any
 
 import numpy as np
 
@@ -174,19 +174,3 @@ def _arrows(scene: Any) -> list[Arrow]:
             out.append(Arrow(np.array(tail), np.array(tip), color, shaft, head_r, head_l, key))
     return out
 
-
-def object_edges(pic: Picture) -> Optional[np.ndarray]:
-    """The object's sharp edges as (vertex a, vertex b, face 1, face 2) rows (face −1: a border), or None."""
-    import trimesh
-
-    try:
-        mesh = trimesh.Trimesh(pic.vertices, pic.faces, process=False)
-        sharp = mesh.face_adjacency_angles > pic.sharp_angle
-        rows = np.hstack([mesh.face_adjacency_edges[sharp], mesh.face_adjacency[sharp]])
-        border = trimesh.grouping.group_rows(mesh.edges_sorted, require_count=1)
-        if len(border):
-            e = mesh.edges_sorted[border]
-            rows = np.vstack([rows, np.hstack([e, mesh.edges_face[border][:, None], -np.ones((len(e), 1), int)])])
-        return rows.astype(int)
-    except Exception:  # noqa: BLE001 - an odd mesh: no outline
-        return None
