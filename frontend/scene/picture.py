@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from ..geometry import SHARP_ANGLE
 from .nodes import alive, arrow_props, node_pose, shown
 from .style import COLORS, basis_color
 
@@ -111,7 +112,7 @@ def scene_picture(scene: Any) -> Picture:
     obj_color = tuple(mech.obj_handle.color) if alive(mech.obj_handle) else COLORS["object"]
     pic = Picture(vertices=(k * np.asarray(mech.mesh.vertices, float)) @ R.T + p, faces=np.asarray(mech.mesh.faces),
                   object_color=obj_color, object_opacity=st.object_opacity, edge_color=COLORS["edge"],
-                  sharp_angle=float(np.radians(25)))
+                  sharp_angle=float(SHARP_ANGLE))
     frames = {link: _frame(h) for link, h in mech.link_handles.items()}
     for j, joint in enumerate(mech.joints):  # each moving link: its joint to its contacts and child joints
         link = joint["child"]
