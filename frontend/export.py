@@ -255,10 +255,15 @@ def caption(s: Session, arrows: Arrows, labels: Optional[dict[str, bool]] = None
     if motion:
         shown.append(motion)
     legend: list[tuple[tuple[int, int, int], str]] = []
+    keys: list[str] = []  # what each entry stands for (a figure keeps only what it draws: Caption.drawn_only)
+
+    def entry(key: str, colour: tuple[int, int, int], text: str) -> None:
+        keys.append(key)
+        legend.append((colour, text))
     if "t" in arrows.shown:
-        legend.append((COLORS["t"], "total force t = t_p + E y + P z"))
+        entry("t", COLORS["t"], "total force t = t_p + E y + P z")
     if "t_p" in arrows.shown:
-        legend.append((COLORS["t_p"], "load share t_p = −G_K^R w"))
+        entry("t_p", COLORS["t_p"], "load share t_p = −G_K^R w")
     for key in ("E", "P"):
         if key not in arrows.shown:
             continue
@@ -266,16 +271,17 @@ def caption(s: Session, arrows: Arrows, labels: Optional[dict[str, bool]] = None
         anchors = dec.basis_labels(key)
         for k in range(n):
             if arrows.basis in ("all", f"{key}{k + 1}"):
-                legend.append((basis_color(key, k, n), f"{key}{k + 1} basis ({anchors[k]})"))
+                entry(f"{key}{k + 1}", basis_color(key, k, n), f"{key}{k + 1} basis ({anchors[k]})")
     if arrows.shown:
-        legend.append((COLORS["torque"], "contact torques (thin)"))
+        entry("torque", COLORS["torque"], "contact torques (thin)")
     if compare:
-        legend.append((COLORS["A"], "optimum over ker G"))
-    legend.append((COLORS["inside"], "cone: force inside, compressive"))
-    legend.append((COLORS["outside"], "cone: outside / pulling"))
+        entry("A", COLORS["A"], "optimum over ker G")
+    entry("inside", COLORS["inside"], "cone: force inside, compressive")
+    entry("outside", COLORS["outside"], "cone: outside / pulling")
     preset = f"preset {s.preset}" if s.preset else "uploaded or edited model"
     return Caption(title=s.system.name, subtitle=f"{preset} · lengths in {length}, forces in {f}",
-                   values=tuple(values), shown=tuple(shown), legend=tuple(legend))
+                   values=tuple(values), shown=tuple(shown), legend=tuple(legend),
+                   legend_keys=tuple(keys))
 
 
 # ------------------------------------------------------------ the recording
@@ -333,6 +339,22 @@ class HtmlExporter:
                 with contextlib.redirect_stdout(io.StringIO()):  # viser's "Server stopped"
                     self._server.stop()
                 self._server = None
+
+    @contextlib.contextmanager
+    def scene_client(self):
+        """The private server's stand-in client, with its scene empty, for one drawing at a time (a
+        figure drawn without a browser: :mod:`grasp_explorer.frontend.figure_file`)."""
+        if not self._lock.acquire(timeout=LOCK_TIMEOUT_S):
+            raise ExportBusy(f"another export has been running for over {LOCK_TIMEOUT_S:g} s; try again")
+        try:
+            server = self._viser()
+            server.scene.reset()
+            try:
+                yield _ExportClient(server)
+            finally:
+                server.scene.reset()
+        finally:
+            self._lock.release()
 
     def export(self, req: ExportRequest, session: Optional[Session] = None,
                limits: Optional[Limits] = None) -> ExportResult:

@@ -1,15 +1,19 @@
-"""A figure to take away: the scene as rendered, with its caption and legend, as one PNG (Pillow + numpy only).
+"""A figure to take away: its layout, caption and camera, and the PNG composed (Pillow + numpy only).
 
-:func:`compose` lays a figure of ``width`` × ``height`` pixels out as a caption panel and the scene:
-the panel (on the left of a landscape figure, at the bottom of a portrait one) gives the model's name
-and preset, the state (y, z and the wrench, with their units), what is shown and the legend (one
-swatch per arrow colour as drawn, and the cone colours); the scene is the browser's render of the
-tab's camera (RGBA with a transparent background, see :func:`scene_box`) laid over the chosen
-background (:data:`BACKGROUNDS`).  The text is sized for a 1920×1080 slide read from the back of a
-room (a 34 px body, 56 px title) and scales with the figure; it shrinks only when the panel cannot
-hold it.  Viser 1.1 draws the scene's labels into the WebGL canvas, so they come with the render, at
-the browser's 24 px; :func:`compose` draws them again, up to a third larger, over viser's (the same
-centres, from :func:`project`), so that they read from the back of a room too.
+:func:`layout` lays a figure of ``width`` × ``height`` pixels out as a caption panel and the scene: the
+panel (on the left of a landscape figure, at the bottom of a portrait one) gives the model's name and
+preset, the state (y, z and the wrench, with their units), what is shown and the legend (one swatch per
+arrow family and cone state that the picture draws: :meth:`Caption.drawn_only`).  :func:`typeset` and
+:func:`fit_caption` set its lines with any text measure (Pillow's fonts here, Helvetica's metrics in
+:mod:`grasp_explorer.frontend.figure_vector`), breaking them only where :func:`pieces` allows (never
+inside a parenthesised vector, nor between a number and its unit).  Text is sized for a slide (a 34 px
+body, 56 px title on 1920×1080, scaled with the figure) or for a paper (:data:`TEXT_SIZES`) and shrinks
+only when the panel cannot hold it.  :func:`frame_camera` keeps a camera's direction and frames what
+is drawn; :func:`project` is its pinhole.
+
+:func:`compose` makes the PNG: the browser's render of the framed camera (RGBA with a transparent
+background, see :func:`scene_box`) over the chosen background (:data:`BACKGROUNDS`), the scene's labels
+drawn again over viser's (the same centres, from :func:`project`), up to a third larger, and the panel.
 
 Nothing here knows about viser or the session: the explorer's Share tab
 (:mod:`grasp_explorer.frontend.panels.share`) renders and fills a :class:`Caption`.
@@ -18,10 +22,11 @@ Nothing here knows about viser or the session: the explorer's Share tab
 from __future__ import annotations
 
 import io
-from dataclasses import dataclass, field
+import re
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 from pathlib import Path
-from typing import Optional, Sequence
+from typing import Callable, Collection, Optional, Sequence
 
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
@@ -42,6 +47,32 @@ LABEL_PX = 32
 VISER_LABEL_PX = 24
 #: The caption panel's share of a landscape figure's width (of a portrait figure's height).
 PANEL_SHARE = 0.3
+#: Text sizes a figure can be made for: ``slide`` (read from the back of a room: a 34 px body on a 1920×1080
+#: figure, scaled with it) or ``paper`` (a body of PAPER_BODY_PT when the figure is printed PAPER_WIDTH_PT
+#: wide, a journal's column: 7 pt at 3.5 in, whatever its pixel size; the caption without its "Shown"
+#: lines, which the legend says).
+TEXT_SIZES = ("slide", "paper")
+PAPER_BODY_PT, PAPER_WIDTH_PT = 7.0, 252.0
+#: A paper's title, in body sizes (a slide's is TITLE_PX / BODY_PX).
+PAPER_TITLE = 1.3
+
+
+def body_size(width: int, height: int, text: str = "slide") -> int:
+    """The caption's body size (px) a ``width`` × ``height`` figure starts from (see :data:`TEXT_SIZES`)."""
+    if text not in TEXT_SIZES:
+        raise ValueError(f"Text size: choose one of {', '.join(TEXT_SIZES)}, not {text!r}")
+    if text == "paper":
+        return max(MIN_BODY_PX, int(round(width * PAPER_BODY_PT / PAPER_WIDTH_PT)))
+    return max(MIN_BODY_PX, int(round(BODY_PX * min(width / 1920, height / 1080))))
+
+
+def label_sizes(scene_height: float, body: int, text: str = "slide") -> list[float]:
+    """The sizes (px) a figure tries for the scene's labels, largest first: for a slide, LABEL_PX down to
+    viser's own per 1080 px of scene height; for a paper, 0.9 of the body size down to two thirds of it."""
+    if text == "paper":
+        return [body * k for k in (0.9, 0.82, 0.74, 0.68)]
+    unit = scene_height / 1080
+    return [px * unit for px in range(LABEL_PX, VISER_LABEL_PX - 1, -2)]
 
 _FONT_DIRS = ("/usr/share/fonts/truetype/dejavu", "/usr/share/fonts/dejavu", "/usr/share/fonts/TTF",
               "/usr/local/share/fonts", "/Library/Fonts", "C:/Windows/Fonts")
@@ -57,6 +88,16 @@ class Caption:
     values: tuple[str, ...]
     shown: tuple[str, ...]
     legend: tuple[tuple[tuple[int, int, int], str], ...]
+    #: What each legend entry stands for (t, t_p, E1, P2, torque, A, inside, outside), in the legend's order,
+    #: or () for a legend that is not keyed (kept whole by :meth:`drawn_only`).
+    legend_keys: tuple[str, ...] = ()
+
+    def drawn_only(self, drawn: Collection[str]) -> "Caption":
+        """The caption with only the legend entries whose key is in ``drawn`` (what the picture draws)."""
+        if len(self.legend_keys) != len(self.legend):
+            return self
+        keep = [(entry, key) for entry, key in zip(self.legend, self.legend_keys) if key in drawn]
+        return replace(self, legend=tuple(e for e, _ in keep), legend_keys=tuple(k for _, k in keep))
 
 
 @dataclass(frozen=True)
@@ -142,12 +183,39 @@ def printable(text: str) -> str:
     return text if _font_path(False) is not None else text.translate(_ASCII)
 
 
-def _wrap(draw: ImageDraw.ImageDraw, text: str, fnt, width: float) -> list[str]:
-    """``text`` broken at spaces into lines no wider than ``width`` (a word longer than that stays whole)."""
-    words, lines, line = text.split(" "), [], ""
-    for w in words:
+#: A word that is a number ("3", "−0.5", "(−3", "1e-06,"), and one that reads as a unit ("N", "mm", "N·mm", "rad,").
+_NUMBER = re.compile(r"^[(\[]?[−+-]?(\d+\.?\d*|\.\d+)(e[−+-]?\d+)?[,;)\]]*$")
+_UNIT = re.compile(r"^[^\W\d_]{1,3}([·/][^\W\d_]{1,3})?[,;.)\]]*$")
+
+
+def pieces(text: str) -> list[str]:
+    """``text`` cut at the spaces a line may break at: never inside parentheses or brackets (a vector
+    "(−3 N, 2 N, −3 N)" stays whole), nor between a number (or a closing parenthesis) and the unit after it
+    ("1 N", "(0, 1, 0) N"), nor before a last word of one or two letters; the pieces keep their inner
+    spaces."""
+    out: list[str] = []
+    depth = 0
+    for word in text.split(" "):
+        glue = bool(out) and (depth > 0 or (_UNIT.match(word) is not None
+                                             and (_NUMBER.match(out[-1].rsplit(" ", 1)[-1]) is not None
+                                                  or out[-1].endswith((")", "]")))))
+        if glue:
+            out[-1] += " " + word
+        else:
+            out.append(word)
+        depth = max(0, depth + word.count("(") + word.count("[") - word.count(")") - word.count("]"))
+    if len(out) > 1 and len(out[-1]) <= 2:  # no line of one letter at the end ("… + P" / "z")
+        out[-2:] = [f"{out[-2]} {out[-1]}"]
+    return out
+
+
+def wrap(measure: Callable[[str], float], text: str, width: float) -> list[str]:
+    """``text`` broken into lines no wider than ``width`` (``measure``: a text's width) at the spaces
+    :func:`pieces` allows (a piece longer than that stays whole)."""
+    lines, line = [], ""
+    for w in pieces(text):
         trial = w if not line else f"{line} {w}"
-        if draw.textlength(trial, font=fnt) <= width or not line:
+        if measure(trial) <= width or not line:
             line = trial
         else:
             lines.append(line)
@@ -173,40 +241,89 @@ def _blocks(cap: Caption, sections: int = 3) -> list[tuple[str, str, Optional[tu
     return [(kind, printable(text), colour) for kind, text, colour in out]
 
 
-def _typeset(draw: ImageDraw.ImageDraw, cap: Caption, box: tuple[int, int, int, int], body: int, sections: int = 3):
-    """Lines placed in ``box`` at body size ``body``: ([(kind, text, colour, x, y, font)], bottom)."""
+#: A measure of text: the width of ``text`` at ``px`` pixels, bold or not.
+Measure = Callable[[str, int, bool], float]
+
+
+@dataclass(frozen=True)
+class Line:
+    """A line of the caption panel: its kind (title, sub, head, body, legend), text, swatch colour (the
+    first line of a legend entry), top-left corner, the size it is drawn at and the size of its kind."""
+
+    kind: str
+    text: str
+    colour: Optional[tuple[int, int, int]]
+    x: int
+    y: int
+    px: int
+    nominal: int
+
+    @property
+    def bold(self) -> bool:
+        return self.kind in ("title", "head")
+
+
+def typeset(measure: Measure, cap: Caption, box: tuple[int, int, int, int], body: int,
+            sections: int = 3, title: float = TITLE_PX / BODY_PX) -> tuple[list[Line], int]:
+    """The caption's lines placed in ``box`` at body size ``body`` (the title ``title`` times it), and the
+    bottom of the last."""
     x0, y0, x1, _ = box
     pad = int(round(0.9 * body))
     left, right = x0 + pad, x1 - pad
     y = y0 + pad
     placed = []
-    sizes = {"title": int(round(body * TITLE_PX / BODY_PX)), "sub": int(round(0.8 * body)), "head": body,
+    sizes = {"title": int(round(body * title)), "sub": int(round(0.8 * body)), "head": body,
              "body": int(round(0.88 * body)), "legend": int(round(0.88 * body))}
     for kind, text, colour in _blocks(cap, sections):
         px = max(sizes[kind], 8)
-        fnt = font(px, bold=kind in ("title", "head"))
+        bold = kind in ("title", "head")
         if kind == "head":
             y += int(round(0.55 * body))
         indent = int(round(1.5 * px)) if kind == "legend" else 0
         room = right - left - indent
-        for k, line in enumerate(_wrap(draw, text, fnt, room)):
-            lf, lpx = fnt, px
-            wide = draw.textlength(line, font=fnt)
-            if wide > room:  # one word wider than the panel (a small figure): that line smaller
+        for k, line in enumerate(wrap(lambda t: measure(t, px, bold), text, room)):
+            lpx = px
+            wide = measure(line, px, bold)
+            if wide > room:  # one piece wider than the panel (a small figure): that line smaller
                 lpx = max(4, int(px * room / wide))
-                lf = font(lpx, bold=kind in ("title", "head"))
-            placed.append((kind, line, colour if k == 0 else None, left + indent, y, lf, px))
+            placed.append(Line(kind, line, colour if k == 0 else None, left + indent, y, lpx, px))
             y += int(round(1.28 * px))
     return placed, y + pad
 
 
+def fit_caption(measure: Measure, cap: Caption, panel: tuple[int, int, int, int], width: int,
+                height: int, text: str = "slide") -> tuple[list[Line], int]:
+    """The caption typeset in ``panel`` of a ``width`` × ``height`` figure, and its body size: the body size
+    the figure starts from (:func:`body_size`), shrunk until the caption fits; a figure too small for
+    all of it at MIN_BODY_PX keeps the title and the legend (then the state)."""
+    py1 = panel[3]
+    start = body_size(width, height, text)
+    for sections in (3, 2, 1) if text == "slide" else (2, 1):
+        body = start
+        while True:
+            placed, bottom = typeset(measure, cap, panel, body, sections, TITLE_PX / BODY_PX if text == "slide"
+                                     else PAPER_TITLE)
+            if bottom <= py1 or body <= MIN_BODY_PX:
+                break
+            body -= 1
+        if bottom <= py1:
+            break
+    return [p for p in placed if p.y + p.nominal <= py1], body  # (a legend longer than the panel: what fits)
+
+
+def _pil_measure(draw: ImageDraw.ImageDraw) -> Measure:
+    return lambda text, px, bold: draw.textlength(text, font=font(px, bold=bold))
+
+
 def compose(render: Optional[np.ndarray], width: int, height: int, cap: Caption,
-            background: str = "white", labels: Sequence[tuple[str, float, float]] = ()) -> Figure:
+            background: str = "white", labels: Sequence[tuple[str, float, float]] = (), text: str = "slide") -> Figure:
     """The figure: ``render`` (an (h, w, 4) RGBA or (h, w, 3) RGB array of the scene, or None for
     none) over the background in the scene box (scaled to fit it, keeping its aspect, if its size
     differs), the scene's ``labels`` (text and centre in the render's pixels, see :func:`project`)
-    drawn over it, each kept inside the scene box, and the caption panel."""
+    drawn over it, each kept inside the scene box, and the caption panel; its text sized for ``text``
+    (:data:`TEXT_SIZES`)."""
     width, height = check_size(width, height)
+    body_size(width, height, text)  # (a bad text size is refused before anything is drawn)
     if background not in BACKGROUNDS:
         raise ValueError(f"Background: choose one of {', '.join(BACKGROUNDS)}, not {background!r}")
     bg, fg, dim = BACKGROUNDS[background]
@@ -229,60 +346,74 @@ def compose(render: Optional[np.ndarray], width: int, height: int, cap: Caption,
         base.alpha_composite(scene)
         img.paste(base.convert("RGB"), (ox, oy))
     draw = ImageDraw.Draw(img)
-    label_boxes = _draw_labels(draw, labels, scale, ox, oy, lay.scene)
+    sizes = label_sizes(lay.scene[3] - lay.scene[1], body_size(width, height, text), text)
+    label_boxes = _draw_labels(draw, labels, scale, ox, oy, lay.scene, sizes)
     px0, py0, px1, py1 = lay.panel
     panel_bg = tuple(int(0.94 * c + 0.06 * (255 - c)) for c in bg)
     draw.rectangle((px0, py0, px1 - 1, py1 - 1), fill=panel_bg)
-    # The body size of a 1920×1080 figure, scaled with the figure, shrunk until the caption fits; a
-    # figure too small for all of it at MIN_BODY_PX keeps the title and the legend (then the state).
-    start = max(MIN_BODY_PX, int(round(BODY_PX * min(width / 1920, height / 1080))))
-    for sections in (3, 2, 1):
-        body = start
-        while True:
-            placed, bottom = _typeset(draw, cap, lay.panel, body, sections)
-            if bottom <= py1 or body <= MIN_BODY_PX:
-                break
-            body -= 1
-        if bottom <= py1:
-            break
-    placed = [p for p in placed if p[4] + p[6] <= py1]  # (a legend longer than the panel: what fits)
+    placed, body = fit_caption(_pil_measure(draw), cap, lay.panel, width, height, text)
     text_boxes, swatches = [], []
-    for kind, line, colour, x, y, fnt, px in placed:
-        ink = dim if kind == "sub" else fg
-        draw.text((x, y), line, font=fnt, fill=ink)
-        text_boxes.append((line, tuple(int(v) for v in draw.textbbox((x, y), line, font=fnt))))
-        if kind == "legend" and colour is not None:
+    for ln in placed:
+        ink = dim if ln.kind == "sub" else fg
+        fnt = font(ln.px, bold=ln.bold)
+        draw.text((ln.x, ln.y), ln.text, font=fnt, fill=ink)
+        text_boxes.append((ln.text, tuple(int(v) for v in draw.textbbox((ln.x, ln.y), ln.text, font=fnt))))
+        if ln.kind == "legend" and ln.colour is not None:
+            px = ln.nominal
             s = int(round(0.95 * px))
-            top = y + int(round(0.12 * px))
-            sw = (x - int(round(1.5 * px)), top, x - int(round(1.5 * px)) + s, top + s)
-            draw.rectangle(sw, fill=tuple(colour))
-            swatches.append((tuple(colour), sw))
+            top = ln.y + int(round(0.12 * px))
+            sw = (ln.x - int(round(1.5 * px)), top, ln.x - int(round(1.5 * px)) + s, top + s)
+            draw.rectangle(sw, fill=tuple(ln.colour))
+            swatches.append((tuple(ln.colour), sw))
     return Figure(img, lay, text_boxes, swatches, body, label_boxes)
 
 
 
-def figure_camera(position, look_at, up, fov: float, canvas: tuple[float, float], covered_px: float,
-                  box: tuple[int, int]) -> tuple[np.ndarray, float]:
-    """The camera (position, vertical field of view) that shows in a scene box of ``box`` = (w, h)
-    pixels what the browser shows in the part of its canvas (``canvas`` = (w, h)) that its panel does
-    not cover (``covered_px`` on the right): the camera moved sideways so that that part's centre is
-    the box's centre, and the field of view widened if the box is narrower than that part, so that
-    nothing seen in the browser is cut off.  The camera's orientation is kept."""
-    pos = np.asarray(position, float)
-    f = np.asarray(look_at, float) - pos
+#: The margin a framed figure keeps around what it shows, per side, as a share of the scene box.
+FRAME_MARGIN = 0.05
+
+
+def _basis(position, look_at, up) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The camera's forward, right and up unit vectors."""
+    f = np.asarray(look_at, float) - np.asarray(position, float)
     f = f / max(float(np.linalg.norm(f)), 1e-300)
     right = np.cross(f, np.asarray(up, float))
     right = right / max(float(np.linalg.norm(right)), 1e-300)
-    W, H = float(canvas[0]), float(canvas[1])
-    visible = max(W - covered_px, 1.0)
-    dist = float(np.linalg.norm(np.asarray(look_at, float) - pos))
-    tan_half = np.tan(0.5 * fov)
-    # The visible part's centre is covered/2 px left of the canvas centre: move the camera that much left.
-    shift = 0.5 * covered_px * 2.0 * tan_half * dist / H
-    bw, bh = box
-    if bw / bh < visible / H:  # narrower: keep the horizontal extent of the visible part
-        tan_half = tan_half * (visible / H) / (bw / bh)
-    return pos - right * shift, float(2.0 * np.arctan(tan_half))
+    return f, right, np.cross(right, f)
+
+
+def frame_camera(points, position, look_at, up, box: tuple[int, int], margin: float = FRAME_MARGIN
+                 ) -> tuple[np.ndarray, np.ndarray, float]:
+    """The camera (position, look-at, vertical field of view) looking the way the given one does that
+    frames ``points`` (n, 3) in a scene box of ``box`` = (w, h) pixels: moved sideways (in its own image
+    plane) until the points' projected bounding box is centred, backed off if a point is behind it or too
+    near, and its field of view narrowed or widened until that box fills the scene box but ``margin`` of
+    it on each side along the tighter axis."""
+    pts = np.asarray(points, float).reshape(-1, 3)
+    pts = pts[np.isfinite(pts).all(axis=1)]
+    pos = np.asarray(position, float).copy()
+    f, right, true_up = _basis(position, look_at, up)
+    dist = max(float(np.linalg.norm(np.asarray(look_at, float) - pos)), 1e-9)
+    if not len(pts):
+        return pos, pos + dist * f, float(2.0 * np.arctan(np.tan(0.5 * 0.7)))
+    spread = max(float(np.linalg.norm(pts.max(0) - pts.min(0))), 1e-9)
+    nearest = float(((pts - pos) @ f).min())
+    if nearest < 0.25 * spread:  # a point behind the camera or at its lens: back off
+        pos -= f * (0.25 * spread - nearest)
+    for _ in range(12):  # centre the projected box (perspective: a few steps)
+        rel = pts - pos
+        d = rel @ f
+        u, v = (rel @ right) / d, (rel @ true_up) / d
+        cu, cv = 0.5 * (u.max() + u.min()), 0.5 * (v.max() + v.min())
+        if abs(cu) + abs(cv) <= 1e-9 * (np.ptp(u) + np.ptp(v) + 1e-300):
+            break
+        pos += (cu * right + cv * true_up) * float(np.median(d))
+    rel = pts - pos
+    d = rel @ f
+    u, v = np.abs(rel @ right) / d, np.abs(rel @ true_up) / d
+    w, h = box
+    tan_half = max(float(v.max()), float(u.max()) * h / w, 1e-6) / (1.0 - 2.0 * margin)
+    return pos, pos + dist * f, float(2.0 * np.arctan(tan_half))
 
 
 def project(points, position, look_at, up, fov: float, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
@@ -306,14 +437,14 @@ def project(points, position, look_at, up, fov: float, size: tuple[int, int]) ->
 
 
 def _draw_labels(draw: ImageDraw.ImageDraw, labels: Sequence[tuple[str, float, float]], scale: float,
-                 ox: float, oy: float, box: tuple[int, int, int, int]) -> list[tuple[str, tuple[int, int, int, int]]]:
+                 ox: float, oy: float, box: tuple[int, int, int, int],
+                 sizes: Sequence[float] = ()) -> list[tuple[str, tuple[int, int, int, int]]]:
     """The scene's labels as viser draws them (black text on a white box), larger, centred where viser
     put them so that each covers viser's own (never moved, which would uncover it), kept inside
     ``box``.  A label that would overlap one drawn before is drawn smaller, down to viser's own size
     (the scene placed those apart)."""
     x0, y0, x1, y1 = box
-    unit = (y1 - y0) / 1080
-    sizes = [max(8, int(round(px * unit))) for px in range(LABEL_PX, VISER_LABEL_PX - 1, -2)]
+    sizes = [max(8, int(round(px))) for px in (sizes or label_sizes(y1 - y0, BODY_PX))]
     placed: list[tuple[str, tuple[int, int, int, int]]] = []
     for text, x, y in labels:
         if not text:
