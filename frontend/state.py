@@ -38,6 +38,7 @@ from grasp_explorer.presets import preset_ids, read_preset
 
 from .inputs import MAX_MAGNITUDE
 from .model_store import HASH_PATTERN, ModelStore, ModelStoreError
+from .rounding import vector_text
 from .session import Session
 
 #: The longest query read (characters after ``?``); a longer one is ignored as a whole.
@@ -198,14 +199,10 @@ def parse_query(query: str, presets: Optional[Sequence[str]] = None) -> tuple[Li
     return LinkState(**fields), problems
 
 
-def format_number(x: float) -> str:
-    """The shortest text that reads back as the same float (0 for ±0)."""
-    x = float(x)
-    return "0" if x == 0 else repr(x)
-
-
 def format_query(state: LinkState) -> str:
-    """The query (without ``?``) that :func:`parse_query` reads back as ``state``."""
+    """The query (without ``?``) that :func:`parse_query` reads back as ``state``, its numbers rounded
+    by :func:`~grasp_explorer.frontend.rounding.shown_values` (12 significant digits of each vector's
+    largest, −0 as 0: no ``1.9999999999999998``); formatting what it reads back gives the same query."""
     parts = []
     if state.preset is not None:
         parts.append(f"preset={quote(state.preset, safe='')}")
@@ -214,7 +211,7 @@ def format_query(state: LinkState) -> str:
     for name in ("y", "z", "w"):
         values = getattr(state, name)
         if values is not None:
-            parts.append(f"{name}=" + ",".join(format_number(v) for v in values))
+            parts.append(f"{name}=" + vector_text(values))
     if state.basis != "engine":
         parts.append(f"basis={quote(state.basis, safe='')}")
     return "&".join(parts)

@@ -31,6 +31,7 @@ from .compute import LIMITS, Cancel, Compute, ComputeCancelled, LocalCompute, de
 from .export import export_html
 from .follower import stop_and_wait
 from .inputs import InputError
+from .page import style_controls
 from .panels.animate import AnimatePanel
 from .panels.base import Quiet
 from .panels.build import BuildPanel
@@ -149,6 +150,7 @@ class Tab:
         self.share = panel("Share", SharePanel)
         self.teach = panel("Teach", TeachPanel)
         self.teach.open_link(query)
+        style_controls(client)  # sliders large enough to hit (frontend/page.py)
         self.redraw(camera=True)
 
     def close(self) -> None:
@@ -371,6 +373,7 @@ class Tab:
         self.explore.refresh()
         self.explore.rebuild_sliders()
         self.dynamics.refresh()
+        self.optimize.refresh()
 
     def redraw_forces(self, t: Optional[np.ndarray] = None, where: Optional[dict[str, np.ndarray]] = None,
                       peak: Optional[float] = None) -> None:

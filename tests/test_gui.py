@@ -288,7 +288,7 @@ def test_dynamics_tab_plays_a_transient_and_plots_it(browser, app_server):
     assert wait_for(lambda: not tab.animator.busy, 30)
     # ... the plots are drawn in the panel (uPlot canvases with one legend entry per series) ...
     page.locator(".uplot").first.wait_for(timeout=support.wait_ms(10_000))
-    assert page.locator(".uplot").count() == 3
+    assert page.locator(".uplot").count() == 4  # forces, object translation, object rotation, joints
     page.get_by_text("c1 f_n").first.wait_for(timeout=support.wait_ms(5_000))
     page.get_by_text("Contact normal forces").first.wait_for(timeout=support.wait_ms(5_000))
     page.get_by_text("steady state = quasi-static t").first.wait_for(timeout=support.wait_ms(5_000))

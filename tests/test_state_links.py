@@ -25,13 +25,21 @@ def test_the_issue_s_example_parses():
 @pytest.mark.parametrize("state", [
     LinkState(preset=HAND, y=(0.5, -0.25)),
     LinkState(preset=HAND, y=(1e-7, 3.0), z=(2.5,), w=(0.0, -1.0, 0.0, 0.1, 0.0, 0.0)),
-    LinkState(model="ab" * 32, y=(0.1 + 0.2,)),
+    LinkState(model="ab" * 32, y=(0.3,)),
     LinkState(preset=DEFAULT_MODEL),
     LinkState(),
 ])
 def test_format_and_parse_round_trip(state):
     query = format_query(state)
     assert parse_query(query) == (state, [])
+
+
+def test_a_link_carries_numbers_as_shown_not_their_last_bits():
+    """0.1 + 0.2 is linked as 0.3 (12 significant digits: grasp_explorer.frontend.rounding), and that
+    link reads and writes back as itself (tests/test_units.py checks the rule on random vectors)."""
+    query = format_query(LinkState(model="ab" * 32, y=(0.1 + 0.2, -0.0)))
+    assert query.endswith("y=0.3,0")
+    assert format_query(parse_query(query)[0]) == query
 
 
 @pytest.mark.parametrize("query, names", [

@@ -21,6 +21,8 @@ from grasp_explorer.engine.contacts import force_scale, zero_small
 from ..animation import FRAME_DT, FRAMES
 from ..inputs import number
 from ..motion import swing_gain
+from ..text import md_text
+from ..units import Units, joint_types, values_with_units
 from .base import DraftHold, Quiet, TabContext
 from .playback import PlaybackControls
 
@@ -164,10 +166,18 @@ class AnimatePanel:
             self._update_auto(resp)
         vectors = [resp.dq, resp.du] + ([] if resp.dq_actual is None else [resp.dq_actual])
         scale = max(force_scale(v) for v in vectors)  # noise is small against the largest displacement
-        lines = [f"Δq (set-point) = ({fmt_vector(resp.dq, scale)})"]
+        s = self.ctx.session
+        units = Units.of(s.system.units)
+        dq_units = [units.joint(t) for t in joint_types(s.model)]
+        motion = units.object_motion(s.planar)
+
+        def shown(v: np.ndarray, unit_list: list[str]) -> str:
+            return md_text(values_with_units(fmt_vector(v, scale).split(", ") if np.size(v) else [], unit_list), 0)
+        lines = [f"Δq (set-point) = {shown(resp.dq, dq_units)}"]
         if resp.dq_actual is not None:
-            lines.append(f"Δq actual = ({fmt_vector(resp.dq_actual, scale)})")
-        lines.append(f"Δu = ({fmt_vector(resp.du, scale)})")
+            lines.append(f"Δq actual = {shown(resp.dq_actual, dq_units)}")
+        lines.append(f"Δu = {shown(resp.du, [u for _, u in motion])} — "
+                     f"({', '.join(n for n, _ in motion[:np.size(resp.du)])})")
         lines.append("Plays the actual motion" + (" with the set-point as a ghost" if self.set_point() else "")
                      + "; the arrows grow from t_p to t.")
         self.response_md.content = "  \n".join(lines)

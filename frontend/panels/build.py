@@ -4,7 +4,6 @@ contact's or joint's every field, fixed links, undo, and the model's JSON file (
 
 from __future__ import annotations
 
-import json
 from typing import Any, Callable, Optional
 
 import numpy as np
@@ -16,7 +15,10 @@ from ..build_hover import HoverPreview
 from ..edits import DEFAULT_COMPLIANCE, DEFAULT_FRICTION, LENGTH_UNITS, LOADS, SHAPES, blank_model, free_origin
 from ..geometry import pick_surface
 from ..inputs import InputError, number
+from ..field_units import CONTACT_UNITS, JOINT_UNITS, relabel
+from ..rounding import json_bytes
 from ..session import Session
+from ..units import Units
 from ..uploads import read_json_upload
 from .base import Quiet, TabContext
 
@@ -187,12 +189,18 @@ class NewModelFolder:
                                         hint="box: its edges; sphere: x is the diameter; cylinder: x the "
                                              "diameter and z the height (axis z)")
             self.length = gui.add_dropdown("Length unit", list(LENGTH_UNITS), initial_value="mm")
+            self.length.on_update(lambda _: self.show_unit())
+            self.show_unit()
             self.mass = gui.add_number("Mass (kg)", 0.5, min=1e-9, max=1e9, step=0.001)
             self.load = gui.add_dropdown("Load", list(LOADS), initial_value=LOADS[0],
                                          hint="gravity: the weight m·g (N, g = 9.81 m/s²) along −z through the "
                                               "object's centre; the Explore tab's wrench can change it")
             self.button = gui.add_button("Create new model")
             self.button.on_click(create)
+
+    def show_unit(self) -> None:
+        """The size's label names the length unit chosen."""
+        relabel(self.size, f"Size (x, y, z) ({self.length.value})")
 
     def model(self) -> dict:
         """The blank model the fields describe (:func:`~grasp_explorer.frontend.edits.blank_model`)."""
@@ -250,6 +258,14 @@ class NewItemsFolder:
         if not has_friction(model):
             opts["friction"] = 0.0
         return opts
+
+    def show_units(self, units: Units, joint_type: str = "revolute") -> None:
+        """The fields' labels name the current model's units (a new finger's joints are revolute; a joint
+        added by *Add joint* has ``joint_type``)."""
+        relabel(self.torsion, f"Torsional friction (new, {units.torsional_friction})")
+        relabel(self.cf, f"Compliance force (new, {units.compliance_force})")
+        relabel(self.ct, f"Compliance torque (new, {units.compliance_torque})")
+        relabel(self.stiffness, f"Joint stiffness (new, {units.stiffness(joint_type)})")
 
     def joint_stiffness(self) -> float:
         return float(number(self.stiffness.value, "Joint stiffness (new)", 1e-12))
@@ -377,6 +393,7 @@ class BuildPanel:
             self.joint_parent = gui.add_dropdown("New joint parent", ["ground"], initial_value="ground",
                                                  hint="the link a new joint is added to (after a finger: its tip)")
             self.new_joint_type = gui.add_dropdown("New joint type", JOINT_TYPES, initial_value="revolute")
+            self.new_joint_type.on_update(ctx.guarded(lambda _: self.show_units()))
             self.add_joint_button = gui.add_button("Add joint at the parent link's end")
             self.add_joint_button.on_click(ctx.guarded(lambda _: self.add_joint()))
 
@@ -397,8 +414,21 @@ class BuildPanel:
             self.links.refresh(s)
         self.contacts.sync()
         self.joints.sync()
+        self.show_units()
         if self.hover.enabled:  # a planar model's preview keeps to the plane
             self.hover.configure(True, s.planar)
+
+    def show_units(self) -> None:
+        """Every field with a unit names it, in the current model's units (a joint's stiffness in its
+        type's: the selected joint's, and for a new one *New joint type*)."""
+        units = Units.of_model(self.ctx.session.model)
+        self.adding.show_units(units, self.new_joint_type.value)
+        for key, label in CONTACT_UNITS.items():
+            relabel(self.contacts.fields[key][0], label(units))
+        joint = self.joints.item()
+        joint_type = str((joint or {}).get("type", "revolute"))
+        for key, label in JOINT_UNITS.items():
+            relabel(self.joints.fields[key][0], label(units, joint_type))
 
     def _mode_changed(self, key: str) -> None:
         if self.quiet.on:
@@ -507,6 +537,7 @@ class BuildPanel:
         if j is not None and j["child"] in self.joint_parent.options:
             with self.quiet():
                 self.joint_parent.value = j["child"]
+        self.show_units()
         self.draw_gizmo()
 
     def draw_gizmo(self) -> None:
@@ -546,7 +577,8 @@ class BuildPanel:
         ctx.load_new_model(lambda: ctx.session.load_model_dict(model, origin="upload"))
 
     def send_model(self) -> None:
-        """The current model to the browser, as a JSON file under its own name."""
+        """The current model to the browser, as a JSON file under its own name, its numbers as the
+        fields show them (:func:`~grasp_explorer.frontend.rounding.json_bytes`: no −0.0, no rounding noise)."""
         s = self.ctx.session
-        self.ctx.client.send_file_download(s.file_name(), json.dumps(s.model, indent=2).encode(),
+        self.ctx.client.send_file_download(s.file_name(), json_bytes(s.model),
                                            save_immediately=True)

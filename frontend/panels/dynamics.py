@@ -13,6 +13,8 @@ from grasp_explorer.engine.linalg import matrix_norm, numerical_rank, same_span
 from grasp_explorer.engine.errors import error_text
 
 from ..animation import FRAME_DT, FRAMES, TRANSIENT_FRAMES
+from ..dynamics_plots import axis_size, axis_ticks, charts, series_csv
+from ..units import Units, joint_types, values_with_units
 from ..inputs import number
 from ..motion import session_sample_magnification
 from ..session import DynamicsSummary, Motion, Session, TransientRun
@@ -57,6 +59,12 @@ class DynamicsPanel:
         with gui.add_folder("Playback"):
             self.playback = PlaybackControls(ctx)
         self.plot_folder = gui.add_folder("Plots")
+        with self.plot_folder:
+            self.csv_button = gui.add_button("Download CSV", disabled=True,
+                                             hint="The transient's time series: time, contact normal forces, "
+                                                  "Δu and Δq, each column with its unit")
+            self.csv_button.on_click(ctx.guarded(lambda _: self.send_csv()))
+            self.csv_md = gui.add_markdown("")
 
     # ------------------------------------------------------------ new system
     def refresh(self) -> None:
@@ -67,6 +75,7 @@ class DynamicsPanel:
         for handle in self.motion_buttons + self.plots:
             handle.remove()
         self.motion_buttons, self.plots, self.run = [], [], None
+        self.csv_button.disabled, self.csv_md.content = True, ""
         self.time_slider.disabled = True
         self.transient_md.content = "Press *Play transient* for the response to a step (set y on the Explore tab first)."
         s = ctx.session
@@ -76,6 +85,9 @@ class DynamicsPanel:
             self.summary_md.content = f"**The dynamics cannot be built:** {md_text(error_text(exc), MAX_MESSAGE)}"
             return
         self.summary_md.content = dynamics_markdown(s, dyn)
+        units = Units.of(s.system.units)
+        self.step_force.label = plain_text(f"Δw force ({units.force})")
+        self.step_moment.label = plain_text(f"Δw moment ({units.torque})")
         self.horizon.value = float(f"{dyn.horizon:.3g}")
         with self.motion_folder:
             motions = dyn.basis_motions()
@@ -89,8 +101,7 @@ class DynamicsPanel:
                 b.on_click(ctx.guarded(lambda _, m=m: self.play_motion(m)))
                 self.motion_buttons.append(b)
                 self.motion_buttons.append(ctx.client.gui.add_markdown(
-                    f"{m.label}: {what}. Δq = ({_fmt(m.dq)}), Δu = ({_fmt(m.du)})"
-                    + (" — (Δx, Δy, Δθ)" if s.planar else "")))
+                    f"{m.label}: {what}. {motion_text(s, m.dq, m.du)}"))
 
     def leave_sample(self) -> bool:
         """Whether the mechanism should go back to rest: it shows a transient's sample and none plays."""
@@ -154,10 +165,13 @@ class DynamicsPanel:
             lines = []
             if still:
                 lines.append("**The step is zero**: move a y slider (Explore tab) or set Δw, then play again.")
-            lines += [f"Δq set-point step = ({_fmt(run.dq_ref)}); Δw = ({_fmt(run.wrench_step)})",
+            units = Units.of(s.system.units)
+            dq_step = values_with_units([f"{x:.3g}" for x in run.dq_ref], [units.joint(t) for t in joint_types(s.model)])
+            dw_text = values_with_units([f"{x:.3g}" for x in run.wrench_step], units.wrench(s.planar))
+            lines += [f"Δq set-point step = {md_text(dq_step, 0)}; Δw = {md_text(dw_text, 0)}",
                       f"{tr.time.size} samples over {tr.time[-1]:.4g} s (exact discretisation, e^(A h)); "
                       f"displacements drawn ×{self._gain:.3g}",
-                      f"steady state = quasi-static t of eq. (31): max difference {err:.2g}; "
+                      f"steady state = quasi-static t of eq. (31): max difference {err:.2g} {md_text(s.system.units['force'])}; "
                       f"at the last sample {end:.2g} {md_text(s.system.units['force'])}"]
             self.transient_md.content = "  \n".join(lines)
             self._build_plots(run)
@@ -249,32 +263,43 @@ class DynamicsPanel:
         return session_sample_magnification(self.ctx.session, dq, du, self.ctx.scene.extent / self.ctx.scene.k)
 
     def _build_plots(self, run: TransientRun) -> None:
+        """One chart per quantity (:func:`~grasp_explorer.frontend.dynamics_plots.charts`), its y axis
+        labelled with its unit and its ticks written here (signed, in a strip wide enough for them)."""
         from viser import uplot
 
         for handle in self.plots:
             handle.remove()
         self.plots = []
-        s, tr = self.ctx.session, run.transient
-        f, length = plain_text(s.system.units["force"]), plain_text(s.system.units["length"])
+        tr = run.transient
         time_series = uplot.Series(label="time (s)")
-        names = s.contact_names()
-        obj_labels = (["Δx", "Δy", "Δθz"] if s.planar else ["Δx", "Δy", "Δz", "Δφx", "Δφy", "Δφz"])
-        charts = [(f"Contact normal forces ({f})", [run.normal_forces[:, i] for i in range(len(names))],
-                   [plain_text(f"{n} f_n") for n in names]),
-                  (f"Object displacement Δu ({length}, rad)", [tr.du[:, i] for i in range(tr.du.shape[1])],
-                   obj_labels)]
-        if tr.dq.shape[1]:
-            charts.append(("Joint displacement Δq", [tr.dq[:, i] for i in range(tr.dq.shape[1])],
-                           [plain_text(n) for n in s.joint_names()]))
         with self.plot_folder:
-            for title, columns, labels in charts:
+            for chart in charts(self.ctx.session, run):
+                lo, hi, ticks, labels = axis_ticks(chart.columns)
                 series = (time_series,) + tuple(
-                    uplot.Series(label=lab, stroke=PALETTE[i % len(PALETTE)], width=2)
-                    for i, lab in enumerate(labels))
+                    uplot.Series(label=plain_text(lab), stroke=PALETTE[i % len(PALETTE)], width=2)
+                    for i, lab in enumerate(chart.labels))
+                y_axis = uplot.Axis(label=plain_text(chart.axis_label), splits=ticks, values=labels,
+                                    size=axis_size(labels))
                 self.plots.append(self.ctx.client.gui.add_uplot(
-                    (tr.time,) + tuple(np.asarray(c, float) for c in columns), series,
-                    title=title, aspect=1.6, scales={"x": uplot.Scale(time=False)},
-                    axes=(uplot.Axis(label="time (s)"), uplot.Axis())))
+                    (tr.time,) + tuple(np.asarray(c, float) for c in chart.columns), series,
+                    title=plain_text(chart.title), aspect=1.6,
+                    scales={"x": uplot.Scale(time=False), "y": uplot.Scale(range=(lo, hi))},
+                    axes=(uplot.Axis(label="time (s)"), y_axis)))
+        self.csv_button.disabled = False
+
+    def send_csv(self) -> None:
+        """The last transient's series to the browser as a CSV file (time, each plotted series, with
+        its unit in the header), through the same download as the other files."""
+        with self.ctx.lock:
+            run = self.run
+            if run is None:
+                self.csv_md.content = "Play a transient first: the CSV holds its series."
+                return
+            data, rows, every = series_csv(self.ctx.session, run)
+            name = f"{self.ctx.session.file_name().rsplit('.', 1)[0]}_transient.csv"
+        self.ctx.client.send_file_download(name, data, save_immediately=True)
+        thinned = f", every {every}th sample" if every > 1 else ""
+        self.csv_md.content = f"Saved **{md_text(name)}** ({rows} rows{thinned}, {len(data) / 1024:.0f} KiB)."
 
     # ----------------------------------------------------------------- draft
     def show_draft(self, line: str) -> None:
@@ -282,6 +307,7 @@ class DynamicsPanel:
         for handle in self.motion_buttons + self.plots:
             handle.remove()
         self.motion_buttons, self.plots, self.run = [], [], None
+        self.csv_button.disabled, self.csv_md.content = True, ""
         self.summary_md.content = line
         self.transient_md.content = ""
         self._draft.hold(self.play_button)
@@ -320,6 +346,18 @@ def dynamics_markdown(s: Session, dyn: DynamicsSummary) -> str:
         f"{_diag_text(dm.Rq)}, R_q̇ {_diag_text(dm.Rqd)} (the model's *dynamics* field, or its defaults).",
     ]
     return "  \n".join(lines)
+
+
+def motion_text(s: Session, dq: np.ndarray, du: np.ndarray) -> str:
+    """Δq and Δu with their units (a motion basis vector is a direction: its scale is arbitrary, its
+    units are those of the displacements), Δu named component by component."""
+    units = Units.of(s.system.units)
+    dq_units = [units.joint(t) for t in joint_types(s.model)]
+    du_names = units.object_motion(s.planar)
+    dq_text = values_with_units([f"{x:.3g}" for x in np.asarray(dq, float)], dq_units)
+    du_text = values_with_units([f"{x:.3g}" for x in np.asarray(du, float)], [u for _, u in du_names])
+    return (f"Δq = {md_text(dq_text, 0)}; Δu = {md_text(du_text, 0)} "
+            f"({', '.join(n for n, _ in du_names[:np.asarray(du).size])})")
 
 
 def _fmt(v: np.ndarray) -> str:

@@ -18,6 +18,7 @@ from grasp_explorer.engine.paper_basis import coordinate_units
 from ..inputs import InputError, number, round_up
 from ..view_state import FAMILIES, Arrows, ContactRow, basis_choices
 from ..text import md_attr, md_lesson, md_text, plain_text
+from ..units import Units
 from .base import Quiet, TabContext
 
 #: Sliders shown per basis (y, z): a 200-contact model has hundreds of preloads, and as many sliders
@@ -156,6 +157,11 @@ class ExplorePanel:
                 self.basis_pick.value = "all"
                 view = self.ctx.view_state
                 view.arrows = replace(view.arrows, basis="all")
+            units = Units.of(s.system.units)
+            for field, label in ((self.force_in, f"Force (fx, fy, fz) ({units.force})"),
+                                 (self.moment_in, f"Moment (mx, my, mz) ({units.torque})")):
+                if field.label != plain_text(label):
+                    field.label = plain_text(label)
             w = s.spatial(s.system.wrench if s.wrench is None else s.wrench)
             self.force_in.value = tuple(float(v) for v in w[:3])
             self.moment_in.value = tuple(float(v) for v in w[3:6])

@@ -8,10 +8,12 @@ import numpy as np
 
 from grasp_explorer.engine.contacts import force_scale, zero_small
 from grasp_explorer.engine.errors import error_text
+from grasp_explorer.engine.paper_basis import coordinate_units
 
 from ..compute import LIMITS, ComputeRefused, optimize_model
 from ..inputs import number
-from ..text import MAX_MESSAGE, md_text
+from ..text import MAX_MESSAGE, md_text, plain_text
+from ..units import Units, joint_types, values_with_units
 from .base import DraftHold, TabContext
 
 
@@ -25,7 +27,7 @@ class OptimizePanel:
         self.objective = gui.add_dropdown("Objective", ["torque", "min_squeeze", "max_margin"], initial_value="torque")
         self.cone = gui.add_dropdown("Friction cone", ["pyramid", "exact"], initial_value="pyramid")
         self.facets = gui.add_slider("Pyramid facets", min=3, max=64, step=1, initial_value=8)
-        self.f_min = gui.add_number("Minimum normal force", 0.0, min=0.0, step=0.01)
+        self.f_min = gui.add_number("Minimum normal force (N)", 0.0, min=0.0, step=0.01)
         self.compare = gui.add_checkbox("Compare with the optimum over ker G (A)", initial_value=False)
         self.button = gui.add_button("Optimise y")
         self.button.on_click(ctx.guarded(lambda _: self.solve()))
@@ -65,24 +67,35 @@ class OptimizePanel:
             bad = ", ".join(md_text(name) for name in sorted({v["contact"] for v in res.violated})) or "none"
             y_scale = force_scale(res.y)
             cost = zero_small(res.cost, max(abs(res.cost), force_scale(res.t) ** 2))
+            units = Units.of(s.system.units)
+            cost_text = f"cost = {cost:.4g} {md_text(units.cost(res.objective, joint_types(s.model)))}"
+            y_text = values_with_units([f"{zero_small(v, y_scale) + 0.0:.4g}" for v in res.y],
+                                       coordinate_units(s.decomposition, "E"))
             lines = [f"**{'Feasible' if res.feasible else 'Infeasible'}** — {md_text(res.objective)}, "
                      f"{md_text(res.cone)} cone" + (f" ({res.facets} facets)" if res.cone == "pyramid" else "")
                      + f", solver {md_text(res.solver)}",
-                     f"cost = {cost:.4g}; least friction margin = {zero_small(q['friction_margin'], 1.0):.3g} rad"
-                     if q.get("friction_margin") is not None else f"cost = {cost:.4g}",
-                     f"y = ({', '.join(f'{zero_small(v, y_scale):.4g}' for v in res.y)})",
+                     f"{cost_text}; least friction margin = {zero_small(q['friction_margin'], 1.0):.3g} rad"
+                     if q.get("friction_margin") is not None else cost_text,
+                     f"y = {md_text(y_text, 0)} (the engine's basis)",
                      f"contacts that cannot be satisfied: {bad}",
-                     f"quality: σ_min(G) = {q['sigma_min_G']:.3g}, isotropy = {q['isotropy_G']:.3g}, "
-                     f"Ferrari–Canny ε = {q['ferrari_canny_epsilon']:.3g} "
+                     f"quality: σ_min(G) = {q['sigma_min_G']:.3g} (G as the model gives it: 1 in its force rows, "
+                     f"{md_text(units.length)} in its moment rows), isotropy σ_min/σ_max = {q['isotropy_G']:.3g} "
+                     f"(a ratio), Ferrari–Canny ε = {q['ferrari_canny_epsilon']:.3g} per unit normal force "
                      f"({md_text(q['ferrari_canny_note'], MAX_MESSAGE)})"]
             if over_a is not None:
-                lines.append(f"over ker G: cost {over_a.cost:.4g}, "
+                lines.append(f"over ker G: cost {over_a.cost:.4g} {md_text(units.cost(res.objective, joint_types(s.model)))}, "
                              + ("realisable by the joints" if over_a.realisable else
-                                f"**not realisable** (needs preload of norm {np.linalg.norm(over_a.outside_E):.3g}) "
+                                f"**not realisable** (needs preload of norm {np.linalg.norm(over_a.outside_E):.3g} {md_text(units.force)}) "
                                 "— cyan arrows"))
             lines += [f"- {md_text(w, MAX_MESSAGE)}" for w in res.warnings]
             self.result_md.content = "  \n".join(lines)
             ctx.set_y(np.array(res.y, dtype=float))
+
+    def refresh(self) -> None:
+        """A new system: the minimum normal force's label names its force unit."""
+        label = plain_text(f"Minimum normal force ({Units.of(self.ctx.session.system.units).force})")
+        if self.f_min.label != label:
+            self.f_min.label = label
 
     # ----------------------------------------------------------------- draft
     def show_draft(self, line: str) -> None:
