@@ -114,12 +114,21 @@ def with_unit(text: str, unit: str) -> str:
 
 
 def values_with_units(values: Iterable[str], units: Sequence[str]) -> str:
-    """Numbers (as text) with their units: ``(a, b, c) N`` when they share one, else ``(a N, b N·mm)``;
-    a missing unit is left out."""
+    """Numbers (as text) with their units: ``(a, b, c) N`` when they share one, else each run of one
+    unit followed by it, ``(a, b, c N; d, e, f N·mm)``; a missing unit is left out.
+
+    >>> values_with_units(["1", "-2"], ["N", "N"]), values_with_units(["1", "2", "0.5"], ["mm", "mm", "rad"])
+    ('(1, -2) N', '(1, 2 mm; 0.5 rad)')
+    """
     values = list(values)
-    units = list(units) + [""] * (len(values) - len(units))
-    shared = set(units[: len(values)])
-    if len(shared) == 1:
-        (unit,) = shared
+    units = list(units)[: len(values)] + [""] * (len(values) - len(units))
+    if len(set(units)) <= 1:
+        unit = units[0] if units else ""
         return f"({', '.join(values)})" + (f" {unit}" if unit else "")
-    return "(" + ", ".join(f"{v} {u}".rstrip() for v, u in zip(values, units)) + ")"
+    runs: list[tuple[str, list[str]]] = []
+    for v, u in zip(values, units):
+        if runs and runs[-1][0] == u:
+            runs[-1][1].append(v)
+        else:
+            runs.append((u, [v]))
+    return "(" + "; ".join(f"{', '.join(vs)} {u}".rstrip() for u, vs in runs) + ")"

@@ -172,7 +172,7 @@ def test_build_a_three_finger_grasp_of_a_box_from_a_blank_model(browser, app_ser
     page.get_by_role("option", name="j2", exact=True).click()
     assert wait_for(lambda: number_input(page, "Joint name").input_value() == "j2", 10)
     assert tab.build.joint_parent.value == "f1_2"
-    stiff = number_input(page, "Joint stiffness")
+    stiff = number_input(page, "Joint stiffness (N·mm/rad)")
     stiff.fill("250")
     stiff.press("Enter")
     assert wait_for(lambda: s.item("joints", "j2")["stiffness"] == 250.0, 10)

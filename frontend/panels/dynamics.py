@@ -9,6 +9,7 @@ from typing import Optional, Union
 import numpy as np
 import viser
 
+from grasp_explorer.engine.contacts import zero_small
 from grasp_explorer.engine.linalg import matrix_norm, numerical_rank, same_span
 from grasp_explorer.engine.errors import error_text
 
@@ -354,8 +355,10 @@ def motion_text(s: Session, dq: np.ndarray, du: np.ndarray) -> str:
     units = Units.of(s.system.units)
     dq_units = [units.joint(t) for t in joint_types(s.model)]
     du_names = units.object_motion(s.planar)
-    dq_text = values_with_units([f"{x:.3g}" for x in np.asarray(dq, float)], dq_units)
-    du_text = values_with_units([f"{x:.3g}" for x in np.asarray(du, float)], [u for _, u in du_names])
+    scale = max(float(np.abs(dq).max(initial=0.0)), float(np.abs(du).max(initial=0.0)))  # noise next to it: 0
+    dq_text = values_with_units([f"{zero_small(x, scale) + 0.0:.3g}" for x in np.asarray(dq, float)], dq_units)
+    du_text = values_with_units([f"{zero_small(x, scale) + 0.0:.3g}" for x in np.asarray(du, float)],
+                                [u for _, u in du_names])
     return (f"Δq = {md_text(dq_text, 0)}; Δu = {md_text(du_text, 0)} "
             f"({', '.join(n for n, _ in du_names[:np.asarray(du).size])})")
 
