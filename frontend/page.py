@@ -40,7 +40,7 @@ CONTROLS_CSS = """
   box-shadow: 0 0 0 1px var(--mantine-color-dimmed) !important; cursor: grab !important; }
 .mantine-Slider-markLabel { font-size: max(12px, 0.82rem) !important; color: var(--mantine-color-text) !important;
   margin-top: 0.3rem !important; }
-.mantine-Slider-root ~ .mantine-NumberInput-root { width: 4.6rem !important; }
+.mantine-Slider-root ~ .mantine-NumberInput-root { width: 4.2rem !important; }
 """
 
 _CONTROLS_JS = """
