@@ -16,6 +16,7 @@ import numpy as np
 from support import assert_same_span, scroll_to, wait_ms
 from support import open_tab, screen_point, shot, tab_of, wait_for
 from grasp_explorer.engine import decompose, load_model
+from grasp_explorer.frontend.rounding import clean_json
 from grasp_explorer.presets import DEFAULT_MODEL, preset_path
 
 SIZE = (1920, 1080)
@@ -157,7 +158,9 @@ def test_build_a_three_finger_grasp_of_a_box_from_a_blank_model(browser, app_ser
     assert n.total < 20
 
     # Every new contact got the μ the field showed; the explorer's decomposition is the engine's.
-    assert model == s.model  # the download is the session's model
+    # The download is the session's model without its rounding noise (no -0.0, no -50.000000000000014:
+    # grasp_explorer.frontend.rounding.clean_json), and it decomposes as the session's does.
+    assert model == clean_json(s.model)
     assert [c["friction"] for c in model["contacts"]] == [0.8, 0.8, 0.8]
     ref = decompose(load_model(model))
     dec = s.decomposition

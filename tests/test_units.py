@@ -148,11 +148,35 @@ def test_the_downloaded_model_has_no_rounding_noise(tab):
         del tab.client.send_file_download
     text = sent[0][1].decode("utf-8")
     assert "-0.0" not in text and "50.000000000000014" not in text
-    assert all(_significant(m) <= DIGITS for m in re.findall(r"-?\d+\.\d+(?:e-?\d+)?", text))
+    others = [c for c in s.model["contacts"] if c["name"] != name]
+    assert [c for c in json.loads(text)["contacts"] if c["name"] != name] == others  # the rest exactly
     model = json.loads(text)
     position = next(c["position"] for c in model["contacts"] if c["name"] == name)
     assert position == [-50.0, 0.0, 0.0]
     assert json_bytes(model) == sent[0][1]  # the rule is a fixed point on files too
+
+
+@settings(max_examples=300, deadline=None)
+@given(vectors)
+def test_a_model_file_s_numbers_are_a_fixed_point_that_drops_only_noise(values):
+    """A downloaded model's vector: written twice gives the same numbers; a number is changed only
+    when it is within rounding noise (15 digits) of its 12-digit rounding, and −0 never stays."""
+    once = clean_json(list(values))
+    assert clean_json(once) == once
+    rounded, noise = shown_values(values), shown_values(values, 15)
+    for x, y, r, n in zip(values, once, rounded, noise):
+        assert y == (r if r == n else x)
+        assert not (y == 0 and math.copysign(1.0, y) < 0)
+
+
+def test_a_downloaded_preset_is_the_preset():
+    """A preset's exact numbers (√3/2 = 0.8660254037844386) are no noise: its file is unchanged."""
+    from grasp_explorer.presets import preset_ids, read_preset
+
+    for pid in preset_ids():
+        model = read_preset(pid)
+        assert json.loads(json_bytes(model)) == model, pid
+    assert clean_json([-0.8660254037844386, 0.5]) == [-0.8660254037844386, 0.5]
 
 
 # ----------------------------------------------------------------------------------- the panel
