@@ -18,7 +18,7 @@ from grasp_explorer.engine.paper_basis import coordinate_units
 from ..inputs import InputError, number, round_up
 from ..view_state import FAMILIES, Arrows, ContactRow, basis_choices
 from ..text import md_attr, md_lesson, md_text, plain_text
-from ..units import Units
+from ..units import Units, values_with_units
 from .base import Quiet, TabContext
 
 #: Sliders shown per basis (y, z): a 200-contact model has hundreds of preloads, and as many sliders
@@ -241,9 +241,10 @@ class ExplorePanel:
         y_paper = s.y_in("paper")
         scale = max(float(np.abs(y_paper).max(initial=0.0)), float(np.abs(s.y).max(initial=0.0)), 1e-300)
         unit = units[0] if units and len(set(units)) == 1 else ""
+        engine = values_with_units([f"{zero_small(v, scale) + 0.0:.4g}" for v in s.y],
+                                   coordinate_units(s.decomposition, "E"))
         md.content = (f"y in the paper's basis = ({', '.join(f'{zero_small(v, scale) + 0.0:.4g}' for v in y_paper)})"
-                      f"{' ' + md_text(unit) if unit else ''}; in the engine's = "
-                      f"({', '.join(f'{zero_small(v, scale) + 0.0:.4g}' for v in s.y)})")
+                      f"{' ' + md_text(unit) if unit else ''}; in the engine's = {md_text(engine, 0)}")
 
     def show_table(self, rows: list[ContactRow], t: Optional[np.ndarray] = None) -> None:
         """The contact-force table (and, with ``t``, its components in the model's order of t)."""
