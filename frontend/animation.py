@@ -172,6 +172,9 @@ class _Play:
             except Exception:  # noqa: BLE001 - a redraw failing after the animation: logged, the tab goes on
                 LOG.exception("explorer animation: done() failed")
             finally:
+                if self.animator.thread is self:  # the indicator goes (not if another has started meanwhile)
+                    self.animator.label = None
+                    self.animator.changed()
                 self.finished.set()
         try:
             _DONE.submit(finish)
@@ -269,15 +272,23 @@ class Animator:
     frame (:meth:`resume` goes on from there) and :attr:`speed` scales its clock (read at every
     frame, so it can change while it plays).  :attr:`thread` is the animation playing (or the last
     one): ``join()`` waits for its end, ``is_alive()`` tells whether it plays.
+
+    :attr:`label` names the animation that plays (None: none); ``on_change(animator)`` is told when
+    one starts, pauses, resumes and when it has ended (its ``done()`` run): the tab's playing
+    indicator, the same for every kind of animation.
     """
 
     def __init__(self, name: str, lock: threading.RLock, atomic: Callable[[], ContextManager[object]],
-                 closed: Callable[[], bool], on_error: Callable[[str], None]) -> None:
+                 closed: Callable[[], bool], on_error: Callable[[str], None],
+                 on_change: Optional[Callable[["Animator"], None]] = None) -> None:
         self.name = name
         self.lock = lock
         self.atomic = atomic
         self.closed = closed
         self.on_error = on_error
+        self.on_change = on_change
+        #: What plays (as the playing indicator names it); None when nothing plays.
+        self.label: Optional[str] = None
         self.thread: Optional[_Play] = None
         self.speed = 1.0
         self.loop = False
@@ -297,14 +308,27 @@ class Animator:
     def paused(self) -> bool:
         return self._paused.is_set()
 
+    def changed(self) -> None:
+        """Tell ``on_change`` that the animation started, paused, resumed or ended (a failure is logged)."""
+        if self.on_change is None:
+            return
+        try:
+            self.on_change(self)
+        except Exception:  # noqa: BLE001 - the indicator failing stops no animation
+            LOG.exception("explorer animation: on_change failed")
+
     def pause(self) -> None:
         """Hold the animation on its current frame."""
         if self.busy:
             self._paused.set()
+            self.changed()
 
     def resume(self) -> None:
+        was = self._paused.is_set()
         self._paused.clear()
         CLOCK.poke()
+        if was and self.busy:
+            self.changed()
 
     def stop(self) -> None:
         """End the animation (its last frame, phase 1, is drawn: the rest pose); a no-op when idle."""
@@ -314,9 +338,10 @@ class Animator:
 
     def start(self, duration: float, frame: Callable[[float], None],
               done: Optional[Callable[[], None]] = None, loop: Optional[bool] = None,
-              speed: Optional[float] = None) -> None:
+              speed: Optional[float] = None, label: str = "an animation") -> None:
         """Play ``frame(phase)``, phase from 0 to 1 over ``duration`` seconds (divided by :attr:`speed`),
-        then ``done()``; with ``loop``, again from 0 until :meth:`stop` (or the tab closes).
+        then ``done()``; with ``loop``, again from 0 until :meth:`stop` (or the tab closes).  ``label``
+        names it in the playing indicator (:attr:`label`, ``on_change``).
 
         Frames follow the clock (a late frame is skipped, the last one is always drawn).
         """
@@ -328,4 +353,6 @@ class Animator:
         self._paused.clear()
         self.frame_times.clear()
         self.thread = _Play(self, duration, frame, done)
+        self.label = label
+        self.changed()
         CLOCK.add(self.thread)

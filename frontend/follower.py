@@ -210,21 +210,55 @@ class Publisher:
 
 # ---------------------------------------------------------------------- follower
 class Follower:
-    """Applies a presenter's changes to ``tab`` (:meth:`receive`, from the registry's delivery threads)."""
+    """Applies a presenter's changes to ``tab`` (:meth:`receive`, from the registry's delivery threads)
+    until it lets go (:meth:`let_go`: the tab detached, or its presenter stopped)."""
 
     def __init__(self, tab: FollowedTab) -> None:
         self.tab = tab
+        #: Let go (:meth:`let_go`): a change still on its way is not applied (until :meth:`attach`).
+        self.let_gone = False
+        #: The presenter's animation this tab plays (the animator's play, None: none was replayed).
+        self.played: Any = None
+        self._starting = False  # a presenter's animation is being started here
+        self._lock = threading.RLock()  # one change at a time; let_go waits for the one being applied
+
+    def attach(self) -> None:
+        """The tab follows (again): the presenter's changes apply."""
+        with self._lock:
+            self.let_gone = False
+
+    def replaying(self, animator: Animator) -> bool:
+        """Whether the animation ``animator`` plays is the presenter's (replayed here)."""
+        return self._starting or (self.played is not None and getattr(animator, "thread", None) is self.played)
+
+    def let_go(self) -> bool:
+        """Follow no more: no change still on its way applies; the presenter's animation, if it still
+        plays here, stops and the tab shows its own state (the scene that of its panel).  True: an
+        animation was stopped."""
+        with self._lock:
+            self.let_gone = True
+            played, self.played = self.played, None
+        tab = self.tab
+        animator = tab.animator
+        if played is None or getattr(animator, "thread", None) is not played or not played.is_alive():
+            return False
+        stop_and_wait(animator)
+        if not tab.closed:
+            tab.show_state()  # the sliders' picture: a transient's last sample, too, gives way to rest
+        return True
 
     def receive(self, kind: str, payload: Any) -> None:
         """Apply a presenter's change of ``kind``; a failure is shown in the tab (the next may apply)."""
         tab = self.tab
-        if tab.closed:
-            return
-        try:
-            getattr(self, f"_receive_{kind}")(payload)
-        except Exception as exc:  # noqa: BLE001 - shown in this tab; the next change may apply
-            LOG.exception("following the presenter failed")
-            tab.show_error(f"Following the presenter: {kind} not applied ({type(exc).__name__}: {exc})", edit=False)
+        with self._lock:
+            if tab.closed or self.let_gone:
+                return
+            try:
+                getattr(self, f"_receive_{kind}")(payload)
+            except Exception as exc:  # noqa: BLE001 - shown in this tab; the next change may apply
+                LOG.exception("following the presenter failed")
+                tab.show_error(f"Following the presenter: {kind} not applied ({type(exc).__name__}: {exc})",
+                               edit=False)
 
     def _receive_model(self, payload: dict) -> None:
         tab = self.tab
@@ -273,7 +307,13 @@ class Follower:
             animator.stop()
             return
         stop_and_wait(animator)
-        self.tab.replay(what, payload)
+        self._starting = True
+        try:
+            self.tab.replay(what, payload)
+        finally:
+            self._starting = False
+        thread = getattr(animator, "thread", None)
+        self.played = thread if thread is not None and thread.is_alive() else None
 
     def _receive_sample(self, payload: dict) -> None:
         """The presenter scrubbed its transient's *Time* slider: this tab shows the same instant of the

@@ -100,7 +100,8 @@ class AnimatePanel:
             return
         ctx.presented("play", **self.settings())
         frame, done, options = self.prepare()
-        ctx.animator.start(FRAMES * FRAME_DT, frame, done, **options)
+        label = "Δq/Δu swing" + (" with the set-point ghost" if self.set_point() else "")
+        ctx.animator.start(FRAMES * FRAME_DT, frame, done, label=label, **options)
 
     def settings(self) -> dict:
         """What a play uses of the panel (a presenter's followers play with the same): the joint motion,

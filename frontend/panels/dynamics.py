@@ -121,7 +121,7 @@ class DynamicsPanel:
         def done() -> None:
             if not ctx.animator.closed():
                 ctx.redraw_forces()
-        ctx.animator.start(2 * FRAMES * FRAME_DT, frame, done, **options)
+        ctx.animator.start(2 * FRAMES * FRAME_DT, frame, done, label=f"motion {motion.label} ({motion.kind})", **options)
 
     def play_transient(self) -> None:
         """Compute the step response chosen in the panel, show its summary and plots, and play it."""
@@ -190,7 +190,7 @@ class DynamicsPanel:
             if self.run is run and not ctx.animator.closed():
                 with ctx.lock:
                     self._show_sample(run, tr.time.size - 1)  # the table shows the final sample
-        ctx.animator.start(TRANSIENT_FRAMES * FRAME_DT, frame, done, **options)
+        ctx.animator.start(TRANSIENT_FRAMES * FRAME_DT, frame, done, label="transient (step response)", **options)
 
     def transient_settings(self) -> dict:
         """What a transient uses of the panel (a presenter's followers play the same): the step, its

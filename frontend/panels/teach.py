@@ -10,8 +10,10 @@
   server has one, is needed to present).  What is passed on and how a follower applies it is
   :mod:`grasp_explorer.frontend.follower` (:class:`~grasp_explorer.frontend.follower.Publisher`,
   :class:`~grasp_explorer.frontend.follower.Follower`); this panel holds their buttons and texts.
-- **Presentation mode**: dark theme, larger panel text, and the advanced tabs (:data:`ADVANCED`:
-  Build and Sweep) hidden; unticked, everything is as before.
+- **Presentation mode**: dark theme, larger panel text, each dropdown's box the panel's whole width,
+  and the advanced tabs (:data:`ADVANCED`: Build and Sweep) hidden; unticked, everything is as before.
+  In either mode the panel fits the window and scrolls inside itself
+  (:mod:`grasp_explorer.frontend.page_layout`).
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from ..follower import Follower, Publisher
 from ..inputs import InputError
 from ..model_store import ModelStore, ModelStoreError
 from ..page import run_js
+from ..page_layout import presentation_js
 from ..presenter import PresenterError, PresenterRegistry
 from ..state import apply, capture, format_query, link_basis, link_problems_text, parse_query
 from ..text import MAX_MESSAGE, md_text, plain_text
@@ -36,39 +39,6 @@ ADVANCED = ("Build", "Sweep")
 NO_ONE = "(no one presents)"
 #: The panel's theme outside presentation mode (every tab's, set by grasp_explorer.frontend.app).
 THEME = {"control_width": "large", "show_logo": False}
-
-# Presentation mode in the page: larger panel text (Mantine sizes are in rem), the ADVANCED tabs
-# hidden while it is on (a MutationObserver keeps them hidden as the panel re-renders).
-_PRESENT_JS = """
-(function(on, hidden){
-  var id = "grasp-explorer-presentation";
-  var old = document.getElementById(id);
-  if (old) old.remove();
-  if (window.__graspExplorerPresent) { window.__graspExplorerPresent.disconnect(); window.__graspExplorerPresent = null; }
-  var tabs = function(){ return Array.prototype.slice.call(document.querySelectorAll("[role=tab]")); };
-  if (!on) { tabs().forEach(function(b){ if (b.dataset.geHidden) { b.style.display = ""; delete b.dataset.geHidden; } }); return; }
-  var style = document.createElement("style");
-  style.id = id;
-  style.textContent = "html{font-size:21px !important} [role=tab]{font-weight:600}";
-  document.head.appendChild(style);
-  var hide = function(){
-    tabs().forEach(function(b){
-      var label = (b.textContent || "").trim();
-      if (hidden.indexOf(label) >= 0 && !b.dataset.geHidden) {
-        b.dataset.geHidden = "1"; b.style.display = "none";
-        if (b.getAttribute("aria-selected") === "true") {
-          var first = tabs().filter(function(t){ return !t.dataset.geHidden; })[0];
-          if (first) first.click();
-        }
-      }
-    });
-  };
-  hide();
-  var obs = new MutationObserver(hide);
-  obs.observe(document.body, {childList: true, subtree: true});
-  window.__graspExplorerPresent = obs;
-})(%s, %s);
-"""
 
 # Copy a URL (the page's own address with a new query) to the clipboard; without the asynchronous
 # clipboard (a non-secure context: http on another machine than localhost) a selected textarea
@@ -260,6 +230,7 @@ class TeachPanel:
         target = self._by_name.get(name)
         if target is None:
             raise InputError("Follow: no one presents at the moment")
+        self.follower.attach()
         try:
             shown = reg.follow(self.id, target, self)
         except PresenterError as exc:
@@ -284,8 +255,12 @@ class TeachPanel:
                                auto_close_seconds=None, color=color)
 
     def detach(self) -> None:
+        """Stop following: nothing more of the presenter's applies, and an animation of theirs still
+        playing here stops (the picture is this tab's own state)."""
         self.classroom.presenters.detach(self.id)
-        self.follow_md.content = "Not following anyone (detached: the picture is yours to explore)."
+        stopped = self.follower.let_go()
+        self.follow_md.content = ("Not following anyone (detached: the picture is yours to explore"
+                                  + ("; the presenter's animation was stopped)." if stopped else ")."))
         self.detach_button.disabled = True
         self._notify(None)
 
@@ -293,6 +268,7 @@ class TeachPanel:
         """The presenter this tab followed has stopped."""
         if self.tab.closed:
             return
+        self.follower.let_go()
         self.follow_md.content = f"Not following anyone: {md_text(message, MAX_MESSAGE)}."
         self.detach_button.disabled = True
         self._notify("No longer following", f"{message[:1].upper()}{message[1:]}: the picture is yours to explore.",
@@ -311,7 +287,7 @@ class TeachPanel:
             return
         self.presentation = on
         self.tab.client.gui.configure_theme(dark_mode=on, **THEME)
-        run_js(self.tab.client, _PRESENT_JS % (json.dumps(on), json.dumps(list(ADVANCED))))
+        run_js(self.tab.client, presentation_js(on, ADVANCED))
 
     # ------------------------------------------------------------------ end
     def close(self) -> None:
