@@ -12,7 +12,7 @@ which every kind of animation goes through, so no kind can play without it.
 from __future__ import annotations
 
 import threading
-from typing import Any, Callable, Optional
+from typing import Any, Optional
 
 from .animation import Animator
 from .text import md_text, plain_text
@@ -33,25 +33,38 @@ def playing_title(animator: Animator, whose: str = "") -> Optional[str]:
 
 
 class PlayingIndicator:
-    """The indicator of one tab (build it where it shows in the panel: under the header).  ``stop``
-    stops the animation (the *Stop animation* button); ``whose(animator)`` says whose animation it
-    is ("" for the tab's own); ``guarded`` wraps the button's callback like every other."""
+    """The indicator of one tab (build it where it shows in the panel: under the header), told by the
+    tab's animator (``tab.animator.on_change = indicator.changed``).  Of ``tab`` it uses the client,
+    ``guarded`` (the button's callback), the animator, ``presented`` (a presenter's *Stop* reaches its
+    followers), ``closed`` and, once built, ``teach`` (whether the animation is a presenter's)."""
 
-    def __init__(self, client: Any, stop: Callable[[], None], guarded: Callable[[Callable[..., None]], Callable[..., None]],
-                 whose: Callable[[Animator], str] = lambda _a: "") -> None:
-        self.client, self.whose = client, whose
-        gui = client.gui
+    def __init__(self, tab: Any) -> None:
+        self.tab = tab
+        self.client = tab.client
+        gui = self.client.gui
         self.md = gui.add_markdown("", visible=False)
         self.stop_button = gui.add_button("■ Stop animation", color="red", visible=False,
                                           hint="Stop the animation that plays (the scene goes back to the panel's state)")
-        self.stop_button.on_click(guarded(lambda _: stop()))
+        self.stop_button.on_click(tab.guarded(lambda _: self.stop()))
         self._notice: Any = None
         self._lock = threading.Lock()
         #: The title shown (None: hidden), for tests.
         self.shown: Optional[str] = None
 
+    def stop(self) -> None:
+        """*■ Stop animation*: as the playback's *Stop* (a presenter's followers stop too)."""
+        self.tab.animator.stop()
+        self.tab.presented("stop")
+
+    def whose(self, animator: Animator) -> str:
+        """The title's word for whose animation plays: "the presenter's " for one replayed here, else none."""
+        teach = getattr(self.tab, "teach", None)
+        return "the presenter's " if teach is not None and teach.follower.replaying(animator) else ""
+
     def changed(self, animator: Animator) -> None:
         """The animator started, paused, resumed or ended an animation: show (or hide) the indicator."""
+        if self.tab.closed:
+            return
         title = playing_title(animator, self.whose(animator))
         with self._lock:
             if title == self.shown:

@@ -128,14 +128,15 @@ class Tab:
         self.scene = Scene(client, self.session, self.view_state, self.guarded,
                            lambda event: self.build.scene_click(event))
         self.animator = Animator(f"animation-{client.client_id}", self.lock, client.atomic, lambda: self.closed,
-                                 lambda text: self.show_error(text, edit=False), on_change=self._animation_changed)
+                                 lambda text: self.show_error(text, edit=False))
         gui = client.gui
         gui.add_markdown("## Grasp Explorer\nForce decomposition in whole-limb manipulation: "
                          "**t = −G_K^R w + E y + P z**")
         self.preset = gui.add_dropdown("Preset", preset_ids(), initial_value=DEFAULT_MODEL)
         self.preset.on_update(self.guarded(lambda _: self._preset_chosen(self.preset.value)))
         self.error_md = gui.add_markdown("", visible=False)
-        self.playing = PlayingIndicator(client, self._stop_animation, self.guarded, self._whose_animation)
+        self.playing = PlayingIndicator(self)
+        self.animator.on_change = self.playing.changed
         self.analysis_md = gui.add_markdown("")
         self.view = ViewPanel(self)
         tabs = gui.add_tab_group()
@@ -276,21 +277,6 @@ class Tab:
         if pid not in preset_ids():
             raise InputError(f"Preset: no preset named {pid!r}")
         self.load_new_model(lambda: self.session.load_preset(pid))
-
-    # ------------------------------------------------------ playing indicator
-    def _animation_changed(self, animator: Animator) -> None:
-        playing = getattr(self, "playing", None)
-        if playing is not None and not self.closed:
-            playing.changed(animator)
-
-    def _whose_animation(self, animator: Animator) -> str:
-        teach = getattr(self, "teach", None)
-        return "the presenter's " if teach is not None and teach.follower.replaying(animator) else ""
-
-    def _stop_animation(self) -> None:
-        """The indicator's *Stop animation*: like the playback's *Stop* (a presenter's followers stop too)."""
-        self.animator.stop()
-        self.presented("stop")
 
     # ------------------------------------------------- presenting, following
     def presented(self, what: str, **info: object) -> None:

@@ -281,3 +281,77 @@ def test_a_follower_gets_the_labels_the_paper_s_basis_the_comparison_and_the_tra
     shot(student, "63_presenter_follower_scrubbed")
     teacher.close()
     student.close()
+
+
+def drawn(tab) -> dict:
+    """What ``tab``'s scene draws: each contact's position and the points of each arrow family shown."""
+    with tab.lock:
+        out = {n: np.array(h.position, float) for n, h in tab.scene.contact_handles.items()}
+        for family, h in tab.scene.forces.arrow_nodes.items():
+            if h is not None and h.visible:
+                out[family] = np.array(h.points, float)
+    return out
+
+
+def same_drawing(a: dict, b: dict, scale: float) -> bool:
+    """The same nodes at the same places, to a millionth of the scene's size (float32 points)."""
+    return a.keys() == b.keys() and all(np.allclose(a[k], b[k], rtol=0.0, atol=1e-6 * scale) for k in a)
+
+
+def indicator_shown(page) -> bool:
+    """The page shows "▶ Playing" somewhere (the panel's line or the notification over the scene)."""
+    return any(item.is_visible() for item in page.get_by_text("▶ Playing").all())
+
+
+def test_detach_during_the_presenter_s_looping_animation_stops_it_and_the_playing_indicator(browser, app_server):
+    """The presenter loops Play Δq/Δu; both pages say "▶ Playing" (the follower: "the presenter's"); the
+    follower detaches: its animation stops (no frame more), its scene is the state its panel shows (the
+    table as before the animation), its indicator goes while the presenter's stays; the presenter's
+    *■ Stop animation* ends it there too (screenshots 65_playing_*.png at 1920×1080)."""
+    app, srv = app_server
+    teacher, t_tab = open_page(browser, app, srv, (1920, 1080))
+    student, s_tab = open_page(browser, app, srv, (1920, 1080))
+    present(teacher, "Professor", TOKEN)
+    teacher.get_by_text("Presenting to 0 following tabs").first.wait_for(timeout=wait_ms(10_000))
+    follow(student, s_tab, "Professor")
+    slider_to(teacher, "y1 (", 1.5)()
+    assert wait_for(lambda: s_tab.session.y.size and s_tab.session.y[0] == 1.5, 10)
+    table = student.get_by_role("table").first
+    assert wait_for(lambda: "c1" in table.inner_text(), 10)
+    before_table = table.inner_text()
+    scale = float(s_tab.scene.extent)
+    rest = drawn(s_tab)
+    assert not indicator_shown(teacher) and not indicator_shown(student)
+    teacher.get_by_role("tab", name="Animate").click()
+    t_tab.animate.playback.loop.value = True
+    assert wait_for(lambda: teacher.get_by_label("Loop").first.is_checked(), 10)
+    teacher.get_by_role("button", name="Play Δq/Δu").click()
+    assert wait_for(lambda: s_tab.animator.busy and s_tab.animator.frames_drawn > 3, 10)
+    teacher.get_by_text("▶ Playing: Δq/Δu swing (looping)").first.wait_for(timeout=wait_ms(10_000))
+    student.get_by_text("▶ Playing: the presenter's Δq/Δu swing (looping)").first.wait_for(timeout=wait_ms(10_000))
+    assert student.locator(".mantine-Notification-root").filter(has_text="▶ Playing").count() == 1
+    assert wait_for(lambda: not same_drawing(drawn(s_tab), rest, scale), 10)  # it moves
+    shot(teacher, "65_playing_indicator_presenter", moving=True)
+    shot(student, "65_playing_indicator_follower", moving=True)
+    # The follower detaches.
+    student.get_by_role("tab", name="Teach").click()
+    student.get_by_role("button", name="Detach").click()
+    student.get_by_text("the presenter's animation was stopped").first.wait_for(timeout=wait_ms(10_000))
+    assert wait_for(lambda: not s_tab.animator.busy, 10)
+    frames = s_tab.animator.frames_drawn
+    assert same_drawing(drawn(s_tab), rest, scale), "the detached follower's scene is not its panel's state"
+    assert wait_for(lambda: not indicator_shown(student), 10)
+    student.get_by_role("tab", name="Explore").click()
+    assert wait_for(lambda: table.inner_text() == before_table, 10), "the follower's table changed"
+    assert t_tab.animator.busy and indicator_shown(teacher)  # the presenter's goes on
+    time.sleep(0.5)  # frames that would still come to the follower have come by now
+    assert s_tab.animator.frames_drawn == frames, "the detached follower still draws frames"
+    assert same_drawing(drawn(s_tab), rest, scale)
+    shot(student, "65_playing_detached_follower")
+    # The presenter's indicator stops its animation.
+    teacher.get_by_role("button", name="■ Stop animation").click()
+    assert wait_for(lambda: not t_tab.animator.busy, 10)
+    assert wait_for(lambda: not indicator_shown(teacher), 10)
+    shot(teacher, "65_playing_stopped_presenter")
+    teacher.close()
+    student.close()

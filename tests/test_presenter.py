@@ -274,3 +274,79 @@ def test_two_tabs_in_one_process_follow_model_sliders_arrows_and_animations():
         classroom.close()
         for server in servers:
             server.stop()
+
+
+def drawn(tab) -> dict:
+    """What ``tab``'s scene draws: each contact's position and the points of each arrow family shown."""
+    with tab.lock:
+        out = {n: np.array(h.position, float) for n, h in tab.scene.contact_handles.items()}
+        for family, h in tab.scene.forces.arrow_nodes.items():
+            if h is not None and h.visible:
+                out[family] = np.array(h.points, float)
+    return out
+
+
+def same_drawing(a: dict, b: dict, scale: float) -> bool:
+    """The same nodes at the same places, to a millionth of the scene's size (float32 points)."""
+    return a.keys() == b.keys() and all(np.allclose(a[k], b[k], rtol=0.0, atol=1e-6 * scale) for k in a)
+
+
+def test_detach_and_release_stop_the_presenter_s_looping_animation_and_the_indicator_says_what_plays():
+    """A follower that detaches while its presenter loops Δq/Δu stops that animation (no frame more), its
+    scene goes back to the state its panel shows, its playing indicator goes; the presenter's goes on.
+    Followed again, a presenter that stops presenting lets its follower go the same way."""
+    import viser
+
+    from grasp_explorer.frontend.app import free_port
+    from grasp_explorer.frontend.model_store import ModelStore
+    from grasp_explorer.frontend.panels.teach import Classroom
+    from grasp_explorer.frontend.tab import Tab
+    from support import FakeClient
+
+    servers = [viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False) for _ in range(2)]
+    classroom = Classroom(PresenterRegistry(), ModelStore())
+    a, b = FakeClient(servers[0]), FakeClient(servers[1])
+    b.client_id = 2
+    teacher, student = Tab(a, classroom=classroom), Tab(b, classroom=classroom)
+    try:
+        teacher.teach.toggle_presenting()
+        assert eventually(lambda: student.teach.presenter_pick.value == "Presenter 1")
+        student.teach.follow()
+        teacher.set_y(np.array([1.0, -1.0, 0.5]))
+        assert eventually(lambda: list(student.session.y) == [1.0, -1.0, 0.5])
+        scale = float(student.scene.extent)
+        rest = drawn(student)
+        for round_ in ("detach", "release"):
+            assert student.playing.shown is None and teacher.playing.shown is None
+            teacher.animate.playback.loop.value = True
+            teacher.animate.play()
+            assert teacher.playing.shown == "▶ Playing: Δq/Δu swing (looping)"
+            assert eventually(lambda: student.animator.busy and student.animator.frames_drawn > 2)
+            assert student.playing.shown == "▶ Playing: the presenter's Δq/Δu swing (looping)"
+            assert student.playing.md.visible and student.playing.stop_button.visible
+            assert eventually(lambda: not same_drawing(drawn(student), rest, scale))  # it moves
+            if round_ == "detach":
+                student.teach.detach()
+                assert "the presenter's animation was stopped" in student.teach.follow_md.content
+            else:
+                teacher.teach.toggle_presenting()  # stops presenting: the follower is released
+                assert eventually(lambda: classroom.presenters.following(2) is None)
+            assert eventually(lambda: not student.animator.busy and student.playing.shown is None)
+            frames = student.animator.frames_drawn
+            assert same_drawing(drawn(student), rest, scale), "the follower's scene is not its panel's state"
+            assert not student.playing.md.visible and not student.playing.stop_button.visible
+            if round_ == "detach":
+                assert teacher.animator.busy and teacher.playing.shown is not None  # the presenter goes on
+            time.sleep(0.3)  # (frames that would still come have come by now)
+            assert student.animator.frames_drawn == frames
+            teacher.animator.stop()
+            assert eventually(lambda: not teacher.animator.busy and teacher.playing.shown is None)
+            if round_ == "detach":  # follow again for the second round
+                student.teach.follow()
+                assert eventually(lambda: classroom.presenters.following(2) == 1)
+    finally:
+        teacher.close()
+        student.close()
+        classroom.close()
+        for server in servers:
+            server.stop()
