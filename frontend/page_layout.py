@@ -11,9 +11,13 @@ top (:data:`MARGIN_PX` from the bottom edge), again whenever the window or the p
 panel scrolls inside itself and the page has nothing to scroll; should anything scroll the page (or
 a container of the scene) all the same, it is put back at 0 at once.
 
-**Presentation mode**: larger panel text (Mantine's sizes are in rem), the advanced tabs hidden (a
-MutationObserver keeps them hidden as the panel re-renders), and each dropdown's label above its box,
-which then has the panel's whole width (a preset's id is not cut off).
+**Presentation mode**: larger panel text (Mantine's sizes are in rem) in a wider panel (24 rem, at
+most 40 % of the window, at least Viser's 384 px; a panel at the window's right edge stays there),
+the advanced tabs hidden (a MutationObserver keeps them hidden as the panel re-renders), and each
+dropdown's label above its box,
+which then has the panel's whole width (a preset's id is not cut off); the tables' text a little
+smaller than the rest, and a table still wider than the panel scrolls sideways on its own (the
+panel does not).
 """
 
 from __future__ import annotations
@@ -54,6 +58,12 @@ FIT_JS = """
       if (e.style && e.style.maxHeight) { box = e; break; }
     }
     if (!box) return;
+    var panel = viewport.closest(".mantine-Paper-root");
+    if (panel && !panel.hasAttribute("data-ge-panel")) panel.setAttribute("data-ge-panel", "");
+    var edge = panel && panel.getBoundingClientRect();
+    if (edge && edge.right > window.innerWidth - margin + 0.5) {  // (a wider panel: back inside the window)
+      panel.style.left = Math.max(margin, window.innerWidth - edge.width - margin) + "px";
+    }
     var height = Math.max(120, Math.floor(window.innerHeight - box.getBoundingClientRect().top - margin));
     document.documentElement.style.setProperty("--ge-fit-height", height + "px");
     if (!box.hasAttribute("data-ge-fit")) box.setAttribute("data-ge-fit", "");
@@ -76,10 +86,15 @@ FIT_JS = """
 """
 
 _PRESENT_JS = """
-(function(on, hidden, fontPx){
+(function(on, hidden, fontPx, margin){
   var id = "grasp-explorer-presentation";
   var old = document.getElementById(id);
+  var panel = document.querySelector("[data-ge-panel]");
+  var anchored = !!panel && Math.abs(window.innerWidth - panel.getBoundingClientRect().right - margin) < 2;
   if (old) old.remove();
+  if (anchored) requestAnimationFrame(function(){  // a panel at the window's right edge stays there
+    panel.style.left = Math.max(margin, window.innerWidth - panel.getBoundingClientRect().width - margin) + "px";
+  });
   if (window.__graspExplorerPresent) { window.__graspExplorerPresent.disconnect(); window.__graspExplorerPresent = null; }
   var refit = function(){ if (window.__graspExplorerFit) requestAnimationFrame(window.__graspExplorerFit); };
   var tabs = function(){ return Array.prototype.slice.call(document.querySelectorAll("[role=tab]")); };
@@ -92,7 +107,9 @@ _PRESENT_JS = """
   style.id = id;
   var row = ".mantine-Flex-root:has(> div > .mantine-Select-root)";
   style.textContent = "html{font-size:" + fontPx + "px !important} [role=tab]{font-weight:600} " +
-    row + "{flex-wrap:wrap} " + row + " > div:first-child{width:100%% !important}";
+    row + "{flex-wrap:wrap} " + row + " > div:first-child{width:100%% !important} " +
+    ".mantine-ScrollArea-viewport table{font-size:0.8em; display:block; max-width:100%%; overflow-x:auto} " +
+    "[data-ge-panel]{width:max(384px, min(24rem, 40vw)) !important}";
   document.head.appendChild(style);
   var hide = function(){
     tabs().forEach(function(b){
@@ -111,7 +128,7 @@ _PRESENT_JS = """
   obs.observe(document.body, {childList: true, subtree: true});
   window.__graspExplorerPresent = obs;
   refit();
-})(%s, %s, %s);
+})(%s, %s, %s, %s);
 """
 
 
@@ -124,4 +141,5 @@ def fit_panel(client: Any) -> bool:
 def presentation_js(on: bool, hidden: Sequence[str]) -> str:
     """The script that turns presentation mode on (or off) in a page, the tabs labelled ``hidden``
     hidden while it is on."""
-    return _PRESENT_JS % (json.dumps(bool(on)), json.dumps(list(hidden)), json.dumps(PRESENT_FONT_PX))
+    return _PRESENT_JS % (json.dumps(bool(on)), json.dumps(list(hidden)), json.dumps(PRESENT_FONT_PX),
+                          json.dumps(MARGIN_PX))

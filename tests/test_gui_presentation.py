@@ -3,7 +3,8 @@ on every tab, with every folder opened, every control (buttons, inputs, sliders,
 tabs, folder titles) can be scrolled into view inside the panel and is then within the window and the
 first thing under the pointer at its centre (clickable); the page never scrolls (its scrollTop and that
 of every container of the scene stay 0, the scene's canvas keeps its box) when a control takes focus or
-is scrolled into view; the wheel over the panel reaches its bottom; no dropdown's text is cut off in
+is scrolled into view; nothing in the panel is wider than it (presentation mode's wider panel stays in
+the window, and goes back to Viser's width and place when it is unticked); the wheel over the panel reaches its bottom; no dropdown's text is cut off in
 presentation mode (the preset's id whole).  Screenshots 64_presentation_<size>_{top,bottom}.png."""
 
 from __future__ import annotations
@@ -113,12 +114,15 @@ def test_every_control_of_every_tab_can_be_reached_and_the_page_never_scrolls(br
             "the panel was not fitted to the window"
         box = page.evaluate(_STILL)["box"]
         assert box == [0, 0, size[0], size[1]]
+        panel = "() => { const r = document.querySelector('[data-ge-panel]').getBoundingClientRect(); return [r.left, r.right, r.width]; }"
         if presentation:  # ticked as a teacher does: the checkbox is reached by scrolling the panel
             page.get_by_role("tab", name="Teach").click()
             page.get_by_label("Presentation mode").check()
             assert wait_for(lambda: tab.teach.presentation and "Build" not in shown_tabs(page), 10)
             assert wait_for(lambda: page.evaluate("() => getComputedStyle(document.documentElement).fontSize") == "21px", 10)
             still(page, box)
+            assert wait_for(lambda: page.evaluate(panel)[2] > 384 and 0 <= page.evaluate(panel)[0]
+                            and page.evaluate(panel)[1] <= size[0], 10), f"the wider panel: {page.evaluate(panel)}"
             page.get_by_role("tab", name="Explore").click()
             page.evaluate(f"() => {{ {_VIEWPORT}.scrollTop = 0; }}")
             w, h = size
@@ -139,6 +143,8 @@ def test_every_control_of_every_tab_can_be_reached_and_the_page_never_scrolls(br
             assert reach["count"] > 5, f"{label} tab: only {reach['count']} controls found"
             total += reach["count"]
             still(page, box)
+            wide = page.evaluate(f"() => {{ const v = {_VIEWPORT}; return [v.scrollWidth, v.clientWidth]; }}")
+            assert wide[0] <= wide[1] + 1, f"{label} tab: the panel's content is wider than the panel: {wide}"
             if presentation:
                 assert page.evaluate(_CUT) == [], f"{label} tab: a dropdown's text is cut off"
         print(f"{size}, presentation={presentation}: {total} controls reached on {len(labels)} tabs")
@@ -168,6 +174,9 @@ def test_every_control_of_every_tab_can_be_reached_and_the_page_never_scrolls(br
             page.get_by_label("Presentation mode").uncheck()
             assert wait_for(lambda: not tab.teach.presentation and "Build" in shown_tabs(page), 10)
             still(page, box)
+            edge = "() => { const r = document.querySelector('[data-ge-panel]').getBoundingClientRect(); return [r.width, innerWidth - r.right]; }"
+            assert wait_for(lambda: page.evaluate(edge)[0] == 384 and abs(page.evaluate(edge)[1] - 15) < 2, 10), \
+                f"the panel (width, gap to the right edge) is {page.evaluate(edge)}: not back at Viser's place"
     finally:
         page.close()
 
