@@ -244,3 +244,36 @@ def test_a_publisher_on_a_non_tab_reaches_a_follower_on_another():
     finally:
         publisher.stop()
         registry.close()
+
+
+def test_the_playing_indicator_names_every_kind_of_animation_while_it_plays_and_goes_after(tab):
+    """Animate's swing, a Dynamics motion and the transient, each looped: the panel's line, its Stop
+    button (which ends it) and the title say what plays, paused or not; nothing once it has ended."""
+    from grasp_explorer.frontend.text import md_text
+    from support import wait_for
+
+    ind = tab.playing
+    assert ind.shown is None and not ind.md.visible and not ind.stop_button.visible
+    motion = tab.session.dynamics().basis_motions()[0]
+    kinds = [("Δq/Δu swing", tab.animate.playback, tab.animate.play),
+             (f"motion {motion.label} ({motion.kind})", tab.dynamics.playback, lambda: tab.dynamics.play_motion(motion)),
+             ("transient (step response)", tab.dynamics.playback, tab.dynamics.play_transient)]
+    for label, playback, play in kinds:
+        playback.loop.value = True
+        play()
+        assert ind.shown == f"▶ Playing: {label} (looping)"
+        assert ind.md.visible and ind.stop_button.visible and md_text(label) in ind.md.content  # (escaped)
+        playback.toggle_pause()
+        assert ind.shown == f"⏸ Paused: {label} (paused, looping)"
+        playback.toggle_pause()
+        assert ind.shown == f"▶ Playing: {label} (looping)"
+        ind.stop()  # the indicator's own Stop
+        assert wait_for(lambda: not tab.animator.busy and ind.shown is None, 10), f"{label}: {ind.shown!r}"
+        assert not ind.md.visible and not ind.stop_button.visible
+        playback.loop.value = False
+    # One played to its end (no loop, fast): the indicator goes by itself.
+    tab.animate.playback.speed.value = 4.0
+    tab.animate.play()
+    assert ind.shown == "▶ Playing: Δq/Δu swing (×4 speed)"
+    assert wait_for(lambda: not tab.animator.busy and ind.shown is None, 10)
+    tab.animate.playback.speed.value = 1.0
