@@ -127,6 +127,20 @@ def test_every_control_of_every_tab_can_be_reached_and_the_page_never_scrolls(br
             page.evaluate(f"() => {{ {_VIEWPORT}.scrollTop = 0; }}")
             w, h = size
             shot(page, f"64_presentation_{w}x{h}_top")
+            # The playing indicator over the scene and at the top of the panel, as the room sees it.
+            tab.animate.playback.loop.value = True
+            tab.animate.play()
+            note = page.locator(".mantine-Notification-root").filter(has_text="▶ Playing: Δq/Δu swing (looping)")
+            note.first.wait_for(timeout=10_000)
+            line = page.get_by_text("▶ Playing: Δq/Δu swing (looping)").first
+            assert wait_for(lambda: line.is_visible(), 10)
+            # (the notification slides in from the left: shot once it is all inside the window)
+            assert wait_for(lambda: (note.first.bounding_box() or {"x": -1})["x"] >= 0, 10)
+            shot(page, f"64_presentation_{w}x{h}_playing", moving=True)
+            tab.animate.playback.stop()
+            assert wait_for(lambda: not tab.animator.busy and note.count() == 0, 10)
+            tab.animate.playback.loop.value = False
+            still(page, box)
         labels = shown_tabs(page)
         assert labels == (["Explore", "Animate", "Dynamics", "Optimise", "Share", "Teach"] if presentation else
                           ["Explore", "Animate", "Dynamics", "Optimise", "Build", "Sweep", "Share", "Teach"])

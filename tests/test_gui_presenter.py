@@ -329,7 +329,9 @@ def test_detach_during_the_presenter_s_looping_animation_stops_it_and_the_playin
     assert wait_for(lambda: s_tab.animator.busy and s_tab.animator.frames_drawn > 3, 10)
     teacher.get_by_text("▶ Playing: Δq/Δu swing (looping)").first.wait_for(timeout=wait_ms(10_000))
     student.get_by_text("▶ Playing: the presenter's Δq/Δu swing (looping)").first.wait_for(timeout=wait_ms(10_000))
-    assert student.locator(".mantine-Notification-root").filter(has_text="▶ Playing").count() == 1
+    note = student.locator(".mantine-Notification-root").filter(has_text="▶ Playing")
+    assert note.count() == 1
+    assert wait_for(lambda: (note.first.bounding_box() or {"x": -1})["x"] >= 0, 10)  # (it slides in)
     assert wait_for(lambda: not same_drawing(drawn(s_tab), rest, scale), 10)  # it moves
     shot(teacher, "65_playing_indicator_presenter", moving=True)
     shot(student, "65_playing_indicator_follower", moving=True)
