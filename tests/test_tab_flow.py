@@ -277,3 +277,32 @@ def test_the_playing_indicator_names_every_kind_of_animation_while_it_plays_and_
     assert ind.shown == "▶ Playing: Δq/Δu swing (×4 speed)"
     assert wait_for(lambda: not tab.animator.busy and ind.shown is None, 10)
     tab.animate.playback.speed.value = 1.0
+
+
+def test_a_follower_that_has_let_go_applies_nothing_until_it_follows_again():
+    """A change still on its way when the tab detaches (the registry's delivery thread had picked it up)
+    is not applied; after attach() the presenter's changes apply again."""
+    tab = Followed()
+    f = Follower(tab)
+    assert f.let_go() is False  # nothing of the presenter's was playing
+    state = {"y": [0.5, 0.5], "z": [0.0] * tab.session.dims["p"], "w": None}
+    f.receive("state", state)
+    f.receive("animation", {"what": "play", "speed": 1.0})
+    assert tab.asked == [] and tab.animator.calls == []
+    f.attach()
+    f.receive("state", state)
+    assert tab.asked == [("state", False)] and list(tab.session.y) == [0.5, 0.5]
+
+
+def test_the_page_scripts_are_filled_in():
+    """The page's scripts with their arguments (a stray % in their CSS once broke presentation mode)."""
+    import json
+
+    from grasp_explorer.frontend.page_layout import FIT_JS, MARGIN_PX, PRESENT_FONT_PX, presentation_js
+
+    on, off = presentation_js(True, ("Build", "Sweep")), presentation_js(False, ("Build",))
+    assert on.rstrip().endswith(f'(true, ["Build", "Sweep"], {PRESENT_FONT_PX}, {MARGIN_PX});')
+    assert off.rstrip().endswith(f'(false, ["Build"], {PRESENT_FONT_PX}, {MARGIN_PX});')
+    assert "width:100% !important" in on and "%s" not in on
+    fit = FIT_JS % json.dumps(MARGIN_PX)
+    assert fit.rstrip().endswith(f"({MARGIN_PX});") and "%s" not in fit
