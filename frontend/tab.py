@@ -42,6 +42,8 @@ from .panels.share import SharePanel
 from .panels.sweep import SweepPanel
 from .panels.teach import Classroom, TeachPanel
 from .panels.view import ViewPanel
+from .page_layout import fit_panel
+from .playing import PlayingIndicator
 from .scene import Scene
 from .session import Session
 from .text import MAX_MESSAGE, md_text
@@ -134,6 +136,8 @@ class Tab:
         self.preset = gui.add_dropdown("Preset", preset_ids(), initial_value=DEFAULT_MODEL)
         self.preset.on_update(self.guarded(lambda _: self._preset_chosen(self.preset.value)))
         self.error_md = gui.add_markdown("", visible=False)
+        self.playing = PlayingIndicator(self)
+        self.animator.on_change = self.playing.changed
         self.analysis_md = gui.add_markdown("")
         self.view = ViewPanel(self)
         tabs = gui.add_tab_group()
@@ -152,6 +156,7 @@ class Tab:
         self.teach.open_link(query)
         style_controls(client)  # sliders large enough to hit (frontend/page.py)
         self.redraw(camera=True)
+        fit_panel(client)  # the panel within the window, scrolling inside itself
 
     def close(self) -> None:
         """The tab is gone: stop its animation; the Explorer drops the Tab (and with it the session)."""
