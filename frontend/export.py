@@ -52,7 +52,7 @@ from .motion import session_sample_magnification, swing_gain
 from .scene import (COLORS, FAMILIES, FOV, LABEL_GROUPS, LABELS_OFF, NAMED_VIEWS, Arrows, CameraView, Scene,
                     basis_color)
 from .session import Session
-from .view_state import ViewState
+from .view_state import CONE_STATES, ViewState
 
 #: The canvas the exported scene is laid out for (labels, fitted view): a 1920×1080 projector.
 EXPORT_CANVAS = (1920, 1080)
@@ -266,12 +266,9 @@ def caption(s: Session, arrows: Arrows, labels: Optional[dict[str, bool]] = None
         for k in range(n):
             if arrows.basis in ("all", f"{key}{k + 1}"):
                 legend.append((basis_color(key, k, n), f"{key}{k + 1} basis ({anchors[k]})"))
-    if arrows.shown:
-        legend.append((COLORS["torque"], "contact torques (thin)"))
     if compare:
         legend.append((COLORS["A"], "optimum over ker G"))
-    legend.append((COLORS["inside"], "cone: force inside, compressive"))
-    legend.append((COLORS["outside"], "cone: outside / pulling"))
+    legend += [(COLORS[key], f"cone: {text}") for key, text in CONE_STATES]
     preset = f"preset {s.preset}" if s.preset else "uploaded or edited model"
     return Caption(title=s.system.name, subtitle=f"{preset} · lengths in {length}, forces in {f}",
                    values=tuple(values), shown=tuple(shown), legend=tuple(legend))

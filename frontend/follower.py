@@ -10,7 +10,7 @@ state, replay an animation, show a transient's instant).  What is published, by 
 - ``model``: the preset and the model document;
 - ``state``: y, z and the wrench w (Bicchi eq. 31's coordinates, in the engine's basis);
 - ``arrows``: the view state (:class:`~grasp_explorer.frontend.view_state.ViewState`): the arrow
-  families, the basis vector, the arrow scale, the label groups, the optimum compared with (over
+  families, the basis vector, the arrow scale (and the fixed one), the label groups, the optimum compared with (over
   ker G) and the basis the sliders show;
 - ``camera``; ``sample`` (the transient's *Time* slider); ``animation`` (play, motion, transient,
   stop, pause, with the settings the presenter's panel played it with).
@@ -26,11 +26,11 @@ import numpy as np
 import viser
 
 from .animation import Animator
-from .inputs import number
+from .inputs import MAX_MAGNITUDE, number
 from .presenter import PresenterRegistry
 from .scene import CameraView
 from .session import Session
-from .view_state import COORDINATES, FAMILIES, Arrows, ViewState, basis_choices
+from .view_state import COORDINATES, FAMILIES, MIN_ARROW_SCALE, Arrows, ViewState, basis_choices
 
 LOG = logging.getLogger("grasp_explorer.explorer")
 #: Seconds a follower waits for the last frame of an animation it stops (a presenter's next one starts).
@@ -104,7 +104,7 @@ def stop_and_wait(animator: Animator, timeout: float = STOP_WAIT_S) -> None:
 def arrows_payload(view: ViewState) -> dict[str, Any]:
     """The ``arrows`` a presenter publishes: its view state as JSON-like data."""
     a = view.arrows
-    return {"shown": sorted(a.shown), "basis": a.basis, "gain": a.gain, "coordinates": view.coordinates,
+    return {"shown": sorted(a.shown), "basis": a.basis, "gain": a.gain, "scale": a.scale, "coordinates": view.coordinates,
             "labels": dict(sorted(view.labels.items())),
             "compare": None if view.compare_t is None else [float(v) for v in view.compare_t]}
 
@@ -118,6 +118,8 @@ def followed_view(payload: dict, current: ViewState, dims: dict[str, int]) -> Vi
     shown = frozenset(key for key, _ in FAMILIES if key in payload["shown"])
     basis = payload["basis"] if payload["basis"] in basis_choices(dims["e"], dims["p"]) else current.arrows.basis
     gain = float(number(payload["gain"], "Arrow scale", 0.1, 5.0))
+    scale = payload.get("scale")
+    scale = None if scale is None else float(number(scale, "Fixed arrow scale", MIN_ARROW_SCALE, MAX_MAGNITUDE))
     labels = dict(current.labels)
     for group, on in payload.get("labels", {}).items():
         if group in labels:
@@ -125,14 +127,14 @@ def followed_view(payload: dict, current: ViewState, dims: dict[str, int]) -> Vi
     compare = payload.get("compare")
     compare_t = np.asarray(compare, float) if compare is not None and len(compare) == dims["t"] else None
     coordinates = payload.get("coordinates", "engine")
-    return ViewState(arrows=Arrows(shown=shown, basis=basis, gain=gain), labels=labels, compare_t=compare_t,
+    return ViewState(arrows=Arrows(shown=shown, basis=basis, gain=gain, scale=scale), labels=labels, compare_t=compare_t,
                      coordinates=coordinates if coordinates in COORDINATES else current.coordinates)
 
 
 def view_key(view: ViewState) -> tuple:
     """``view`` as a comparable value (whether a presenter's message changes what a follower shows)."""
     a = view.arrows
-    return (tuple(sorted(a.shown)), a.basis, float(a.gain), tuple(sorted(view.labels.items())),
+    return (tuple(sorted(a.shown)), a.basis, float(a.gain), a.scale, tuple(sorted(view.labels.items())),
             None if view.compare_t is None else tuple(map(float, view.compare_t)), view.coordinates)
 
 

@@ -347,6 +347,8 @@ class Tab:
         with self.lock, self.client.atomic():
             if getattr(self, "teach", None) is not None:
                 self.teach.publisher.changed()  # a presenter's followers start on the new system at once
+            if camera and self.view_state.arrows.scale is not None:  # a new model: its own forces' scale
+                self.view_state.arrows = dataclasses.replace(self.view_state.arrows, scale=None)
             self.refresh_panels()
             self.scene.draw_static(camera)
             self.view.refresh()

@@ -27,6 +27,9 @@ LABEL_GROUPS = (("contacts", "contacts"), ("joints", "joints"), ("fixed", "fixed
                 ("forces", "basis forces E/P"), ("magnitudes", "force magnitudes"))
 #: Label groups hidden until the user asks (the joints already name the moving links' places).
 LABELS_OFF = ("links", "magnitudes")
+#: A friction cone's states (:attr:`ContactRow.state`), with their legend text.
+CONE_STATES = (("inside", "inside (pushes)"), ("boundary", "on its surface / no force"), ("outside", "outside (slips)"),
+               ("pulling", "pulling"))
 #: The bases y and z can be shown in: the engine's (orthonormal) and the paper's printed one.
 COORDINATES = ("engine", "paper")
 
@@ -43,7 +46,15 @@ class Arrows:
     shown: frozenset[str]  # keys of FAMILIES
     basis: str  # "all", or one basis vector: "E1", "P2", ...
     gain: float
+    #: A fixed arrow scale: force units per scene unit of arrow beyond its stub (the scene is 2 units
+    #: across), the same for every picture, so that a change of |t| shows as a change of length; None:
+    #: each picture scaled to its largest force (at ``gain``).  It scales t, t_p, the optimum and their
+    #: torques, not the basis vectors E and P (directions, each drawn to its own size).
+    scale: Optional[float] = None
 
+
+#: The smallest fixed arrow scale (force units per scene unit) a field or a presenter may set.
+MIN_ARROW_SCALE = 1e-9
 
 #: What a new tab draws: the total force t, every basis vector, at unit gain.
 DEFAULT_ARROWS = Arrows(shown=frozenset({"t"}), basis="all", gain=1.0)
@@ -81,6 +92,15 @@ class ContactRow:
     #: for a frictionless contact, the normal force itself.
     margin: float
     inside: bool
+
+    @property
+    def state(self) -> str:
+        """The cone's state, one of :data:`CONE_STATES`' keys (its colour in the scene and the table):
+        ``inside`` (pushing, strictly inside its cone), ``boundary`` (on the cone's surface, or no
+        force at all: the apex), ``outside`` (pushing but slipping) or ``pulling`` (adhesive)."""
+        if self.inside:
+            return "boundary" if self.margin <= 0.0 else "inside"
+        return "pulling" if self.normal_force < 0.0 else "outside"
 
 
 @dataclass(frozen=True)

@@ -163,7 +163,7 @@ def test_animation_frame_draws_the_arrows_of_its_pose(tab, pid):
         assert [r.inside for r in seen["rows"]] == [r.inside for r in rows]
         for r in rows:
             if r.name in scene.cone_handles:
-                assert tuple(scene.cone_handles[r.name].color) == COLORS["inside" if r.inside else "outside"]
+                assert tuple(scene.cone_handles[r.name].color) == COLORS[r.state]
         done()
     finally:
         tab.explore.show["E"].value = False

@@ -16,7 +16,8 @@ from grasp_explorer.engine.contacts import zero_small
 from grasp_explorer.engine.paper_basis import coordinate_units
 
 from ..inputs import InputError, number, round_up
-from ..view_state import FAMILIES, Arrows, ContactRow, basis_choices
+from ..scene import FORCE_COLORS
+from ..view_state import CONE_STATES, FAMILIES, Arrows, ContactRow, basis_choices
 from ..text import md_attr, md_lesson, md_text, plain_text
 from .base import Quiet, TabContext
 
@@ -24,16 +25,23 @@ from .base import Quiet, TabContext
 #: would take seconds to build and no one could use them; the others keep their values (links set them).
 MAX_SLIDERS = 30
 
+def swatch(key: str) -> str:
+    """A square in the scene's colour of ``key`` (an arrow family or a cone state, style.FORCE_COLORS)."""
+    r, g, b = FORCE_COLORS[key]
+    return f"<span style='color:#{r:02x}{g:02x}{b:02x}'>■</span>"
+
+
+#: What the arrows' and cones' colours mean (the scene's scheme: no two share a hue).
 LEGEND = (
     "Arrows are forces on the object at their contact: a push ends there, a pull starts there.  \n"
     "Length = a short stub + a part proportional to |force| (a small force still shows as an arrow; "
-    "longer is larger; the table gives the values).  \n"
-    "<span style='color:#dc2828'>■</span> total t = t_p + E y + P z · "
-    "<span style='color:#285adc'>■</span> load share t_p · "
-    "<span style='color:#14a03c'>■</span> E basis · <span style='color:#c87800'>■</span> P basis · "
-    "<span style='color:#9628be'>■</span> contact torques (thin) · "
-    "<span style='color:#00bed2'>■</span> optimum over ker G (Optimise tab) · cones: "
-    "<span style='color:#28be46'>■</span> inside, <span style='color:#e13232'>■</span> outside / pulling")
+    "longer is larger; each picture is scaled to its largest force unless *View ▸ Fixed arrow scale* is "
+    "on; the table gives the values).  \n"
+    + " · ".join(f"{swatch(key)} {text}" for key, text in (
+        ("t", "total t = t_p + E y + P z"), ("t_p", "load share t_p"), ("E", "E basis"), ("P", "P basis"),
+        ("A", "optimum over ker G (Optimise tab)")))
+    + "; contact torques: thin, in their family's colour.  \ncones: "
+    + ", ".join(f"{swatch(key)} {text}" for key, text in CONE_STATES))
 
 
 class ExplorePanel:
@@ -128,8 +136,8 @@ class ExplorePanel:
 
     def arrows(self) -> Arrows:
         """The arrows chosen (the arrow scale checked)."""
-        return Arrows(shown=frozenset(key for key, box in self.show.items() if box.value),
-                      basis=self.basis_pick.value, gain=float(number(self.gain.value, "Arrow scale", 0.1, 5.0)))
+        return replace(self.ctx.view_state.arrows, shown=frozenset(key for key, box in self.show.items() if box.value),
+                       basis=self.basis_pick.value, gain=float(number(self.gain.value, "Arrow scale", 0.1, 5.0)))
 
     def show_arrows(self, arrows: Arrows) -> None:
         """The Arrows folder shows ``arrows`` (the tab's view state set from elsewhere: a presenter)."""
@@ -250,7 +258,7 @@ class ExplorePanel:
         for r in rows:  # rounding noise (below the rank tolerance of the largest force) is shown as 0
             lines.append(f"| {md_text(r.name)} | {md_text(r.model)} | {zero_small(r.normal_force, scale):.4g} | "
                          f"{zero_small(r.tangential_force, scale):.4g} | {zero_small(r.torque, scale):.3g} | "
-                         f"{zero_small(r.margin, 1.0):.3g} | {'✓' if r.inside else '✗'} |")
+                         f"{zero_small(r.margin, 1.0):.3g} | {swatch(r.state)} {'✓' if r.inside else '✗'} |")
         if t is not None:
             layout = self.ctx.session.system.layout
             t = np.asarray(t, float)

@@ -1,6 +1,6 @@
 """The *Optimise* tab (Bicchi 1993, §6): sets y to the active internal force that keeps every contact
 in its friction cone at least cost, optionally compared with the optimum over all of ker G (written
-into the tab's view state, ``compare_t``, drawn in cyan until the next edit)."""
+into the tab's view state, ``compare_t``, drawn in thin green arrows until the next edit)."""
 
 from __future__ import annotations
 
@@ -79,7 +79,7 @@ class OptimizePanel:
                 lines.append(f"over ker G: cost {over_a.cost:.4g}, "
                              + ("realisable by the joints" if over_a.realisable else
                                 f"**not realisable** (needs preload of norm {np.linalg.norm(over_a.outside_E):.3g}) "
-                                "— cyan arrows"))
+                                "— thin green arrows"))
             lines += [f"- {md_text(w, MAX_MESSAGE)}" for w in res.warnings]
             self.result_md.content = "  \n".join(lines)
             ctx.set_y(np.array(res.y, dtype=float))

@@ -41,11 +41,11 @@ from .labels import LabelSpot, place_labels
 from .mechanism import ContactView
 from .source import SceneSource
 from .stage import Scene
-from .style import (ARROW_STUB, CHAIN_COLORS, COLORS, DEFAULT_FOV, FIXED_BOX, FOV, LABEL_MARGIN_PX, LABEL_PX,
+from .style import (ARROW_KEYS, ARROW_STUB, CHAIN_COLORS, COLORS, CONE_KEYS, FORCE_COLORS, DEFAULT_FOV, FIXED_BOX, FOV, LABEL_MARGIN_PX, LABEL_PX,
                     LABEL_SCALE, LEADER_PX, LIGHTS, LINK_ALONG_COS, LINK_CLEAR, NAMED_VIEWS, PANEL_PX, STYLE,
                     SceneStyle, basis_color, panel_cover)
 
-__all__ = ["ARROW_STUB", "CHAIN_COLORS", "COLORS", "DEFAULT_FOV", "FAMILIES", "FIXED_BOX", "FOV", "LABEL_GROUPS",
+__all__ = ["ARROW_KEYS", "ARROW_STUB", "CHAIN_COLORS", "COLORS", "CONE_KEYS", "FORCE_COLORS", "DEFAULT_FOV", "FAMILIES", "FIXED_BOX", "FOV", "LABEL_GROUPS",
            "LABEL_MARGIN_PX", "LABEL_PX", "LABEL_SCALE", "LABELS_OFF", "LEADER_PX", "LIGHTS", "LINK_ALONG_COS",
            "LINK_CLEAR", "NAMED_VIEWS", "PANEL_PX", "STYLE", "ArrowRule", "Arrows", "Camera", "CameraView",
            "ContactRow", "ContactView", "ForceFrame", "LabelSpot", "Projector", "Scene", "SceneSource",

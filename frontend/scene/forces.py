@@ -30,6 +30,15 @@ Vectors = list[tuple[np.ndarray, float, tuple[int, int, int], str]]
 ARROW_FAMILIES = ("t_p", "t", "E", "P", "torque_t_p", "torque_t", "torque_E", "torque_P", "A")
 
 
+def arrow_unit(style: SceneStyle, arrows: Arrows, peak: float) -> float:
+    """Display length per force unit beyond an arrow's stub: ``1 / arrows.scale`` with a fixed scale,
+    else such that the largest force ``peak`` is drawn ``arrow_full × gain`` long."""
+    if arrows.scale is not None:
+        return 1.0 / arrows.scale
+    L = style.arrow_full * arrows.gain  # display length of the largest force
+    return max(L - style.arrow_stub, 0.5 * L) / peak
+
+
 class Forces:
     """The arrows and force labels of the current drawing."""
 
@@ -39,6 +48,8 @@ class Forces:
         self.labels: dict[str, Any] = {}  # the basis vectors' and magnitudes' labels, by key
         self._basis_cache: Optional[tuple] = None
         self._moments: Optional[tuple] = None
+        #: The force units per scene unit of the last picture's arrows (None: none drawn yet).
+        self.scale: Optional[float] = None
 
     def reset(self) -> None:
         """A new drawing: no arrow node and no force label yet."""
@@ -48,13 +59,13 @@ class Forces:
     def draw(self, frame: ForceFrame, arrows: Arrows, mech: Mechanism, rule: ArrowRule, at: np.ndarray,
              on: Callable[[str], bool], force_unit: str, peak: Optional[float] = None) -> None:
         """The arrows of ``frame`` at the contacts drawn at ``at`` (display units), scaled to ``peak``
-        (default: the largest of t and t_p); ``frame.compare_t`` in thinner cyan arrows; the cones coloured
+        (default: the largest of t and t_p); ``frame.compare_t`` in thinner green arrows; the cones coloured
         by ``frame.rows``; ``on(group)``: whether a label group is shown."""
         t = np.asarray(frame.t, float)
         if peak is None:
             peak = max(float(np.abs(t).max(initial=0.0)), float(np.abs(frame.t_p).max(initial=0.0)), 1e-12)
-        L = self.style.arrow_full * arrows.gain  # display length of the largest force
-        unit = max(L - self.style.arrow_stub, 0.5 * L) / peak  # display length per force unit beyond the stub
+        unit = arrow_unit(self.style, arrows, peak)
+        self.scale = 1.0 / unit
         fam = {"t": [(t, unit, COLORS["t"], "t")], "t_p": [(frame.t_p, unit, COLORS["t_p"], "t_p")]}
         wanted: dict[str, tuple[str, np.ndarray]] = {}
         magnitudes = on("magnitudes")  # their texts are only needed when shown
@@ -72,7 +83,7 @@ class Forces:
     def _family(self, key: str, vectors: Vectors, mech: Mechanism, rule: ArrowRule, at: np.ndarray,
                 wanted: dict[str, tuple[str, np.ndarray]], mags: bool, magnitudes: bool, force_unit: str) -> None:
         """The arrows (and torques) of one family's ``vectors``; the labels they want go into ``wanted``."""
-        force_pts, force_cols, torque_pts = [], [], []  # arrays of arrows (n, 2, 3), one per basis vector
+        force_pts, force_cols, torque_pts, torque_cols = [], [], [], []  # arrays of arrows (n, 2, 3), per vector
         for vec, gain, color, tag in vectors:
             F = mech.F @ vec  # (contacts, 3): the force at each
             fls = np.sqrt(np.einsum("ij,ij->i", F, F))
@@ -95,10 +106,12 @@ class Forces:
             if key in ("E", "P") and best is not None:
                 wanted[f"basis/{tag}"] = (tag, best)
             if self._moments[1]:
-                torque_pts += self._torques(vec, gain, scale_ref, mech, at)
+                twists = self._torques(vec, gain, scale_ref, mech, at)
+                torque_pts += twists
+                torque_cols += [color] * sum(len(tw) for tw in twists)
         torques = np.concatenate(torque_pts) if torque_pts else []
         self._set_arrows(key, np.concatenate(force_pts) if force_pts else [], force_cols, self.style.shafts[key])
-        self._set_arrows(f"torque_{key}", torques, [COLORS["torque"]] * len(torques), self.style.thin_shaft)
+        self._set_arrows(f"torque_{key}", torques, torque_cols, self.style.thin_shaft)
 
     def _torques(self, vec: np.ndarray, gain: float, scale_ref: float, mech: Mechanism, at: np.ndarray) -> list:
         """The moments of ``vec`` at the contacts that transmit one, as arrows from the contact spheres."""
@@ -112,7 +125,7 @@ class Forces:
 
     def _compare(self, frame: ForceFrame, mech: Mechanism, rule: ArrowRule, at: np.ndarray, unit: float,
                  peak: float) -> None:
-        """The optimum over ker G (``frame.compare_t``) in thin cyan arrows, batched as the families."""
+        """The optimum over ker G (``frame.compare_t``) in thin green arrows, batched as the families."""
         compare_t, pts = frame.compare_t, []
         if compare_t is not None and np.shape(compare_t) == np.shape(frame.t):
             F = np.einsum("nij,j->ni", mech.F, np.asarray(compare_t, float))
@@ -126,11 +139,12 @@ class Forces:
         self._set_arrows("A", pts, [COLORS["A"]] * len(pts), self.style.thin_shaft)
 
     def _color_cones(self, frame: ForceFrame, mech: Mechanism) -> None:
-        """Each friction cone green when its contact's force is inside it, red when outside."""
+        """Each friction cone in the colour of its state (:attr:`ContactRow.state`: inside, on the
+        boundary, outside, pulling)."""
         for i, c in enumerate(mech.contacts):
             h = mech.cone_handles.get(c["name"])
             if h is not None:
-                color = COLORS["inside" if frame.rows[i].inside else "outside"]
+                color = COLORS[frame.rows[i].state]
                 if tuple(h.color) != color:
                     h.color = color
 

@@ -83,6 +83,11 @@ class Scene:
         return self.k * self.mesh.bounds.mean(0)
 
     @property
+    def arrow_scale(self) -> Optional[float]:
+        """The force units per scene unit the last picture's arrows were drawn at (None: none yet)."""
+        return self.forces.scale
+
+    @property
     def extent(self) -> float:
         """The scene's bounding-box diagonal in display units."""
         return 2.0
@@ -210,7 +215,7 @@ class Scene:
                     peak: Optional[float] = None) -> None:
         """Arrows and cones of ``frame`` at the contacts where they are drawn (``where`` overrides that),
         the arrows scaled to ``peak`` (default: the largest of t and t_p), ``frame.compare_t`` (the
-        optimum over ker G) in thinner cyan arrows, the cones coloured by ``frame.rows``."""
+        optimum over ker G) in thinner green arrows, the cones coloured by ``frame.rows``."""
         if not self._ready:
             self.draw_static(camera=False)
         mech = self.mech

@@ -7,17 +7,27 @@ Lengths are display units (the scene's bounding box is 2 across), label sizes pi
 
 from __future__ import annotations
 
-import colorsys
 from dataclasses import dataclass, field
 from typing import Mapping
 
 import numpy as np
 
+#: The force scheme: the arrow families and the friction cones' states, no two of one hue, apart under
+#: protanopia, deuteranopia and tritanopia (tests/test_colors.py measures them under Machado et al. 2009's
+#: simulations).  Picked from Okabe & Ito's and Paul Tol's colour-blind-safe palettes, all of a middle
+#: lightness so that they read on the light canvas and on presentation mode's dark one.
+FORCE_COLORS = {
+    "t": (0, 119, 187), "t_p": (230, 159, 0), "E": (102, 204, 238), "P": (170, 51, 119), "A": (17, 119, 51),
+    "inside": (68, 170, 153), "boundary": (240, 228, 66), "outside": (213, 94, 0), "pulling": (238, 51, 119),
+}
+#: The arrow families among FORCE_COLORS (a contact torque is drawn thin in its family's colour).
+ARROW_KEYS = ("t", "t_p", "E", "P", "A")
+#: The cone states among FORCE_COLORS, with what each means (:func:`~..view_state.cone_state`).
+CONE_KEYS = ("inside", "boundary", "outside", "pulling")
 COLORS = {
-    "t": (220, 40, 40), "t_p": (40, 90, 220), "E": (20, 160, 60), "P": (200, 120, 0),
-    "torque": (150, 40, 190), "link": (70, 110, 200), "fixed": (120, 120, 120), "joint": (240, 140, 20),
-    "object": (180, 200, 220), "A": (0, 190, 210), "inside": (40, 190, 70), "outside": (225, 50, 50), "normal": (90, 90, 90),
-    "edge": (40, 60, 90), "ghost": (150, 150, 160), "leader": (50, 50, 50),
+    **FORCE_COLORS, "link": (70, 110, 200), "fixed": (120, 120, 120), "joint": (196, 186, 166),
+    "object": (180, 200, 220), "normal": (90, 90, 90), "edge": (40, 60, 90), "ghost": (150, 150, 160),
+    "leader": (50, 50, 50), "axis_x": (200, 60, 50), "axis_y": (40, 140, 60), "axis_z": (50, 90, 200),
 }
 #: Solid colours of the kinematic chains (one per chain from a fixed link), muted so forces stand out.
 CHAIN_COLORS = ((84, 110, 160), (60, 140, 130), (140, 100, 160), (160, 130, 70), (100, 140, 80), (160, 95, 95),
@@ -73,7 +83,7 @@ class SceneStyle:
     prismatic_radius: float = 0.016
     sphere_radius: float = 0.035  # a contact's sphere
     cone_height: float = 0.16  # a friction cone's height
-    cone_opacity: float = 0.3
+    cone_opacity: float = 0.5  # the states' colours stay apart through it (tests/test_colors.py)
     fixed_box: float = FIXED_BOX
     fixed_gap: float = 0.04  # between a contact and the block behind it
     fixed_clash: float = 1.2  # boxes nearer than this many edges clash ...
@@ -128,11 +138,15 @@ def panel_cover(width: float) -> float:
 
 
 def basis_color(key: str, k: int, n: int) -> tuple[int, int, int]:
-    """The hue of basis vector k (of n) of family ``key`` ("E": greens to cyans, "P": oranges to magentas)."""
-    if key == "E":
-        hue = (95 + (105 * k / max(n - 1, 1) if n > 1 else 0)) / 360
-    else:
-        hues = (30, 310, 50, 280, 15, 335)
-        hue = hues[k % len(hues)] / 360
-    r, g, b = colorsys.hsv_to_rgb(hue, 0.9, 0.78 - 0.12 * ((k // 6) % 2))
-    return int(255 * r), int(255 * g), int(255 * b)
+    """The colour of basis vector k (of n) of family ``key`` ("E" or "P"): the family's colour, lighter
+    (E) or darker (P) by turns, away from the other colours of the scheme (the labels E1, P2, … tell the
+    vectors apart; the family keeps its hue)."""
+    base = np.asarray(FORCE_COLORS[key], float)
+    step = BASIS_SHADES[k % len(BASIS_SHADES)] if n > 1 else 0.0
+    shade = base + step * (255.0 - base) if key == "E" else base * (1.0 - step)
+    r, g, b = (int(round(float(v))) for v in np.clip(shade, 0, 255))
+    return r, g, b
+
+
+#: The basis vectors' shades: this part of the way towards white (E) or black (P).
+BASIS_SHADES = (0.0, 0.3, 0.15, 0.4, 0.22)
