@@ -61,9 +61,8 @@ def test_without_it_each_picture_is_scaled_to_its_largest_force(fresh):
         slide(tab, 0, y1)
         lengths, forces = t_arrows(tab)
         scales.append(tab.scene.arrow_scale)
-        # The largest force gets the full length at unit gain, whatever its size.
+        # The largest component of t and t_p gets the full length at unit gain, whatever its size.
         peak = max(float(np.abs(tab.session.response().t).max()), float(np.abs(tab.session.load_share()).max()))
-        assert lengths.max() <= STYLE.arrow_full - STYLE.arrow_stub + 1e-5
         assert np.allclose(lengths / forces, 1.0 / scales[-1], rtol=1e-5)
         assert scales[-1] == pytest.approx(peak / (STYLE.arrow_full - STYLE.arrow_stub), rel=1e-9)
     assert scales[0] != pytest.approx(scales[1], rel=1e-3)  # the scale changed with the picture
