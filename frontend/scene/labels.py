@@ -23,10 +23,16 @@ from .mechanism import Mechanism
 from .nodes import NodeSet, alive, resend_position, shown, world_position
 from .style import COLORS, COST_TIE, EXACT_PUSH_LABELS, LABEL_ORDER, LABEL_RESEND_S, LEADER_PX, SceneStyle
 
+#: The cost of a label box no nearer its own element than another of its kind (all but forbidden), and
+#: by how many pixels its own must be nearer.
+WRONG_ELEMENT = 400.0
+NEARER_PX = 2.0
+#: The same for a label far enough to get a leader line (the line names its element).
+LEADER_WRONG = 20.0
 #: The 16 directions and the rings (pixels beyond an element's glyph) a label's candidate places are on.
-_ANGLES = np.linspace(0.0, 2 * np.pi, 16, endpoint=False)
+_ANGLES = np.linspace(0.0, 2 * np.pi, 32, endpoint=False)
 _DIRS = np.stack([np.cos(_ANGLES), np.sin(_ANGLES)], 1)
-_RINGS = np.array([6.0, 18.0, 34.0, 54.0, 80.0, 112.0, 150.0, 200.0])
+_RINGS = np.array([6.0, 18.0, 34.0, 54.0, 80.0, 112.0, 150.0, 200.0, 260.0, 330.0, 420.0])
 
 
 @dataclass
@@ -50,9 +56,10 @@ class _Placement:
 
     def __init__(self, anchors: np.ndarray, halves: np.ndarray, radii: np.ndarray, shown: np.ndarray,
                  obstacles: list[tuple[np.ndarray, float, float]], centre: np.ndarray, bounds: np.ndarray,
-                 leader: float) -> None:
+                 leader: float, kinds: Optional[np.ndarray] = None) -> None:
         n = len(anchors)
         self.anchors, self.halves, self.radii, self.shown = anchors, halves, radii, shown
+        self.kinds = np.zeros(n, int) if kinds is None else np.asarray(kinds)
         self.centre, self.leader = centre, leader
         self.lo, self.hi = bounds
         self.out = anchors.copy()
@@ -84,6 +91,12 @@ class _Placement:
             total += (1e3 + np.where(hit, over[..., 0] * over[..., 1], 0.0).sum(1) * 0.1) * hit.any(1)
         gap = np.linalg.norm(np.maximum(np.abs(c - anchor) - h, 0.0), axis=1)
         total += 0.05 * gap + 2.0 * (gap > self.leader)
+        kin = np.flatnonzero(self.kinds == self.kinds[a])
+        kin = kin[np.linalg.norm(self.anchors[kin] - anchor, axis=1) > NEARER_PX]  # (elements at one place: none nearer)
+        if kin.size:  # a box nearer another element of its kind than its own would name the wrong one
+            other = np.linalg.norm(np.maximum(np.abs(c[:, None] - self.anchors[kin][None]) - h, 0.0), axis=2).min(1)
+            # (a label that gets a leader line to its element names it by the line: less forbidden)
+            total += np.where(gap > self.leader, LEADER_WRONG, WRONG_ELEMENT) * (other <= gap + NEARER_PX)
         away = anchor - self.centre
         if np.linalg.norm(away) > 1e-6:
             total += 0.6 * (1.0 - (c - anchor) @ _unit_2(away) / np.maximum(np.linalg.norm(c - anchor, axis=1), 1e-9))
@@ -163,20 +176,22 @@ class _Placement:
 
 def place_labels(anchors: np.ndarray, halves: np.ndarray, radii: np.ndarray, shown: np.ndarray,
                  priority: list[int], obstacles: list[tuple[np.ndarray, float, float]], centre: np.ndarray,
-                 bounds: np.ndarray, leader: float = LEADER_PX) -> np.ndarray:
+                 bounds: np.ndarray, leader: float = LEADER_PX, kinds: Optional[list[int]] = None) -> np.ndarray:
     """Screen centres of label boxes (half sizes ``halves``) beside their elements (``anchors``, glyphs of
     ``radii`` px), inside ``bounds`` ([[x_lo, y_lo], [x_hi, y_hi]]), no two shown ones overlapping.
 
     Greedy, then a pass that re-places each shown label among the others: each label takes the candidate
     (rings of 16 directions around its element, nearest first) of least cost, where a box overlapping a
     placed one is all but forbidden and covering an obstacle (an element, a link, a cone, an arrow),
-    being far from the element and facing the picture's centre cost.  Shown labels are placed first
+    being far from the element, being no nearer it than another element of its ``kinds`` (default: all
+    one kind) and facing the picture's centre cost.  Shown labels are placed first
     (by ``priority``, then the most crowded first); hidden ones after, clear of the shown ones.  What
     still overlaps is pushed apart, inside the bounds."""
     n = len(anchors)
     if n == 0:
         return anchors.copy()
-    run = _Placement(anchors, halves, radii, shown, obstacles, centre, bounds, leader)
+    run = _Placement(anchors, halves, radii, shown, obstacles, centre, bounds, leader,
+                     None if kinds is None else np.asarray(kinds, int))
     crowd = np.array([int(np.sum(np.linalg.norm(anchors - anchors[a], axis=1) < 200.0)) for a in range(n)])
     order = sorted(range(n), key=lambda a: (not shown[a], priority[a], -crowd[a], a))
     run.greedy(order)
@@ -235,8 +250,9 @@ class Labels:
         keys = tuple((it.name, it.text) for it in items) + (tuple(visible), tuple(bounds.ravel()))
         screens = kept_places(self._memo, keys, anchors, halves, visible, bounds)
         if screens is None:
-            screens = place_labels(anchors, halves, radii, visible, [LABEL_ORDER[it.group] for it in items],
-                                   obstacles(anchors, radii), proj.project(centre)[0][0], bounds, st.leader_px)
+            order = [LABEL_ORDER[it.group] for it in items]
+            screens = place_labels(anchors, halves, radii, visible, order, obstacles(anchors, radii),
+                                   proj.project(centre)[0][0], bounds, st.leader_px, kinds=order)
         self._memo = (keys, anchors, screens - anchors)
         for idx, (it, sp, z) in enumerate(zip(items, screens, depths)):
             x = proj.lift(sp, z)
@@ -295,7 +311,8 @@ def resend_labels(ref: "weakref.ReferenceType[Any]", names: frozenset[str]) -> N
 
 
 def label_items(mech: Mechanism) -> list[LabelItem]:
-    """The labels of the mechanism's contacts, joints, moving links and fixed links, in that order.
+    """The labels of the mechanism's contacts, joints, moving links and fixed links' blocks (one each), in
+    that order.
 
     A contact's label is not a child of the contact's frame (which sits at the contact): viser's client
     was seen to draw such labels at the wrong place after a preset change (the parent's transform applied
@@ -315,46 +332,60 @@ def label_items(mech: Mechanism) -> list[LabelItem]:
         body = mech.link_bodies[link]
         p = body.vertices[np.argmin(np.linalg.norm(body.vertices - body.vertices.mean(0), axis=1))]
         items.append(LabelItem("links", link, f"/world/links/{link}/label", link, p))
-    seen = set()
-    for link, c in mech.fixed_boxes:
-        if link not in seen:
-            seen.add(link)
-            items.append(LabelItem("fixed", link, f"/world/fixed/{link}/label", f"{link} (fixed)", c))
+    count: dict[str, int] = {}
+    for link, c in mech.fixed_boxes:  # one label per block, beside it (a link's first: ``…/label``)
+        n = count[link] = count.get(link, -1) + 1
+        items.append(LabelItem("fixed", link, f"/world/fixed/{link}/label{n or ''}", f"{link} (fixed)", c))
     return items
 
 
 def label_obstacles(mech: Mechanism, rule: ArrowRule, t: np.ndarray, t_p: np.ndarray, proj: Projector,
-                    anchors: np.ndarray, radii: np.ndarray) -> list[tuple[np.ndarray, float, float]]:
+                    anchors: np.ndarray, radii: np.ndarray, unit: Optional[float] = None
+                    ) -> list[tuple[np.ndarray, float, float]]:
     """What a label should not cover, as (screen point, radius px, weight): the elements' glyphs
-    (first, in the labels' order), the links, the friction cones and the arrows of the contact forces
-    ``t`` (scaled with the load share ``t_p`` as :meth:`Forces.draw` scales them), at rest."""
+    (first, in the labels' order), the links, the fixed links' blocks, the friction cones, and the
+    arrows (shafts and heads) of the contact forces ``t`` and, lighter, of the load share ``t_p`` (an
+    animation moves from one to the other), ``unit`` display units per force unit beyond the stub
+    (default: as :meth:`Forces.draw` scales them at unit gain), at rest."""
     k, geo, st = mech.k, mech.source.system.geometry, mech.style
     obstacles: list[tuple[np.ndarray, float, float]] = [(sp, float(r), 6.0) for sp, r in zip(anchors, radii)]
     pts, rad, wts = [], [], []  # 3-D samples: point, radius (display units), weight
-    for a, b in mech.link_segments:
-        for u in np.linspace(0.0, 1.0, max(2, int(np.linalg.norm(b - a) / st.obstacle_step))):
+
+    def sample(a: np.ndarray, b: np.ndarray, r: float, w: float, step: float) -> None:
+        for u in np.linspace(0.0, 1.0, max(2, int(np.ceil(np.linalg.norm(b - a) / step)) + 1)):
             pts.append(a + u * (b - a))
-            rad.append(st.link_radius)
-            wts.append(1.0)
+            rad.append(r)
+            wts.append(w)
+
+    for a, b in mech.link_segments:
+        sample(a, b, st.link_radius, 1.0, st.obstacle_step)
+    for _, c in mech.fixed_boxes:
+        pts.append(c)
+        rad.append(0.6 * st.fixed_box)
+        wts.append(st.obstacle_weight)
     normals = mech.normals  # at rest
     peak = max(float(np.abs(t).max(initial=0.0)), float(np.abs(t_p).max(initial=0.0)), 1e-12)
-    F = np.einsum("nij,j->ni", mech.F, t)
+    if unit is None:
+        unit = max(st.arrow_full - st.arrow_stub, 0.5 * st.arrow_full) / peak
     for i in range(len(mech.contacts)):
         p = k * geo.contact_positions[i]
         mu = mech.friction[i]
         if mu is not None:
-            for hgt in (st.obstacle_cone, st.cone_height):
+            for hgt in np.linspace(0.25, 1.0, 4) * st.cone_height:
                 pts.append(p - hgt * normals[i])
-                rad.append(0.5 * mu * hgt)
-                wts.append(0.5)
-        fl = float(np.linalg.norm(F[i]))
-        if fl > 1e-9 * peak:
-            length = st.arrow_stub + max(st.arrow_full - st.arrow_stub, 0.25) * fl / peak
-            tail, tip, _ = force_arrow(rule, normals, i, p, F[i] / fl, length, False)
-            for u in np.linspace(0.0, 1.0, 6):
-                pts.append(tail + u * (tip - tail))
-                rad.append(st.obstacle_arrow)
-                wts.append(2.0)
+                rad.append(max(mu * hgt, st.obstacle_arrow))
+                wts.append(st.obstacle_weight)
+    head = st.head_radius * max(st.shafts.values())
+    for vec, weight in ((t, st.obstacle_weight), (t_p, 0.25 * st.obstacle_weight)):
+        F = np.einsum("nij,j->ni", mech.F, vec)
+        for i in range(len(mech.contacts)):
+            fl = float(np.linalg.norm(F[i]))
+            if fl > 1e-9 * peak:
+                tail, tip, _ = force_arrow(rule, normals, i, k * geo.contact_positions[i], F[i] / fl,
+                                           st.arrow_stub + unit * fl, False)
+                sample(tail, tip, st.obstacle_arrow, weight, 0.5 * st.obstacle_arrow)
+                body = (tip - tail) / max(float(np.linalg.norm(tip - tail)), 1e-12)
+                sample(tip - st.head_length * max(st.shafts.values()) * body, tip, head, weight, 0.5 * head)
     if pts:
         q, z = proj.project(np.asarray(pts))
         obstacles += list(zip(q, np.asarray(rad) * proj.focal / z, wts))

@@ -20,7 +20,7 @@ from ..geometry import quaternion_matrix, unit
 from ..view_state import Arrows, ForceFrame, ViewState
 from .arrows import ArrowRule, arrow_rule
 from .camera import Camera, CameraView, camera_watchdog
-from .forces import Forces
+from .forces import Forces, arrow_unit
 from .labels import Labels, label_items, label_obstacles, resend_labels
 from .mechanism import Mechanism
 from .nodes import NodeSet, alive
@@ -133,8 +133,10 @@ class Scene:
         else:
             t, t_p = s.response().t, s.load_share()
         proj = self.camera.projector()
+        peak = max(float(np.abs(t).max(initial=0.0)), float(np.abs(t_p).max(initial=0.0)), 1e-12)
+        per_force = arrow_unit(self.style, self.view.arrows, peak)
         self._labels.layout(label_items(mech), self.view.label_on, proj, self.camera.bounds(self.style.label_margin_px),
-                            mech.center, lambda a, r: label_obstacles(mech, self.rule, t, t_p, proj, a, r))
+                            mech.center, lambda a, r: label_obstacles(mech, self.rule, t, t_p, proj, a, r, per_force))
 
     def _draw_lights(self) -> None:
         """Lights set from the fitted view, so that the object's faces and edges read: a key light from

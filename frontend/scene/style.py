@@ -119,6 +119,7 @@ class SceneStyle:
     obstacle_step: float = 0.06  # labels keep off the links, sampled this far apart ...
     obstacle_cone: float = 0.08  # ... the cones, sampled here and at their height ...
     obstacle_arrow: float = 0.03  # ... and the arrows of t, this thick
+    obstacle_weight: float = 40.0  # covering a cone, an arrow or a block: all but forbidden
     max_joint_labels: int = 8  # a new model shows joint labels up to this many joints
     # The camera.
     fov: float = FOV
