@@ -385,6 +385,7 @@ class Tab:
         with self.lock:
             s, view = self.session, self.view_state
             if s.decomposition is None:  # a draft: no forces (the panels' show_draft said so)
+                self.build.show_cones(None)
                 return
             resp = s.response()
             frame = s.force_frame(resp.t if t is None else t, view.compare_t)
@@ -392,6 +393,8 @@ class Tab:
                 self.scene.draw_rest()
             self.scene.draw_forces(frame, view.arrows, where, peak)
             self.explore.show_table(frame.rows, frame.t)
+            if t is None:  # the sliders' state (not a transient's sample): the Build tab's cone hint
+                self.build.show_cones([r.state for r in frame.rows])
             self.animate.show_response(resp)
             if t is None and getattr(self, "teach", None) is not None:
                 self.teach.publisher.changed()  # a presenter passes the sliders' picture on

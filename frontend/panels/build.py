@@ -31,6 +31,9 @@ HINT = ("**Build a grasp:** *New model* (object, mass, load) → tick *Add finge
         "each click adds a contact and a finger of *Joints per finger* joints reaching it. The orange dot and "
         "arrow follow the pointer: where a click lands and the inward normal it uses. Select a contact or "
         "joint to edit it; *Download model JSON* saves it.")
+#: Shown while no contact of a grasp is strictly inside its friction cone (a fresh grasp carries no force).
+CONE_HINT = ("**No contact is inside its friction cone yet:** squeeze with the preload sliders *z* (Explore tab, "
+             "*Preload forces z*) or press *Optimise y* (Optimise tab).")
 #: The click modes (checkboxes: ticking one unticks the others).
 MODES = ("finger", "contact", "joint")
 
@@ -340,6 +343,7 @@ class BuildPanel:
         self.hover = HoverPreview(ctx.client)
         gui = ctx.client.gui
         gui.add_markdown(HINT)
+        self.cone_hint = gui.add_markdown(CONE_HINT, visible=False)
         self.undo_button = gui.add_button("Undo last edit")
         self.undo_button.on_click(ctx.guarded(lambda _: ctx.do(ctx.session.undo)))
         self.mode = click_modes(gui)
@@ -381,6 +385,13 @@ class BuildPanel:
             self.add_joint_button.on_click(ctx.guarded(lambda _: self.add_joint()))
 
     # ---------------------------------------------------------------- panel
+    def show_cones(self, states: Optional[list[str]]) -> None:
+        """The cone hint shown while a grasp has contacts and none is inside its cone (``states``: the
+        contacts' cone states, ContactRow.state; None: no forces, a draft)."""
+        show = bool(states) and "inside" not in states
+        if bool(self.cone_hint.visible) != show:
+            self.cone_hint.visible = show
+
     def refresh(self) -> None:
         """The dropdowns list the current model's links, contacts and joints; the fields show the selection."""
         s = self.ctx.session

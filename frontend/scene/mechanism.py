@@ -25,6 +25,10 @@ from .source import SceneSource
 from .style import CHAIN_COLORS, COLORS, SceneStyle
 
 
+#: An edit keeps the display scale while the model's size stays within this factor of the drawing's.
+KEEP_SCALE = 2.0
+
+
 class ContactView:
     """A contact as drawn: ``position`` is where it is now (display units); ``node`` its scene node
     (a child of its link's frame, so it moves with the link)."""
@@ -104,17 +108,23 @@ class Mechanism:
         self.cone_handles: dict[str, Any] = {}
         self.fixed_boxes: list[tuple[str, np.ndarray]] = []  # (fixed link, box centre in display units)
         self._plan: Optional[_PosePlan] = None
+        self._measured = False  # a drawing has set the display scale
 
     # ---------------------------------------------------------------- static
-    def measure(self, source: SceneSource) -> None:
+    def measure(self, source: SceneSource, keep: bool = False) -> None:
         """The model's mesh, display scale, centre and thin direction, and which link each contact and
-        joint belongs to, the chains' colours and the force operators."""
+        joint belongs to, the chains' colours and the force operators.  With ``keep`` (an edit: the
+        camera stays where the user put it), the display scale stays the previous drawing's while the
+        model's size stays within :data:`KEEP_SCALE` of it, so that what was in view stays the same size."""
         self.source = source
         geo = source.system.geometry
         self.mesh = shape_mesh(source.model.get("object"), geo.contact_positions)
         pts = np.vstack([self.mesh.vertices, geo.contact_positions, geo.joint_origins.reshape(-1, 3)])
         diag = float(np.linalg.norm(pts.max(0) - pts.min(0))) or 1.0
-        self.k = k = 2.0 / diag
+        fitted = 2.0 / diag
+        kept = keep and self._measured and 1.0 / KEEP_SCALE <= self.k / fitted <= KEEP_SCALE
+        self.k = k = self.k if kept else fitted
+        self._measured = True
         self.center = 0.5 * (pts.min(0) + pts.max(0)) * k
         self.low = pts.min(0) * k
         spread = pts - pts.mean(0)

@@ -25,7 +25,7 @@ from .labels import Labels, label_items, label_obstacles, resend_labels
 from .mechanism import Mechanism
 from .nodes import NodeSet, alive
 from .source import SceneSource
-from .style import STYLE, SceneStyle
+from .style import COLORS, STYLE, SceneStyle
 
 Guard = Callable[[Callable[..., None]], Callable[..., None]]
 
@@ -37,7 +37,7 @@ class Scene:
 
     #: The parts of the scene graph this class owns (the sweep and the gizmo have their own).
     ROOTS = ("/world/links", "/world/contacts", "/world/joints", "/world/fixed", "/world/ghost", "/world/forces",
-             "/world/torques", "/world/force_labels", "/world/object")
+             "/world/torques", "/world/force_labels", "/world/object", "/world/axes")
 
     def __init__(self, client: viser.ClientHandle, source: SceneSource, view: ViewState, guarded: Guard,
                  on_object_click: Callable[[viser.SceneNodePointerEvent], None], style: SceneStyle = STYLE) -> None:
@@ -101,7 +101,7 @@ class Scene:
         self._labels.spots = []
         self.forces.reset()
         self.remove_gizmo()
-        mech.measure(s)
+        mech.measure(s, keep=not camera)  # an edit: the same size on the screen (the camera is kept)
         self.scale = 0.2
         if camera:  # a new model: joint labels by default only where they do not crowd the picture
             self.view.labels["joints"] = len(mech.joints) <= self.style.max_joint_labels
@@ -109,6 +109,7 @@ class Scene:
                         cell_color=(215, 215, 215), section_color=(170, 170, 170), fade_distance=12.0,
                         position=(float(mech.center[0]), float(mech.center[1]), float(mech.low[2] - 0.15)))
         mech.draw()
+        self._draw_axes()
         self._layout_labels()
         made = self._nodes.made([spot.handle for spot in self.labels])
         if made and self._real_client():  # see resend_labels
@@ -137,6 +138,24 @@ class Scene:
         per_force = arrow_unit(self.style, self.view.arrows, peak)
         self._labels.layout(label_items(mech), self.view.label_on, proj, self.camera.bounds(self.style.label_margin_px),
                             mech.center, lambda a, r: label_obstacles(mech, self.rule, t, t_p, proj, a, r, per_force))
+
+    def _draw_axes(self) -> None:
+        """A small axis triad (thin lines, labelled x, y, z) at the low corner of the model's box, just
+        outside it, so that a face (the −x face) can be found by sight; in muted colours, apart from the
+        forces' (lines, not arrows)."""
+        st, mech = self.style, self.mech
+        pts = mech.fit_points()
+        corner = pts.min(0) - st.axes_gap
+        segs, colors = [], []
+        for i, axis in enumerate("xyz"):
+            tip = corner.copy()
+            tip[i] += st.axes_length
+            segs.append([corner, tip])
+            colors.append([COLORS[f"axis_{axis}"]] * 2)
+            self._nodes.add("label", f"/world/axes/{axis}", axis, position=tuple(corner + (tip - corner) * 1.18),
+                            font_screen_scale=st.label_scale, anchor="center-center")
+        self._nodes.add("line_segments", "/world/axes/lines", np.array(segs, np.float32), np.array(colors, np.uint8),
+                        thickness=st.axes_thickness, thickness_units="screen")
 
     def _draw_lights(self) -> None:
         """Lights set from the fitted view, so that the object's faces and edges read: a key light from

@@ -27,7 +27,7 @@ CONE_KEYS = ("inside", "boundary", "outside", "pulling")
 COLORS = {
     **FORCE_COLORS, "link": (70, 110, 200), "fixed": (120, 120, 120), "joint": (196, 186, 166),
     "object": (180, 200, 220), "normal": (90, 90, 90), "edge": (40, 60, 90), "ghost": (150, 150, 160),
-    "leader": (50, 50, 50), "axis_x": (200, 60, 50), "axis_y": (40, 140, 60), "axis_z": (50, 90, 200),
+    "leader": (50, 50, 50), "axis_x": (165, 105, 100), "axis_y": (105, 150, 105), "axis_z": (105, 120, 175),
 }
 #: Solid colours of the kinematic chains (one per chain from a fixed link), muted so forces stand out.
 CHAIN_COLORS = ((84, 110, 160), (60, 140, 130), (140, 100, 160), (160, 130, 70), (100, 140, 80), (160, 95, 95),
@@ -121,6 +121,10 @@ class SceneStyle:
     obstacle_arrow: float = 0.03  # ... and the arrows of t, this thick
     obstacle_weight: float = 40.0  # covering a cone, an arrow or a block: all but forbidden
     max_joint_labels: int = 8  # a new model shows joint labels up to this many joints
+    # The axis triad.
+    axes_length: float = 0.25
+    axes_gap: float = 0.12  # outside the model's box, at its low corner
+    axes_thickness: float = 3.0  # screen pixels
     # The camera.
     fov: float = FOV
     fit_fill: float = 0.72  # the part of the field of view the model fills
