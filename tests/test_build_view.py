@@ -1,5 +1,5 @@
-"""What the Build tab shows around a grasp being built, without a browser: the axis triad (x, y, z at the
-model's low corner, outside it, apart from the force colours), the camera and the display scale kept while
+"""What the Build tab shows around a grasp being built, without a browser: the axis triad (x, y, z at a
+corner of the model's box, outside it, apart from the force colours), the camera and the display scale kept while
 fingers are added (refitted only for a new model or by *Fit*), and the hint while no cone is satisfied."""
 
 from __future__ import annotations
@@ -28,10 +28,11 @@ def test_axis_triad_at_the_corner(tab):
     assert pts.shape == (3, 2, 3)
     corner = pts[0, 0]
     fit = tab.scene.mech.fit_points()
-    assert np.all(corner < fit.min(0))  # outside the model's box, below its low corner
+    lo, hi = fit.min(0), fit.max(0)
+    assert np.all((corner < lo) | (corner > hi))  # at a corner of the model's box, outside it
     for i, axis in enumerate("xyz"):
         d = pts[i, 1] - pts[i, 0]
-        assert np.allclose(pts[i, 0], corner) and abs(d[i]) > 0 and np.allclose(np.delete(d, i), 0)
+        assert np.allclose(pts[i, 0], corner) and d[i] > 0 and np.allclose(np.delete(d, i), 0)  # along +x, +y, +z
         label = nodes[f"/world/axes/{axis}"]
         assert label.text == axis
         assert np.dot(np.asarray(label.position) - corner, d) > np.dot(d, d)  # beyond its axis' tip

@@ -1,6 +1,6 @@
 """Label placement with obstacles, as geometry on the scene camera's picture (the fitted view at 1920×1080,
 the projector the layout uses), on every preset at its default state: no shown label box covers an arrow
-of t (shaft or head) or a friction cone; each label is nearer its own element than any other element of
+of t (shaft or head), a friction cone or the axis triad; each label is nearer its own element than any other element of
 its kind (or, placed far, joined to it by a leader line); every fixed link's block has exactly one label, the one nearest it."""
 
 from __future__ import annotations
@@ -82,7 +82,10 @@ def test_no_label_covers_an_arrow_or_a_cone(tab, preset):
     proj, boxes = label_boxes(tab)
     arrows, widths = arrow_samples(tab, proj)
     cones = cone_samples(tab, proj)
+    lines = np.asarray(tab.scene.nodes["/world/axes/lines"].points, float)
+    triad = proj.project(np.concatenate([a + np.linspace(0, 1, 9)[:, None] * (b - a) for a, b in lines]))[0]
     for spot, centre, half, _ in boxes:
+        assert not (box_gap(centre, half, triad) <= 0.0).any(), f"{preset}: label {spot.text!r} covers the axis triad"
         if len(arrows):
             hit = box_gap(centre, half, arrows) < widths
             assert not hit.any(), f"{preset}: label {spot.text!r} covers a t arrow at {arrows[hit][0]}"

@@ -340,13 +340,14 @@ def label_items(mech: Mechanism) -> list[LabelItem]:
 
 
 def label_obstacles(mech: Mechanism, rule: ArrowRule, t: np.ndarray, t_p: np.ndarray, proj: Projector,
-                    anchors: np.ndarray, radii: np.ndarray, unit: Optional[float] = None
-                    ) -> list[tuple[np.ndarray, float, float]]:
+                    anchors: np.ndarray, radii: np.ndarray, unit: Optional[float] = None,
+                    extra: Optional[np.ndarray] = None) -> list[tuple[np.ndarray, float, float]]:
     """What a label should not cover, as (screen point, radius px, weight): the elements' glyphs
     (first, in the labels' order), the links, the fixed links' blocks, the friction cones, and the
     arrows (shafts and heads) of the contact forces ``t`` and, lighter, of the load share ``t_p`` (an
     animation moves from one to the other), ``unit`` display units per force unit beyond the stub
-    (default: as :meth:`Forces.draw` scales them at unit gain), at rest."""
+    (default: as :meth:`Forces.draw` scales them at unit gain), at rest; and the points ``extra``
+    (the axis triad's)."""
     k, geo, st = mech.k, mech.source.system.geometry, mech.style
     obstacles: list[tuple[np.ndarray, float, float]] = [(sp, float(r), 6.0) for sp, r in zip(anchors, radii)]
     pts, rad, wts = [], [], []  # 3-D samples: point, radius (display units), weight
@@ -359,6 +360,10 @@ def label_obstacles(mech: Mechanism, rule: ArrowRule, t: np.ndarray, t_p: np.nda
 
     for a, b in mech.link_segments:
         sample(a, b, st.link_radius, 1.0, st.obstacle_step)
+    for c in [] if extra is None else extra:
+        pts.append(c)
+        rad.append(st.obstacle_arrow)
+        wts.append(st.obstacle_weight)
     for _, c in mech.fixed_boxes:
         pts.append(c)
         rad.append(0.6 * st.fixed_box)

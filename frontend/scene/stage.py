@@ -25,7 +25,7 @@ from .labels import Labels, label_items, label_obstacles, resend_labels
 from .mechanism import Mechanism
 from .nodes import NodeSet, alive
 from .source import SceneSource
-from .style import COLORS, STYLE, SceneStyle
+from .style import COLORS, COST_TIE, STYLE, SceneStyle
 
 Guard = Callable[[Callable[..., None]], Callable[..., None]]
 
@@ -109,8 +109,8 @@ class Scene:
                         cell_color=(215, 215, 215), section_color=(170, 170, 170), fade_distance=12.0,
                         position=(float(mech.center[0]), float(mech.center[1]), float(mech.low[2] - 0.15)))
         mech.draw()
-        self._draw_axes()
-        self._layout_labels()
+        self.camera.fit(s.model, s.planar, mech.thin, mech.fit_points())
+        self._layout_labels(self._draw_axes())
         made = self._nodes.made([spot.handle for spot in self.labels])
         if made and self._real_client():  # see resend_labels
             threading.Thread(target=resend_labels, args=(weakref.ref(self), made), daemon=True,
@@ -123,10 +123,10 @@ class Scene:
         if camera:
             self.set_camera(self.fitted, reset=True)
 
-    def _layout_labels(self) -> None:
-        """The fitted view, then every label near its element and apart from the others on its screen."""
+    def _layout_labels(self, axes: np.ndarray) -> None:
+        """Every label near its element and apart from the others on the fitted view's screen, off the
+        arrows, cones, blocks and the axis triad's points ``axes``."""
         s, mech = self.source, self.mech
-        self.camera.fit(s.model, s.planar, mech.thin, mech.fit_points())
         view_dir = unit(np.subtract(self.fitted.position, self.fitted.target))  # towards the camera
         self.rule = arrow_rule(mech.friction, mech.contact_box, mech.link_dirs, view_dir, self.style)
         if s.decomposition is None:  # a draft (Build tab): no contacts, no forces
@@ -137,25 +137,36 @@ class Scene:
         peak = max(float(np.abs(t).max(initial=0.0)), float(np.abs(t_p).max(initial=0.0)), 1e-12)
         per_force = arrow_unit(self.style, self.view.arrows, peak)
         self._labels.layout(label_items(mech), self.view.label_on, proj, self.camera.bounds(self.style.label_margin_px),
-                            mech.center, lambda a, r: label_obstacles(mech, self.rule, t, t_p, proj, a, r, per_force))
+                            mech.center, lambda a, r: label_obstacles(mech, self.rule, t, t_p, proj, a, r, per_force, axes))
 
-    def _draw_axes(self) -> None:
-        """A small axis triad (thin lines, labelled x, y, z) at the low corner of the model's box, just
-        outside it, so that a face (the −x face) can be found by sight; in muted colours, apart from the
-        forces' (lines, not arrows)."""
-        st, mech = self.style, self.mech
-        pts = mech.fit_points()
-        corner = pts.min(0) - st.axes_gap
-        segs, colors = [], []
+    def axes_corner(self) -> np.ndarray:
+        """Where the axis triad starts: the corner of the model's box (just outside it) that the fitted
+        view shows lowest on the left, away from the labels and arrows in the middle."""
+        pts = self.mech.fit_points()
+        lo, hi = pts.min(0) - self.style.axes_gap, pts.max(0) + self.style.axes_gap
+        corners = np.array([[(lo, hi)[b >> i & 1][i] for i in range(3)] for b in range(8)])
+        q, _ = self.camera.projector().project(corners)
+        return corners[int(np.argmin(q[:, 0] + q[:, 1] + COST_TIE * np.arange(8)))]
+
+    def _draw_axes(self) -> np.ndarray:
+        """A small axis triad (thin lines, labelled x, y, z) at :meth:`axes_corner`, so that a face (the
+        −x face) can be found by sight; in muted colours, apart from the forces' (lines, not arrows).
+        Returns its points (the corner, the tips and the letters), which the labels keep off."""
+        st = self.style
+        corner = self.axes_corner()
+        segs, colors, pts = [], [], [corner]
         for i, axis in enumerate("xyz"):
             tip = corner.copy()
-            tip[i] += st.axes_length
+            tip[i] += st.axes_length  # (always along +x, +y, +z)
+            at = corner + (tip - corner) * 1.18
             segs.append([corner, tip])
             colors.append([COLORS[f"axis_{axis}"]] * 2)
-            self._nodes.add("label", f"/world/axes/{axis}", axis, position=tuple(corner + (tip - corner) * 1.18),
+            pts += [0.5 * (corner + tip), tip, at]
+            self._nodes.add("label", f"/world/axes/{axis}", axis, position=tuple(at),
                             font_screen_scale=st.label_scale, anchor="center-center")
         self._nodes.add("line_segments", "/world/axes/lines", np.array(segs, np.float32), np.array(colors, np.uint8),
                         thickness=st.axes_thickness, thickness_units="screen")
+        return np.array(pts)
 
     def _draw_lights(self) -> None:
         """Lights set from the fitted view, so that the object's faces and edges read: a key light from

@@ -14,10 +14,10 @@ import numpy as np
 
 #: The force scheme: the arrow families and the friction cones' states, no two of one hue, apart under
 #: protanopia, deuteranopia and tritanopia (tests/test_colors.py measures them under Machado et al. 2009's
-#: simulations).  Picked from Okabe & Ito's and Paul Tol's colour-blind-safe palettes, all of a middle
-#: lightness so that they read on the light canvas and on presentation mode's dark one.
+#: simulations).  Picked from Okabe & Ito's and Paul Tol's colour-blind-safe palettes; t is Tol's dark
+#: blue, which the scene's lights brighten (the basis E's light blue stays apart from it).
 FORCE_COLORS = {
-    "t": (0, 119, 187), "t_p": (230, 159, 0), "E": (102, 204, 238), "P": (170, 51, 119), "A": (17, 119, 51),
+    "t": (0, 68, 136), "t_p": (230, 159, 0), "E": (102, 204, 238), "P": (170, 51, 119), "A": (17, 119, 51),
     "inside": (68, 170, 153), "boundary": (240, 228, 66), "outside": (213, 94, 0), "pulling": (238, 51, 119),
 }
 #: The arrow families among FORCE_COLORS (a contact torque is drawn thin in its family's colour).
