@@ -208,8 +208,9 @@ def test_feasible_optimum_table_cones_and_optimiser_agree(browser, app_server):
         assert all(r.inside for r in rows), [(r.name, r.margin) for r in rows]
         from grasp_explorer.frontend.scene import COLORS
 
+        states = {r.name: r.state for r in rows}  # inside (or on the cone's surface: the boundary)
         for name, h in tab.scene.cone_handles.items():
-            assert tuple(h.color) == COLORS["inside"], (pid, name)
+            assert states[name] in ("inside", "boundary") and tuple(h.color) == COLORS[states[name]], (pid, name)
         page.get_by_role("tab", name="Explore").click()
         table = page.get_by_role("table").first
         table.wait_for(timeout=wait_ms(5_000))

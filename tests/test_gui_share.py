@@ -81,10 +81,10 @@ def test_save_figure_downloads_the_png_asked_for(browser, app_server):
         assert scene.astype(float).std(axis=0).max() > 10, "the scene region is blank"
         bg = BACKGROUNDS[background][0]
         assert near(scene, bg, 2) > 0.3 * len(scene)  # the chosen background behind the (transparent) render
-        # The force arrows are in the render (shaded): the total force t red, the load share t_p blue.
+        # The force arrows are in the render (shaded): the total force t dark blue, the load share t_p orange.
         r, g, b = (scene[:, k].astype(int) for k in range(3))
-        assert ((r > g + 90) & (r > b + 90)).sum() > 300, "no red arrows (t)"
-        assert ((b > r + 70) & (b > g + 40)).sum() > 100, "no blue arrows (t_p)"
+        assert ((b > r + 70) & (b > g + 30)).sum() > 300, "no blue arrows (t)"
+        assert ((r > b + 90) & (g > b + 40) & (r > g)).sum() > 100, "no orange arrows (t_p)"
         # The scene's labels are drawn on the figure, inside the scene (white boxes, black text).
         assert tab.share.last_labels and {"c1", "c2", "c3"} <= {t for t, _ in tab.share.last_labels}
         assert all(sx0 <= x0 and x1 <= sx1 and sy0 <= y0 and y1 <= sy1 for _, (x0, y0, x1, y1) in tab.share.last_labels)

@@ -85,9 +85,20 @@ class Camera:
         full_w = self.reported("image_width", 1920.0)
         return np.array([[-0.5 * full_w + margin, -0.5 * H + margin], [-0.5 * full_w + W - margin, 0.5 * H - margin]])
 
-    def projector(self) -> Projector:
-        """The projector of the fitted view on the visible canvas."""
-        return projector(self.fitted, self.canvas()[1], self.style.fov)
+    def projector(self, view: Optional[CameraView] = None) -> Projector:
+        """The projector of ``view`` (default: the fitted view) on the visible canvas."""
+        return projector(view or self.fitted, self.canvas()[1], self.style.fov)
+
+    def current(self) -> Optional[CameraView]:
+        """Where the client's camera is now (None: it has not reported one yet)."""
+        try:
+            cam = self.client.camera
+            view = CameraView(tuple(map(float, cam.position)), tuple(map(float, cam.look_at)),
+                              tuple(map(float, cam.up_direction)))
+        except Exception:  # noqa: BLE001 - viser asserts until the client's first camera message
+            return None
+        d = np.subtract(view.position, view.target)
+        return view if np.all(np.isfinite(d)) and np.linalg.norm(d) > 1e-9 else None
 
     def fit(self, model: dict, planar: bool, thin: np.ndarray, pts: np.ndarray) -> None:
         """The fitted view and the model's view of a new drawing whose points are ``pts``."""

@@ -110,7 +110,7 @@ class Scene:
                         position=(float(mech.center[0]), float(mech.center[1]), float(mech.low[2] - 0.15)))
         mech.draw()
         self.camera.fit(s.model, s.planar, mech.thin, mech.fit_points())
-        self._layout_labels(self._draw_axes())
+        self._layout_labels(self._draw_axes(kept=not camera))
         made = self._nodes.made([spot.handle for spot in self.labels])
         if made and self._real_client():  # see resend_labels
             threading.Thread(target=resend_labels, args=(weakref.ref(self), made), daemon=True,
@@ -139,21 +139,25 @@ class Scene:
         self._labels.layout(label_items(mech), self.view.label_on, proj, self.camera.bounds(self.style.label_margin_px),
                             mech.center, lambda a, r: label_obstacles(mech, self.rule, t, t_p, proj, a, r, per_force, axes))
 
-    def axes_corner(self) -> np.ndarray:
-        """Where the axis triad starts: the corner of the model's box (just outside it) that the fitted
-        view shows lowest on the left, away from the labels and arrows in the middle."""
+    def axes_corner(self, kept: bool) -> np.ndarray:
+        """Where the axis triad starts: the corner of the model's box (just outside it) that the camera
+        (``kept``: the client's as the user left it, else the fitted view) shows lowest on the left among
+        those on the canvas, away from the labels and arrows in the middle."""
         pts = self.mech.fit_points()
         lo, hi = pts.min(0) - self.style.axes_gap, pts.max(0) + self.style.axes_gap
         corners = np.array([[(lo, hi)[b >> i & 1][i] for i in range(3)] for b in range(8)])
-        q, _ = self.camera.projector().project(corners)
-        return corners[int(np.argmin(q[:, 0] + q[:, 1] + COST_TIE * np.arange(8)))]
+        q, z = self.camera.projector(self.camera.current() if kept else None).project(corners)
+        lo_px, hi_px = self.camera.bounds(self.style.axes_margin_px)
+        seen = np.all((q >= lo_px) & (q <= hi_px), axis=1) & (z > 1e-3)  # on the canvas, in front
+        cost = q[:, 0] + q[:, 1] + np.where(seen, 0.0, 1e6) + COST_TIE * np.arange(8)
+        return corners[int(np.argmin(cost))]
 
-    def _draw_axes(self) -> np.ndarray:
+    def _draw_axes(self, kept: bool) -> np.ndarray:
         """A small axis triad (thin lines, labelled x, y, z) at :meth:`axes_corner`, so that a face (the
         −x face) can be found by sight; in muted colours, apart from the forces' (lines, not arrows).
         Returns its points (the corner, the tips and the letters), which the labels keep off."""
         st = self.style
-        corner = self.axes_corner()
+        corner = self.axes_corner(kept)
         segs, colors, pts = [], [], [corner]
         for i, axis in enumerate("xyz"):
             tip = corner.copy()

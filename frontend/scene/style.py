@@ -124,7 +124,8 @@ class SceneStyle:
     # The axis triad.
     axes_length: float = 0.25
     axes_gap: float = 0.12  # outside the model's box, at its low corner
-    axes_thickness: float = 3.0  # screen pixels
+    axes_thickness: float = 4.0  # screen pixels
+    axes_margin_px: float = 60.0  # its corner this far inside the visible canvas
     # The camera.
     fov: float = FOV
     fit_fill: float = 0.72  # the part of the field of view the model fills
