@@ -49,7 +49,8 @@ def model_names(tab) -> set[str]:
 def check_labels_belong(tab) -> None:
     names = model_names(tab)
     nodes = scene_nodes(tab)
-    labels = [n for n, h in nodes.items() if type(h).__name__ == "LabelHandle" and "/force_labels/" not in n]
+    labels = [n for n, h in nodes.items() if type(h).__name__ == "LabelHandle" and "/force_labels/" not in n
+              and not n.startswith("/world/axes/")]  # (the axis triad's x, y, z: every model's)
     drawn = {spot.handle._impl.name for spot in tab.scene.labels}
     assert set(labels) == drawn, f"labels not of this model: {set(labels) - drawn}"
     for spot in tab.scene.labels:
@@ -74,9 +75,11 @@ def screen_boxes(tab) -> list[tuple[str, np.ndarray, np.ndarray]]:
         half = 0.5 * np.array([(0.55 * len(spot.text) + 0.8) * LABEL_PX, 1.3 * LABEL_PX])
         ra = R.T @ (spot.anchor - pos)
         a = np.array([0.5 * cam.image_width + f * ra[0] / ra[2], 0.5 * cam.image_height + f * ra[1] / ra[2]])
-        # The label sits at its element: the element's point is near the label's box (crowded scenes push labels apart).
+        # The label sits at its element: the element's point is near the label's box (crowded scenes push labels
+        # apart, or off arrows and cones: one farther than 170 px has a leader line to its element).
         gap = np.maximum(np.abs(a - c) - half, 0.0)
-        assert np.linalg.norm(gap) < 170, (spot.text, gap)
+        assert np.linalg.norm(gap) < 170 or f"{spot.handle.name}/leader" in tab.scene.nodes, (spot.text, gap)
+        assert np.linalg.norm(gap) < 450, (spot.text, gap)
         out.append((spot.text, c, half))
     return out
 
@@ -126,7 +129,7 @@ def test_fixed_links_apart(page_and_tab):
         for b in range(a + 1, len(boxes)):
             assert np.linalg.norm(boxes[a][1] - boxes[b][1]) > 0.1, (boxes[a], boxes[b])
     fixed_labels = [s.text for s in tab.scene.labels if s.group == "fixed"]
-    assert sorted(fixed_labels) == ["ground (fixed)", "palm (fixed)"]
+    assert sorted(fixed_labels) == sorted(f"{link} (fixed)" for link, _ in boxes)  # one label per block
     page.screenshot(path=str(ARTIFACTS / "scene_7_2_fixed_links.png"))
 
 
