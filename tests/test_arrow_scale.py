@@ -101,3 +101,20 @@ def test_a_follower_gets_the_fixed_scale(fresh):
     bad = dict(payload, scale=-1.0)
     with pytest.raises(ValueError):
         followed_view(bad, tab.view_state, tab.session.dims)
+
+
+def test_a_follower_tab_shows_and_draws_the_presenter_s_scale(fresh):
+    """A follower's tab shown a presenter's view state (Tab.show_view): its View panel ticks the fixed
+    scale with the presenter's number, and its arrows are drawn at it."""
+    tab = fresh
+    from dataclasses import replace
+
+    from grasp_explorer.frontend.view_state import ViewState
+
+    presenter = ViewState(arrows=replace(tab.view_state.arrows, scale=2.5), labels=dict(tab.view_state.labels))
+    tab.show_view(followed_view(arrows_payload(presenter), tab.view_state, tab.session.dims))
+    assert tab.view_state.arrows.scale == 2.5
+    assert tab.view.fixed.value is True and tab.view.scale_in.value == 2.5
+    assert tab.scene.arrow_scale == 2.5
+    lengths, forces = t_arrows(tab)
+    assert np.allclose(lengths / forces, 1 / 2.5, rtol=1e-5)
