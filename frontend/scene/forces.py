@@ -58,8 +58,8 @@ class Forces:
 
     def draw(self, frame: ForceFrame, arrows: Arrows, mech: Mechanism, rule: ArrowRule, at: np.ndarray,
              on: Callable[[str], bool], force_unit: str, peak: Optional[float] = None) -> None:
-        """The arrows of ``frame`` at the contacts drawn at ``at`` (display units), scaled to ``peak``
-        (default: the largest of t and t_p); ``frame.compare_t`` in thinner green arrows; the cones coloured
+        """The arrows of ``frame`` at the contacts drawn at ``at`` (display units), at ``arrows.scale``
+        (a fixed scale) or else scaled to ``peak`` (default: the largest of t and t_p); ``frame.compare_t`` in thinner green arrows; the cones coloured
         by ``frame.rows``; ``on(group)``: whether a label group is shown."""
         t = np.asarray(frame.t, float)
         if peak is None:
