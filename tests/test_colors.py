@@ -26,9 +26,9 @@ CVD = {
                             [0.004733, 0.691367, 0.303900]]),
 }
 #: Least ΔE*ab between two colours of the scheme, under every vision (about 2.3 is a just noticeable
-#: difference; the scheme's closest pair is about 15 apart).
+#: difference; the scheme's closest pair is 16 apart: E and the inside cones under tritanopia).
 MIN_DELTA_E = 12.0
-#: Least CIELAB hue angle between two colours of the scheme (normal vision; the closest pair is 18° apart).
+#: Least CIELAB hue angle between two colours of the scheme (normal vision; the closest pair, t_p and outside, is 22° apart).
 MIN_HUE_DEG = 15.0
 #: Least ΔE*ab between two cone states as drawn: translucent, over the white canvas.
 MIN_DELTA_E_BLENDED = 5.0

@@ -15,10 +15,11 @@ import numpy as np
 #: The force scheme: the arrow families and the friction cones' states, no two of one hue, apart under
 #: protanopia, deuteranopia and tritanopia (tests/test_colors.py measures them under Machado et al. 2009's
 #: simulations).  Picked from Okabe & Ito's and Paul Tol's colour-blind-safe palettes; t is Tol's dark
-#: blue, which the scene's lights brighten (the basis E's light blue stays apart from it).
+#: blue, which the scene's lights brighten (the basis E's light blue stays apart from it); P is Tol's
+#: wine, darker than the pulling cones' orchid (the one colour adjusted, between Tol's purple and magenta).
 FORCE_COLORS = {
-    "t": (0, 68, 136), "t_p": (230, 159, 0), "E": (102, 204, 238), "P": (170, 51, 119), "A": (17, 119, 51),
-    "inside": (68, 170, 153), "boundary": (240, 228, 66), "outside": (213, 94, 0), "pulling": (238, 51, 119),
+    "t": (0, 68, 136), "t_p": (230, 159, 0), "E": (102, 204, 238), "P": (136, 34, 85), "A": (17, 119, 51),
+    "inside": (68, 170, 153), "boundary": (240, 228, 66), "outside": (213, 94, 0), "pulling": (200, 80, 190),
 }
 #: The arrow families among FORCE_COLORS (a contact torque is drawn thin in its family's colour).
 ARROW_KEYS = ("t", "t_p", "E", "P", "A")
