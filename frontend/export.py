@@ -53,7 +53,7 @@ from .motion import session_sample_magnification, swing_gain
 from .scene import (COLORS, FAMILIES, FOV, LABEL_GROUPS, LABELS_OFF, NAMED_VIEWS, Arrows, CameraView, Scene,
                     basis_color)
 from .session import Session
-from .view_state import ViewState
+from .view_state import CONE_STATES, ViewState
 
 #: The canvas the exported scene is laid out for (labels, fitted view): a 1920×1080 projector.
 EXPORT_CANVAS = (1920, 1080)
@@ -272,12 +272,12 @@ def caption(s: Session, arrows: Arrows, labels: Optional[dict[str, bool]] = None
         for k in range(n):
             if arrows.basis in ("all", f"{key}{k + 1}"):
                 entry(f"{key}{k + 1}", basis_color(key, k, n), f"{key}{k + 1} basis ({anchors[k]})")
-    if arrows.shown:
-        entry("torque", COLORS["torque"], "contact torques (thin)")
+    if arrows.shown:  # a figure keeps it only where a torque is drawn (Caption.drawn_only)
+        entry("torque", COLORS["t"], "contact torques (thin, in their force's colour)")
     if compare:
         entry("A", COLORS["A"], "optimum over ker G")
-    entry("inside", COLORS["inside"], "cone: force inside, compressive")
-    entry("outside", COLORS["outside"], "cone: outside / pulling")
+    for key, text in CONE_STATES:
+        entry(key, COLORS[key], f"cone: {text}")
     preset = f"preset {s.preset}" if s.preset else "uploaded or edited model"
     return Caption(title=s.system.name, subtitle=f"{preset} · lengths in {length}, forces in {f}",
                    values=tuple(values), shown=tuple(shown), legend=tuple(legend),

@@ -354,6 +354,8 @@ class Tab:
         with self.lock, self.client.atomic():
             if getattr(self, "teach", None) is not None:
                 self.teach.publisher.changed()  # a presenter's followers start on the new system at once
+            if camera and self.view_state.arrows.scale is not None:  # a new model: its own forces' scale
+                self.view_state.arrows = dataclasses.replace(self.view_state.arrows, scale=None)
             self.refresh_panels()
             self.scene.draw_static(camera)
             self.view.refresh()
@@ -391,6 +393,7 @@ class Tab:
         with self.lock:
             s, view = self.session, self.view_state
             if s.decomposition is None:  # a draft: no forces (the panels' show_draft said so)
+                self.build.show_cones(None)
                 return
             resp = s.response()
             frame = s.force_frame(resp.t if t is None else t, view.compare_t)
@@ -398,6 +401,8 @@ class Tab:
                 self.scene.draw_rest()
             self.scene.draw_forces(frame, view.arrows, where, peak)
             self.explore.show_table(frame.rows, frame.t)
+            if t is None:  # the sliders' state (not a transient's sample): the Build tab's cone hint
+                self.build.show_cones([r.state for r in frame.rows])
             self.animate.show_response(resp)
             if t is None and getattr(self, "teach", None) is not None:
                 self.teach.publisher.changed()  # a presenter passes the sliders' picture on

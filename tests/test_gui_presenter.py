@@ -2,7 +2,7 @@
 slider and preset within a second (and its camera and animations); a detached tab and a tab that
 never followed are unaffected; a wrong token cannot present; a closed presenter releases its
 followers (screenshots 61_presenter_*.png in tests/artifacts/); label groups, the paper's basis, the
-cyan comparison and the transient's Time scrub reach a follower too (63_presenter_*.png)."""
+green comparison and the transient's Time scrub reach a follower too (63_presenter_*.png)."""
 
 from __future__ import annotations
 
@@ -218,7 +218,7 @@ def test_followers_track_the_presenter_two_then_five_tabs(browser, app_server):
 
 def test_a_follower_gets_the_labels_the_paper_s_basis_the_comparison_and_the_transient_scrub(browser, app_server):
     """What a teacher does beyond the sliders reaches a follower's page: a label group turned on, the
-    sliders switched to the paper's basis, Optimise's cyan comparison over ker G, and the transient's
+    sliders switched to the paper's basis, Optimise's green comparison over ker G, and the transient's
     Time slider scrubbed after it played (screenshots 63_presenter_* at 1920×1080)."""
     app, srv = app_server
     teacher, t_tab = open_page(browser, app, srv, (1920, 1080))
@@ -241,7 +241,7 @@ def test_a_follower_gets_the_labels_the_paper_s_basis_the_comparison_and_the_tra
     student.get_by_text("y in the paper's basis").first.wait_for(timeout=wait_ms(10_000))
     assert np.allclose(s_tab.session.y, t_tab.session.y) and np.allclose(s_tab.session.response().t,
                                                                          t_tab.session.response().t)
-    # Optimise with the comparison: the follower draws the cyan arrows too.
+    # Optimise with the comparison: the follower draws the green arrows too.
     teacher.get_by_role("tab", name="Optimise").click()
     teacher.get_by_label("Compare with the optimum over ker G (A)").check()
     teacher.get_by_role("button", name="Optimise y").click()

@@ -227,7 +227,7 @@ def test_two_tabs_in_one_process_follow_model_sliders_arrows_and_animations():
                           and student.view_state.coordinates == "paper" and student.explore.basis("y") == "paper"
                           and student.explore.basis_in.value == "paper")
         assert list(student.session.y) == [0.25, -0.5]
-        # Optimise with the comparison over ker G: the follower draws the same cyan arrows.
+        # Optimise with the comparison over ker G: the follower draws the same green arrows.
         teacher.optimize.compare.value = True
         teacher.optimize.solve()
         assert teacher.view_state.compare_t is not None

@@ -17,7 +17,7 @@ import numpy as np
 
 from ..geometry import SHARP_ANGLE
 from .nodes import alive, arrow_props, node_pose, shown
-from .style import COLORS, basis_color
+from .style import COLORS, CONE_KEYS, basis_color
 
 RGB = tuple[int, int, int]
 
@@ -140,10 +140,18 @@ def scene_picture(scene: Any) -> Picture:
         if mu is not None and h is not None and shown(h):
             color = tuple(int(v) for v in h.color)
             pic.cones.append(Cone(where, -normal, st.cone_height, mu * st.cone_height, color, st.cone_opacity,
-                                  "inside" if color == tuple(COLORS["inside"]) else "outside"))
+                                  _cone_state(color)))
     pic.arrows = _arrows(scene)
     pic.labels = [(g, str(t), np.asarray(x, float)) for g, t, x in scene.label_points()]
     return pic
+
+
+def _cone_state(color: RGB) -> str:
+    """The cone state (one of :data:`~.style.CONE_KEYS`) a cone drawn in ``color`` shows (its legend key)."""
+    for key in CONE_KEYS:
+        if tuple(COLORS[key]) == color:
+            return key
+    return "outside"
 
 
 def _basis_key(family: str, color: RGB, n: int) -> str:

@@ -20,12 +20,12 @@ from ..geometry import quaternion_matrix, unit
 from ..view_state import Arrows, ForceFrame, ViewState
 from .arrows import ArrowRule, arrow_rule
 from .camera import Camera, CameraView, camera_watchdog
-from .forces import Forces
+from .forces import Forces, arrow_unit
 from .labels import Labels, label_items, label_obstacles, resend_labels
 from .mechanism import Mechanism
 from .nodes import NodeSet, alive
 from .source import SceneSource
-from .style import STYLE, SceneStyle
+from .style import COLORS, COST_TIE, STYLE, SceneStyle
 
 Guard = Callable[[Callable[..., None]], Callable[..., None]]
 
@@ -37,7 +37,7 @@ class Scene:
 
     #: The parts of the scene graph this class owns (the sweep and the gizmo have their own).
     ROOTS = ("/world/links", "/world/contacts", "/world/joints", "/world/fixed", "/world/ghost", "/world/forces",
-             "/world/torques", "/world/force_labels", "/world/object")
+             "/world/torques", "/world/force_labels", "/world/object", "/world/axes")
 
     def __init__(self, client: viser.ClientHandle, source: SceneSource, view: ViewState, guarded: Guard,
                  on_object_click: Callable[[viser.SceneNodePointerEvent], None], style: SceneStyle = STYLE) -> None:
@@ -83,6 +83,11 @@ class Scene:
         return self.k * self.mesh.bounds.mean(0)
 
     @property
+    def arrow_scale(self) -> Optional[float]:
+        """The force units per scene unit the last picture's arrows were drawn at (None: none yet)."""
+        return self.forces.scale
+
+    @property
     def extent(self) -> float:
         """The scene's bounding-box diagonal in display units."""
         return 2.0
@@ -96,7 +101,7 @@ class Scene:
         self._labels.spots = []
         self.forces.reset()
         self.remove_gizmo()
-        mech.measure(s)
+        mech.measure(s, keep=not camera)  # an edit: the same size on the screen (the camera is kept)
         self.scale = 0.2
         if camera:  # a new model: joint labels by default only where they do not crowd the picture
             self.view.labels["joints"] = len(mech.joints) <= self.style.max_joint_labels
@@ -104,7 +109,8 @@ class Scene:
                         cell_color=(215, 215, 215), section_color=(170, 170, 170), fade_distance=12.0,
                         position=(float(mech.center[0]), float(mech.center[1]), float(mech.low[2] - 0.15)))
         mech.draw()
-        self._layout_labels()
+        self.camera.fit(s.model, s.planar, mech.thin, mech.fit_points())
+        self._layout_labels(self._draw_axes(kept=not camera))
         made = self._nodes.made([spot.handle for spot in self.labels])
         if made and self._real_client():  # see resend_labels
             threading.Thread(target=resend_labels, args=(weakref.ref(self), made), daemon=True,
@@ -117,10 +123,10 @@ class Scene:
         if camera:
             self.set_camera(self.fitted, reset=True)
 
-    def _layout_labels(self) -> None:
-        """The fitted view, then every label near its element and apart from the others on its screen."""
+    def _layout_labels(self, axes: np.ndarray) -> None:
+        """Every label near its element and apart from the others on the fitted view's screen, off the
+        arrows, cones, blocks and the axis triad's points ``axes``."""
         s, mech = self.source, self.mech
-        self.camera.fit(s.model, s.planar, mech.thin, mech.fit_points())
         view_dir = unit(np.subtract(self.fitted.position, self.fitted.target))  # towards the camera
         self.rule = arrow_rule(mech.friction, mech.contact_box, mech.link_dirs, view_dir, self.style)
         if s.decomposition is None:  # a draft (Build tab): no contacts, no forces
@@ -128,8 +134,43 @@ class Scene:
         else:
             t, t_p = s.response().t, s.load_share()
         proj = self.camera.projector()
+        peak = max(float(np.abs(t).max(initial=0.0)), float(np.abs(t_p).max(initial=0.0)), 1e-12)
+        per_force = arrow_unit(self.style, self.view.arrows, peak)
         self._labels.layout(label_items(mech), self.view.label_on, proj, self.camera.bounds(self.style.label_margin_px),
-                            mech.center, lambda a, r: label_obstacles(mech, self.rule, t, t_p, proj, a, r))
+                            mech.center, lambda a, r: label_obstacles(mech, self.rule, t, t_p, proj, a, r, per_force, axes))
+
+    def axes_corner(self, kept: bool) -> np.ndarray:
+        """Where the axis triad starts: the corner of the model's box (just outside it) that the camera
+        (``kept``: the client's as the user left it, else the fitted view) shows lowest on the left among
+        those on the canvas, away from the labels and arrows in the middle."""
+        pts = self.mech.fit_points()
+        lo, hi = pts.min(0) - self.style.axes_gap, pts.max(0) + self.style.axes_gap
+        corners = np.array([[(lo, hi)[b >> i & 1][i] for i in range(3)] for b in range(8)])
+        q, z = self.camera.projector(self.camera.current() if kept else None).project(corners)
+        lo_px, hi_px = self.camera.bounds(self.style.axes_margin_px)
+        seen = np.all((q >= lo_px) & (q <= hi_px), axis=1) & (z > 1e-3)  # on the canvas, in front
+        cost = q[:, 0] + q[:, 1] + np.where(seen, 0.0, 1e6) + COST_TIE * np.arange(8)
+        return corners[int(np.argmin(cost))]
+
+    def _draw_axes(self, kept: bool) -> np.ndarray:
+        """A small axis triad (thin lines, labelled x, y, z) at :meth:`axes_corner`, so that a face (the
+        −x face) can be found by sight; in muted colours, apart from the forces' (lines, not arrows).
+        Returns its points (the corner, the tips and the letters), which the labels keep off."""
+        st = self.style
+        corner = self.axes_corner(kept)
+        segs, colors, pts = [], [], [corner]
+        for i, axis in enumerate("xyz"):
+            tip = corner.copy()
+            tip[i] += st.axes_length  # (always along +x, +y, +z)
+            at = corner + (tip - corner) * 1.18
+            segs.append([corner, tip])
+            colors.append([COLORS[f"axis_{axis}"]] * 2)
+            pts += [0.5 * (corner + tip), tip, at]
+            self._nodes.add("label", f"/world/axes/{axis}", axis, position=tuple(at),
+                            font_screen_scale=st.label_scale, anchor="center-center")
+        self._nodes.add("line_segments", "/world/axes/lines", np.array(segs, np.float32), np.array(colors, np.uint8),
+                        thickness=st.axes_thickness, thickness_units="screen")
+        return np.array(pts)
 
     def _draw_lights(self) -> None:
         """Lights set from the fitted view, so that the object's faces and edges read: a key light from
@@ -210,7 +251,7 @@ class Scene:
                     peak: Optional[float] = None) -> None:
         """Arrows and cones of ``frame`` at the contacts where they are drawn (``where`` overrides that),
         the arrows scaled to ``peak`` (default: the largest of t and t_p), ``frame.compare_t`` (the
-        optimum over ker G) in thinner cyan arrows, the cones coloured by ``frame.rows``."""
+        optimum over ker G) in thinner green arrows, the cones coloured by ``frame.rows``."""
         if not self._ready:
             self.draw_static(camera=False)
         mech = self.mech

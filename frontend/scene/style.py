@@ -7,17 +7,28 @@ Lengths are display units (the scene's bounding box is 2 across), label sizes pi
 
 from __future__ import annotations
 
-import colorsys
 from dataclasses import dataclass, field
 from typing import Mapping
 
 import numpy as np
 
+#: The force scheme: the arrow families and the friction cones' states, no two of one hue, apart under
+#: protanopia, deuteranopia and tritanopia (tests/test_colors.py measures them under Machado et al. 2009's
+#: simulations).  Picked from Okabe & Ito's and Paul Tol's colour-blind-safe palettes; t is Tol's dark
+#: blue, which the scene's lights brighten (the basis E's light blue stays apart from it); P is Tol's
+#: wine, darker than the pulling cones' orchid (the one colour adjusted, between Tol's purple and magenta).
+FORCE_COLORS = {
+    "t": (0, 68, 136), "t_p": (230, 159, 0), "E": (102, 204, 238), "P": (136, 34, 85), "A": (17, 119, 51),
+    "inside": (68, 170, 153), "boundary": (240, 228, 66), "outside": (213, 94, 0), "pulling": (200, 80, 190),
+}
+#: The arrow families among FORCE_COLORS (a contact torque is drawn thin in its family's colour).
+ARROW_KEYS = ("t", "t_p", "E", "P", "A")
+#: The cone states among FORCE_COLORS, with what each means (:func:`~..view_state.cone_state`).
+CONE_KEYS = ("inside", "boundary", "outside", "pulling")
 COLORS = {
-    "t": (220, 40, 40), "t_p": (40, 90, 220), "E": (20, 160, 60), "P": (200, 120, 0),
-    "torque": (150, 40, 190), "link": (70, 110, 200), "fixed": (120, 120, 120), "joint": (240, 140, 20),
-    "object": (180, 200, 220), "A": (0, 190, 210), "inside": (40, 190, 70), "outside": (225, 50, 50), "normal": (90, 90, 90),
-    "edge": (40, 60, 90), "ghost": (150, 150, 160), "leader": (50, 50, 50),
+    **FORCE_COLORS, "link": (70, 110, 200), "fixed": (120, 120, 120), "joint": (196, 186, 166),
+    "object": (180, 200, 220), "normal": (90, 90, 90), "edge": (40, 60, 90), "ghost": (150, 150, 160),
+    "leader": (50, 50, 50), "axis_x": (165, 105, 100), "axis_y": (105, 150, 105), "axis_z": (105, 120, 175),
 }
 #: Solid colours of the kinematic chains (one per chain from a fixed link), muted so forces stand out.
 CHAIN_COLORS = ((84, 110, 160), (60, 140, 130), (140, 100, 160), (160, 130, 70), (100, 140, 80), (160, 95, 95),
@@ -73,7 +84,7 @@ class SceneStyle:
     prismatic_radius: float = 0.016
     sphere_radius: float = 0.035  # a contact's sphere
     cone_height: float = 0.16  # a friction cone's height
-    cone_opacity: float = 0.3
+    cone_opacity: float = 0.5  # the states' colours stay apart through it (tests/test_colors.py)
     fixed_box: float = FIXED_BOX
     fixed_gap: float = 0.04  # between a contact and the block behind it
     fixed_clash: float = 1.2  # boxes nearer than this many edges clash ...
@@ -109,7 +120,13 @@ class SceneStyle:
     obstacle_step: float = 0.06  # labels keep off the links, sampled this far apart ...
     obstacle_cone: float = 0.08  # ... the cones, sampled here and at their height ...
     obstacle_arrow: float = 0.03  # ... and the arrows of t, this thick
+    obstacle_weight: float = 40.0  # covering a cone, an arrow or a block: all but forbidden
     max_joint_labels: int = 8  # a new model shows joint labels up to this many joints
+    # The axis triad.
+    axes_length: float = 0.25
+    axes_gap: float = 0.12  # outside the model's box, at its low corner
+    axes_thickness: float = 4.0  # screen pixels
+    axes_margin_px: float = 60.0  # its corner this far inside the visible canvas
     # The camera.
     fov: float = FOV
     fit_fill: float = 0.72  # the part of the field of view the model fills
@@ -128,11 +145,15 @@ def panel_cover(width: float) -> float:
 
 
 def basis_color(key: str, k: int, n: int) -> tuple[int, int, int]:
-    """The hue of basis vector k (of n) of family ``key`` ("E": greens to cyans, "P": oranges to magentas)."""
-    if key == "E":
-        hue = (95 + (105 * k / max(n - 1, 1) if n > 1 else 0)) / 360
-    else:
-        hues = (30, 310, 50, 280, 15, 335)
-        hue = hues[k % len(hues)] / 360
-    r, g, b = colorsys.hsv_to_rgb(hue, 0.9, 0.78 - 0.12 * ((k // 6) % 2))
-    return int(255 * r), int(255 * g), int(255 * b)
+    """The colour of basis vector k (of n) of family ``key`` ("E" or "P"): the family's colour, lighter
+    (E) or darker (P) by turns, away from the other colours of the scheme (the labels E1, P2, … tell the
+    vectors apart; the family keeps its hue)."""
+    base = np.asarray(FORCE_COLORS[key], float)
+    step = BASIS_SHADES[k % len(BASIS_SHADES)] if n > 1 else 0.0
+    shade = base + step * (255.0 - base) if key == "E" else base * (1.0 - step)
+    r, g, b = (int(round(float(v))) for v in np.clip(shade, 0, 255))
+    return r, g, b
+
+
+#: The basis vectors' shades: this part of the way towards white (E) or black (P).
+BASIS_SHADES = (0.0, 0.3, 0.15, 0.4, 0.22)
