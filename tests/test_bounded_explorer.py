@@ -215,13 +215,25 @@ def test_in_the_browser_a_large_upload_says_computing_and_can_be_cancelled(brows
         page = open_tab(browser, srv.url)
         page.get_by_role("tab", name="Build").click()
         page.get_by_text("Files", exact=True).first.click()
-        page.locator("input[type=file]").first.set_input_files(str(path))
-        page.get_by_text("Computing the decomposition").first.wait_for(timeout=wait_s(30) * 1000)
-        cancel = page.get_by_role("button", name="Cancel", exact=True)
-        cancel.wait_for(timeout=wait_s(10) * 1000)
-        shot(page, "84_computing_cancel")
-        cancel.click()
-        page.get_by_text("cancelled").first.wait_for(timeout=wait_s(30) * 1000)
+        # Cancel as soon as the notice shows (the screenshot does not wait for the page to settle: the
+        # worker takes a second or two, and a click after it has finished cancels nothing).  On a busy
+        # machine the worker may still win; then the same model under another name (a fresh system,
+        # not the stored one) is uploaded again, until a Cancel lands (a condition, not a clock).
+        for attempt in range(4):
+            upload = tmp_path / f"big_grasp_{attempt}.json"
+            upload.write_text(json.dumps({**BIG, "name": f"two hundred contacts {attempt}"}))
+            page.locator("input[type=file]").first.set_input_files(str(upload))
+            page.get_by_text("Computing the decomposition").first.wait_for(timeout=wait_s(30) * 1000)
+            cancel = page.get_by_role("button", name="Cancel", exact=True)
+            cancel.wait_for(timeout=wait_s(10) * 1000)
+            shot(page, "84_computing_cancel", moving=True)
+            cancel.click()
+            outcome = page.get_by_text("cancelled").or_(page.get_by_text(f"two hundred contacts {attempt}"))
+            outcome.first.wait_for(timeout=wait_s(30) * 1000)
+            if page.get_by_text("cancelled").count():
+                break
+        else:
+            pytest.fail("the worker finished before every one of four Cancel clicks")
         assert page.get_by_text("Computing the decomposition").count() == 0 or \
             not page.get_by_text("Computing the decomposition").first.is_visible()
         again = tmp_path / "big_grasp_again.json"  # (a file input fires no change for the same file)

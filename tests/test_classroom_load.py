@@ -50,7 +50,7 @@ import pytest
 from grasp_explorer.engine import decompose, load_model
 from grasp_explorer.presets import DEFAULT_MODEL, preset_path
 from support import wait_connected, wait_for, wait_ms, wait_s
-from support.viser_wire import WireClient, WireError, camera_message, close_all, rss_kib
+from support.viser_wire import WireClient, WireError, camera_message, close_all, rss_kib, shown_text
 
 pytestmark = pytest.mark.slow  # thirty sessions, hundreds opened and closed
 
@@ -403,7 +403,7 @@ def _classroom(browser, app, srv) -> list[weakref.ref]:
                 values = [v for label, v in c.value_history if label and label.startswith("y1 (")]
                 owners = {n.owner for n in c.scene.values()} - {""}
             assert owners == {str(ids[i])}, f"client {i} holds scene nodes of sessions {owners - {str(ids[i])}}"
-            assert c.markdown("Δq (set-point)").startswith(heads[i]), (i, c.markdown("Δq (set-point)"))
+            assert shown_text(c.markdown("Δq (set-point)")).startswith(heads[i]), (i, c.markdown("Δq (set-point)"))
             leaked = [h for k, h in enumerate(heads) if k != i and any(m.startswith(h) for m in history)]
             assert not leaked, f"client {i} received other sessions' Δq lines: {leaked[:3]}"
             foreign_y = {y_of[k] for k in range(n_wire) if k != i} | set(page_y)

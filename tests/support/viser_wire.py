@@ -56,6 +56,8 @@ frames (a cheap load generator).
 
 from __future__ import annotations
 
+import re
+
 import socket
 import threading
 import time
@@ -129,6 +131,11 @@ def camera_message(width: int = 1400, height: int = 900) -> M.ViewerCameraMessag
     return M.ViewerCameraMessage(wxyz=(1.0, 0.0, 0.0, 0.0), position=(0.0, 0.0, 3.0), fov=1.3, near=0.01,
                                  far=1000.0, image_height=height, image_width=width, look_at=(0.0, 0.0, 0.0),
                                  up_direction=(0.0, 0.0, 1.0))
+
+
+def shown_text(markdown: str) -> str:
+    """``markdown`` with its backslash escapes undone (``\\-0\\.5`` reads ``-0.5``): the text a page shows."""
+    return re.sub(r"\\([!-/:-@\[-`{-~])", r"\1", markdown)
 
 
 # ----------------------------------------------------------------------------- registries
@@ -374,8 +381,10 @@ class WireClient:
             return self._markdown(containing)
 
     def _markdown(self, containing: str) -> Optional[str]:
+        """The content of a markdown element whose text as shown (Markdown's backslash escapes undone:
+        the explorer escapes every number's ``-`` and ``.``) contains ``containing``."""
         for e in self.gui.values():
-            if e.content is not None and containing in e.content:
+            if e.content is not None and (containing in e.content or containing in shown_text(e.content)):
                 return e.content
         return None
 
