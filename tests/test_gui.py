@@ -247,7 +247,7 @@ def test_optimize_sets_the_sliders_and_compares_with_ker_G(browser, app_server):
     # Every contact is now inside its cone (the table's last column) and the slider shows the optimum.
     page.get_by_role("tab", name="Explore").click()
     for contact in ("c1", "c2"):
-        assert wait_for(lambda: table_cell(page, contact, 6).inner_text().strip() == "✓", 10)
+        assert wait_for(lambda: table_cell(page, contact, 6).inner_text().strip().endswith("✓"), 10)
     assert abs(float(row_input(page, "y1 (").input_value()) - ref.y[0]) < 1e-3 * max(1.0, abs(ref.y[0]))
     assert tab.view_state.compare_t is not None
     shot(page, "10_optimised")

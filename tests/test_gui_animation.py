@@ -166,7 +166,7 @@ def test_loop_pause_speed_and_stop(browser, app_server):
     assert len(tab.animator.frame_times) == n and np.array_equal(held, tab.scene.contact_handles["c3"].position)
     page.get_by_role("button", name="Pause / resume").click()
     assert wait_for(lambda: not tab.animator.paused and len(tab.animator.frame_times) > n, 5)
-    page.get_by_role("button", name="Stop").click()
+    page.get_by_role("button", name="Stop", exact=True).click()
     assert wait_for(lambda: not tab.animator.busy, 5)
     # The same controls on the Dynamics tab: a looping transient, stopped.
     pid = "prattichizzo_1996_case_4"
@@ -181,7 +181,7 @@ def test_loop_pause_speed_and_stop(browser, app_server):
     assert tab.animator.speed == 4.0
     time.sleep(2.0)  # a transient plays in 3 s / 4
     assert tab.animator.busy
-    page.get_by_role("button", name="Stop").click()
+    page.get_by_role("button", name="Stop", exact=True).click()
     assert wait_for(lambda: not tab.animator.busy, 5)
     assert not tab.dynamics.playing
     tab.dynamics.playback.loop.value = False
