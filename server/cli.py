@@ -52,6 +52,20 @@ def _numbers(text: Optional[str]) -> Optional[list[float]]:
         raise ModelError.single((), f"not a list of numbers: {text!r}") from None
 
 
+def _state_arguments(p: argparse.ArgumentParser, y_default: str) -> None:
+    """The state a written scene shows (export-html's and figure's): the model, y, z, the wrench, their
+    basis and the arrows drawn."""
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--preset", help="a preset id (see 'grasp-explorer models')")
+    src.add_argument("--model", help="a model JSON file")
+    p.add_argument("--y", help=f"active internal forces y, e.g. '1,0.5,0' {y_default}")
+    p.add_argument("--z", help="preload coordinates z (default zeros)")
+    p.add_argument("--wrench", help="external wrench (default: the model's load)")
+    p.add_argument("--basis", choices=("engine", "paper"), default="engine",
+                   help="the basis of --y and --z: the engine's E and P, or the model's paper_basis (as printed)")
+    p.add_argument("--arrows", default="t", help="arrow families drawn, from t, t_p, E, P (default 't')")
+
+
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="grasp-explorer", description=__doc__.splitlines()[0])
     sub = p.add_subparsers(dest="cmd")
@@ -72,17 +86,9 @@ def _parser() -> argparse.ArgumentParser:
     sub.add_parser("models", help="list the presets")
     x = sub.add_parser("export-html", help="write a model's scene and its Δq/Δu animation (and transient) as ONE "
                                            "self-contained .html file that plays offline")
-    src = x.add_mutually_exclusive_group(required=True)
-    src.add_argument("--preset", help="a preset id (see 'grasp-explorer models')")
-    src.add_argument("--model", help="a model JSON file")
-    x.add_argument("--y", help="active internal forces y, e.g. '1,0.5,0' (default zeros: nothing moves)")
-    x.add_argument("--z", help="preload coordinates z (default zeros)")
-    x.add_argument("--wrench", help="external wrench (default: the model's load)")
+    _state_arguments(x, "(default zeros: nothing moves)")
     x.add_argument("--transient", action="store_true",
                    help="also record the closed loop's step response to the set-point step of y (Dynamics tab)")
-    x.add_argument("--basis", choices=("engine", "paper"), default="engine",
-                   help="the basis of --y and --z: the engine's E and P, or the model's paper_basis (as printed)")
-    x.add_argument("--arrows", default="t", help="arrow families drawn, from t, t_p, E, P (default 't')")
     x.add_argument("--labels", default=None,
                    help="the label groups shown, from contacts, joints, fixed, links, forces, magnitudes, or "
                         "'none' (default: all but links and magnitudes)")
@@ -92,15 +98,7 @@ def _parser() -> argparse.ArgumentParser:
     x.add_argument("-o", "--out", required=True, help="the .html file to write")
     f = sub.add_parser("figure", help="write a model's scene as a vector figure (SVG or PDF) for a paper, as the "
                                       "Share tab saves it")
-    src = f.add_mutually_exclusive_group(required=True)
-    src.add_argument("--preset", help="a preset id (see 'grasp-explorer models')")
-    src.add_argument("--model", help="a model JSON file")
-    f.add_argument("--y", help="active internal forces y, e.g. '1,0.5,0' (default zeros)")
-    f.add_argument("--z", help="preload coordinates z (default zeros)")
-    f.add_argument("--wrench", help="external wrench (default: the model's load)")
-    f.add_argument("--basis", choices=("engine", "paper"), default="engine",
-                   help="the basis of --y and --z: the engine's E and P, or the model's paper_basis (as printed)")
-    f.add_argument("--arrows", default="t", help="arrow families drawn, from t, t_p, E, P (default 't')")
+    _state_arguments(f, "(default zeros)")
     f.add_argument("--labels", default=None, help="the label groups shown (as export-html's)")
     f.add_argument("--view", choices=("fit", "front", "side", "top", "model"), default=None,
                    help="the direction of view (default: fit); the figure is framed on what is drawn")
