@@ -15,7 +15,7 @@ from grasp_explorer.frontend.app import ExplorerSettings
 from grasp_explorer.main import MAX_WS_FRAME
 from grasp_explorer.presets import DEFAULT_MODEL
 from support import wait_ms, wait_s
-from support import choose, dims_text, open_tab, opened_tab, row_input, row_of, shot, wait_for
+from support import choose, dims_text, drawn, open_tab, opened_tab, row_input, row_of, same_drawing, shot, wait_for
 
 TOKEN = "teach-me-1234"
 HAND = "bicchi_7_2_two_joint_hand"
@@ -281,21 +281,6 @@ def test_a_follower_gets_the_labels_the_paper_s_basis_the_comparison_and_the_tra
     shot(student, "63_presenter_follower_scrubbed")
     teacher.close()
     student.close()
-
-
-def drawn(tab) -> dict:
-    """What ``tab``'s scene draws: each contact's position and the points of each arrow family shown."""
-    with tab.lock:
-        out = {n: np.array(h.position, float) for n, h in tab.scene.contact_handles.items()}
-        for family, h in tab.scene.forces.arrow_nodes.items():
-            if h is not None and h.visible:
-                out[family] = np.array(h.points, float)
-    return out
-
-
-def same_drawing(a: dict, b: dict, scale: float) -> bool:
-    """The same nodes at the same places, to a millionth of the scene's size (float32 points)."""
-    return a.keys() == b.keys() and all(np.allclose(a[k], b[k], rtol=0.0, atol=1e-6 * scale) for k in a)
 
 
 def indicator_shown(page) -> bool:

@@ -5,11 +5,13 @@ from __future__ import annotations
 
 import threading
 import time
+from contextlib import contextmanager
 
 import numpy as np
 import pytest
 
 from grasp_explorer.frontend.presenter import INTERVALS, PresenterError, PresenterRegistry
+from support import drawn, same_drawing
 from support import wait_for as eventually
 
 
@@ -190,10 +192,10 @@ def test_the_presenter_token_of_serve(monkeypatch):
         options("--presenter-token", "short")
 
 
-def test_two_tabs_in_one_process_follow_model_sliders_arrows_and_animations():
-    """The Teach panels of two Tabs (each on a viser server no browser connects to) through one registry:
-    the follower gets the presenter's preset, y, wrench and arrows, and plays its basis motion and
-    transient; after Detach it gets nothing more."""
+@contextmanager
+def teacher_and_student():
+    """Two Tabs of one classroom (a presenter registry, a model store), each on a viser server no browser
+    connects to (a scene each: the tabs' nodes have the same names); the student's client id is 2."""
     import viser
 
     from grasp_explorer.frontend.app import free_port
@@ -204,10 +206,24 @@ def test_two_tabs_in_one_process_follow_model_sliders_arrows_and_animations():
 
     servers = [viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False) for _ in range(2)]
     classroom = Classroom(PresenterRegistry(), ModelStore())
-    a, b = FakeClient(servers[0]), FakeClient(servers[1])  # a scene each: the tabs' nodes have the same names
+    a, b = FakeClient(servers[0]), FakeClient(servers[1])
     b.client_id = 2
     teacher, student = Tab(a, classroom=classroom), Tab(b, classroom=classroom)
     try:
+        yield teacher, student, classroom
+    finally:
+        teacher.close()
+        student.close()
+        classroom.close()
+        for server in servers:
+            server.stop()
+
+
+def test_two_tabs_in_one_process_follow_model_sliders_arrows_and_animations():
+    """The Teach panels of two Tabs (each on a viser server no browser connects to) through one registry:
+    the follower gets the presenter's preset, y, wrench and arrows, and plays its basis motion and
+    transient; after Detach it gets nothing more."""
+    with teacher_and_student() as (teacher, student, classroom):
         teacher.teach.toggle_presenting()
         assert classroom.presenters.presenting(1)
         assert eventually(lambda: student.teach.presenter_pick.value == "Presenter 1")
@@ -268,47 +284,13 @@ def test_two_tabs_in_one_process_follow_model_sliders_arrows_and_animations():
         teacher.set_y(np.array([1.0, 1.0]))
         time.sleep(0.5)
         assert list(student.session.y) == kept != [1.0, 1.0]
-    finally:
-        teacher.close()
-        student.close()
-        classroom.close()
-        for server in servers:
-            server.stop()
-
-
-def drawn(tab) -> dict:
-    """What ``tab``'s scene draws: each contact's position and the points of each arrow family shown."""
-    with tab.lock:
-        out = {n: np.array(h.position, float) for n, h in tab.scene.contact_handles.items()}
-        for family, h in tab.scene.forces.arrow_nodes.items():
-            if h is not None and h.visible:
-                out[family] = np.array(h.points, float)
-    return out
-
-
-def same_drawing(a: dict, b: dict, scale: float) -> bool:
-    """The same nodes at the same places, to a millionth of the scene's size (float32 points)."""
-    return a.keys() == b.keys() and all(np.allclose(a[k], b[k], rtol=0.0, atol=1e-6 * scale) for k in a)
 
 
 def test_detach_and_release_stop_the_presenter_s_looping_animation_and_the_indicator_says_what_plays():
     """A follower that detaches while its presenter loops Δq/Δu stops that animation (no frame more), its
     scene goes back to the state its panel shows, its playing indicator goes; the presenter's goes on.
     Followed again, a presenter that stops presenting lets its follower go the same way."""
-    import viser
-
-    from grasp_explorer.frontend.app import free_port
-    from grasp_explorer.frontend.model_store import ModelStore
-    from grasp_explorer.frontend.panels.teach import Classroom
-    from grasp_explorer.frontend.tab import Tab
-    from support import FakeClient
-
-    servers = [viser.ViserServer(host="127.0.0.1", port=free_port(), verbose=False) for _ in range(2)]
-    classroom = Classroom(PresenterRegistry(), ModelStore())
-    a, b = FakeClient(servers[0]), FakeClient(servers[1])
-    b.client_id = 2
-    teacher, student = Tab(a, classroom=classroom), Tab(b, classroom=classroom)
-    try:
+    with teacher_and_student() as (teacher, student, classroom):
         teacher.teach.toggle_presenting()
         assert eventually(lambda: student.teach.presenter_pick.value == "Presenter 1")
         student.teach.follow()
@@ -344,9 +326,3 @@ def test_detach_and_release_stop_the_presenter_s_looping_animation_and_the_indic
             if round_ == "detach":  # follow again for the second round
                 student.teach.follow()
                 assert eventually(lambda: classroom.presenters.following(2) == 1)
-    finally:
-        teacher.close()
-        student.close()
-        classroom.close()
-        for server in servers:
-            server.stop()

@@ -14,7 +14,7 @@
 from .browser import (ARTIFACTS, CHROMIUM_ARGS, ScaledBrowser, SlowPageWarning, choose, dims_text, open_on_preset,
                       open_tab, opened_tab, painted, row_input, row_of, screen_point, scroll_to, settled_screenshot,
                       shot, tab_of, table_cell, wait_connected)
-from .fakes import FakeClient, offline_tab
+from .fakes import FakeClient, drawn, offline_tab, same_drawing
 from .processes import EXE, ROOT, ServerProcess, get, no_asgi_errors, run_cli, ws_open
 from .servers import LiveServer, free_port
 from .spans import assert_in_span, assert_same_span, max_angle
