@@ -77,6 +77,14 @@ class Link(_Strict):
     fixed: Optional[bool] = None
 
 
+class JointMimic(_Strict):
+    """A joint coupled to another (URDF ``<mimic>``): it moves by ``multiplier`` times the other's motion
+    and has no servo of its own, so it is no column of J (its motion is added to the other's column)."""
+
+    joint: Name
+    multiplier: Finite = 1.0
+
+
 class Joint(_Strict):
     name: Name
     type: Literal["revolute", "prismatic"] = "revolute"
@@ -85,8 +93,18 @@ class Joint(_Strict):
     origin: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
     parent: Name = "ground"
     child: Name
-    #: Steady-state gain k_p of the joint's position servo (C_q = 1/k_p).
-    stiffness: Positive
+    #: Steady-state gain k_p of the joint's position servo (C_q = 1/k_p); required unless ``mimic``.
+    stiffness: Optional[Positive] = None
+    mimic: Optional[JointMimic] = None
+
+    @model_validator(mode="after")
+    def _servo(self) -> "Joint":
+        if self.mimic is None and self.stiffness is None:
+            raise PydanticCustomError("missing", "stiffness: required (the servo gain k_p; or give 'mimic')")
+        if self.mimic is not None and self.stiffness is not None:
+            raise PydanticCustomError("mimic_stiffness", "stiffness: a mimic joint has no servo of its own "
+                                      "(its motion is set by '{joint}')", {"joint": self.mimic.joint})
+        return self
 
 
 class Compliance(_Strict):
@@ -245,6 +263,80 @@ class PaperBasisSpec(_Strict):
     source: Optional[str] = Field(default=None, max_length=2000)
 
 
+#: A URDF path relative to ``models/`` (the shipped robots): folders and a ``.urdf`` file name, no ``..``.
+def _inside_models(path: str) -> str:
+    if any(part in ("", ".", "..") for part in path.split("/")):
+        raise PydanticCustomError("urdf_path", "a path inside models/ ('robots/<folder>/.../x.urdf'): no '.', '..' or "
+                                  "empty parts")
+    return path
+
+
+UrdfPath = Annotated[str, StringConstraints(pattern=r"^[A-Za-z0-9_][A-Za-z0-9_./-]{0,254}\.urdf$"),
+                     AfterValidator(_inside_models)]
+
+
+class BaseStiffness(_Strict):
+    translation: Positive
+    rotation: Positive
+
+
+class RobotBase(_Strict):
+    """Where the URDF's root link is in the model's frame (``position`` in the model's length unit,
+    ``wxyz`` a quaternion, normalised), and whether it is held (``floating: false``) or free (six
+    virtual joints ``base_x, base_y, base_z, base_rx, base_ry, base_rz`` with the given stiffness)."""
+
+    position: Vec3 = Field(default_factory=lambda: [0.0, 0.0, 0.0])
+    wxyz: Annotated[list[Finite], Field(min_length=4, max_length=4)] = Field(default_factory=lambda: [1.0, 0.0, 0.0, 0.0])
+    floating: bool = False
+    #: A floating base's servo stiffness: force per length along x, y, z and moment per radian about them.
+    stiffness: Optional[BaseStiffness] = None
+
+    @model_validator(mode="after")
+    def _proper(self) -> "RobotBase":
+        if sum(v * v for v in self.wxyz) ** 0.5 <= MIN_POSITIVE:
+            raise ValueError("robot.base.wxyz: a zero quaternion is no rotation")
+        if self.floating and self.stiffness is None:
+            raise ValueError("robot.base.stiffness: required for a floating base (translation and rotation)")
+        return self
+
+
+class RobotStiffness(_Strict):
+    """Servo stiffness of the actuated joints (C_q = diag(1/k)): ``default`` for every one, ``joints``
+    overriding it by URDF joint name.  Revolute: moment per radian; prismatic: force per length."""
+
+    default: Positive
+    joints: dict[Name, Positive] = Field(default_factory=dict, max_length=1000)
+
+
+class Robot(_Strict):
+    """A URDF robot as the model's links and joints (README "Robots").
+
+    ``urdf`` names a file relative to ``models/`` (``robots/<folder>/.../x.urdf``); ``urdf_xml`` holds an
+    uploaded URDF's text instead (its meshes are not part of the model).  ``configuration`` gives joint
+    values (rad, or metres for prismatic joints, as in the URDF) by URDF joint name (0 if absent).
+    The actuated joints are ``actuated`` (default: every revolute, continuous or prismatic joint that is
+    not a mimic joint), minus ``fixed``; every other moving joint is held rigid, merging its child link
+    into its parent.  Contacts name URDF links; their ``position`` and ``normal`` are stored in the
+    world (the model's frame) at this configuration."""
+
+    urdf: Optional[UrdfPath] = None
+    urdf_xml: Optional[str] = Field(default=None, max_length=2_000_000)
+    base: RobotBase = Field(default_factory=RobotBase)
+    configuration: dict[Name, Finite] = Field(default_factory=dict, max_length=1000)
+    actuated: Optional[list[Name]] = Field(default=None, max_length=1000)
+    fixed: list[Name] = Field(default_factory=list, max_length=1000)
+    stiffness: RobotStiffness
+
+    @model_validator(mode="after")
+    def _one_source(self) -> "Robot":
+        if (self.urdf is None) == (self.urdf_xml is None):
+            raise ValueError("robot: give exactly one of 'urdf' (a file in models/) and 'urdf_xml' (its text)")
+        both = sorted(set(self.actuated or []) & set(self.fixed))
+        if both:
+            raise ValueError(f"robot: joint '{both[0]}' is both actuated and fixed")
+        return self
+
+
 class Model(_Strict):
     version: Literal[1] = 1
     name: Name = "untitled"
@@ -266,3 +358,18 @@ class Model(_Strict):
     view: Optional[View] = None
     #: E (and P) as the paper prints them, for coordinates y (and z) in the paper's basis (optional).
     paper_basis: Optional[PaperBasisSpec] = None
+    #: A URDF robot whose posed tree gives the links and joints (optional; see :class:`Robot`).
+    robot: Optional[Robot] = None
+
+    @model_validator(mode="after")
+    def _robot_alone(self) -> "Model":
+        if self.robot is not None:
+            for key in ("links", "joints"):
+                if getattr(self, key):
+                    raise PydanticCustomError("robot_joints", "a model with a robot takes its links and joints from "
+                                              "the URDF: remove '{key}'", {"key": key})
+            if self.matrices is not None:
+                raise PydanticCustomError("robot_matrices", "a model with a robot cannot also give 'matrices'")
+            if self.planar:
+                raise PydanticCustomError("robot_planar", "a model with a robot is not planar")
+        return self

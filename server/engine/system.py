@@ -70,6 +70,9 @@ class Geometry:
     fixed_links: list[str]
     #: For each contact, the indices of the joints that move it (root first).
     contact_joints: list[list[int]]
+    #: The actuation matrix A (all joints x the joints with a servo) when some joint is a ``mimic``
+    #: joint: the joints' motion is ``A Δq`` and ``J = J_all A`` (:func:`actuation_matrix`); else None.
+    actuation: Optional[np.ndarray] = None
 
 
 class SystemDims(NamedTuple):
@@ -106,6 +109,8 @@ class System:
     model: Optional[Model] = None
     geometry: Optional[Geometry] = None
     units: dict[str, str] = field(default_factory=lambda: {"length": "mm", "force": "N"})
+    #: A robot model's posed URDF (:class:`~grasp_explorer.engine.robot.PosedRobot`; None otherwise).
+    robot: Optional[Any] = field(default=None, repr=False, compare=False)
     #: Results that depend only on the system (contact operators, Ferrari–Canny epsilon), computed once.
     cache: dict = field(default_factory=dict, repr=False, compare=False)
 
@@ -188,6 +193,33 @@ def jacobian(
         torque_rows.extend(tdirs @ ang)
     rows = force_rows + torque_rows
     return np.array(rows).reshape(len(rows), q)
+
+
+def actuation_matrix(joints: list) -> Optional[np.ndarray]:
+    """The actuation matrix ``A`` (every joint x the joints with a servo) of joints some of which mimic
+    another (URDF ``<mimic>``): a servoed joint's row is its unit vector, a mimic joint's row the
+    multiplier times its source's row; None when no joint is a mimic joint (``A = I``).
+
+    The Jacobian of the servoed joints is ``J = J_all A`` and their compliance ``C_q = diag(1/k)``: a
+    mimic joint's transmission is rigid, it adds no compliance of its own (README "Robots").
+
+    >>> from grasp_explorer.engine.model import Joint
+    >>> A = actuation_matrix([Joint(name="a", axis=[0, 0, 1], child="l1", stiffness=1),
+    ...     Joint(name="b", axis=[0, 0, 1], parent="l1", child="l2", mimic={"joint": "a", "multiplier": 0.5})])
+    >>> A.tolist()
+    [[1.0], [0.5]]
+    """
+    if not any(getattr(j, "mimic", None) is not None for j in joints):
+        return None
+    servo = [i for i, j in enumerate(joints) if j.mimic is None]
+    column = {joints[i].name: c for c, i in enumerate(servo)}
+    A = np.zeros((len(joints), len(servo)))
+    for i, j in enumerate(joints):
+        if j.mimic is None:
+            A[i, column[j.name]] = 1.0
+        else:
+            A[i, column[j.mimic.joint]] = j.mimic.multiplier
+    return A
 
 
 def compliance_matrix(Cs: np.ndarray, J: np.ndarray, Cq: np.ndarray) -> np.ndarray:
@@ -430,7 +462,22 @@ def load_model(
     model = _parse(source)
     if model.matrices is not None:
         return _from_matrices(model, limits)
+    if model.robot is not None:
+        return _from_robot(model, limits)
     return _from_geometry(model, limits)
+
+
+def _from_robot(model: Model, limits: Limits) -> System:
+    """A robot model (README "Robots"): its URDF posed and expanded into links and joints
+    (:func:`~grasp_explorer.engine.robot.pose_robot`), then built like any other model; the system's
+    ``model`` is the expanded one, ``robot`` the posed robot."""
+    from .robot import pose_robot
+
+    posed = pose_robot(model)
+    system = _from_geometry(posed.expanded, limits)
+    system.warnings[:0] = posed.warnings
+    system.robot = posed
+    return system
 
 
 def _resolve_links(model: Model, errors: list) -> tuple[dict[str, Optional[int]], list[str]]:
@@ -529,6 +576,12 @@ def _checked_geometry(model: Model, limits: Limits, require_contacts: bool = Tru
     _check_unique(model.links, "links", errors)
     parent_joint, fixed = _resolve_links(model, errors)
 
+    servoed = {jt.name for jt in model.joints if jt.mimic is None}
+    for j, joint in enumerate(model.joints):
+        if joint.mimic is not None and joint.mimic.joint not in servoed:
+            known = ", ".join(sorted(servoed)) or "none"
+            errors.append({"loc": ("joints", j, "mimic", "joint"),
+                           "msg": f"'{joint.mimic.joint}' is no joint with a servo (joints with a servo: {known})"})
     axes, origins = [], []
     for j, joint in enumerate(model.joints):
         axes.append(_unit(joint.axis, ("joints", j, "axis"), "a joint axis", errors, warnings))
@@ -579,7 +632,7 @@ def _checked_geometry(model: Model, limits: Limits, require_contacts: bool = Tru
         contact_links=[c.link for c in contacts], joint_axes=np.array(axes, dtype=float).reshape(q, 3),
         joint_origins=np.array(origins, dtype=float).reshape(q, 3), joint_types=[jt.type for jt in model.joints],
         joint_parents=[jt.parent for jt in model.joints], joint_children=[jt.child for jt in model.joints],
-        fixed_links=fixed, contact_joints=contact_joints,
+        fixed_links=fixed, contact_joints=contact_joints, actuation=actuation_matrix(model.joints),
     )
     return geometry, warnings
 
@@ -598,8 +651,14 @@ def model_geometry(source: Union[str, Path, Mapping[str, Any], Model], limits: L
     model = _parse(source)
     if model.matrices is not None:
         raise ModelError.single(("matrices",), "a model given by matrices has no geometry")
+    robot_warnings: list[str] = []
+    if model.robot is not None:
+        from .robot import pose_robot
+
+        posed = pose_robot(model)
+        model, robot_warnings = posed.expanded, posed.warnings
     geometry, warnings = _checked_geometry(model, limits, require_contacts)
-    return model, geometry, warnings
+    return model, geometry, robot_warnings + warnings
 
 
 def _from_geometry(model: Model, limits: Limits) -> System:
@@ -608,11 +667,14 @@ def _from_geometry(model: Model, limits: Limits) -> System:
     P, N, models = geometry.contact_positions, geometry.contact_normals, geometry.contact_models
     Z, O, types = geometry.joint_axes, geometry.joint_origins, geometry.joint_types
     contact_joints = geometry.contact_joints
-    q = len(model.joints)
     d = 3 if model.planar else 6
     errors: list[dict] = []
     G = grasp_matrix(P, N, models)
     J = jacobian(P, N, models, Z, O, types, contact_joints)
+    servo = [jt for jt in model.joints if jt.mimic is None]
+    if geometry.actuation is not None:
+        J = J @ geometry.actuation  # mimic joints: J = J_all A
+    q = len(servo)
 
     layout = contact_layout([c.name for c in contacts], models)
     by_name = {c.name: c for c in contacts}
@@ -638,7 +700,7 @@ def _from_geometry(model: Model, limits: Limits) -> System:
     else:
         Cs = np.diag(cs_diag)
         cs_field = "contacts[*].compliance"
-    kp = np.array([jt.stiffness for jt in model.joints], dtype=float)
+    kp = np.array([jt.stiffness for jt in servo], dtype=float)
     Cq = np.diag(1.0 / kp) if q else np.zeros((0, 0))
     stiffness = structural_stiffness(Cs, J, Cq, cs_field)
     C, K = stiffness.C, stiffness.K
@@ -648,13 +710,16 @@ def _from_geometry(model: Model, limits: Limits) -> System:
         warnings.append("no joints: every contact force is a preload (nothing can be commanded)")
     elif all(not path for path in contact_joints):
         warnings.append("all contacts are on fixed links: the joints cannot change any contact force")
+    reach = [any(j in path for path in contact_joints) for j in range(len(model.joints))]
+    if geometry.actuation is not None:
+        reach = [bool(np.any(np.asarray(reach) & (geometry.actuation[:, c] != 0))) for c in range(q)]
     for j in range(q):
-        if not any(j in path for path in contact_joints):
-            warnings.append(f"joint '{model.joints[j].name}' moves no contact (its column of J is zero)")
+        if not reach[j]:
+            warnings.append(f"joint '{servo[j].name}' moves no contact (its column of J is zero)")
     wrench = np.asarray(model.load.wrench, dtype=float) if model.load else np.zeros(d)
     return System(
         name=model.name, G=G, J=J, K=K, compliance=C, wrench=wrench, layout=layout,
-        joint_names=[jt.name for jt in model.joints], contact_names=[c.name for c in contacts],
+        joint_names=[jt.name for jt in servo], contact_names=[c.name for c in contacts],
         Cs=Cs, Cq=Cq, Cs_factor=stiffness.Cs_factor, warnings=warnings, model=model, geometry=geometry,
         units={"length": model.units.length, "force": model.units.force},
     )
