@@ -325,6 +325,9 @@ def test_the_wheel_has_one_top_level_package(wheel):
         assert required in names, required
     assert sum(n.startswith("grasp_explorer/models/") and n.endswith(".json") for n in names) == \
         len(list((ROOT / "models").glob("*.json")))
+    robots = {p.relative_to(ROOT / "models").as_posix() for p in (ROOT / "models" / "robots").rglob("*") if p.is_file()}
+    shipped = {n[len("grasp_explorer/models/"):] for n in names if n.startswith("grasp_explorer/models/robots/")}
+    assert robots and shipped == robots, sorted(robots ^ shipped)  # every URDF, mesh, README and licence
 
 
 def free_port() -> int:
@@ -364,6 +367,9 @@ def test_the_wheel_installed_outside_the_repository_imports_and_serves(wheel, tm
     module, models, count = out.stdout.split()
     assert Path(module).is_relative_to(site) and Path(models).is_relative_to(site), out.stdout
     assert int(count) == len(list((ROOT / "models").glob("*.json")))
+    out = run("from grasp_explorer import load_model; s = load_model('allegro_power_cylinder'); "
+              "print(s.dims.q, len(s.robot.tree.visuals), all(v.path.is_file() for v in s.robot.tree.visuals if v.path))")
+    assert out.returncode == 0 and out.stdout.split() == ["16", "21", "True"], (out.stdout, out.stderr)
     for name in ("server", "frontend"):
         out = run(f"import {name}")
         assert out.returncode != 0 and "ModuleNotFoundError" in out.stderr, (name, out.stdout, out.stderr)

@@ -110,6 +110,9 @@ def batch_matrices(system: System, positions: Optional[np.ndarray] = None, norma
             torque_rows.append(td @ ang)
     G = np.concatenate(force_cols + torque_cols, axis=2)
     J = np.concatenate(force_rows + torque_rows, axis=1)
+    if geo.actuation is not None:  # mimic joints: J = J_all A (the servoed joints' columns)
+        J = J @ geo.actuation
+        q = geo.actuation.shape[1]
     if system.model.planar:
         keep = planar_keep(geo.contact_models)
         G = G[:, PLANAR_ROWS][:, :, keep]

@@ -400,7 +400,7 @@ def _parameter_columns(k: int, p, model: dict, system: System, n: int, rng) -> d
         cols.update({name: nrm[:, j] for j, name in enumerate(names_.normal)})
         return cols
     if p.kind == "joint_stiffness":
-        known = [j["name"] for j in model.get("joints", [])]
+        known = _servoed_joints(model)
         for name in p.joints:
             if name not in known:
                 raise ModelError.single(loc + ("joints",), f"no joint named {name!r}")
@@ -433,6 +433,17 @@ def _distinct_columns(per: list[dict]) -> None:
                 raise ModelError.single(("parameters", k), f"sets {name!r}, as parameter {seen[name]} does: "
                                                            "give each quantity one parameter")
             seen[name] = k
+
+
+def _servoed_joints(model: dict) -> list[str]:
+    """The names of a model's joints with a servo (J's columns): its listed joints but the mimic ones, or
+    a robot model's actuated URDF joints (and a floating base's six)."""
+    if model.get("robot") is None:
+        return [j["name"] for j in model.get("joints", []) if not j.get("mimic")]
+    try:
+        return list(load_model(model).joint_names)
+    except (ModelError, PhysicsError):
+        return []
 
 
 def plan(sweep: Union[dict, Sweep], base_model: dict) -> Plan:
@@ -511,7 +522,9 @@ def apply_point(base_model: dict, sweep: Union[dict, Sweep], row: dict) -> dict:
             c["normal"] = [float(row[name]) for name in names.normal]
             continue
         v = float(row[value_column(p)])
-        if p.kind == "joint_stiffness":
+        if p.kind == "joint_stiffness" and m.get("robot") is not None:  # a robot's joints: overrides
+            m["robot"].setdefault("stiffness", {}).setdefault("joints", {}).update({name: v for name in p.joints})
+        elif p.kind == "joint_stiffness":
             for j in m["joints"]:
                 if j["name"] in p.joints:
                     j["stiffness"] = v
@@ -571,7 +584,8 @@ def _batch_inputs(plan_: Plan, settings: dict[str, np.ndarray], B: int):
             normals[:, i] = nrm / np.linalg.norm(nrm, axis=1, keepdims=True)
         elif p.kind == "joint_stiffness":
             if stiffness is None:
-                stiffness = np.repeat(np.array([j.stiffness for j in sys_.model.joints], float)[None], B, axis=0)
+                stiffness = np.repeat(np.array([j.stiffness for j in sys_.model.joints if j.mimic is None], float)[None],
+                                      B, axis=0)
             for name in p.joints:
                 stiffness[:, sys_.joint_names.index(name)] = settings[value_column(p)]
         elif p.kind == "load":
