@@ -95,8 +95,19 @@ def random_planar_model(seed: int, n_contacts: int = 3, n_joints: int = 4) -> di
             "object": {"shape": {"type": "cylinder", "radius": 1.0, "height": 0.2}}}
 
 
+def _as_joints(model: dict) -> dict:
+    """A robot preset as the version-1 model it stands for (its URDF posed into joints), so that these
+    tests can edit its joints' stiffness like any other model's."""
+    if model.get("robot") is None:
+        return model
+    from grasp_explorer.engine.robot import expand_robot
+    from grasp_explorer.engine.system import _parse
+
+    return expand_robot(_parse(model)).model_dump(exclude_none=True)
+
+
 def _systems() -> list[tuple[str, dict]]:
-    out = [(pid, preset_model(pid)) for pid in preset_ids()]
+    out = [(pid, _as_joints(preset_model(pid))) for pid in preset_ids()]
     sizes = [(1, 2), (2, 3), (3, 4), (4, 6), (5, 8), (8, 10), (12, 14)]
     for seed in range(15):  # 105 random 3-D systems
         for k, (nc, nj) in enumerate(sizes):

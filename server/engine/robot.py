@@ -29,7 +29,7 @@ import numpy as np
 from .errors import ModelError
 from .model import Model
 from .presets import models_dir
-from .urdf import RobotTree, bodies, joint_frames, link_transforms, parse_cached, read_urdf
+from .urdf import RobotTree, bodies, joint_frames, joint_values, link_transforms, parse_cached, read_urdf
 
 #: URDF metres in the model's length units.
 LENGTH_SCALE = {"m": 1.0, "cm": 100.0, "mm": 1000.0}
@@ -258,7 +258,11 @@ def repose(model: Model, configuration: Mapping[str, float]) -> Model:
     if errors:
         raise ModelError(errors)
     after = link_transforms(tree, moved.robot.configuration, base_transform(moved), before.scale)
+    old_q, new_q = joint_values(tree, model.robot.configuration), joint_values(tree, moved.robot.configuration)
+    changed = {name for name in new_q if new_q[name] != old_q[name]}
     for c in data.get("contacts", []):
+        if not any(j.name in changed for j in tree.chain(c["link"])):
+            continue  # its link did not move: the stored numbers stay exactly as they are
         D = after[c["link"]] @ np.linalg.inv(before.poses[c["link"]])
         c["position"] = (D[:3, :3] @ np.asarray(c["position"], float) + D[:3, 3]).tolist()
         c["normal"] = (D[:3, :3] @ np.asarray(c["normal"], float)).tolist()

@@ -108,6 +108,15 @@ class JointStiffness(_Valued):
     joints: Annotated[list[Name], Field(min_length=1, max_length=200)]
 
 
+class RobotJoint(_Valued):
+    """A robot model's URDF joint value (rad, or m for a prismatic joint) in ``robot.configuration``:
+    the robot is reposed and its contacts move with their links (:func:`~.robot.repose`), the object
+    stays.  Every point is a new posed system, so such a sweep takes the one-at-a-time path."""
+
+    kind: Literal["robot_joint"]
+    joint: Name
+
+
 class Friction(_Valued):
     """The friction coefficient of ``contacts`` (default: every contact with friction)."""
 
@@ -122,7 +131,7 @@ class LoadComponent(_Valued):
     component: WrenchComponent
 
 
-Parameter = Annotated[Union[ContactPath, ContactSurface, JointStiffness, Friction, LoadComponent],
+Parameter = Annotated[Union[ContactPath, ContactSurface, JointStiffness, Friction, LoadComponent, RobotJoint],
                       Field(discriminator="kind")]
 
 
@@ -409,6 +418,20 @@ def _parameter_columns(k: int, p, model: dict, system: System, n: int, rng) -> d
             raise ModelError.single(loc, f"joint stiffnesses must be positive, between {MIN_POSITIVE:g} and {MAX_MAGNITUDE:g} "
                                          "(as in a model)")
         return {value_column(p): v}
+    if p.kind == "robot_joint":
+        if model.get("robot") is None:
+            raise ModelError.single(loc + ("joint",), "a robot_joint parameter needs a model with a robot")
+        from .robot import robot_tree
+
+        tree = robot_tree(_parse_model(model))
+        free = [j.name for j in tree.moving_joints if j.mimic is None]
+        if p.joint not in free:
+            raise ModelError.single(loc + ("joint",), f"no moving URDF joint named {p.joint!r} (moving joints: "
+                                                      f"{', '.join(free[:40])}{', …' if len(free) > 40 else ''})")
+        v = _values(p, n, rng)
+        if np.any(np.abs(v) > MAX_MAGNITUDE):
+            raise ModelError.single(loc, f"joint values must be at most {MAX_MAGNITUDE:g} in size")
+        return {value_column(p): v}
     if p.kind == "friction":
         for name in p.contacts or []:
             if name not in names:
@@ -433,6 +456,12 @@ def _distinct_columns(per: list[dict]) -> None:
                 raise ModelError.single(("parameters", k), f"sets {name!r}, as parameter {seen[name]} does: "
                                                            "give each quantity one parameter")
             seen[name] = k
+
+
+def _parse_model(model: dict):
+    from .system import _parse
+
+    return _parse(model)
 
 
 def _servoed_joints(model: dict) -> list[str]:
@@ -513,8 +542,15 @@ def apply_point(base_model: dict, sweep: Union[dict, Sweep], row: dict) -> dict:
     """
     sweep = parse_sweep(sweep)
     m = copy.deepcopy(base_model)
+    pose = {p.joint: float(row[value_column(p)]) for p in sweep.parameters if p.kind == "robot_joint"}
+    if pose:  # first the robot's pose (contacts carried with their links), then the other settings
+        from .robot import repose
+
+        m = repose(_parse_model(m), pose).model_dump(exclude_none=True)
     by_name = {c["name"]: c for c in m.get("contacts") or []}
     for p in sweep.parameters:
+        if p.kind == "robot_joint":
+            continue
         if p.kind in CONTACT_KINDS:
             c = by_name[p.contact]
             names = contact_columns(p.contact)
@@ -671,6 +707,8 @@ def evaluate(plan_: Plan, start: int = 0, stop: Optional[int] = None, batched: b
         rows.append(row)
     if B == 0:
         return rows
+    if any(p.kind == "robot_joint" for p in plan_.sweep.parameters):
+        batched = False  # every point is a newly posed robot: no common geometry to batch over
     if batched:
         try:
             _batch_rows(plan_, settings, B, rows)
@@ -759,6 +797,8 @@ def value_column(p) -> str:
     """
     if p.kind == "load":
         return f"load.{p.component}"
+    if p.kind == "robot_joint":
+        return f"joint.{p.joint}"
     if p.kind not in ("joint_stiffness", "friction"):
         raise ValueError(f"a {p.kind} parameter sets a contact's columns (see contact_columns)")
     prefix, names = ("stiffness", p.joints) if p.kind == "joint_stiffness" else ("friction", p.contacts)
