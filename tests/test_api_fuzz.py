@@ -169,7 +169,20 @@ def edited_model(draw):
     q, n, d = dims["q"], len(m.get("contacts") or []), dims["d"]
     field = draw(st.sampled_from(["stiffness", "stiffnesses", "compliance", "position", "normal", "axis",
                                   "wrench", "structural_compliance", "dynamics", "inertia", "none"]))
-    if field == "stiffness" and q:
+    robot = m.get("robot")
+    if robot is not None and field in ("stiffness", "stiffnesses", "axis"):
+        # A robot's joints come from its URDF: its stiffness default and overrides, its configuration
+        # and its base pose are what a client can get wrong.
+        joint = draw(st.sampled_from(sorted(robot["configuration"])))
+        if field == "stiffness":
+            robot["stiffness"].setdefault("joints", {})[joint] = draw(st.one_of(awkward, finite))
+        elif field == "stiffnesses":
+            robot["stiffness"]["default"] = draw(st.sampled_from([1e-12, 1e12, 1.0]))
+        elif draw(st.booleans()):
+            robot["configuration"][joint] = draw(st.one_of(awkward, finite))
+        else:
+            robot["base"]["wxyz"] = draw(vector(4))
+    elif field == "stiffness" and q:
         m["joints"][draw(st.integers(0, q - 1))]["stiffness"] = draw(st.one_of(awkward, finite))
     elif field == "stiffnesses":  # every joint at an extreme, or mixed extremes
         values = draw(st.sampled_from([[1e-12], [1e12], [1e-12, 1e6], [1e-12, 1e12], [1e6, 1e-12, 1.0]]))

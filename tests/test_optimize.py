@@ -108,8 +108,10 @@ def tangent_pair(system, i):
     centre = np.asarray(obj.center, float) if obj is not None else P.mean(0)
     for cand in [P[i] - centre, *(P - centre)]:
         proj = cand - (cand @ n) * n
-        if np.linalg.norm(proj) > 1e-6 * max(np.linalg.norm(cand), 1e-300):
+        if np.linalg.norm(proj) > 1e-3 * max(np.linalg.norm(cand), 1e-300):
             a = proj / np.linalg.norm(proj)
+            a -= (a @ n) * n
+            a /= np.linalg.norm(a)
             return a, np.cross(n, a)
     a = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
     a /= np.linalg.norm(a)
@@ -610,8 +612,14 @@ def check_outside_E(system, dec, r, z=None, w=None):
         assert r.realisable is True
         assert not any(x.startswith("not realisable") for x in r.warnings)
     elif norm >= 1e-4 * scale:
-        assert r.realisable is False
-        assert any(x.startswith("not realisable") for x in r.warnings)
+        tie = "the optimum over ker G is not unique: an equally good one lies in R(E) (the optimum over E)"
+        if r.realisable:  # allowed only as a tie: the optimum over E reaches the same cost
+            assert tie in r.warnings, r.warnings
+            rE = optimize(system, dec, objective=r.objective, cone=r.cone, facets=r.facets, z=z, wrench=w)
+            close = 1e-6 * max(abs(r.cost), 1.0)
+            assert rE.feasible and (rE.cost <= r.cost + close if r.objective != "max_margin" else rE.cost >= r.cost - close)
+        else:
+            assert any(x.startswith("not realisable") for x in r.warnings)
     return norm
 
 

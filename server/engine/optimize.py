@@ -130,8 +130,10 @@ def _contact_operators(system: System) -> ContactOperators:
         a = None
         for cand in [geo.contact_positions[i] - centre, *(geo.contact_positions - centre)]:
             proj = cand - (cand @ normal) * normal
-            if np.linalg.norm(proj) > 1e-6 * max(np.linalg.norm(cand), 1e-300):
+            if np.linalg.norm(proj) > TANGENT_RTOL * max(np.linalg.norm(cand), 1e-300):
                 a = proj / np.linalg.norm(proj)
+                a -= (a @ normal) * normal  # once more: perpendicular to rounding whatever |proj| was
+                a /= np.linalg.norm(a)
                 break
         if a is None:  # every offset along this normal: any perpendicular will do
             a = np.cross(normal, [1.0, 0.0, 0.0] if abs(normal[0]) < 0.9 else [0.0, 1.0, 0.0])
@@ -143,6 +145,12 @@ def _contact_operators(system: System) -> ContactOperators:
         mu=[c.friction if has_friction(c.model) else None for c in contacts],
         mu_t=[c.torsional_friction if transmits_torsion(c.model) else None for c in contacts],
         planar=planar)
+
+
+#: An offset counts as giving a contact's tangent direction when its part in the tangent plane is more than
+#: this fraction of it (0.06°): a contact on a sphere, whose offset lies along its normal to the digits the
+#: file gives, falls back to the next contact's offset instead of a direction made of rounding errors.
+TANGENT_RTOL = 1e-3
 
 
 def friction_margins(ops: ContactOperators, t: np.ndarray) -> list[dict[str, Any]]:
@@ -346,7 +354,16 @@ def _solve_qp(P, q, G, h, solver: str):
         # daqp's primal tolerance is absolute (1e-6 by default): on the scale of the right-hand sides
         # (forces), so that its optimum is accurate to DAQP_PRIMAL_RTOL of them, whatever their units.
         tol = DAQP_PRIMAL_RTOL * max(float(np.abs(h).max(initial=0.0)), 1e-6)
-        return qpsolvers.solve_qp(P, q, G, h, solver=solver, primal_tol=tol)
+        x = qpsolvers.solve_qp(P, q, G, h, solver=solver, primal_tol=tol)
+        if x is not None:
+            return x
+        # daqp gives up on some badly scaled feasible problems (the human_hug_box preset's 64-facet pyramid,
+        # forces of 10 N against moments of 1e5 N mm): a failure is confirmed by a second active-set
+        # solver (quadprog's Goldfarb-Idnani, dense), never taken for infeasibility on daqp's word alone.
+        try:
+            return qpsolvers.solve_qp(P + 1e-14 * np.abs(P).max(initial=0.0) * np.eye(len(P)), q, G, h, solver="quadprog")
+        except ValueError:  # quadprog: "constraints are inconsistent, no solution"
+            return None
     return qpsolvers.solve_qp(P, q, G, h, solver=solver)
 
 
