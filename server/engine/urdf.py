@@ -137,24 +137,25 @@ def _strict_xml(data: bytes):
     return root
 
 
+def _names(root, tag: str) -> list[str]:
+    """The ``name`` of every ``<tag>`` child of the root: each present and given once."""
+    seen: list[str] = []
+    for el in root.findall(tag):
+        name = el.get("name")
+        if not name:
+            raise _problem(f"<{tag}>", f"a {tag} without a name")
+        if name in seen:
+            raise _problem(f"{tag} '{name}'", "defined twice")
+        seen.append(name)
+    return seen
+
+
 def _check_elements(root) -> None:
     """What yourdfpy would accept silently: joints without a parent/child/type, names missing or repeated."""
-    seen_links: set[str] = set()
-    for el in root.findall("link"):
-        name = el.get("name")
-        if not name:
-            raise _problem("<link>", "a link without a name")
-        if name in seen_links:
-            raise _problem(f"link '{name}'", "defined twice")
-        seen_links.add(name)
-    seen_joints: set[str] = set()
+    seen_links = set(_names(root, "link"))
+    seen_joints = _names(root, "joint")
     for el in root.findall("joint"):
         name = el.get("name")
-        if not name:
-            raise _problem("<joint>", "a joint without a name")
-        if name in seen_joints:
-            raise _problem(f"joint '{name}'", "defined twice")
-        seen_joints.add(name)
         kind = el.get("type")
         if kind not in MOVING_TYPES + ("fixed", "floating", "planar"):
             raise _problem(f"joint '{name}'", f"unknown type {kind!r} (revolute, continuous, prismatic or fixed)")
@@ -165,7 +166,7 @@ def _check_elements(root) -> None:
             sub = el.find(tag)
             if sub is None or not sub.get("link"):
                 raise _problem(f"joint '{name}'", f"no <{tag} link=...>")
-            if sub.get("link") not in seen_links and sub.get("link") not in {l.get("name") for l in root.findall("link")}:
+            if sub.get("link") not in seen_links:
                 raise _problem(f"joint '{name}'", f"unknown {tag} link '{sub.get('link')}'")
     if len(seen_links) > MAX_URDF_LINKS:
         raise _problem("", f"{len(seen_links)} links (at most {MAX_URDF_LINKS})")
