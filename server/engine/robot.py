@@ -88,7 +88,11 @@ def robot_tree(model: Model) -> RobotTree:
     if robot.urdf is not None:
         path, folder = urdf_file(robot.urdf)
         return read_urdf(path, folder)
-    return parse_cached(robot.urdf_xml)
+    try:
+        return parse_cached(robot.urdf_xml)
+    except ModelError as exc:  # the problem is in the text given, robot.urdf_xml (robot.urdf is absent)
+        raise ModelError({**e, "loc": ("robot", "urdf_xml", *e["loc"][2:])} if tuple(e["loc"][:2]) == ("robot", "urdf")
+                         else e for e in exc.errors) from None
 
 
 def base_transform(model: Model) -> np.ndarray:
