@@ -130,8 +130,9 @@ def _strict_xml(data: bytes):
         root = etree.fromstring(data, parser=parser)
     except etree.XMLSyntaxError as exc:
         line = getattr(exc, "lineno", None)
-        raise _problem("", f"malformed XML: {exc.msg if hasattr(exc, 'msg') else exc}"
-                           + (f" (line {line})" if line else "")) from None
+        text = str(exc.msg if hasattr(exc, "msg") else exc)
+        raise _problem("", f"malformed XML: {text}"
+                           + (f" (line {line})" if line and f"line {line}" not in text else "")) from None
     if not isinstance(root.tag, str) or root.tag != "robot":
         raise _problem("", f"the root element is <{root.tag}>, not <robot>")
     return root
