@@ -156,13 +156,17 @@ def _actuated(model: Model, tree: RobotTree) -> tuple[list[str], list[str], dict
     return actuated, held, follow
 
 
-def _multiplier(tree: RobotTree, name: str) -> float:
-    m = 1.0
+def _multiplier(tree: RobotTree, name: str, scale: float) -> float:
+    """How far the mimic joint ``name`` moves per unit of the servoed joint it follows, in the model's
+    units: the URDF's multipliers' product, a prismatic joint's metres counted as ``scale`` model lengths
+    (a revolute joint following a prismatic one turns ``m / scale`` rad per model length)."""
+    m, follower = 1.0, tree.joint(name)
     while tree.joint(name).mimic is not None:
         src, mult, _ = tree.joint(name).mimic
         m *= mult
         name = src
-    return m
+    unit = {True: 1.0, False: scale}  # by ``revolute``: rad, or model lengths per metre
+    return m * unit[follower.revolute] / unit[tree.joint(name).revolute]
 
 
 def _floating_joints(model: Model, root_body: str, origin: np.ndarray) -> list[dict]:
@@ -229,7 +233,7 @@ def pose_robot(model: Model) -> PosedRobot:
         entry = {"name": j.name, "type": "revolute" if j.revolute else "prismatic", "axis": axis.tolist(),
                  "origin": origin.tolist(), "parent": body[j.parent], "child": body[j.child]}
         if j.name in follow:
-            entry["mimic"] = {"joint": follow[j.name], "multiplier": _multiplier(tree, j.name)}
+            entry["mimic"] = {"joint": follow[j.name], "multiplier": _multiplier(tree, j.name, scale)}
         else:
             entry["stiffness"] = stiff.joints.get(j.name, stiff.default)
         joints.append(entry)
