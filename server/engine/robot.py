@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any, Mapping, Optional
 
 import numpy as np
+from pydantic import ValidationError
 
 from .errors import ModelError
 from .model import Model
@@ -195,6 +196,24 @@ def _limit_warnings(tree: RobotTree, configuration: Mapping[str, float]) -> list
     return out
 
 
+def _expansion_error(model: Model, data: Mapping[str, Any], exc: ValidationError) -> ModelError:
+    """What the posed URDF gave that no model may contain (a name over 64 characters, a coordinate over
+    the format's bound), at the robot's source field, naming the URDF joint or the contact."""
+    source = ("robot", "urdf" if model.robot.urdf is not None else "urdf_xml")
+    problems = []
+    for e in exc.errors():
+        loc = tuple(e["loc"])
+        where = ""
+        if loc[:1] in (("joints",), ("links",)) and len(loc) > 1 and isinstance(loc[1], int):
+            name = str(data[loc[0]][loc[1]].get("name", ""))
+            what = "joint" if loc[0] == "joints" else "link"
+            where = f"{what} '{name[:64]}{'…' if len(name) > 64 else ''}', {'.'.join(map(str, loc[2:]))}: "
+        elif loc[:1] == ("contacts",) and len(loc) > 1:
+            where = f"contacts[{loc[1]}].{'.'.join(map(str, loc[2:]))} (the link's body): "
+        problems.append({"loc": source, "msg": f"the posed robot is no valid model: {where}{e['msg']}"})
+    return ModelError(problems)
+
+
 def pose_robot(model: Model) -> PosedRobot:
     """Resolve ``model.robot``: parse (cached) and pose its URDF, merge welded links into bodies, and
     build the expanded version-1 model (joints with their world axes and origins at the configuration,
@@ -243,7 +262,10 @@ def pose_robot(model: Model) -> PosedRobot:
     data["links"], data["joints"] = links, joints
     for c in data.get("contacts", []):
         c["link"] = body[c["link"]]
-    expanded = Model.model_validate(data)
+    try:
+        expanded = Model.model_validate(data)
+    except ValidationError as exc:  # a URDF name or length the model format cannot hold
+        raise _expansion_error(model, data, exc) from None
     warnings = _limit_warnings(tree, configuration)
     return PosedRobot(tree, poses, body, actuated, held, scale, expanded, warnings)
 
@@ -260,7 +282,10 @@ def repose(model: Model, configuration: Mapping[str, float]) -> Model:
     before = pose_robot(model)
     data = model.model_dump(exclude_none=True)
     data["robot"]["configuration"] = {**data["robot"].get("configuration", {}), **{k: float(v) for k, v in configuration.items()}}
-    moved = Model.model_validate(data)
+    try:
+        moved = Model.model_validate(data)
+    except ValidationError as exc:  # a configuration value that is NaN, infinite or too large
+        raise ModelError.from_pydantic(exc) from None
     tree = before.tree
     errors = _check_names(moved, tree)
     if errors:
