@@ -410,3 +410,23 @@ def test_pose_robot_expands_to_a_plain_version_1_model():
     posed = pose_robot(Model.model_validate(arm()))
     assert posed.expanded.robot is None and [j.name for j in posed.expanded.joints] == ["j1", "j2", "j3"]
     assert load_model(posed.expanded.model_dump(exclude_none=True)).J.tolist() == load_model(arm()).J.tolist()
+
+
+@pytest.mark.parametrize("urdf,words", [
+    (ARM.replace('"l3"', '"' + "l" * 70 + '"'), "at most 64 characters"),
+    (ARM.replace('<origin xyz="0.1 0 0"/><axis xyz="0 0 1"/>', '<origin xyz="1e300 0 0"/><axis xyz="0 0 1"/>'),
+     "less than or equal"),
+])
+def test_a_urdf_the_model_format_cannot_hold_is_refused_not_a_crash(urdf, words):
+    """A URDF name over 64 characters or a length over the format's bound: a ModelError naming the joint."""
+    loc, msg = loc_of(arm(urdf))
+    assert loc == ("robot", "urdf_xml") and "joint 'j3'" in msg and words in msg, (loc, msg)
+
+
+@pytest.mark.parametrize("value", [float("nan"), float("inf"), -1e20])
+def test_repose_refuses_a_configuration_value_that_is_not_finite(value):
+    from grasp_explorer.engine.robot import repose
+
+    with pytest.raises(ModelError) as err:
+        repose(Model.model_validate(arm()), {"j1": value})
+    assert err.value.errors[0]["loc"] == ("robot", "configuration", "j1")
