@@ -430,3 +430,31 @@ def test_repose_refuses_a_configuration_value_that_is_not_finite(value):
     with pytest.raises(ModelError) as err:
         repose(Model.model_validate(arm()), {"j1": value})
     assert err.value.errors[0]["loc"] == ("robot", "configuration", "j1")
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_posing_in_one_pass_gives_the_numbers_of_link_transforms_and_joint_frames(seed):
+    """pose_robot's fused pass (posed_tree) against the two functions it stands for, to the last bit."""
+    from grasp_explorer.engine.robot import base_transform, robot_tree
+    from grasp_explorer.engine.urdf import _axis_angle, _scaled, joint_frames, joint_values, posed_tree
+
+    model = Model.model_validate(random_robot(seed, n_links=8))
+    tree, base, q = robot_tree(model), base_transform(model), model.robot.configuration
+    poses, frames = posed_tree(tree, q, base, 1000.0)
+    # The definition, written out: T_child = T_parent T_origin M(q).
+    values, want = joint_values(tree, q), {tree.root: base}
+    for j in tree.joints:
+        T = want[j.parent] @ _scaled(j.T_origin, 1000.0)
+        if j.moving:
+            M = np.eye(4)
+            if j.revolute:
+                M[:3, :3] = _axis_angle(j.axis, values[j.name])
+            else:
+                M[:3, 3] = j.axis * values[j.name] * 1000.0
+            T = T @ M
+        want[j.child] = T
+    assert poses.keys() == want.keys() and all(np.array_equal(poses[k], want[k]) for k in want)
+    expected = joint_frames(tree, poses, 1000.0)
+    assert frames.keys() == expected.keys()
+    assert all(np.array_equal(frames[k][0], expected[k][0]) and np.array_equal(frames[k][1], expected[k][1])
+               for k in expected)

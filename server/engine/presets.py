@@ -12,6 +12,7 @@ them is refused, so no user-supplied path reaches the filesystem through here.
 from __future__ import annotations
 
 import json
+import functools
 import os
 from importlib import resources
 from pathlib import Path
@@ -32,6 +33,12 @@ def models_dir() -> Path:
     if env:
         return Path(env)
     # pip installs packages unpacked, so this is a real folder (a zipped install would list no presets).
+    return _package_models()
+
+
+@functools.lru_cache(maxsize=1)
+def _package_models() -> Path:
+    """The package's folder, looked up once (``importlib.resources`` costs tens of µs a call)."""
     return Path(str(resources.files(MODELS_PACKAGE)))
 
 

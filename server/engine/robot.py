@@ -30,7 +30,7 @@ from pydantic import ValidationError
 from .errors import ModelError
 from .model import Model
 from .presets import models_dir
-from .urdf import RobotTree, bodies, joint_frames, link_transforms, parse_cached, read_urdf
+from .urdf import RobotTree, bodies, link_transforms, parse_cached, posed_tree, read_urdf
 
 #: URDF metres in the model's length units.
 LENGTH_SCALE = {"m": 1.0, "cm": 100.0, "mm": 1000.0}
@@ -69,8 +69,24 @@ def robots_folder() -> Path:
 
 def urdf_file(relative: str) -> tuple[Path, Path]:
     """The URDF file ``robot.urdf`` names (relative to ``models/``) and the robot's folder (its first
-    folder under ``models/robots``, which its meshes must lie in).  ModelError if it is not a file there."""
+    folder under ``models/robots``, which its meshes must lie in).  ModelError if it is not a file there.
+    A path found is remembered (resolving it costs more than posing a hand); one that has gone since
+    fails at :func:`~.urdf.read_urdf`'s ``stat``."""
     base = models_dir()
+    key = (str(base), relative)
+    hit = _URDF_FILES.get(key)
+    if hit is not None:
+        return hit
+    found = _find_urdf_file(base, relative)
+    if len(_URDF_FILES) < 256:
+        _URDF_FILES[key] = found
+    return found
+
+
+_URDF_FILES: dict[tuple[str, str], tuple[Path, Path]] = {}
+
+
+def _find_urdf_file(base: Path, relative: str) -> tuple[Path, Path]:
     path = (base / relative)
     parts = Path(relative).parts
     if len(parts) < 3 or parts[0] != "robots":
@@ -238,8 +254,7 @@ def pose_robot(model: Model) -> PosedRobot:
     actuated, held, follow = _actuated(model, tree)
     body = bodies(tree, held)
     configuration = dict(model.robot.configuration)
-    poses = link_transforms(tree, configuration, base_transform(model), scale)
-    frames = joint_frames(tree, poses, scale)
+    poses, frames = posed_tree(tree, configuration, base_transform(model), scale)
     root_body = body[tree.root]
     joints: list[dict] = []
     if model.robot.base.floating:

@@ -91,6 +91,8 @@ class RobotTree:
     folder: Optional[Path] = None
     joint_index: dict = field(default_factory=dict, repr=False, compare=False)
     parent_joint: dict = field(default_factory=dict, repr=False, compare=False)
+    #: Per length scale, what posing needs that does not depend on the configuration (:func:`_plan`).
+    plans: dict = field(default_factory=dict, repr=False, compare=False)
 
     def joint(self, name: str) -> UrdfJoint:
         return self.joints[self.joint_index[name]]
@@ -365,7 +367,7 @@ def read_urdf(path: Path, folder: Optional[Path] = None) -> RobotTree:
         st = path.stat()
     except OSError as exc:
         raise _problem("", f"cannot read {path.name!r}: {exc.strerror}") from None
-    key = (str(path.resolve()), st.st_size, st.st_mtime_ns, str(folder))
+    key = (os.path.abspath(path), st.st_size, st.st_mtime_ns, str(folder))  # abspath: no syscalls
     with _CACHE_LOCK:
         hit = _CACHE.get(key)
         if hit is not None:
@@ -424,27 +426,55 @@ def joint_values(tree: RobotTree, configuration: Mapping[str, float]) -> dict[st
     return values
 
 
-def link_transforms(tree: RobotTree, configuration: Mapping[str, float],
-                    base: Optional[np.ndarray] = None, scale: float = 1.0) -> dict[str, np.ndarray]:
-    """World pose (4x4) of every link at ``configuration`` (joint values by name; mimic joints follow
-    their source), the root at ``base`` (4x4, default identity); translations times ``scale``."""
+def _plan(tree: RobotTree, scale: float) -> list[tuple]:
+    """Per joint (tree order) what posing it needs apart from its value: the scaled origin and, for a
+    revolute joint, ``K`` (its axis' cross-product matrix) and ``K K`` (:func:`_axis_angle`'s), cached
+    on the tree per scale (the same numbers :func:`_axis_angle` and :func:`_scaled` compute)."""
+    plan = tree.plans.get(scale)
+    if plan is None:
+        plan = []
+        for j in tree.joints:
+            K = KK = None
+            if j.moving and j.revolute:
+                x, y, z = j.axis
+                K = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+                KK = K @ K
+            plan.append((j, _scaled(j.T_origin, scale), K, KK))
+        tree.plans[scale] = plan
+    return plan
+
+
+def posed_tree(tree: RobotTree, configuration: Mapping[str, float], base: Optional[np.ndarray] = None,
+               scale: float = 1.0) -> tuple[dict[str, np.ndarray], dict[str, tuple[np.ndarray, np.ndarray]]]:
+    """:func:`link_transforms` and :func:`joint_frames` in one pass (the joint frame ``T_parent T_origin``
+    is the product both need): ``(poses, frames)``, the same numbers to the last bit."""
     values = joint_values(tree, configuration)
     T_base = np.eye(4) if base is None else np.asarray(base, float)
     poses = {tree.root: T_base}
-    for j in tree.joints:
-        T = poses[j.parent] @ _scaled(j.T_origin, scale)
+    frames = {}
+    eye3 = np.eye(3)
+    for j, origin, K, KK in _plan(tree, scale):
+        T = poses[j.parent] @ origin
         if j.moving:
+            frames[j.name] = (T[:3, :3] @ j.axis, T[:3, 3].copy())
             M = np.eye(4)
             v = values[j.name]
             if j.revolute:
-                M[:3, :3] = _axis_angle(j.axis, v)
+                M[:3, :3] = eye3 + np.sin(v) * K + (1.0 - np.cos(v)) * KK
             else:
                 M[:3, 3] = j.axis * v * scale
             T = T @ M
         poses[j.child] = T
     for link in tree.links:
         poses.setdefault(link, T_base)
-    return poses
+    return poses, frames
+
+
+def link_transforms(tree: RobotTree, configuration: Mapping[str, float],
+                    base: Optional[np.ndarray] = None, scale: float = 1.0) -> dict[str, np.ndarray]:
+    """World pose (4x4) of every link at ``configuration`` (joint values by name; mimic joints follow
+    their source), the root at ``base`` (4x4, default identity); translations times ``scale``."""
+    return posed_tree(tree, configuration, base, scale)[0]
 
 
 def _scaled(T: np.ndarray, scale: float) -> np.ndarray:
