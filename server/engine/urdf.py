@@ -91,7 +91,8 @@ class RobotTree:
     folder: Optional[Path] = None
     joint_index: dict = field(default_factory=dict, repr=False, compare=False)
     parent_joint: dict = field(default_factory=dict, repr=False, compare=False)
-    #: Per length scale, what posing needs that does not depend on the configuration (:func:`_plan`).
+    #: Per length scale, what posing needs that does not depend on the configuration (:func:`_plan`);
+    #: under "moving", the moving joints.
     plans: dict = field(default_factory=dict, repr=False, compare=False)
 
     def joint(self, name: str) -> UrdfJoint:
@@ -100,7 +101,10 @@ class RobotTree:
     @property
     def moving_joints(self) -> list[UrdfJoint]:
         """The joints with a degree of freedom (revolute, continuous, prismatic), in tree order."""
-        return [j for j in self.joints if j.moving]
+        found = self.plans.get("moving")
+        if found is None:
+            found = self.plans["moving"] = tuple(j for j in self.joints if j.moving)
+        return list(found)
 
     def chain(self, link: str) -> list[UrdfJoint]:
         """The joints from the root to ``link`` (root first)."""
@@ -452,12 +456,12 @@ def posed_tree(tree: RobotTree, configuration: Mapping[str, float], base: Option
     T_base = np.eye(4) if base is None else np.asarray(base, float)
     poses = {tree.root: T_base}
     frames = {}
-    eye3 = np.eye(3)
+    eye3, eye4 = np.eye(3), np.eye(4)
     for j, origin, K, KK in _plan(tree, scale):
         T = poses[j.parent] @ origin
         if j.moving:
             frames[j.name] = (T[:3, :3] @ j.axis, T[:3, 3].copy())
-            M = np.eye(4)
+            M = eye4.copy()
             v = values[j.name]
             if j.revolute:
                 M[:3, :3] = eye3 + np.sin(v) * K + (1.0 - np.cos(v)) * KK
