@@ -458,3 +458,18 @@ def test_posing_in_one_pass_gives_the_numbers_of_link_transforms_and_joint_frame
     assert frames.keys() == expected.keys()
     assert all(np.array_equal(frames[k][0], expected[k][0]) and np.array_equal(frames[k][1], expected[k][1])
                for k in expected)
+
+
+@pytest.mark.parametrize("relative", ["robots/allegro_hand_description/urdf/allegro_right_hand.urdf",
+                                      "robots/human_description/robots/human.urdf"])
+def test_the_shipped_robots_meshes_resolve_inside_their_folders(relative):
+    from grasp_explorer.engine.robot import urdf_file
+    from grasp_explorer.engine.urdf import resolve_mesh
+
+    path, folder = urdf_file(relative)
+    tree = read_urdf(path, folder)
+    meshes = [v for v in tree.visuals if v.kind == "mesh"]
+    assert len(meshes) >= 11
+    for v in meshes:
+        assert v.path is not None and v.path.is_file() and folder in v.path.parents, v.filename
+        assert resolve_mesh(v.filename, folder, path.parent) == v.path  # with or without the folder's real path given

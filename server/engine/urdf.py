@@ -172,7 +172,7 @@ def _check_elements(root) -> None:
             sub = el.find(tag)
             if sub is None or not sub.get("link"):
                 raise _problem(f"joint '{name}'", f"no <{tag} link=...>")
-            if sub.get("link") not in seen_links and sub.get("link") not in {l.get("name") for l in root.findall("link")}:
+            if sub.get("link") not in seen_links:  # every link is in it: the links were read first
                 raise _problem(f"joint '{name}'", f"unknown {tag} link '{sub.get('link')}'")
     if len(seen_links) > MAX_URDF_LINKS:
         raise _problem("", f"{len(seen_links)} links (at most {MAX_URDF_LINKS})")
@@ -180,13 +180,15 @@ def _check_elements(root) -> None:
         raise _problem("", f"{len(seen_joints)} joints (at most {MAX_URDF_JOINTS})")
 
 
-def resolve_mesh(filename: str, folder: Optional[Path], urdf_dir: Optional[Path] = None) -> Optional[Path]:
+def resolve_mesh(filename: str, folder: Optional[Path], urdf_dir: Optional[Path] = None, *,
+                 real_folder: Optional[Path] = None) -> Optional[Path]:
     """The file a URDF mesh name means, inside ``folder`` only (None when it is not there).
 
     ``package://pkg/a/b.stl`` and ``file://...`` lose their scheme (and the package name); the rest is
     tried relative to the URDF's own folder and then, dropping leading components one at a time
     (``robots/x/meshes/b.stl``, ``x/meshes/b.stl``, ``meshes/b.stl``), relative to ``folder``.  A
-    candidate counts only if its real path (symbolic links followed) lies inside ``folder``."""
+    candidate counts only if its real path (symbolic links followed) lies inside ``folder``
+    (``real_folder``: that real path of ``folder`` when the caller has it already)."""
     if folder is None:
         return None
     name = filename.strip()
@@ -201,12 +203,14 @@ def resolve_mesh(filename: str, folder: Optional[Path], urdf_dir: Optional[Path]
     parts = [p for p in name.replace("\\", "/").split("/") if p not in ("", ".")]
     if any(p == ".." for p in parts) and urdf_dir is None:
         return None
-    base = Path(os.path.realpath(folder))
+    base = real_folder if real_folder is not None else Path(os.path.realpath(folder))
     candidates = []
     if urdf_dir is not None and not name.startswith("/"):
         candidates.append(Path(urdf_dir) / "/".join(parts))
     candidates += [base / "/".join(parts[k:]) for k in range(len(parts))]
     for c in candidates:
+        if not c.is_file():  # one stat; the realpath (a syscall per component) only for a file that is there
+            continue
         real = Path(os.path.realpath(c))
         if (real == base or base in real.parents) and real.is_file():
             return real
@@ -227,6 +231,7 @@ def _rgba(visual, materials: Mapping[str, object]) -> Optional[tuple[float, floa
 
 def _visuals(urdf, folder: Optional[Path], urdf_dir: Optional[Path], check_meshes: bool) -> list[UrdfVisual]:
     materials = {m.name: m for m in urdf.robot.materials if m.name}
+    real_folder = Path(os.path.realpath(folder)) if folder is not None else None
     out = []
     for link in urdf.robot.links:
         for v in link.visuals:
@@ -241,7 +246,7 @@ def _visuals(urdf, folder: Optional[Path], urdf_dir: Optional[Path], check_meshe
                 s = (1.0, 1.0, 1.0) if scale is None else tuple(float(x) for x in np.broadcast_to(np.asarray(scale, float).ravel(), (3,)))
                 if not np.all(np.isfinite(s)) or min(abs(x) for x in s) == 0:
                     raise _problem(f"link '{link.name}'", f"mesh {fname!r} has scale {s}")
-                path = resolve_mesh(fname, folder, urdf_dir)
+                path = resolve_mesh(fname, folder, urdf_dir, real_folder=real_folder)
                 if Path(fname).suffix.lower() not in MESH_SUFFIXES:
                     raise _problem(f"link '{link.name}'", f"mesh {fname!r}: not a mesh file ({', '.join(MESH_SUFFIXES)})")
                 if check_meshes and folder is not None and path is None:
