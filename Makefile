@@ -68,6 +68,7 @@ bench: $(STAMP)
 	$(BIN)/python bench/bench_dynamics.py
 	$(BIN)/python bench/bench_sweep.py
 	$(BIN)/python bench/bench_classroom.py
+	$(BIN)/python bench/bench_robots.py
 
 clean:
 	rm -rf $(VENV) $(LOCK_VENV) .pytest_cache
