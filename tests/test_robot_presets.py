@@ -76,3 +76,18 @@ def test_the_lesson_check_reads_what_a_lesson_says():
     assert stated("Here e = 6 and p = 0; (h = 6).", "e") == {6} and stated("p=18, so", "p") == {18}
     assert stated("the type = 3 and size = 4", "e") == set()  # 'e' inside a word is no statement
     assert PLACEHOLDER.match("LESSON2") and not PLACEHOLDER.match("LESSON2: e = 1")
+
+
+def test_the_humans_torso_is_held_and_its_arms_are_the_columns():
+    """§7.4 on a real body: the chest contacts sit on the held torso (welded to the pelvis, the root), so
+    their rows of J are zero; the 16 columns are the two arms' joints, mirrored left and right."""
+    s = load_model(document("human_hug_box"))
+    body = s.robot.body
+    assert body["middle_thorax"] == body["middle_abdomen"] == body["left_foot"] == "middle_pelvis"
+    assert all(n.startswith(("left_", "right_")) for n in s.joint_names)
+    assert sorted(n.replace("left_", "") for n in s.joint_names if n.startswith("left_")) == \
+        sorted(n.replace("right_", "") for n in s.joint_names if n.startswith("right_"))
+    chest = [i for i, e in enumerate(s.layout) if e["contact"].startswith("chest")]
+    assert chest and not np.any(s.J[chest])
+    arms = [i for i, e in enumerate(s.layout) if not e["contact"].startswith("chest")]
+    assert all(np.any(s.J[i]) for i in arms)
