@@ -8,7 +8,10 @@
 * :mod:`.processes`: ``grasp-explorer serve`` in a subprocess (:class:`ServerProcess`) and its clients;
 * :mod:`.browser`: the browser tests' helpers (opening a tab, its rows, screenshots);
 * :mod:`.fakes`: a stand-in Viser client; :mod:`.viser_wire`: a scripted client of Viser's websocket;
-* :mod:`.bench`: what the benchmarks' smoke tests read in their reports.
+* :mod:`.bench`: what the benchmarks' smoke tests read in their reports;
+* :mod:`.urdf_fd`: a URDF posed by yourdfpy's own forward kinematics and the finite-difference Jacobian
+  of a robot model's contacts (``from support.urdf_fd import ...``); :mod:`.random_urdf`: seeded random
+  URDF robots as model documents.
 """
 
 from .browser import (ARTIFACTS, CHROMIUM_ARGS, ScaledBrowser, SlowPageWarning, choose, dims_text, open_on_preset,
