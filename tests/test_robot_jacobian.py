@@ -191,7 +191,8 @@ def test_J_is_pinocchios_contact_jacobian(preset, seed):
     model = pinocchio_model(doc)
     assert all(model.existJointName(n) for n in system.joint_names)
     theirs = pinocchio_jacobian(doc, system.joint_names)
-    size = max([abs(x) for c in doc["contacts"] for x in c["position"]] + [abs(x) for x in doc["robot"]["base"]["position"]])
+    size = max([abs(x) for c in doc["contacts"] for x in c["position"]]
+               + [abs(x) for x in doc["robot"]["base"]["position"]])
     tol = 64 * chain_bound(doc) * EPS * size
     err = np.abs(system.J - theirs)
     assert np.abs(theirs).max() > 1e6 * tol

@@ -402,7 +402,8 @@ def test_the_random_trees_cover_what_they_are_for():
         kinds |= {k for k in ("prismatic", "continuous", "fixed", "revolute") if f'type="{k}"' in xml}
         mimic += "<mimic" in xml and any(j.mimic for j in s.model.joints)
         floating += bool(doc["robot"]["base"].get("floating"))
-        torque += any(e["kind"] == "torque" for e in s.layout) and bool(np.any(s.J[[e["kind"] == "torque" for e in s.layout]]))
+        rows = [e["kind"] == "torque" for e in s.layout]
+        torque += any(rows) and bool(np.any(s.J[rows]))
     assert kinds == {"prismatic", "continuous", "fixed", "revolute"} and mimic >= 3 and floating >= 3 and torque >= 5
 
 

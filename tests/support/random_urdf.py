@@ -50,7 +50,8 @@ def random_robot(seed: int, n_links: int = 6, n_contacts: int = 4, *, floating: 
         elif servoed and u < fixed_fraction + prismatic_fraction + mimic_fraction:
             kind = "prismatic" if rng.random() < 0.3 else "revolute"
             source = servoed[int(rng.integers(len(servoed)))]
-            extra = f'<mimic joint="{source}" multiplier="{float(rng.uniform(-1.5, 1.5))!r}" offset="{float(rng.uniform(-0.2, 0.2))!r}"/>'
+            multiplier, offset = float(rng.uniform(-1.5, 1.5)), float(rng.uniform(-0.2, 0.2))
+            extra = f'<mimic joint="{source}" multiplier="{multiplier!r}" offset="{offset!r}"/>'
         else:
             kind = "continuous" if rng.random() < 0.3 else "revolute"
         limit = ""

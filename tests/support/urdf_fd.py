@@ -163,8 +163,9 @@ def fd_jacobian(fk: SeparateFK, document: Mapping, columns: Sequence[str], h: fl
 def fd_tolerance(document: Mapping, h: float, chain: int) -> float:
     """The bound of the module docstring, times 4 for margin: truncation ``h² r / 6`` with ``r`` at most
     ``2 sqrt(3) |c|_max`` (a contact's distance to an axis through a point of the robot), plus rounding
-    ``2 chain eps |c|_max / h`` (two poses, each to about ``chain eps |c|_max``, over ``2h``); ``|c|_max`` is the largest coordinate of a contact or of the base (at
-    least 1, the torque rows' scale) and ``chain`` bounds the joints between the root and a contact."""
+    ``2 chain eps |c|_max / h`` (two poses, each accurate to about ``chain eps |c|_max``, over ``2h``).
+    ``|c|_max`` is the largest coordinate of a contact or of the base (at least 1, the torque rows'
+    scale); ``chain`` bounds the joints between the root and a contact."""
     coords = [abs(x) for c in document["contacts"] for x in c["position"]]
     coords += [abs(x) for x in document["robot"].get("base", {}).get("position", [0.0])]
     size = max(coords + [1.0])
