@@ -25,11 +25,12 @@ from pathlib import Path
 from typing import Any, Mapping, Optional
 
 import numpy as np
+from pydantic import ValidationError
 
 from .errors import ModelError
 from .model import Model
 from .presets import models_dir
-from .urdf import RobotTree, bodies, joint_frames, joint_values, link_transforms, parse_cached, read_urdf
+from .urdf import RobotTree, bodies, joint_values, link_transforms, parse_cached, posed_tree, read_urdf
 
 #: URDF metres in the model's length units.
 LENGTH_SCALE = {"m": 1.0, "cm": 100.0, "mm": 1000.0}
@@ -68,8 +69,24 @@ def robots_folder() -> Path:
 
 def urdf_file(relative: str) -> tuple[Path, Path]:
     """The URDF file ``robot.urdf`` names (relative to ``models/``) and the robot's folder (its first
-    folder under ``models/robots``, which its meshes must lie in).  ModelError if it is not a file there."""
+    folder under ``models/robots``, which its meshes must lie in).  ModelError if it is not a file there.
+    A path found is remembered (resolving it costs more than posing a hand); one that has gone since
+    fails at :func:`~.urdf.read_urdf`'s ``stat``."""
     base = models_dir()
+    key = (str(base), relative)
+    hit = _URDF_FILES.get(key)
+    if hit is not None:
+        return hit
+    found = _find_urdf_file(base, relative)
+    if len(_URDF_FILES) < 256:
+        _URDF_FILES[key] = found
+    return found
+
+
+_URDF_FILES: dict[tuple[str, str], tuple[Path, Path]] = {}
+
+
+def _find_urdf_file(base: Path, relative: str) -> tuple[Path, Path]:
     path = (base / relative)
     parts = Path(relative).parts
     if len(parts) < 3 or parts[0] != "robots":
@@ -88,7 +105,11 @@ def robot_tree(model: Model) -> RobotTree:
     if robot.urdf is not None:
         path, folder = urdf_file(robot.urdf)
         return read_urdf(path, folder)
-    return parse_cached(robot.urdf_xml)
+    try:
+        return parse_cached(robot.urdf_xml)
+    except ModelError as exc:  # the problem is in the text given, robot.urdf_xml (robot.urdf is absent)
+        raise ModelError({**e, "loc": ("robot", "urdf_xml", *e["loc"][2:])} if tuple(e["loc"][:2]) == ("robot", "urdf")
+                         else e for e in exc.errors) from None
 
 
 def base_transform(model: Model) -> np.ndarray:
@@ -152,13 +173,17 @@ def _actuated(model: Model, tree: RobotTree) -> tuple[list[str], list[str], dict
     return actuated, held, follow
 
 
-def _multiplier(tree: RobotTree, name: str) -> float:
-    m = 1.0
+def _multiplier(tree: RobotTree, name: str, scale: float) -> float:
+    """How far the mimic joint ``name`` moves per unit of the servoed joint it follows, in the model's
+    units: the URDF's multipliers' product, a prismatic joint's metres counted as ``scale`` model lengths
+    (a revolute joint following a prismatic one turns ``m / scale`` rad per model length)."""
+    m, follower = 1.0, tree.joint(name)
     while tree.joint(name).mimic is not None:
         src, mult, _ = tree.joint(name).mimic
         m *= mult
         name = src
-    return m
+    unit = {True: 1.0, False: scale}  # by ``revolute``: rad, or model lengths per metre
+    return m * unit[follower.revolute] / unit[tree.joint(name).revolute]
 
 
 def _floating_joints(model: Model, root_body: str, origin: np.ndarray) -> list[dict]:
@@ -187,6 +212,24 @@ def _limit_warnings(tree: RobotTree, configuration: Mapping[str, float]) -> list
     return out
 
 
+def _expansion_error(model: Model, data: Mapping[str, Any], exc: ValidationError) -> ModelError:
+    """What the posed URDF gave that no model may contain (a name over 64 characters, a coordinate over
+    the format's bound), at the robot's source field, naming the URDF joint or the contact."""
+    source = ("robot", "urdf" if model.robot.urdf is not None else "urdf_xml")
+    problems = []
+    for e in exc.errors():
+        loc = tuple(e["loc"])
+        where = ""
+        if loc[:1] in (("joints",), ("links",)) and len(loc) > 1 and isinstance(loc[1], int):
+            name = str(data[loc[0]][loc[1]].get("name", ""))
+            what = "joint" if loc[0] == "joints" else "link"
+            where = f"{what} '{name[:64]}{'…' if len(name) > 64 else ''}', {'.'.join(map(str, loc[2:]))}: "
+        elif loc[:1] == ("contacts",) and len(loc) > 1:
+            where = f"contacts[{loc[1]}].{'.'.join(map(str, loc[2:]))} (the link's body): "
+        problems.append({"loc": source, "msg": f"the posed robot is no valid model: {where}{e['msg']}"})
+    return ModelError(problems)
+
+
 def pose_robot(model: Model) -> PosedRobot:
     """Resolve ``model.robot``: parse (cached) and pose its URDF, merge welded links into bodies, and
     build the expanded version-1 model (joints with their world axes and origins at the configuration,
@@ -211,8 +254,7 @@ def pose_robot(model: Model) -> PosedRobot:
     actuated, held, follow = _actuated(model, tree)
     body = bodies(tree, held)
     configuration = dict(model.robot.configuration)
-    poses = link_transforms(tree, configuration, base_transform(model), scale)
-    frames = joint_frames(tree, poses, scale)
+    poses, frames = posed_tree(tree, configuration, base_transform(model), scale)
     root_body = body[tree.root]
     joints: list[dict] = []
     if model.robot.base.floating:
@@ -225,7 +267,7 @@ def pose_robot(model: Model) -> PosedRobot:
         entry = {"name": j.name, "type": "revolute" if j.revolute else "prismatic", "axis": axis.tolist(),
                  "origin": origin.tolist(), "parent": body[j.parent], "child": body[j.child]}
         if j.name in follow:
-            entry["mimic"] = {"joint": follow[j.name], "multiplier": _multiplier(tree, j.name)}
+            entry["mimic"] = {"joint": follow[j.name], "multiplier": _multiplier(tree, j.name, scale)}
         else:
             entry["stiffness"] = stiff.joints.get(j.name, stiff.default)
         joints.append(entry)
@@ -235,7 +277,10 @@ def pose_robot(model: Model) -> PosedRobot:
     data["links"], data["joints"] = links, joints
     for c in data.get("contacts", []):
         c["link"] = body[c["link"]]
-    expanded = Model.model_validate(data)
+    try:
+        expanded = Model.model_validate(data)
+    except ValidationError as exc:  # a URDF name or length the model format cannot hold
+        raise _expansion_error(model, data, exc) from None
     warnings = _limit_warnings(tree, configuration)
     return PosedRobot(tree, poses, body, actuated, held, scale, expanded, warnings)
 
@@ -252,7 +297,10 @@ def repose(model: Model, configuration: Mapping[str, float]) -> Model:
     before = pose_robot(model)
     data = model.model_dump(exclude_none=True)
     data["robot"]["configuration"] = {**data["robot"].get("configuration", {}), **{k: float(v) for k, v in configuration.items()}}
-    moved = Model.model_validate(data)
+    try:
+        moved = Model.model_validate(data)
+    except ValidationError as exc:  # a configuration value that is NaN, infinite or too large
+        raise ModelError.from_pydantic(exc) from None
     tree = before.tree
     errors = _check_names(moved, tree)
     if errors:

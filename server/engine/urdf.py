@@ -91,6 +91,9 @@ class RobotTree:
     folder: Optional[Path] = None
     joint_index: dict = field(default_factory=dict, repr=False, compare=False)
     parent_joint: dict = field(default_factory=dict, repr=False, compare=False)
+    #: Per length scale, what posing needs that does not depend on the configuration (:func:`_plan`);
+    #: under "moving", the moving joints.
+    plans: dict = field(default_factory=dict, repr=False, compare=False)
 
     def joint(self, name: str) -> UrdfJoint:
         return self.joints[self.joint_index[name]]
@@ -98,7 +101,10 @@ class RobotTree:
     @property
     def moving_joints(self) -> list[UrdfJoint]:
         """The joints with a degree of freedom (revolute, continuous, prismatic), in tree order."""
-        return [j for j in self.joints if j.moving]
+        found = self.plans.get("moving")
+        if found is None:
+            found = self.plans["moving"] = tuple(j for j in self.joints if j.moving)
+        return list(found)
 
     def chain(self, link: str) -> list[UrdfJoint]:
         """The joints from the root to ``link`` (root first)."""
@@ -131,7 +137,9 @@ def _strict_xml(data: bytes):
     except etree.XMLSyntaxError as exc:
         text = str(getattr(exc, "msg", None) or exc)
         line = getattr(exc, "lineno", None)
-        raise _problem("", f"malformed XML: {text}" + (f" (line {line})" if line and "line" not in text else "")) from None
+        text = str(exc.msg if hasattr(exc, "msg") else exc)
+        raise _problem("", f"malformed XML: {text}"
+                           + (f" (line {line})" if line and f"line {line}" not in text else "")) from None
     if not isinstance(root.tag, str) or root.tag != "robot":
         raise _problem("", f"the root element is <{root.tag}>, not <robot>")
     return root
@@ -166,7 +174,7 @@ def _check_elements(root) -> None:
             sub = el.find(tag)
             if sub is None or not sub.get("link"):
                 raise _problem(f"joint '{name}'", f"no <{tag} link=...>")
-            if sub.get("link") not in seen_links:
+            if sub.get("link") not in seen_links:  # every link is in it: the links were read first
                 raise _problem(f"joint '{name}'", f"unknown {tag} link '{sub.get('link')}'")
     if len(seen_links) > MAX_URDF_LINKS:
         raise _problem("", f"{len(seen_links)} links (at most {MAX_URDF_LINKS})")
@@ -174,13 +182,15 @@ def _check_elements(root) -> None:
         raise _problem("", f"{len(seen_joints)} joints (at most {MAX_URDF_JOINTS})")
 
 
-def resolve_mesh(filename: str, folder: Optional[Path], urdf_dir: Optional[Path] = None) -> Optional[Path]:
+def resolve_mesh(filename: str, folder: Optional[Path], urdf_dir: Optional[Path] = None, *,
+                 real_folder: Optional[Path] = None) -> Optional[Path]:
     """The file a URDF mesh name means, inside ``folder`` only (None when it is not there).
 
     ``package://pkg/a/b.stl`` and ``file://...`` lose their scheme (and the package name); the rest is
     tried relative to the URDF's own folder and then, dropping leading components one at a time
     (``robots/x/meshes/b.stl``, ``x/meshes/b.stl``, ``meshes/b.stl``), relative to ``folder``.  A
-    candidate counts only if its real path (symbolic links followed) lies inside ``folder``."""
+    candidate counts only if its real path (symbolic links followed) lies inside ``folder``
+    (``real_folder``: that real path of ``folder`` when the caller has it already)."""
     if folder is None:
         return None
     name = filename.strip()
@@ -195,12 +205,14 @@ def resolve_mesh(filename: str, folder: Optional[Path], urdf_dir: Optional[Path]
     parts = [p for p in name.replace("\\", "/").split("/") if p not in ("", ".")]
     if any(p == ".." for p in parts) and urdf_dir is None:
         return None
-    base = Path(os.path.realpath(folder))
+    base = real_folder if real_folder is not None else Path(os.path.realpath(folder))
     candidates = []
     if urdf_dir is not None and not name.startswith("/"):
         candidates.append(Path(urdf_dir) / "/".join(parts))
     candidates += [base / "/".join(parts[k:]) for k in range(len(parts))]
     for c in candidates:
+        if not c.is_file():  # one stat; the realpath (a syscall per component) only for a file that is there
+            continue
         real = Path(os.path.realpath(c))
         if (real == base or base in real.parents) and real.is_file():
             return real
@@ -221,6 +233,7 @@ def _rgba(visual, materials: Mapping[str, object]) -> Optional[tuple[float, floa
 
 def _visuals(urdf, folder: Optional[Path], urdf_dir: Optional[Path], check_meshes: bool) -> list[UrdfVisual]:
     materials = {m.name: m for m in urdf.robot.materials if m.name}
+    real_folder = Path(os.path.realpath(folder)) if folder is not None else None
     out = []
     for link in urdf.robot.links:
         for v in link.visuals:
@@ -235,7 +248,7 @@ def _visuals(urdf, folder: Optional[Path], urdf_dir: Optional[Path], check_meshe
                 s = (1.0, 1.0, 1.0) if scale is None else tuple(float(x) for x in np.broadcast_to(np.asarray(scale, float).ravel(), (3,)))
                 if not np.all(np.isfinite(s)) or min(abs(x) for x in s) == 0:
                     raise _problem(f"link '{link.name}'", f"mesh {fname!r} has scale {s}")
-                path = resolve_mesh(fname, folder, urdf_dir)
+                path = resolve_mesh(fname, folder, urdf_dir, real_folder=real_folder)
                 if Path(fname).suffix.lower() not in MESH_SUFFIXES:
                     raise _problem(f"link '{link.name}'", f"mesh {fname!r}: not a mesh file ({', '.join(MESH_SUFFIXES)})")
                 if check_meshes and folder is not None and path is None:
@@ -365,7 +378,7 @@ def read_urdf(path: Path, folder: Optional[Path] = None) -> RobotTree:
         st = path.stat()
     except OSError as exc:
         raise _problem("", f"cannot read {path.name!r}: {exc.strerror}") from None
-    key = (str(path.resolve()), st.st_size, st.st_mtime_ns, str(folder))
+    key = (os.path.abspath(path), st.st_size, st.st_mtime_ns, str(folder))  # abspath: no syscalls
     with _CACHE_LOCK:
         hit = _CACHE.get(key)
         if hit is not None:
@@ -424,27 +437,55 @@ def joint_values(tree: RobotTree, configuration: Mapping[str, float]) -> dict[st
     return values
 
 
-def link_transforms(tree: RobotTree, configuration: Mapping[str, float],
-                    base: Optional[np.ndarray] = None, scale: float = 1.0) -> dict[str, np.ndarray]:
-    """World pose (4x4) of every link at ``configuration`` (joint values by name; mimic joints follow
-    their source), the root at ``base`` (4x4, default identity); translations times ``scale``."""
+def _plan(tree: RobotTree, scale: float) -> list[tuple]:
+    """Per joint (tree order) what posing it needs apart from its value: the scaled origin and, for a
+    revolute joint, ``K`` (its axis' cross-product matrix) and ``K K`` (:func:`_axis_angle`'s), cached
+    on the tree per scale (the same numbers :func:`_axis_angle` and :func:`_scaled` compute)."""
+    plan = tree.plans.get(scale)
+    if plan is None:
+        plan = []
+        for j in tree.joints:
+            K = KK = None
+            if j.moving and j.revolute:
+                x, y, z = j.axis
+                K = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+                KK = K @ K
+            plan.append((j, _scaled(j.T_origin, scale), K, KK))
+        tree.plans[scale] = plan
+    return plan
+
+
+def posed_tree(tree: RobotTree, configuration: Mapping[str, float], base: Optional[np.ndarray] = None,
+               scale: float = 1.0) -> tuple[dict[str, np.ndarray], dict[str, tuple[np.ndarray, np.ndarray]]]:
+    """:func:`link_transforms` and :func:`joint_frames` in one pass (the joint frame ``T_parent T_origin``
+    is the product both need): ``(poses, frames)``, the same numbers to the last bit."""
     values = joint_values(tree, configuration)
     T_base = np.eye(4) if base is None else np.asarray(base, float)
     poses = {tree.root: T_base}
-    for j in tree.joints:
-        T = poses[j.parent] @ _scaled(j.T_origin, scale)
+    frames = {}
+    eye3, eye4 = np.eye(3), np.eye(4)
+    for j, origin, K, KK in _plan(tree, scale):
+        T = poses[j.parent] @ origin
         if j.moving:
-            M = np.eye(4)
+            frames[j.name] = (T[:3, :3] @ j.axis, T[:3, 3].copy())
+            M = eye4.copy()
             v = values[j.name]
             if j.revolute:
-                M[:3, :3] = _axis_angle(j.axis, v)
+                M[:3, :3] = eye3 + np.sin(v) * K + (1.0 - np.cos(v)) * KK
             else:
                 M[:3, 3] = j.axis * v * scale
             T = T @ M
         poses[j.child] = T
     for link in tree.links:
         poses.setdefault(link, T_base)
-    return poses
+    return poses, frames
+
+
+def link_transforms(tree: RobotTree, configuration: Mapping[str, float],
+                    base: Optional[np.ndarray] = None, scale: float = 1.0) -> dict[str, np.ndarray]:
+    """World pose (4x4) of every link at ``configuration`` (joint values by name; mimic joints follow
+    their source), the root at ``base`` (4x4, default identity); translations times ``scale``."""
+    return posed_tree(tree, configuration, base, scale)[0]
 
 
 def _scaled(T: np.ndarray, scale: float) -> np.ndarray:
