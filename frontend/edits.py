@@ -340,6 +340,27 @@ def contact_entry(name: str, link: str, position, normal, contact_model: str = "
     return entry
 
 
+def new_contact_options(model: dict, defaults: dict) -> dict:
+    """What a contact added on ``model`` carries (``defaults``: the Build tab's *New contacts* model,
+    friction, torsional friction and compliance).  A robot model's new contact is like its other contacts:
+    the friction, torsional friction and compliance of its last contact where it has them (what the
+    contact model ``defaults["model"]`` uses); any other model's takes ``defaults``."""
+    contacts = model.get("contacts") or []
+    if not model.get("robot") or not contacts:
+        return dict(defaults)
+    last = contacts[-1]
+    out = copy.deepcopy(defaults)
+    if out.get("friction") and last.get("friction"):  # a model with friction, after one with friction
+        out["friction"] = float(last["friction"])
+    if "torsional_friction" in out and last.get("torsional_friction") is not None:
+        out["torsional_friction"] = float(last["torsional_friction"])
+    compliance = last.get("compliance") or {}
+    for key in out.get("compliance", {}):
+        if compliance.get(key):
+            out["compliance"][key] = float(compliance[key])
+    return out
+
+
 def add_contact(model: dict, position, normal, link: str, contact_model: str = "hard_finger",
                 name: Optional[str] = None, friction: float = DEFAULT_FRICTION,
                 torsional_friction: Optional[float] = None, compliance: Optional[dict] = None) -> dict:

@@ -13,7 +13,7 @@ from typing import Any, Callable, Optional
 
 import numpy as np
 
-from . import edits
+from . import edits, robot_picking
 from .edits import DEFAULT_FRICTION
 
 
@@ -27,7 +27,17 @@ class SessionItems:
         return list(self.system.geometry.fixed_links)  # type: ignore[attr-defined]
 
     def link_names(self) -> list[str]:
-        return edits.link_names(self.model)
+        """The links a contact can go on: a robot model's URDF links, else :func:`~.edits.link_names`."""
+        robot = self.robot()
+        return list(robot.tree.links) if robot is not None else edits.link_names(self.model)
+
+    def robot(self):
+        """A robot model's posed URDF (:class:`~grasp_explorer.engine.robot.PosedRobot`), None for a
+        model without a ``robot`` section (a draft's is posed from the document)."""
+        if not self.model.get("robot"):
+            return None
+        posed = getattr(self.system, "robot", None)  # type: ignore[attr-defined]
+        return posed if posed is not None else robot_picking.pose_document(self.model)
 
     def contact_names(self) -> list[str]:
         return edits.contact_names(self.model)
@@ -47,7 +57,11 @@ class SessionItems:
         return edits.link_points(self.model, link)
 
     def nearest_link(self, point) -> str:
-        """Where a contact added at ``point`` goes (:func:`~.edits.nearest_link`; else the base link)."""
+        """Where a contact added at ``point`` goes: a robot model's link whose mesh is nearest
+        (:func:`~.robot_picking.nearest_link`), else :func:`~.edits.nearest_link` (else the base link)."""
+        robot = self.robot()
+        if robot is not None:
+            return robot_picking.nearest_link(robot, point)
         return edits.nearest_link(self.model, point, self.base_link())
 
     def chained_joint_origin(self, parent: str, segment: float, away_from) -> list[float]:

@@ -12,21 +12,23 @@ import viser
 from grasp_explorer.engine.contacts import CONTACT_MODELS, has_friction, transmits_torsion
 
 from ..build_hover import HoverPreview
-from ..edits import DEFAULT_COMPLIANCE, DEFAULT_FRICTION, LENGTH_UNITS, LOADS, SHAPES, blank_model, free_origin
+from ..edits import (DEFAULT_COMPLIANCE, DEFAULT_FRICTION, LENGTH_UNITS, LOADS, SHAPES, blank_model, free_origin,
+                     new_contact_options)
 from ..geometry import pick_surface
 from ..inputs import InputError, number
+from ..item_editor import BLANK, NONE, ItemEditor
 from ..field_units import CONTACT_UNITS, JOINT_UNITS, relabel
+from ..robot_picking import link_ray_point, nearest_object_point
 from ..rounding import json_bytes
 from ..session import Session
 from ..units import Units
 from ..uploads import read_json_upload
 from .base import Quiet, TabContext
 
+__all__ = ["BuildPanel", "ItemEditor", "BLANK", "NEAREST", "NONE", "move_item", "set_compliance"]
+
 #: The contact models a dropdown offers, the default first.
 MODEL_OPTIONS = ["hard_finger"] + [m for m in CONTACT_MODELS if m != "hard_finger"]
-NONE = "(none)"
-#: A disabled dropdown's only option (nothing selected: the fields show no stale item).
-BLANK = "—"
 NEAREST = "(nearest link)"
 JOINT_TYPES = ["revolute", "prismatic"]
 HINT = ("**Build a grasp:** *New model* (object, mass, load) → tick *Add finger on click* and click the object: "
@@ -38,111 +40,6 @@ CONE_HINT = ("**No contact is inside its friction cone yet:** squeeze with the p
              "*Preload forces z*) or press *Optimise y* (Optimise tab).")
 #: The click modes (checkboxes: ticking one unticks the others).
 MODES = ("finger", "contact", "joint")
-
-
-class ItemEditor:
-    """The selected contact or joint (``kind`` "contacts" or "joints"): its dropdown, its fields and its
-    Delete button.  A changed field is one undoable edit; with nothing selected the fields are blank and
-    disabled.  ``fields`` maps a field key to ``(widget, read, write, blank)``: ``read(item)`` gives the
-    widget's value for an item, ``write(name, value)`` makes the edit, ``blank`` is the value shown when
-    nothing is selected."""
-
-    def __init__(self, ctx: TabContext, quiet: Quiet, kind: str, pick: viser.GuiDropdownHandle,
-                 fields: dict[str, tuple], delete_button: viser.GuiButtonHandle,
-                 delete: Callable[[str], bool], on_select: Callable[[], None]) -> None:
-        self.ctx, self.quiet, self.kind = ctx, quiet, kind
-        self.pick, self.fields = pick, fields
-        self.delete_button = delete_button
-        self.delete, self.on_select = delete, on_select
-        self.selected: Optional[str] = None
-        self.options: dict[str, list[str]] = {}  # a dropdown field's options while enabled
-        #: Fields that apply only to some items (a hard finger has no torsion): key -> predicate(item).
-        self.applies: dict[str, Callable[[dict], bool]] = {}
-        pick.on_update(ctx.guarded(lambda _: self.select()))
-        for key, (widget, *_rest) in fields.items():
-            widget.on_update(ctx.guarded(lambda _, key=key: self.field_changed(key)))
-        delete_button.on_click(ctx.guarded(lambda _: self.delete_selected()))
-
-    def item(self) -> Optional[dict]:
-        """The selected item in the current model (None: none selected, or gone)."""
-        return self.ctx.session.item(self.kind, self.selected)
-
-    def select(self, name: Optional[str] = None) -> None:
-        """Select ``name`` (default: what the dropdown shows) and show its fields."""
-        if self.quiet.on and name is None:
-            return
-        if name is not None:
-            with self.quiet():
-                self.pick.value = name
-        value = self.pick.value
-        self.selected = None if value == NONE else value
-        self.sync()
-        self.on_select()
-
-    def set_options(self, key: str, options: list[str]) -> None:
-        self.options[key] = list(options)
-
-    def sync(self) -> None:
-        """The fields show the selected item, or are blank and disabled."""
-        item = self.item()
-        if item is None:
-            self.selected = None
-        with self.quiet():
-            if item is None and self.pick.value != NONE:
-                self.pick.value = NONE
-            for key, (widget, read, _write, blank) in self.fields.items():
-                is_dropdown = isinstance(widget, viser.GuiDropdownHandle)
-                if item is None:
-                    if is_dropdown:
-                        widget.options = [BLANK]
-                    widget.value = blank
-                    widget.disabled = True
-                    continue
-                value = read(item)
-                if is_dropdown:
-                    options = list(self.options.get(key, []))
-                    if value not in options:
-                        options.append(value)
-                    if list(widget.options) != options:
-                        widget.options = options
-                widget.value = value
-                widget.disabled = not self.applies.get(key, lambda _item: True)(item)
-            self.delete_button.disabled = item is None
-
-    def set_names(self, names: list[str]) -> None:
-        """The model's items (after an edit): a selection that is gone is dropped."""
-        options = [NONE] + names
-        with self.quiet():
-            self.pick.options = options
-            if self.selected not in options:
-                self.selected = None
-                self.pick.value = NONE
-
-    def field_changed(self, key: str) -> None:
-        if self.quiet.on or self.selected is None:
-            return
-        current = self.item()
-        widget, read, write, _blank = self.fields[key]
-        value = widget.value
-        if current is None or value == BLANK or read(current) == value:
-            return
-        name = self.selected
-        if key == "name":  # the selection follows the new name
-            new = str(value).strip()
-
-            def rename() -> bool:
-                ok = write(name, new)
-                if ok:
-                    self.selected = new
-                return ok
-            self.ctx.do(rename)
-            return
-        self.ctx.do(lambda: write(name, value))
-
-    def delete_selected(self) -> None:
-        if self.selected is not None:
-            name, self.selected = self.selected, None
-            self.ctx.do(lambda: self.delete(name))
 
 
 def _vec(value) -> tuple[float, ...]:
@@ -223,7 +120,8 @@ class NewItemsFolder:
         with gui.add_folder("New contacts and fingers"):
             self.model = gui.add_dropdown("New contact model", MODEL_OPTIONS, initial_value=MODEL_OPTIONS[0])
             self.link = gui.add_dropdown("New contact link", [NEAREST], initial_value=NEAREST,
-                                         hint="(nearest link): the moving link with a joint nearest the click")
+                                         hint="(nearest link): the moving link with a joint nearest the click (a robot: "
+                                              "the link whose mesh is nearest)")
             self.mu = gui.add_number("Friction μ (new)", DEFAULT_FRICTION, min=0.0, max=1e6, step=0.01)
             self.torsion = gui.add_number("Torsional friction (new)", 1.0, min=0.0, max=1e12, step=0.01,
                                           hint="soft fingers: the largest torsion per unit normal force "
@@ -423,6 +321,7 @@ class BuildPanel:
             self.contacts.set_names(s.contact_names())
             self.joints.set_names(s.joint_names())
             self.links.refresh(s)
+        self._robot_modes(bool(s.model.get("robot")))
         self.contacts.sync()
         self.joints.sync()
         self.show_units()
@@ -481,11 +380,8 @@ class BuildPanel:
             ctx.do(lambda: s.add_finger(point, normal, joints, self._segment(), self.adding.base.value,
                                         self.adding.contact(), stiffness))
         elif mode == "contact":
-            link = s.nearest_link(point) if self.adding.link.value == NEAREST else self.adding.link.value
-            opts = self.adding.contact()
-            ctx.do(lambda: s.add_contact(point, normal, link, opts["model"], friction=opts["friction"],
-                                         torsional_friction=opts.get("torsional_friction"),
-                                         compliance=opts["compliance"]))
+            self._add_contact(point, normal, s.nearest_link(point) if self.adding.link.value == NEAREST
+                              else self.adding.link.value)
         else:
             seg = self._segment()
             origin = np.asarray(point, float) - seg * np.asarray(normal, float)
@@ -493,6 +389,46 @@ class BuildPanel:
             origin = free_origin(origin, taken, seg, -np.asarray(normal, float))
             self._add_joint_at(origin)
         self._after_add(before)
+
+    def _add_contact(self, point, normal, link: str) -> None:
+        """A contact at ``point`` (inward ``normal``) on ``link`` with the *New contacts* values (a robot
+        model's: its other contacts' friction and compliance, :func:`~..edits.new_contact_options`)."""
+        s = self.ctx.session
+        opts = new_contact_options(s.model, self.adding.contact())
+        self.ctx.do(lambda: s.add_contact(point, normal, link, opts["model"], friction=opts["friction"],
+                                          torsional_friction=opts.get("torsional_friction"),
+                                          compliance=opts["compliance"]))
+
+    def contact_from_link_click(self, link: str, point: np.ndarray) -> None:
+        """A click on a robot's link ``link`` at ``point`` (world, model units): a contact on ``link`` at the
+        object's surface point nearest ``point``, its normal the object's inward normal there
+        (:func:`~..robot_picking.nearest_object_point`), one undoable edit; the new contact is selected."""
+        s = self.ctx.session
+        if self.ctx.scene.mesh is None:
+            return
+        if link not in s.link_names():
+            raise InputError(f"no link named {link!r} to put a contact on")
+        on_object, normal = nearest_object_point(self.ctx.scene.mesh, point)
+        before = set(s.link_names())
+        self._add_contact(on_object, normal, link)
+        self._after_add(before)
+
+    def link_click(self, link: str, event: viser.SceneNodePointerEvent) -> None:
+        """A click on the mesh of a robot's link ``link`` (its node's on_click; scene units) while *Add
+        contact on click* is ticked: :meth:`contact_from_link_click` where the ray meets the link."""
+        posed = self.ctx.session.robot()
+        if not self.mode["contact"].value or posed is None or link not in posed.poses:
+            return
+        origin = np.asarray(event.ray_origin, float) / self.ctx.scene.k
+        self.contact_from_link_click(link, link_ray_point(posed, link, origin, event.ray_direction))
+
+    def _robot_modes(self, robot: bool) -> None:
+        """A robot model's joints are its URDF's: a click adds contacts only (no finger, no joint)."""
+        for key in ("finger", "joint"):
+            if robot and self.mode[key].value:
+                self.mode[key].value = False
+            self.mode[key].disabled = robot
+        self.add_joint_button.disabled = robot
 
     def _after_add(self, links_before: set) -> None:
         """After an addition: the new contact is selected, and new joints chain onto the newest link."""
