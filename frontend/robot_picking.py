@@ -39,6 +39,7 @@ FACE_TIE = 1e-9
 
 _FILES: dict[str, Optional[trimesh.Trimesh]] = {}
 _VISUALS: dict[tuple, Optional[trimesh.Trimesh]] = {}
+_LINKS: dict[tuple, dict[str, trimesh.Trimesh]] = {}
 
 
 def load_mesh(path: Path) -> Optional[trimesh.Trimesh]:
@@ -90,14 +91,22 @@ def visual_mesh(visual: UrdfVisual, scale: float) -> Optional[trimesh.Trimesh]:
 
 def link_meshes(posed: PosedRobot) -> dict[str, trimesh.Trimesh]:
     """Each link with visual geometry: its visuals as one mesh in the link's frame, in model units (links
-    in the URDF's order; a link without a visual, or whose meshes cannot be read, is left out)."""
+    in the URDF's order; a link without a visual, or whose meshes cannot be read, is left out).  Cached
+    by the visuals and the scale (the meshes are shared: copy one before changing it)."""
+    key = tuple(_visual_key(v, posed.scale) + (v.link,) for v in posed.tree.visuals)
+    if key in _LINKS:
+        return _LINKS[key]
     parts: dict[str, list[trimesh.Trimesh]] = {}
     for v in posed.tree.visuals:
         mesh = visual_mesh(v, posed.scale)
         if mesh is not None:
             parts.setdefault(v.link, []).append(mesh)
-    return {link: (parts[link][0] if len(parts[link]) == 1 else trimesh.util.concatenate(parts[link]))
-            for link in posed.tree.links if link in parts}
+    out = {link: (parts[link][0] if len(parts[link]) == 1 else trimesh.util.concatenate(parts[link]))
+           for link in posed.tree.links if link in parts}
+    if len(_LINKS) > 16:
+        _LINKS.clear()
+    _LINKS[key] = out
+    return out
 
 
 def posed_link_meshes(posed: PosedRobot) -> dict[str, trimesh.Trimesh]:
