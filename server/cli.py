@@ -1,4 +1,4 @@
-"""Command line: ``grasp-explorer serve | analyze | command | models | sweep | export-html | figure``.
+"""Command line: ``grasp-explorer serve | analyze | command | models | robot | sweep | export-html | figure``.
 
 ``grasp-explorer`` with no arguments analyses the default preset.
 """
@@ -84,6 +84,13 @@ def _parser() -> argparse.ArgumentParser:
                    help="the basis of --y and --z: the engine's E and P, or the model's paper_basis (as printed)")
     c.add_argument("--json", action="store_true", help="print the Response JSON")
     sub.add_parser("models", help="list the presets")
+    r = sub.add_parser("robot", help="read a URDF (or a .zip of a URDF with its meshes) and print its tree, its "
+                                     "actuated joints and its links")
+    r.add_argument("urdf", help="a .urdf file, a .zip of one with its meshes, or a shipped robot's path relative to "
+                                "models/ (see GET /api/robots)")
+    r.add_argument("--folder", default=None, help="for a .urdf: the robot's folder, its meshes looked for (and read) "
+                                                  "inside it only (default: none, the meshes are not read)")
+    r.add_argument("--json", action="store_true", help="print the summary (as POST /api/robots/inspect) as JSON")
     x = sub.add_parser("export-html", help="write a model's scene and its Δq/Δu animation (and transient) as ONE "
                                            "self-contained .html file that plays offline")
     _state_arguments(x, "(default zeros: nothing moves)")
@@ -240,6 +247,35 @@ def _read_json(path: Path, field: str) -> Any:
         raise ModelError.single((field,), f"{str(path)!r} is not JSON: {exc}") from None
 
 
+def _robot(args) -> int:
+    """``robot``: a URDF's tree, actuated joints and links (:mod:`grasp_explorer.engine.robot_package`)."""
+    from .engine.robot import urdf_file
+    from .engine.robot_package import MAX_UPLOAD_BYTES, read_robot_package, read_robot_folder
+    from .report import robot_report
+
+    path = Path(args.urdf)
+    folder = Path(args.folder) if args.folder is not None else None
+    if not path.exists() and not path.is_absolute() and path.parts[:1] == ("robots",):
+        path, folder = urdf_file(args.urdf)  # a shipped robot (a ModelError naming robot.urdf if it is none)
+    try:
+        size = path.stat().st_size
+        if size > MAX_UPLOAD_BYTES:
+            raise ModelError.single(("urdf",), f"{str(path)!r} is {size:,} bytes (a robot file may have "
+                                               f"{MAX_UPLOAD_BYTES:,})")
+        data = path.read_bytes()
+    except OSError as exc:
+        raise ModelError.single(("urdf",), f"cannot read {str(path)!r}: {exc.strerror or exc}") from None
+    if folder is not None:
+        package = read_robot_folder(data, path, folder)
+    else:
+        package = read_robot_package(data, path.name)
+    if args.json:
+        print(json.dumps({"summary": package.summary, "warnings": package.warnings}, indent=1))
+    else:
+        print(robot_report(package.summary, package.warnings))
+    return 0
+
+
 def _sweep(args) -> int:
     from .sweeps import run_sweep
 
@@ -372,6 +408,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             return _export_html(args)
         if args.cmd == "figure":
             return _figure(args)
+        if args.cmd == "robot":
+            return _robot(args)
         if args.cmd == "models":
             for pid in preset_ids():
                 dec = decompose(load_model(preset_path(pid)))

@@ -79,3 +79,51 @@ def response_report(dec: Decomposition, resp: Response) -> str:
     if resp.warnings:
         out.extend(f"  - {w}" for w in resp.warnings)
     return "\n".join(out)
+
+
+def _limits(joint: dict) -> str:
+    lim = joint.get("limits")
+    if not lim:
+        return "no limits" if joint["type"] != "continuous" else "continuous"
+    lo, hi = lim
+    return f"[{'-inf' if lo is None else f'{lo:g}'}, {'inf' if hi is None else f'{hi:g}'}]"
+
+
+def _axis(axis) -> str:
+    names = {(1, 0, 0): "x", (0, 1, 0): "y", (0, 0, 1): "z", (-1, 0, 0): "-x", (0, -1, 0): "-y", (0, 0, -1): "-z"}
+    key = tuple(round(float(a), 12) for a in axis)
+    return names.get(key, "(" + ", ".join(f"{a:.3g}" for a in axis) + ")")
+
+
+def robot_report(summary: dict, warnings: list[str] = ()) -> str:
+    """A URDF's tree as ``grasp-explorer robot`` prints it: the links indented by their depth with the joint
+    that joins each to its parent, then the actuated joints (type, axis, limits) and the links (parent
+    joint, whether drawn, the triangles of their meshes when read)."""
+    joints = summary["joints"]
+    by_parent: dict[str, list[dict]] = {}
+    for j in joints:
+        by_parent.setdefault(j["parent"], []).append(j)
+    moving = [j for j in joints if j["type"] != "fixed"]
+    out = [f"{summary['name']}: {len(summary['links'])} links, {len(joints)} joints ({len(moving)} moving, "
+           f"{len(summary['actuated'])} actuated), root {summary['root']}", "", "tree:", f"  {summary['root']}"]
+    stack = [(j, 2) for j in reversed(by_parent.get(summary["root"], []))]
+    while stack:  # depth first, children in the URDF's order
+        j, depth = stack.pop()
+        kind = j["type"] + (f", mimics {j['mimic']['joint']}" if j.get("mimic") else "")
+        out.append(f"{'  ' * depth}{j['child']}  <- {j['name']} ({kind})")
+        stack.extend((c, depth + 1) for c in reversed(by_parent.get(j["child"], [])))
+    out += ["", f"actuated joints ({len(summary['actuated'])}, the order of J's columns with every one actuated):"]
+    index = {j["name"]: j for j in joints}
+    for name in summary["actuated"]:
+        j = index[name]
+        out.append(f"  {name:<28} {j['type']:<11} axis {_axis(j['axis']):<8} limits {_limits(j)}")
+    meshes = {m["filename"]: m["triangles"] for m in summary.get("meshes", [])}
+    out += ["", f"links ({len(summary['links'])}):"]
+    for link in summary["links"]:
+        drawn = "visual" if link["visual"] else "no visual"
+        out.append(f"  {link['name']:<28} parent joint {link['parent_joint'] or '(root)':<28} {drawn}")
+    if meshes:
+        out += ["", f"meshes read: {len(meshes)}, {sum(meshes.values()):,} triangles"]
+    for w in warnings:
+        out.append(f"warning: {w}")
+    return "\n".join(out)
