@@ -41,7 +41,7 @@ from .compute import Compute, LocalCompute
 from .export import export_html
 from .tab import Tab
 from .text import md_text
-from .uploads import UploadGuard
+from .uploads import MAX_UPLOAD_BYTES as MAX_ROBOT_UPLOAD_BYTES, UploadGuard
 from .viser_page import viser_page_policy
 
 #: The header by which the relay proves it is the relay (its value: :attr:`Explorer.relay_secret`).
@@ -70,6 +70,8 @@ class ExplorerSettings:
     max_sessions: int = 64
     #: Model uploads larger than this are refused before their bytes are buffered.
     max_upload_bytes: int = 1 << 20
+    #: ... and a robot's file (a .urdf, or a .zip of one with its meshes) larger than this.
+    max_robot_upload_bytes: int = MAX_ROBOT_UPLOAD_BYTES
     #: The largest websocket frame Viser's server takes from a client (the relay's limit, 4 MiB).
     max_frame_bytes: int = 4 << 20
     #: What a tab must give to present (Teach tab; None: presenting is open).
@@ -367,7 +369,7 @@ class Explorer:
         self._pending: set[int] = set()  # connected, Tab still being built
         self._gone: set[int] = set()  # disconnected while their Tab was being built
         self._lock = threading.Lock()
-        self.uploads = UploadGuard(settings.max_upload_bytes, self._upload_refused)
+        self.uploads = UploadGuard(settings.max_upload_bytes, self._upload_refused, settings.max_robot_upload_bytes)
         #: The presenters and the models stored for links, shared by the tabs (Teach tab).
         self.classroom = Classroom(PresenterRegistry(token=settings.presenter_token),
                                    ModelStore(max_model_bytes=settings.max_upload_bytes),

@@ -66,6 +66,9 @@ class Session(SessionItems):
     #: model to a worker under the server's bounds (:meth:`grasp_explorer.frontend.tab.Tab.analyse`);
     #: it may raise :class:`~grasp_explorer.frontend.compute.ComputeRefused` besides the engine's errors.
     analyser: Optional[Callable[[dict], Decomposition]] = field(default=None, repr=False, compare=False)
+    #: The robot uploaded last (a URDF or a zip: its meshes in memory), kept while the tab lives; its meshes
+    #: draw the model whose ``robot.urdf_xml`` is its text (:func:`~grasp_explorer.frontend.uploads.uploaded_meshes`).
+    robot_package: Optional[Any] = field(default=None, repr=False, compare=False)
 
     # ----------------------------------------------------------------- loading
     @classmethod

@@ -1,5 +1,8 @@
 """Uploads: the guard that refuses files larger than the deployment allows before they are buffered
-(:class:`UploadGuard`), and the reading of an uploaded JSON file (:func:`read_json_upload`)."""
+(:class:`UploadGuard`), the reading of an uploaded JSON file (:func:`read_json_upload`), and of an
+uploaded robot, a URDF or a ``.zip`` of one with its meshes (:func:`read_model_upload`: a model
+document with a ``robot`` section, and the :class:`~grasp_explorer.engine.robot_package.RobotPackage`
+whose meshes the session keeps in memory: :func:`load_upload`, :func:`uploaded_meshes`)."""
 
 from __future__ import annotations
 
@@ -8,11 +11,94 @@ import json
 import threading
 from typing import Any, Callable, Optional
 
+import numpy as np
 from viser import _messages
 
-from grasp_explorer.engine.errors import MAX_JSON_DEPTH, json_depth, nested_json_text
+from grasp_explorer.engine.errors import MAX_JSON_DEPTH, ModelError, json_depth, nested_json_text
+from grasp_explorer.engine.robot_package import MAX_UPLOAD_BYTES, RobotPackage, is_zip, read_robot_package
 
 from .inputs import InputError
+
+#: What the Build tab's upload button offers to choose: a model's JSON, a URDF, a zip of a URDF and meshes.
+UPLOAD_ACCEPT = "application/json,.json,.urdf,.zip,application/zip"
+#: The file names read as a robot (besides any file that starts as a zip does).
+ROBOT_SUFFIXES = (".urdf", ".zip")
+#: An uploaded robot's model: lengths in mm (its URDF's metres scaled), forces in N.
+ROBOT_UNITS = {"length": "mm", "force": "N"}
+
+
+def is_robot_file(name: str) -> bool:
+    """Whether an upload named ``name`` is a robot (a ``.urdf`` or a ``.zip``), by its name alone."""
+    return name.lower().endswith(ROBOT_SUFFIXES)
+
+
+def read_model_upload(data: bytes, name: str) -> tuple[dict, Optional[RobotPackage]]:
+    """The model document an uploaded file ``name`` gives, and the robot it brings (None for a model
+    JSON): a ``.urdf`` or ``.zip`` (or bytes that are a zip) is read as a robot (:func:`robot_model`), any
+    other file as a model's JSON.  :class:`InputError` naming the file and the element otherwise."""
+    if is_robot_file(name) or is_zip(data):
+        try:
+            package = read_robot_package(data, name)
+        except ModelError as exc:
+            raise InputError(robot_error_text(exc, name)) from None
+        return robot_model(package), package
+    model = read_json_upload(data, name)
+    if not isinstance(model, dict):
+        raise InputError(f"{name}: a model must be a JSON object")
+    return model, None
+
+
+def robot_error_text(exc: ModelError, name: str) -> str:
+    """A robot upload's refusal as one line for the panel: each problem's message (they name the zip
+    member, the link, the joint or the mesh file), after the file's name."""
+    msgs = [e["msg"] for e in exc.errors]
+    return "; ".join(m if m.startswith(name) else f"{name}: {m}" for m in msgs)
+
+
+def robot_model(package: RobotPackage) -> dict:
+    """A model document for an uploaded robot, to be completed on the Build tab: its ``robot`` section
+    (:meth:`~grasp_explorer.engine.robot_package.RobotPackage.robot_section`), lengths in mm, no contacts
+    yet (a draft: drawn, not decomposed) and a sphere to grasp at the middle of the robot's links
+    (a sixth of their extent across), to be moved, resized or replaced."""
+    from grasp_explorer.engine.robot import LENGTH_SCALE
+    from grasp_explorer.engine.urdf import link_transforms
+
+    tree = package.tree
+    section = package.robot_section()
+    poses = link_transforms(tree, section["configuration"], None, LENGTH_SCALE[ROBOT_UNITS["length"]])
+    points = np.array([T[:3, 3] for T in poses.values()], float).reshape(-1, 3)
+    low, high = points.min(axis=0), points.max(axis=0)
+    radius = max(float(np.max(high - low)) / 6.0, 10.0)
+    center = [round(float(v), 3) for v in (low + high) / 2.0]
+    note = f" {' '.join(package.warnings)}" if package.warnings else ""
+    actuated = len(section["configuration"])
+    return {"version": 1, "name": tree.name, "source": f"uploaded: {package.name} ({package.urdf_name})",
+            "lesson": (f"**{tree.name}**, uploaded as {package.name}: {len(tree.links)} links, {actuated} actuated "
+                       f"joints. Add contacts on the Build tab, and place the object where the robot grasps it.{note}"),
+            "units": dict(ROBOT_UNITS), "robot": section, "contacts": [],
+            "object": {"shape": {"type": "sphere", "radius": round(radius, 3)}, "center": center}}
+
+
+def load_upload(session: Any, model: dict, package: Optional[RobotPackage]) -> bool:
+    """Load an uploaded ``model`` into ``session`` (an edit, undoable); a robot's ``package`` is kept as the
+    session's ``robot_package`` (its meshes in memory) once the model has loaded.  ``False`` as
+    :meth:`~grasp_explorer.frontend.session.Session.load_model_dict`."""
+    ok = session.load_model_dict(model, origin="upload")
+    if ok and package is not None:
+        session.robot_package = package
+    return ok
+
+
+def uploaded_meshes(session: Any) -> Optional[Callable[[str], Any]]:
+    """The meshes of the uploaded robot the session's model is on: a function from a URDF mesh file name
+    (a :class:`~grasp_explorer.engine.urdf.UrdfVisual`'s ``filename``) to its :class:`trimesh.Trimesh`
+    (None for a name it does not hold); None when the model is no uploaded robot (a shipped robot's
+    meshes are files: its visuals' ``path``)."""
+    package = getattr(session, "robot_package", None)
+    robot = (session.model or {}).get("robot") or {}
+    if package is None or robot.get("urdf_xml") != package.urdf_xml:
+        return None
+    return package.mesh
 
 
 def nested_upload_text(name: str) -> str:
@@ -56,9 +142,16 @@ class UploadGuard:
 
     MAX_TRANSFERS = 4
 
-    def __init__(self, max_bytes: int, on_refuse: Callable[[Optional[int], str], None]) -> None:
+    def __init__(self, max_bytes: int, on_refuse: Callable[[Optional[int], str], None],
+                 robot_bytes: int = MAX_UPLOAD_BYTES) -> None:
         self.max_bytes = int(max_bytes)
+        #: A robot's file (a ``.urdf`` or a ``.zip`` of one with its meshes) may be larger.
+        self.robot_bytes = max(int(robot_bytes), self.max_bytes)
         self.on_refuse = on_refuse
+
+    def limit(self, filename: str) -> int:
+        """The most bytes an upload named ``filename`` may have."""
+        return self.robot_bytes if is_robot_file(str(filename)) else self.max_bytes
 
     def install(self, interface: Any, gui: Any, client_id: Optional[int] = None) -> None:
         """Guard ``interface`` (a client's connection with its ``gui``; ``client_id=None``: the server's)."""
@@ -77,12 +170,13 @@ class UploadGuard:
 
         def start(cid, message) -> None:
             size = int(message.size_bytes)
+            limit = self.limit(message.filename)
             with lock:
                 busy = len(transfers) >= self.MAX_TRANSFERS
-            if size > self.max_bytes or size < 0 or int(message.part_count) > max(size, 1) or busy:
+            if size > limit or size < 0 or int(message.part_count) > max(size, 1) or busy:
                 if client_id is not None:  # the server's own interface sees every start too: tell once
                     self.on_refuse(cid, f"upload {message.filename!r} refused: {size} bytes, more than the "
-                                        f"{self.max_bytes} bytes an uploaded file may have" if not busy else
+                                        f"{limit} bytes an uploaded file may have" if not busy else
                                    "upload refused: too many unfinished uploads from this tab")
                 return
             if client_id is not None:

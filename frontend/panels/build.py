@@ -19,7 +19,7 @@ from ..field_units import CONTACT_UNITS, JOINT_UNITS, relabel
 from ..rounding import json_bytes
 from ..session import Session
 from ..units import Units
-from ..uploads import read_json_upload
+from ..uploads import UPLOAD_ACCEPT, load_upload, read_model_upload
 from .base import Quiet, TabContext
 
 #: The contact models a dropdown offers, the default first.
@@ -380,7 +380,8 @@ class BuildPanel:
         self._joints_folder(gui)
         self.links = LinksFolder(gui, ctx)
         with gui.add_folder("Files", expand_by_default=False):
-            self.upload = gui.add_upload_button("Upload model JSON", mime_type="application/json")
+            self.upload = gui.add_upload_button("Upload model JSON, URDF or zip", mime_type=UPLOAD_ACCEPT,
+                                                hint="a model's JSON, a robot's .urdf, or a .zip of a URDF with its meshes")
             self.upload.on_upload(ctx.guarded(lambda _: self.uploaded()))
             self.download = gui.add_button("Download model JSON")
             self.download.on_click(ctx.guarded(lambda _: self.send_model()))
@@ -574,18 +575,15 @@ class BuildPanel:
 
     # ----------------------------------------------------------------- files
     def uploaded(self) -> None:
-        """A model JSON was uploaded: load it (an edit, undoable)."""
+        """A model JSON, a URDF or a zip of one was uploaded: load it (an edit, undoable)."""
         ctx = self.ctx
         f = self.upload.value
         try:
-            model = read_json_upload(f.content, f.name)
-        except InputError as exc:  # not JSON, or nested too deeply
+            model, robot = read_model_upload(f.content, f.name)
+        except InputError as exc:  # not JSON, nested too deeply, not a robot that can be read
             ctx.show_error(str(exc))
             return
-        if not isinstance(model, dict):
-            ctx.show_error(f"{f.name}: a model must be a JSON object")
-            return
-        ctx.load_new_model(lambda: ctx.session.load_model_dict(model, origin="upload"))
+        ctx.load_new_model(lambda: load_upload(ctx.session, model, robot))
 
     def send_model(self) -> None:
         """The current model to the browser, as a JSON file under its own name, its numbers as the
