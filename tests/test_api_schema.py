@@ -19,7 +19,8 @@ from schemathesis.specs.openapi.checks import (
 CHECKS = [not_a_server_error, status_code_conformance, content_type_conformance, response_schema_conformance]
 OPERATIONS = ["GET /api/health", "GET /api/models", "GET /api/models/{model_id}", "POST /api/decompose",
               "POST /api/command", "POST /api/optimize", "POST /api/dynamics", "POST /api/simulate",
-              "POST /api/validate", "GET /api/sessions", "POST /api/export/html", "POST /api/export/figure"]
+              "POST /api/validate", "GET /api/sessions", "POST /api/export/html", "POST /api/export/figure",
+              "GET /api/robots", "POST /api/robots/pose", "POST /api/robots/inspect"]
 
 
 @pytest.fixture(scope="module")

@@ -129,13 +129,15 @@ ENGINE_PATHS: dict[str, Callable[[Any, int, int], int]] = {
     "/api/dynamics": lambda body, t, q: 0,
     "/api/simulate": lambda body, t, q: simulation_values(_get(body, "samples"), t, q),
     "/api/validate": lambda body, t, q: 0,
+    "/api/robots/pose": lambda body, t, q: 0,
 }
 
 
 #: Routes whose every request is heavy work (computed in a worker, admitted, under the deadline): an
 #: HTML export draws and records a whole scene (about a second for a preset).  Added by the composition
-#: root (``POST /api/export/html`` draws with the explorer's scene), shed by :class:`HeavyGate` too.
-ALWAYS_HEAVY_PATHS = frozenset({"/api/export/html"})
+#: root (``POST /api/export/html`` draws with the explorer's scene), shed by :class:`HeavyGate` too; and
+#: an uploaded robot read (its zip unpacked, its meshes read with trimesh: ``POST /api/robots/inspect``).
+ALWAYS_HEAVY_PATHS = frozenset({"/api/export/html", "/api/robots/inspect"})
 
 
 class Bounds:

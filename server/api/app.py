@@ -32,6 +32,7 @@ from .errors import EXCEPTION_HANDLERS
 from .limits import BodySizeLimit
 from .openapi import add_preset_examples
 from .routes import ROUTERS
+from .routes.robots import ROBOT_UPLOAD_PATH
 from .settings import ApiSettings, __version__
 
 __all__ = ["ApiSettings", "create_app"]
@@ -57,7 +58,8 @@ def create_app(settings: ApiSettings = ApiSettings()) -> FastAPI:
     )
     bounds = Bounds(settings, presets)
     app.add_middleware(HeavyGate, bounds=bounds)  # inside the body size limit, which bounds what it reads
-    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes,
+                       larger={ROBOT_UPLOAD_PATH: max(settings.max_body_bytes, settings.max_robot_upload_bytes)})
     if settings.cors_origins:
         from fastapi.middleware.cors import CORSMiddleware
 

@@ -153,3 +153,105 @@ class Health(BaseModel):
     status: str
     version: str
     presets: int
+
+
+# -- The robots (README "Robots"): GET /api/robots, POST /api/robots/pose and /api/robots/inspect. --
+
+class RobotPoseRequest(_Body):
+    """A model with a ``robot`` section (README "Robots")."""
+
+    model: Model = Field(description="A model in the version 1 format, with a 'robot' section.")
+
+
+class RobotMimicOut(BaseModel):
+    joint: str
+    multiplier: float
+    offset: float
+
+
+class RobotJointOut(BaseModel):
+    name: str
+    type: str
+    parent: str
+    child: str
+    axis: list[float]
+    #: [lower, upper] (either may be null) for a moving joint with limits; null without.
+    limits: Optional[list[Optional[float]]] = None
+    mimic: Optional[RobotMimicOut] = None
+
+
+class RobotLinkOut(BaseModel):
+    name: str
+    parent_joint: Optional[str]
+    visual: bool
+
+
+class RobotSummaryOut(BaseModel):
+    """A URDF's tree: its root, links, joints (with limits) and the joints a model actuates by default."""
+
+    name: str
+    root: str
+    links: list[RobotLinkOut]
+    joints: list[RobotJointOut]
+    actuated: list[str]
+
+
+class ShippedRobotOut(RobotSummaryOut):
+    """A robot in ``models/robots``: ``urdf`` is the path a model's ``robot.urdf`` names."""
+
+    urdf: str
+    license: Optional[str]
+
+
+class RobotMeshOut(BaseModel):
+    filename: str
+    triangles: int
+
+
+class InspectedRobotOut(RobotSummaryOut):
+    """An uploaded robot: its tree, the URDF's path in the zip and the meshes read."""
+
+    urdf_name: str
+    meshes: list[RobotMeshOut]
+    triangles: int
+
+
+class RobotSectionOut(BaseModel):
+    """A model's ``robot`` section for the uploaded robot (every actuated joint at 0 clipped to its limits)."""
+
+    urdf_xml: str
+    configuration: dict[str, float]
+    stiffness: dict[str, Any]
+
+
+class RobotInspectOut(BaseModel):
+    summary: InspectedRobotOut
+    robot: RobotSectionOut
+    warnings: list[str]
+
+
+class LinkFrameOut(BaseModel):
+    position: list[float]
+    wxyz: list[float]
+    body: str
+
+
+class PosedContactOut(BaseModel):
+    name: str
+    link: str
+    body: str
+    position: list[float]
+    normal: list[float]
+
+
+class RobotPoseOut(BaseModel):
+    """The posed robot: each URDF link's world frame, each contact in the world, ``joints`` the actuated
+    URDF joints in the order of J's columns (a floating base's six first)."""
+
+    robot: str
+    units: dict[str, str]
+    links: dict[str, LinkFrameOut]
+    contacts: list[PosedContactOut]
+    joints: list[str]
+    held: list[str]
+    warnings: list[str]

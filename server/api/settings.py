@@ -7,6 +7,7 @@ from importlib.metadata import PackageNotFoundError, version
 from pathlib import Path
 
 from ..engine import Limits
+from ..engine.robot_package import MAX_UPLOAD_BYTES
 from ..presets import models_dir
 
 try:
@@ -21,6 +22,9 @@ class ApiSettings:
 
     #: Bodies over this many bytes get 413.
     max_body_bytes: int = 1 << 20
+    #: ... but a robot's URDF or zip sent to ``POST /api/robots/inspect`` may have this many
+    #: (:data:`grasp_explorer.engine.robot_package.MAX_UPLOAD_BYTES`: what a robot upload may have anywhere).
+    max_robot_upload_bytes: int = MAX_UPLOAD_BYTES
     #: Models over these limits get 422.
     limits: Limits = field(default_factory=lambda: Limits(max_contacts=200, max_joints=200))
     #: Where the presets are read from (once, at start-up).
@@ -47,7 +51,7 @@ class ApiSettings:
     def __post_init__(self) -> None:
         if not self.deadline_seconds > 0:
             raise ValueError("deadline_seconds must be positive")
-        for name in ("worker_processes", "max_heavy", "max_response_bytes"):
+        for name in ("worker_processes", "max_heavy", "max_response_bytes", "max_robot_upload_bytes"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be at least 1")
         if self.in_process_components < 0:

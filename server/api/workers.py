@@ -50,7 +50,7 @@ from typing import Any, Awaitable, Callable, Optional
 from ..engine import ModelError, PhysicsError
 
 #: Modules the fork server imports once, so that workers forked from it start ready.
-PRELOAD = ["grasp_explorer.api.routes"]
+PRELOAD = ["grasp_explorer.api.routes", "trimesh"]  # trimesh: an uploaded robot's meshes (POST /api/robots/inspect)
 #: How often a waiting request checks its deadline and its client (seconds).
 POLL_SECONDS = 0.05
 _PAGE = os.sysconf("SC_PAGE_SIZE") if hasattr(os, "sysconf") else 4096
