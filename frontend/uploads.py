@@ -18,6 +18,7 @@ from grasp_explorer.engine.errors import MAX_JSON_DEPTH, ModelError, json_depth,
 from grasp_explorer.engine.robot_package import MAX_UPLOAD_BYTES, RobotPackage, is_zip, read_robot_package
 
 from .inputs import InputError
+from .text import plain_text
 
 #: What the Build tab's upload button offers to choose: a model's JSON, a URDF, a zip of a URDF and meshes.
 UPLOAD_ACCEPT = "application/json,.json,.urdf,.zip,application/zip"
@@ -87,6 +88,27 @@ def load_upload(session: Any, model: dict, package: Optional[RobotPackage]) -> b
     if ok and package is not None:
         session.robot_package = package
     return ok
+
+
+def refused_notice(client: Any, text: str) -> Any:
+    """Say over the scene (top left, for 30 s) that an upload was refused, and why: the panel's message
+    is at the panel's top, out of sight of the *Files* folder at its foot, where viser's own toast has
+    just said "File uploaded successfully".  The notification's handle (None without a client that
+    shows them), for :func:`clear_notice`."""
+    add = getattr(client, "add_notification", None)
+    if add is None:
+        return None
+    return add("Upload refused", plain_text(text, limit=400), with_close_button=True, auto_close_seconds=30.0,
+               color="red")
+
+
+def clear_notice(handle: Any) -> None:
+    """Remove a refusal's notification (the next upload is under way), if it is still shown."""
+    if handle is not None:
+        try:
+            handle.remove()
+        except Exception:  # noqa: BLE001 - closed by the user already, or the client has gone
+            pass
 
 
 def uploaded_meshes(session: Any) -> Optional[Callable[[str], Any]]:

@@ -388,3 +388,32 @@ def test_analyze_takes_robot_models(capsys, preset):
     assert cli.main(["analyze", preset]) == 0
     dims = decompose(load_model(preset_path(preset))).dims
     assert "dims: t={t} q={q} h={h} e={e} p={p}".format(**dims) in capsys.readouterr().out
+
+
+# ------------------------------------------------------------------ in the browser
+@pytest.mark.browser
+def test_a_robot_zip_uploaded_in_the_browser_becomes_a_draft_and_a_bad_one_says_why(browser, app_server, tmp_path):
+    from support import open_tab, shot, tab_of, wait_for, wait_ms
+
+    app, srv = app_server
+    page = open_tab(browser, srv.url)
+    tab = tab_of(app)
+    page.get_by_role("tab", name="Build").click()
+    page.get_by_text("Files", exact=True).first.click()
+    button = page.get_by_text("Upload model JSON, URDF or zip").first
+    button.wait_for(timeout=wait_ms(15_000))
+    assert ".zip" in page.locator("input[type=file]").first.get_attribute("accept")
+    bad = tmp_path / "evil.zip"
+    bad.write_bytes(make_zip({**GOOD, "../evil.txt": b"x"}))
+    page.locator("input[type=file]").first.set_input_files(str(bad))
+    page.get_by_text("member '../evil.txt' is refused").first.wait_for(timeout=wait_ms(15_000))
+    assert page.get_by_text("internal error").count() == 0
+    shot(page, "25_robot_upload_refused")
+    good = tmp_path / "allegro.zip"
+    good.write_bytes(shipped_zip("allegro_hand_description"))
+    page.locator("input[type=file]").first.set_input_files(str(good))
+    assert wait_for(lambda: tab.session.loaded_as == "upload" and tab.session.draft is not None, 30)
+    page.get_by_text("add contacts").first.wait_for(timeout=wait_ms(15_000))
+    assert uploaded_meshes(tab.session) is not None
+    shot(page, "25_robot_upload_draft")
+    page.close()

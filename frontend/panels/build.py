@@ -19,7 +19,7 @@ from ..field_units import CONTACT_UNITS, JOINT_UNITS, relabel
 from ..rounding import json_bytes
 from ..session import Session
 from ..units import Units
-from ..uploads import UPLOAD_ACCEPT, load_upload, read_model_upload
+from ..uploads import UPLOAD_ACCEPT, clear_notice, load_upload, read_model_upload, refused_notice
 from .base import Quiet, TabContext
 
 #: The contact models a dropdown offers, the default first.
@@ -578,10 +578,12 @@ class BuildPanel:
         """A model JSON, a URDF or a zip of one was uploaded: load it (an edit, undoable)."""
         ctx = self.ctx
         f = self.upload.value
+        clear_notice(getattr(self, "refused", None))  # an earlier refusal's notification
         try:
             model, robot = read_model_upload(f.content, f.name)
         except InputError as exc:  # not JSON, nested too deeply, not a robot that can be read
             ctx.show_error(str(exc))
+            self.refused = refused_notice(ctx.client, str(exc))
             return
         ctx.load_new_model(lambda: load_upload(ctx.session, model, robot))
 
