@@ -114,3 +114,16 @@ def test_serve_refuses_a_bad_token_or_limit_before_starting():
     assert out.returncode == 2 and "--token" in out.stderr
     out = run("serve", "--body-timeout", "-1")
     assert out.returncode == 2 and "positive" in out.stderr
+
+
+def test_robot_subcommand_prints_a_shipped_robot_and_names_what_is_wrong(tmp_path):
+    """``grasp-explorer robot`` as a user runs it (more in tests/test_robot_intake.py, in process)."""
+    out = run("robot", "robots/allegro_hand_description/urdf/allegro_right_hand.urdf")
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.startswith("allegro_hand_right: 21 links, 20 joints (16 moving, 16 actuated), root palm_link")
+    assert "          link_3.0_tip  <- joint_3.0_tip (fixed)" in out.stdout  # five levels under the palm
+    bad = tmp_path / "bad.urdf"
+    bad.write_text("<robot name='x'><link name='a'/><joint name='j' type='fixed'><parent link='a'/>"
+                   "<child link='b'/></joint></robot>")
+    out = run("robot", str(bad))
+    assert out.returncode == 2 and "joint 'j': unknown child link 'b'" in out.stderr and out.stdout == ""
