@@ -159,7 +159,7 @@ def test_every_request_naming_a_system_says_exactly_one_of_in_its_schema(api):
     # Every request body with a preset says it (a route added later too).
     for path, ops in openapi["paths"].items():
         body = ops.get("post", {}).get("requestBody")
-        if body and "$ref" in body["content"]["application/json"]["schema"]:
+        if body and "$ref" in body["content"].get("application/json", {}).get("schema", {}):  # (an upload's: raw bytes)
             schema = request_schema(openapi, path)
             assert "preset" not in schema["properties"] or "oneOf" in schema, path
 
