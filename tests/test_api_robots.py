@@ -244,3 +244,16 @@ def test_an_upload_over_its_limit_is_a_413_and_other_bodies_keep_theirs(client):
 def test_a_name_with_a_path_is_refused(client):
     p = problem_of(client.post("/api/robots/inspect?name=../x.zip", content=arm_zip(), headers=ZIP))
     assert p["loc"] == ["body", "robot", "name"]
+
+
+def test_an_upload_is_heavy_work_and_one_stopped_at_the_deadline_leaves_no_file(workdir):
+    """Reading an upload is admitted as heavy work (a worker, a slot, the deadline); past the deadline the
+    worker is killed mid-read, and the server still removes the folder it was unpacking into."""
+    app = create_app(ApiSettings(deadline_seconds=0.02, worker_processes=1, max_heavy=1))
+    from grasp_explorer.api.routes.robots import ROBOT_UPLOAD_PATH
+
+    assert app.state.bounds.heavy_json(ROBOT_UPLOAD_PATH, None)
+    with TestClient(app) as c:
+        c.post("/api/robots/inspect", content=arm_zip(), headers=ZIP)  # starts the worker (not timed)
+        r = c.post("/api/robots/inspect", content=shipped_zip("human_description"), headers=ZIP)
+        assert r.status_code == 504 and "fewer or smaller meshes" in r.json()["detail"], r.text

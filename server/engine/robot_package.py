@@ -235,9 +235,9 @@ def _unpack(zf: zipfile.ZipFile, infos: list[zipfile.ZipInfo], root: Path, name:
         if target != base and base not in target.parents:  # (checked above: never taken)
             raise _problem(("zip", info.filename), f"{name}: member {info.filename!r} leaves the zip's folder")
         if info.is_dir():
-            target.mkdir(parents=True, exist_ok=True)
+            _folders(base, target)
             continue
-        target.parent.mkdir(parents=True, exist_ok=True)
+        _folders(base, target.parent)
         written = 0
         try:
             with zf.open(info) as src, open(target, "xb") as dst:
@@ -257,6 +257,15 @@ def _unpack(zf: zipfile.ZipFile, infos: list[zipfile.ZipInfo], root: Path, name:
                                                    f"({type(exc).__name__}: {exc})") from None
         files.append(info.filename)
     return files
+
+
+def _folders(base: Path, folder: Path) -> None:
+    """Make ``folder`` and the folders between it and ``base`` (which must exist: a folder removed from
+    under a reader stopped midway is never made again)."""
+    for part in reversed([folder, *folder.parents]):
+        if part == base or base not in part.parents:
+            continue
+        part.mkdir(exist_ok=True)
 
 
 def find_urdf(files: list[str], name: str) -> str:

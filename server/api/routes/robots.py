@@ -14,6 +14,8 @@
 
 from __future__ import annotations
 
+import asyncio
+import os
 import re
 import shutil
 import tempfile
@@ -42,6 +44,8 @@ ASK_SMALLER_ROBOT = "fewer or smaller meshes (binary STL reads fastest), or the 
 #: The media types an upload may be sent as (the body's first bytes say whether it is a zip).
 UPLOAD_TYPES = ("application/zip", "application/x-zip-compressed", "application/xml", "text/xml", "text/plain",
                 "application/octet-stream")
+#: When a temporary folder could not be removed at once, it is removed again this many seconds later.
+RETRY_REMOVE_S = 2.0
 _NAME = re.compile(r"^[^\x00-\x1f/\\]{1,128}$")
 
 
@@ -114,8 +118,10 @@ async def post_inspect(request: Request, name: Optional[str] = Query(
     workdir = tempfile.mkdtemp(prefix="grasp-explorer-inspect-")
     try:
         doc = await bounds_of(request).run(request, inspect_document, data, name, workdir, ask=ASK_SMALLER_ROBOT)
-    finally:
+    finally:  # (a worker stopped at the deadline may still be dying: try again a little later)
         shutil.rmtree(workdir, ignore_errors=True)
+        if os.path.exists(workdir):
+            asyncio.get_running_loop().call_later(RETRY_REMOVE_S, shutil.rmtree, workdir, True)
     return Response(document_json(doc, max_bytes=bounds_of(request).settings.max_response_bytes, loc=("robot",),
                                   what="the summary of this robot", ask="a robot of fewer links"),
                     media_type="application/json")
