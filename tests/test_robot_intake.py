@@ -417,3 +417,28 @@ def test_a_robot_zip_uploaded_in_the_browser_becomes_a_draft_and_a_bad_one_says_
     assert uploaded_meshes(tab.session) is not None
     shot(page, "25_robot_upload_draft")
     page.close()
+
+
+# ------------------------------------------------------------------ a robot model in a sweep
+def test_a_sweep_varies_a_robot_joint_s_stiffness_as_its_robot_section_would():
+    from grasp_explorer.sweeps import run_sweep
+    from grasp_explorer.presets import read_preset
+
+    pid = "allegro_power_cylinder"
+    spec = {"version": 1, "name": "s", "base": {"preset": pid}, "sampling": {"method": "grid", "points": 3},
+            "parameters": [{"kind": "joint_stiffness", "joints": ["joint_1.0", "joint_5.0"],
+                            "range": {"min": 10, "max": 10000, "scale": "log"}}], "outputs": ["dims", "t_p"]}
+    table = run_sweep(spec, serial=True, progress=False)
+    column = "stiffness.joint_1.0+joint_5.0"
+    assert [r["error"] for r in table.rows] == [""] * 3
+    first, last = (np.array([r[c] for c in table.columns if c.startswith("t_p.")]) for r in (table.rows[0], table.rows[-1]))
+    assert not np.allclose(first, last, rtol=1e-3), "the stiffness changes the load share: the check can fail"
+    for row in table.rows:
+        model = read_preset(pid)
+        model["robot"]["stiffness"]["joints"] = {"joint_1.0": row[column], "joint_5.0": row[column]}
+        t_p = decompose(load_model(model)).t_p
+        swept = np.array([row[c] for c in table.columns if c.startswith("t_p.")])
+        assert np.allclose(swept, t_p, rtol=0, atol=1e-9 * np.abs(t_p).max()), row[column]
+    with pytest.raises(ModelError, match="no joint named 'joint_99'"):
+        run_sweep({**spec, "parameters": [{"kind": "joint_stiffness", "joints": ["joint_99"], "values": [1.0]}]},
+                  serial=True, progress=False)

@@ -34,6 +34,7 @@ from .contacts import has_friction
 from .decomposition import decompose
 from .errors import ModelError, PhysicsError, error_text
 from .model import MAX_MAGNITUDE, MIN_POSITIVE, Finite, Name, Vec3, _Strict
+from .robot import FLOATING_JOINTS
 from .system import System, load_model
 
 #: Most points one sweep may have (rows of its table).
@@ -400,10 +401,14 @@ def _parameter_columns(k: int, p, model: dict, system: System, n: int, rng) -> d
         cols.update({name: nrm[:, j] for j, name in enumerate(names_.normal)})
         return cols
     if p.kind == "joint_stiffness":
-        known = [j["name"] for j in model.get("joints", [])]
+        if model.get("robot"):  # a robot's actuated URDF joints (robot.stiffness.joints sets them)
+            known = [n for n in system.joint_names if n not in FLOATING_JOINTS]
+        else:
+            known = [j["name"] for j in model.get("joints", [])]
         for name in p.joints:
             if name not in known:
-                raise ModelError.single(loc + ("joints",), f"no joint named {name!r}")
+                raise ModelError.single(loc + ("joints",), f"no joint named {name!r}"
+                                        + (f" (actuated joints: {', '.join(known[:20])})" if model.get("robot") else ""))
         v = _values(p, n, rng)
         if np.any(v < MIN_POSITIVE) or np.any(v > MAX_MAGNITUDE):
             raise ModelError.single(loc, f"joint stiffnesses must be positive, between {MIN_POSITIVE:g} and {MAX_MAGNITUDE:g} "
@@ -512,7 +517,9 @@ def apply_point(base_model: dict, sweep: Union[dict, Sweep], row: dict) -> dict:
             continue
         v = float(row[value_column(p)])
         if p.kind == "joint_stiffness":
-            for j in m["joints"]:
+            if m.get("robot"):
+                m["robot"]["stiffness"].setdefault("joints", {}).update({name: v for name in p.joints})
+            for j in m.get("joints") or []:
                 if j["name"] in p.joints:
                     j["stiffness"] = v
         elif p.kind == "friction":
