@@ -273,6 +273,7 @@ def test_an_uploaded_zip_becomes_a_draft_whose_meshes_the_session_keeps(tab, tmp
     assert s.loaded_as == "upload" and s.draft is not None and s.decomposition is None
     assert s.model["robot"]["urdf_xml"] == (ROBOTS / "allegro_hand_description/urdf/allegro_right_hand.urdf").read_text()
     assert s.model["units"] == {"length": "mm", "force": "N"}
+    assert "so far: the object, 16 joints, no contact" in tab.analysis_md.content  # the URDF's, not the document's 0
     meshes = uploaded_meshes(s)
     tree = parse_cached(s.model["robot"]["urdf_xml"])
     for v in tree.visuals:
@@ -416,6 +417,9 @@ def test_a_robot_zip_uploaded_in_the_browser_becomes_a_draft_and_a_bad_one_says_
     page.get_by_text("add contacts").first.wait_for(timeout=wait_ms(15_000))
     assert uploaded_meshes(tab.session) is not None
     shot(page, "25_robot_upload_draft")
+    page.get_by_role("tab", name="Explore").click()
+    page.get_by_text("uploaded as allegro.zip").first.wait_for(timeout=wait_ms(15_000))
+    shot(page, "25_robot_upload_lesson")
     page.close()
 
 
