@@ -257,3 +257,14 @@ def test_an_upload_is_heavy_work_and_one_stopped_at_the_deadline_leaves_no_file(
         c.post("/api/robots/inspect", content=arm_zip(), headers=ZIP)  # starts the worker (not timed)
         r = c.post("/api/robots/inspect", content=shipped_zip("human_description"), headers=ZIP)
         assert r.status_code == 504 and "fewer or smaller meshes" in r.json()["detail"], r.text
+
+
+def test_pose_in_a_worker_answers_as_in_the_server(client):
+    """A large model's pose is computed in a worker (here every one: in_process_components=0), the same."""
+    model = read_preset("human_hug_box")
+    here = client.post("/api/robots/pose", json={"model": model}).json()
+    with TestClient(create_app(ApiSettings(in_process_components=0, worker_processes=1, max_heavy=1))) as c:
+        assert c.post("/api/robots/pose", json={"model": model}).json() == here
+        model["robot"]["configuration"]["nope"] = 1.0
+        p = problem_of(c.post("/api/robots/pose", json={"model": model}))
+        assert p["loc"] == ["body", "model", "robot", "configuration", "nope"]
