@@ -268,3 +268,29 @@ def test_pose_in_a_worker_answers_as_in_the_server(client):
         model["robot"]["configuration"]["nope"] = 1.0
         p = problem_of(c.post("/api/robots/pose", json={"model": model}))
         assert p["loc"] == ["body", "model", "robot", "configuration", "nope"]
+
+
+def test_random_configurations_are_answered_or_named_never_a_crash(client):
+    """Hypothesis: any configuration (known and unknown joints, any JSON number, NaN and infinities as the
+    decoder reads them) is a 200 of finite numbers or a 422 naming robot.configuration."""
+    from hypothesis import HealthCheck, given, settings, strategies as st
+
+    base = read_preset("allegro_fingertip_sphere")
+    names = st.sampled_from(sorted(base["robot"]["configuration"]) + ["joint_3.0_tip", "nope", ""])
+    values = st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.integers(-10**30, 10**30))
+
+    @given(config=st.dictionaries(names, values, max_size=6))
+    @settings(max_examples=60, deadline=None, derandomize=True, suppress_health_check=list(HealthCheck))
+    def check(config):
+        model = json.loads(json.dumps(base))
+        model["robot"]["configuration"].update(config)
+        r = client.post("/api/robots/pose", content=json.dumps({"model": model}, allow_nan=True),
+                        headers={"content-type": "application/json"})
+        assert r.status_code in (200, 422), r.text
+        if r.status_code == 200:
+            frames = r.json()["links"].values()
+            assert all(np.isfinite(f["position"]).all() and np.isfinite(f["wxyz"]).all() for f in frames)
+        else:
+            assert all(p["loc"][:4] == ["body", "model", "robot", "configuration"] for p in r.json()["detail"]), r.text
+
+    check()
