@@ -34,6 +34,7 @@ from .contacts import has_friction
 from .decomposition import decompose
 from .errors import ModelError, PhysicsError, error_text
 from .model import MAX_MAGNITUDE, MIN_POSITIVE, Finite, Name, Vec3, _Strict
+from .robot import FLOATING_JOINTS
 from .system import System, load_model
 
 #: Most points one sweep may have (rows of its table).
@@ -412,7 +413,8 @@ def _parameter_columns(k: int, p, model: dict, system: System, n: int, rng) -> d
         known = _servoed_joints(model)
         for name in p.joints:
             if name not in known:
-                raise ModelError.single(loc + ("joints",), f"no joint named {name!r}")
+                raise ModelError.single(loc + ("joints",), f"no joint named {name!r}"
+                                        + (f" (actuated joints: {', '.join(known[:20])})" if model.get("robot") else ""))
         v = _values(p, n, rng)
         if np.any(v < MIN_POSITIVE) or np.any(v > MAX_MAGNITUDE):
             raise ModelError.single(loc, f"joint stiffnesses must be positive, between {MIN_POSITIVE:g} and {MAX_MAGNITUDE:g} "
@@ -466,11 +468,11 @@ def _parse_model(model: dict):
 
 def _servoed_joints(model: dict) -> list[str]:
     """The names of a model's joints with a servo (J's columns): its listed joints but the mimic ones, or
-    a robot model's actuated URDF joints (and a floating base's six)."""
+    a robot model's actuated URDF joints (a floating base's six take robot.base.stiffness, not these)."""
     if model.get("robot") is None:
         return [j["name"] for j in model.get("joints", []) if not j.get("mimic")]
     try:
-        return list(load_model(model).joint_names)
+        return [n for n in load_model(model).joint_names if n not in FLOATING_JOINTS]
     except (ModelError, PhysicsError):
         return []
 
