@@ -67,7 +67,7 @@ def charts(session, run) -> list[Chart]:
         if idx:
             out.append(Chart(with_unit(f"Object {what} Δu", unit), f"Δu {what}", unit,
                              tuple(motion[i][0] for i in idx), tuple(np.asarray(tr.du[:, i], float) for i in idx)))
-    types = joint_types(session.model)
+    types = joint_types(session.drawn_model)
     for kind, unit in (("revolute", "rad"), ("prismatic", units.length)):
         idx = [i for i, t in enumerate(types) if t == kind and i < tr.dq.shape[1]]
         if idx:

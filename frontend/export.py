@@ -424,7 +424,7 @@ def _record(client: _ExportClient, s: Session, req: ExportRequest, serializer) -
     du = np.asarray(resp.du, float)
     ghost = np.asarray(resp.dq, float) if req.ghost else None
     if req.magnification is None:
-        gain = swing_gain(s.model, s.system.geometry, s.spatial(du), dq, ghost, scene.mesh.vertices,
+        gain = swing_gain(s.drawn_model, s.system.geometry, s.spatial(du), dq, ghost, scene.mesh.vertices,
                           scene.extent / scene.k)
     else:
         gain = float(req.magnification)

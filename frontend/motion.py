@@ -238,10 +238,10 @@ def session_sample_magnification(session, dq: np.ndarray, du: np.ndarray, extent
     du = np.asarray(du, float)
     du6 = np.array([session.spatial(row) for row in du]) if du.size else np.zeros((0, 6))
     dq = np.asarray(dq, float).reshape(len(du6), -1)
-    gain = sample_magnification(session.model, du6, dq, extent)
+    gain = sample_magnification(session.drawn_model, du6, dq, extent)
     if not len(du6):
         return gain
     if swing:
         a = np.linspace(-1.0, 1.0, 2 * SWING_CHECKS - 1)[:, None]
         dq, du6 = a * dq[:1], a * du6[:1]
-    return keep_contact(DrawnContacts(session.model, session.system.geometry), dq, du6, gain, extent)
+    return keep_contact(DrawnContacts(session.drawn_model, session.system.geometry), dq, du6, gain, extent)

@@ -20,10 +20,11 @@ from typing import Any, Callable, Optional
 
 import numpy as np
 
-from grasp_explorer.engine import Decomposition, ModelError, PhysicsError, Response, command, decompose, load_model
+from grasp_explorer.engine import Decomposition, Model, ModelError, PhysicsError, Response, command, decompose, load_model
 from grasp_explorer.engine.contacts import PLANAR_ROWS
 from grasp_explorer.engine.errors import error_text
 from grasp_explorer.engine.optimize import contact_operators, friction_margins
+from grasp_explorer.engine.robot import pose_robot
 from grasp_explorer.presets import DEFAULT_MODEL, preset_ids, read_preset
 
 from . import coordinates, edits
@@ -66,6 +67,7 @@ class Session(SessionItems):
     #: model to a worker under the server's bounds (:meth:`grasp_explorer.frontend.tab.Tab.analyse`);
     #: it may raise :class:`~grasp_explorer.frontend.compute.ComputeRefused` besides the engine's errors.
     analyser: Optional[Callable[[dict], Decomposition]] = field(default=None, repr=False, compare=False)
+    _drawn: Optional[tuple] = field(default=None, repr=False, compare=False)  # (document, system, drawn model)
 
     # ----------------------------------------------------------------- loading
     @classmethod
@@ -182,9 +184,41 @@ class Session(SessionItems):
         return self.decomposition.system if self.decomposition is not None else self.draft
 
     @property
+    def robot(self) -> Optional[Any]:
+        """A robot model's posed URDF (:class:`~grasp_explorer.engine.robot.PosedRobot`), None otherwise."""
+        return self._drawn_pair()[0]
+
+    @property
+    def drawn_model(self) -> dict:
+        """The model as the scene draws and the animations move it: the document itself, or for a robot
+        model (one with a ``robot`` section) the expanded version-1 model its URDF stands for (its links
+        and joints at the configuration, each contact's ``link`` its body: README "Robots"), built once
+        per state.  The document (:attr:`model`) stays what is edited, downloaded and shared."""
+        return self._drawn_pair()[1]
+
+    def _drawn_pair(self) -> tuple[Optional[Any], dict]:
+        doc, system = self.model, self.system
+        cached = self._drawn
+        if cached is not None and cached[0] is doc and cached[1] is system:
+            return cached[2]
+        pair: tuple[Optional[Any], dict] = (None, doc)
+        if isinstance(doc, dict) and doc.get("robot") is not None:
+            posed = getattr(system, "robot", None)
+            if posed is None:  # a draft (no contacts): pose it here (the URDF is parsed once, cached)
+                posed = pose_robot(Model.model_validate(doc))
+            expanded = posed.expanded.model_dump(exclude_none=True)
+            drawn = {k: v for k, v in doc.items() if k != "robot"}
+            drawn["links"], drawn["joints"] = expanded.get("links", []), expanded.get("joints", [])
+            drawn["contacts"] = [{**c, "link": posed.body.get(c.get("link"), c.get("link"))}
+                                 for c in doc.get("contacts") or []]
+            pair = (posed, drawn)
+        self._drawn = (doc, system, pair)
+        return pair
+
+    @property
     def dims(self) -> dict[str, int]:
         if self.decomposition is None:  # a draft: no contact-force components yet
-            return {"t": 0, "q": len(self.model.get("joints", [])), "h": 0, "e": 0, "p": 0}
+            return {"t": 0, "q": len(self.drawn_model.get("joints", [])), "h": 0, "e": 0, "p": 0}
         return self.decomposition.dims
 
     def _decomposed(self) -> Decomposition:

@@ -455,7 +455,7 @@ def analysis_markdown(s: Session) -> str:
 
 def draft_markdown(s) -> str:
     """The header of a draft (a model without contacts): its name, what it has, what is missing."""
-    q = len(s.model.get("joints", []))
+    q = len(s.drawn_model.get("joints", []))
     units = {k: md_text(v) for k, v in s.system.units.items()}
     return (f"**{md_text(s.system.name)}** (not decomposed yet)  \n"
             f"**{s.draft.missing}.**  \n"

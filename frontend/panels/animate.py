@@ -90,7 +90,7 @@ class AnimatePanel:
         s, scene = self.ctx.session, self.ctx.scene
         dq, du, ghost = self.motion(resp)
         mesh = getattr(scene, "mesh", None)
-        return swing_gain(s.model, s.system.geometry, s.spatial(du), dq, ghost,
+        return swing_gain(s.drawn_model, s.system.geometry, s.spatial(du), dq, ghost,
                           None if mesh is None else mesh.vertices, scene.extent / scene.k)
 
     def gain(self, resp: Response) -> float:
@@ -173,7 +173,7 @@ class AnimatePanel:
         scale = max(force_scale(v) for v in vectors)  # noise is small against the largest displacement
         s = self.ctx.session
         units = Units.of(s.system.units)
-        dq_units = [units.joint(t) for t in joint_types(s.model)]
+        dq_units = [units.joint(t) for t in joint_types(s.drawn_model)]
         motion = units.object_motion(s.planar)
 
         def shown(v: np.ndarray, unit_list: list[str]) -> str:
@@ -203,7 +203,7 @@ class AnimatePanel:
         s, scene = self.ctx.session, self.ctx.scene
         dq, du, _ = self.motion(resp)
         extent = scene.extent / scene.k
-        err = swing_error(s.model, s.system.geometry, s.spatial(du), dq, gain) / extent
+        err = swing_error(s.drawn_model, s.system.geometry, s.spatial(du), dq, gain) / extent
         return err if err > DEFORMATION_FRACTION else None
 
     # ----------------------------------------------------------------- draft

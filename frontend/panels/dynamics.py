@@ -167,7 +167,7 @@ class DynamicsPanel:
             if still:
                 lines.append("**The step is zero**: move a y slider (Explore tab) or set Δw, then play again.")
             units = Units.of(s.system.units)
-            dq_step = values_with_units([f"{x:.3g}" for x in run.dq_ref], [units.joint(t) for t in joint_types(s.model)])
+            dq_step = values_with_units([f"{x:.3g}" for x in run.dq_ref], [units.joint(t) for t in joint_types(s.drawn_model)])
             dw_text = values_with_units([f"{x:.3g}" for x in run.wrench_step], units.wrench(s.planar))
             lines += [f"Δq set-point step = {md_text(dq_step, 0)}; Δw = {md_text(dw_text, 0)}",
                       f"{tr.time.size} samples over {tr.time[-1]:.4g} s (exact discretisation, e^(A h)); "
@@ -358,7 +358,7 @@ def motion_text(s: Session, dq: np.ndarray, du: np.ndarray) -> str:
     """Δq and Δu with their units (a motion basis vector is a direction: its scale is arbitrary, its
     units are those of the displacements), Δu named component by component."""
     units = Units.of(s.system.units)
-    dq_units = [units.joint(t) for t in joint_types(s.model)]
+    dq_units = [units.joint(t) for t in joint_types(s.drawn_model)]
     du_names = units.object_motion(s.planar)
     scale = max(float(np.abs(dq).max(initial=0.0)), float(np.abs(du).max(initial=0.0)))  # noise next to it: 0
     dq_text = values_with_units([f"{zero_small(x, scale) + 0.0:.3g}" for x in np.asarray(dq, float)], dq_units)

@@ -71,7 +71,7 @@ class OptimizePanel:
             verdict = ("Feasible only on the edge" if unloaded or on_surface else "Feasible") if res.feasible \
                 else "Infeasible"
             units = Units.of(s.system.units)
-            cost_text = f"cost = {cost:.4g} {md_text(units.cost(res.objective, joint_types(s.model)))}"
+            cost_text = f"cost = {cost:.4g} {md_text(units.cost(res.objective, joint_types(s.drawn_model)))}"
             y_text = values_with_units([f"{zero_small(v, y_scale) + 0.0:.4g}" for v in res.y],
                                        coordinate_units(s.decomposition, "E"))
             lines = [f"**{verdict}** — {md_text(res.objective)}, "
@@ -86,7 +86,7 @@ class OptimizePanel:
                      f"(a ratio), Ferrari–Canny ε = {q['ferrari_canny_epsilon']:.3g} per unit normal force "
                      f"({md_text(q['ferrari_canny_note'], MAX_MESSAGE)})"]
             if over_a is not None:
-                lines.append(f"over ker G: cost {over_a.cost:.4g} {md_text(units.cost(res.objective, joint_types(s.model)))}, "
+                lines.append(f"over ker G: cost {over_a.cost:.4g} {md_text(units.cost(res.objective, joint_types(s.drawn_model)))}, "
                              + ("realisable by the joints" if over_a.realisable else
                                 f"**not realisable** (needs preload of norm {np.linalg.norm(over_a.outside_E):.3g} {md_text(units.force)}) "
                                 "— thin green arrows"))

@@ -21,6 +21,7 @@ from grasp_explorer.engine.contacts import component_direction, has_friction
 from ..geometry import (LinkKinematics, capsules, cylinder, feature_edges, friction_cone, perpendicular, quaternions,
                         rotation_quat, shaded, shape_mesh, unit)
 from .nodes import NodeSet, alive, hide, set_pose
+from .robot import RobotMeshes
 from .source import SceneSource
 from .style import CHAIN_COLORS, COLORS, SceneStyle
 
@@ -55,6 +56,12 @@ class _PosePlan:
         self.contact_rows = np.array([row.get(link, 0) for link in geo.contact_links], dtype=int)
         self.contact_positions = np.asarray(geo.contact_positions, float).reshape(-1, 3)
         self.contact_normals = np.asarray(geo.contact_normals, float).reshape(-1, 3)
+
+
+def drawn_model(source: SceneSource) -> dict:
+    """The model the scene draws: the source's ``drawn_model`` (a robot model expanded into links and
+    joints), else its document."""
+    return getattr(source, "drawn_model", None) or source.model
 
 
 def chain_colors(joints: list[dict]) -> dict[str, tuple[int, int, int]]:
@@ -109,6 +116,8 @@ class Mechanism:
         self.fixed_boxes: list[tuple[str, np.ndarray]] = []  # (fixed link, box centre in display units)
         self._plan: Optional[_PosePlan] = None
         self._measured = False  # a drawing has set the display scale
+        #: A robot model's visual meshes (:mod:`.robot`).
+        self.robot = RobotMeshes(nodes, style)
 
     # ---------------------------------------------------------------- static
     def measure(self, source: SceneSource, keep: bool = False) -> None:
@@ -118,8 +127,14 @@ class Mechanism:
         model's size stays within :data:`KEEP_SCALE` of it, so that what was in view stays the same size."""
         self.source = source
         geo = source.system.geometry
-        self.mesh = shape_mesh(source.model.get("object"), geo.contact_positions)
-        pts = np.vstack([self.mesh.vertices, geo.contact_positions, geo.joint_origins.reshape(-1, 3)])
+        model = drawn_model(source)
+        self.mesh = shape_mesh(model.get("object"), geo.contact_positions)
+        self.joints = model.get("joints", [])
+        self.contacts = model["contacts"]
+        self.moving = [j["child"] for j in self.joints]
+        self.robot.measure(getattr(source, "robot", None), set(self.moving),
+                           {c.get("link") for c in source.model.get("contacts") or []})
+        pts = np.vstack([self.mesh.vertices, geo.contact_positions, geo.joint_origins.reshape(-1, 3), self.robot.points()])
         diag = float(np.linalg.norm(pts.max(0) - pts.min(0))) or 1.0
         fitted = 2.0 / diag
         kept = keep and self._measured and 1.0 / KEEP_SCALE <= self.k / fitted <= KEEP_SCALE
@@ -129,9 +144,6 @@ class Mechanism:
         self.low = pts.min(0) * k
         spread = pts - pts.mean(0)
         self.thin = np.linalg.svd(spread, full_matrices=False)[2][-1]  # normal of the plane the system spans most
-        self.joints = source.model.get("joints", [])
-        self.contacts = source.model["contacts"]
-        self.moving = [j["child"] for j in self.joints]
         self.chain_color = chain_colors(self.joints)
         self.F, self.M = force_operators(source, self.contacts)
         self.friction = [float(c["friction"]) if has_friction(c["model"]) and c.get("friction") is not None else None
@@ -154,6 +166,7 @@ class Mechanism:
             self.nodes.add("line_segments", "/world/object/edges", (k * edges).astype(np.float32), COLORS["edge"],
                            thickness=st.edge_thickness, thickness_units="screen")
         self._draw_links()
+        self.robot.draw(k)
         self._draw_joints()
         self._draw_fixed()
         self._draw_contacts()
@@ -187,6 +200,8 @@ class Mechanism:
             else:
                 self.link_bodies[link] = trimesh.util.concatenate([self.link_bodies[link], capsules(segs, radius)])
         for link, body in self.link_bodies.items():
+            if link in self.robot.bodies:  # drawn by its meshes
+                continue
             self.nodes.add("mesh_simple", f"/world/links/{link}/body", body.vertices.astype(np.float32),
                            body.faces.astype(np.uint32), color=self.chain_color.get(link, COLORS["link"]))
 
@@ -245,6 +260,8 @@ class Mechanism:
         self.fixed_boxes = placed
         count: dict[str, int] = {}
         for link, c in placed:
+            if link in self.robot.bodies:  # drawn by its meshes (the block still steers the arrows)
+                continue
             n = count.get(link, 0)
             count[link] = n + 1
             self.nodes.add("box", f"/world/fixed/{link}/box{n}", color=COLORS["fixed"], dimensions=(size,) * 3,
@@ -277,7 +294,8 @@ class Mechanism:
     def fit_points(self) -> np.ndarray:
         """The points the camera keeps in view (display units): the object, contacts, joints and blocks."""
         geo = self.source.system.geometry
-        pts = self.k * np.vstack([self.mesh.vertices, geo.contact_positions, geo.joint_origins.reshape(-1, 3)])
+        pts = self.k * np.vstack([self.mesh.vertices, geo.contact_positions, geo.joint_origins.reshape(-1, 3),
+                                  self.robot.points()])
         return np.vstack([pts] + [c[None] for _, c in self.fixed_boxes])
 
     def prune_ghosts(self) -> None:
@@ -314,9 +332,9 @@ class Mechanism:
     def _pose_plan(self) -> _PosePlan:
         """What posing the current drawing needs, prepared once per drawing (per model and set of nodes)."""
         s, plan = self.source, self._plan
-        if (plan is None or plan.model is not s.model or plan.system is not s.system
+        if (plan is None or plan.model is not drawn_model(s) or plan.system is not s.system
                 or plan.handles is not self.link_handles):
-            plan = self._plan = _PosePlan(s.model, s.system, self.link_handles)
+            plan = self._plan = _PosePlan(drawn_model(s), s.system, self.link_handles)
         return plan
 
     def show_ghost(self, dq: np.ndarray) -> None:
@@ -327,9 +345,10 @@ class Mechanism:
             h = self.ghost_handles.get(link)
             if not alive(h):
                 h = self.nodes.add("frame", f"/world/ghost/{link}", show_axes=False)
-                body = self.link_bodies[link]
-                self.nodes.add("mesh_simple", f"/world/ghost/{link}/body", body.vertices.astype(np.float32),
-                               body.faces.astype(np.uint32), color=COLORS["ghost"], opacity=self.style.ghost_opacity)
+                if not self.robot.draw_ghost(link, f"/world/ghost/{link}", self.k):
+                    body = self.link_bodies[link]
+                    self.nodes.add("mesh_simple", f"/world/ghost/{link}/body", body.vertices.astype(np.float32),
+                                   body.faces.astype(np.uint32), color=COLORS["ghost"], opacity=self.style.ghost_opacity)
                 self.ghost_handles[link] = h
             ghosts.append((h, row))
         R, p = plan.kinematics.frames(dq)

@@ -12,7 +12,7 @@ import numpy as np
 class SceneSource(Protocol):
     """The model and its analysis, as the scene draws them at rest.
 
-    ``model``: the model document (``object``, ``contacts``, ``joints``, ``view``); ``system``: the
+    ``model``: the model document (``object``, ``contacts``, ``joints``, ``view``, maybe ``robot``); ``system``: the
     engine's system (its ``geometry``, ``layout``, ``units``); ``decomposition``: Bicchi 1993's
     decomposition of it (E, P, G_K^R), or None for a draft; ``planar``: whether the model moves in a plane.
     """
@@ -22,6 +22,15 @@ class SceneSource(Protocol):
 
     @property
     def system(self) -> Any: ...
+
+    @property
+    def drawn_model(self) -> dict:
+        """The model as drawn: ``model``, or a robot model expanded into links and joints (its contacts'
+        ``link`` their bodies)."""
+
+    @property
+    def robot(self) -> Optional[Any]:
+        """A robot model's posed URDF (:class:`~grasp_explorer.engine.robot.PosedRobot`), else None."""
 
     @property
     def decomposition(self) -> Optional[Any]: ...

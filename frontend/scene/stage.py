@@ -36,7 +36,7 @@ class Scene:
     :meth:`grasp_explorer.frontend.tab.Tab.guarded`)."""
 
     #: The parts of the scene graph this class owns (the sweep and the gizmo have their own).
-    ROOTS = ("/world/links", "/world/contacts", "/world/joints", "/world/fixed", "/world/ghost", "/world/forces",
+    ROOTS = ("/world/links", "/world/robot", "/world/contacts", "/world/joints", "/world/fixed", "/world/ghost", "/world/forces",
              "/world/torques", "/world/force_labels", "/world/object", "/world/axes")
 
     def __init__(self, client: viser.ClientHandle, source: SceneSource, view: ViewState, guarded: Guard,
@@ -222,7 +222,7 @@ class Scene:
     # ----------------------------------------------------------------- mechanism
     def draw_rest(self) -> None:
         """The mechanism and the object where the model puts them."""
-        self.draw_mechanism(np.zeros(len(self.source.model.get("joints", []))), np.zeros(6))
+        self.draw_mechanism(np.zeros(len(self.mech.joints)), np.zeros(6))
 
     def draw_mechanism(self, dq: np.ndarray, du: np.ndarray) -> dict[str, np.ndarray]:
         """Pose the links, contacts (with their cones and labels) after the joint motion ``dq`` and the

@@ -1,0 +1,185 @@
+"""A robot model's visual meshes: each URDF link's ``<visual>`` elements (mesh files read with trimesh,
+boxes, spheres and cylinders) in the URDF's colours, hung under the frame of the link's *body* (the
+expanded model's link, :attr:`~grasp_explorer.engine.robot.PosedRobot.body`) so that every pose of the
+mechanism (the Animate tab's swing, the Dynamics tab's motions and transients, a follower's replay)
+moves them with it; and the same meshes, translucent, for the set-point ghost.
+
+The scene graph (display units; every body frame is the identity at rest):
+
+* ``/world/links/<body>/robot/<link>``: a frame per URDF link with visuals on a moving body, at the
+  link's rest pose; its visuals are ``…/<link>/visual<i>`` (vertices in the link's frame, so that a
+  configuration edit moves the frame and sends no vertices again);
+* ``/world/robot/<link>``: the same for a link of a fixed body (a palm, a torso);
+* ``/world/ghost/<body>/robot/<link>/visual<i>``: the set-point ghost's.
+
+A mesh file is read once (cached by its path and ``<mesh scale>``); URDF metres become the model's
+length unit by :attr:`~grasp_explorer.engine.robot.PosedRobot.scale`, then display units by ``k``.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Optional
+
+import numpy as np
+import trimesh
+
+from ..geometry import cached_mesh, quaternions, shaded
+from .nodes import NodeSet, set_pose
+from .style import COLORS, SceneStyle
+
+LOG = logging.getLogger("grasp_explorer.explorer")
+
+#: A visual without a URDF colour.
+DEFAULT_RGB = (175, 178, 185)
+#: Below this alpha a visual is drawn translucent.
+OPAQUE_ALPHA = 0.99
+
+
+@dataclass(frozen=True)
+class DrawnVisual:
+    """One visual as drawn: its URDF ``link``, the ``node`` of its mesh, its vertices in the link's frame
+    (model units) and faces, its colour and opacity."""
+
+    link: str
+    node: str
+    vertices: np.ndarray
+    faces: np.ndarray
+    color: tuple[int, int, int]
+    opacity: Optional[float]
+
+
+def _read_mesh(path: Path, scale: tuple[float, float, float]) -> trimesh.Trimesh:
+    mesh = trimesh.load(str(path), force="mesh")
+    if not isinstance(mesh, trimesh.Trimesh) or not len(mesh.faces):
+        raise ValueError(f"{path.name}: no triangles")
+    mesh = trimesh.Trimesh(np.asarray(mesh.vertices, float) * np.asarray(scale, float), np.asarray(mesh.faces),
+                           process=False)
+    return shaded(mesh)
+
+
+def visual_mesh(visual: Any) -> Optional[trimesh.Trimesh]:
+    """A URDF visual's triangles in its own frame (metres, ``<mesh scale>`` applied; split at sharp edges
+    so that flat faces shade flat); None for a mesh that is not there or cannot be read."""
+    kind, size = visual.kind, visual.size
+    if kind == "mesh":
+        if visual.path is None:
+            return None
+        path = Path(visual.path)
+        try:
+            stamp = path.stat().st_mtime_ns
+            return cached_mesh(("urdf-mesh", str(path), stamp, tuple(visual.scale)),
+                               lambda: _read_mesh(path, tuple(visual.scale)))
+        except (OSError, ValueError, ImportError) as exc:  # a broken file: the link keeps its sticks
+            LOG.warning("robot mesh %s not drawn: %s", visual.filename, exc)
+            return None
+    if kind == "box":
+        return cached_mesh(("urdf-box", size), lambda: trimesh.creation.box(extents=size))
+    if kind == "sphere":
+        return cached_mesh(("urdf-sphere", size), lambda: trimesh.creation.icosphere(subdivisions=2, radius=size[0]))
+    if kind == "cylinder":
+        return cached_mesh(("urdf-cylinder", size),
+                           lambda: shaded(trimesh.creation.cylinder(radius=size[0], height=size[1], sections=24)))
+    return None
+
+
+def visual_color(rgba: Optional[tuple]) -> tuple[tuple[int, int, int], Optional[float]]:
+    """A URDF colour (RGBA in 0..1, or None) as the scene's RGB and opacity (None: opaque)."""
+    if rgba is None:
+        return DEFAULT_RGB, None
+    rgb = tuple(int(round(255 * float(c))) for c in rgba[:3])
+    alpha = float(rgba[3]) if len(rgba) > 3 else 1.0
+    return rgb, (max(alpha, 0.15) if alpha < OPAQUE_ALPHA else None)  # type: ignore[return-value]
+
+
+class RobotMeshes:
+    """The visual meshes of the robot of the model drawn (nothing for a model without one)."""
+
+    def __init__(self, nodes: NodeSet, style: SceneStyle) -> None:
+        self.nodes, self.style = nodes, style
+        self.posed: Optional[Any] = None
+        self.visuals: list[DrawnVisual] = []
+        #: Each URDF link's frame node (its rest pose, display units), by link.
+        self.frames: dict[str, Any] = {}
+        #: The bodies that have meshes (their sticks are not drawn).
+        self.bodies: set[str] = set()
+
+    def measure(self, posed: Optional[Any], moving: set[str], contact_links: set[str]) -> None:
+        """The robot of this drawing (``posed``, a PosedRobot, or None): which visuals are drawn, and
+        which of them the camera frames (those of a moving body or of a link that holds a contact)."""
+        self.posed, self.visuals, self.bodies = posed, [], set()
+        self._framed: list[int] = []
+        self._link_nodes: dict[str, str] = {}
+        if posed is None:
+            return
+        to_model = float(posed.scale)
+        count: dict[str, int] = {}
+        for v in posed.tree.visuals:
+            mesh = visual_mesh(v)
+            if mesh is None:
+                continue
+            T = np.asarray(v.T_origin, float)
+            verts = to_model * (np.asarray(mesh.vertices, float) @ T[:3, :3].T + T[:3, 3])
+            n = count.get(v.link, 0)
+            count[v.link] = n + 1
+            body = posed.body.get(v.link, v.link)
+            color, opacity = visual_color(v.rgba)
+            frame = self._link_nodes[v.link] = self.link_node(v.link, body in moving)
+            self.visuals.append(DrawnVisual(v.link, f"{frame}/visual{n}", verts,
+                                            np.asarray(mesh.faces, np.uint32), color, opacity))
+            self.bodies.add(body)
+            if body in moving or v.link in contact_links:
+                self._framed.append(len(self.visuals) - 1)
+
+    @staticmethod
+    def _body_of(posed: Any, link: str) -> str:
+        return posed.body.get(link, link)
+
+    def link_node(self, link: str, moving: bool) -> str:
+        """The frame node of a URDF link's visuals (under its body's frame when the body moves)."""
+        body = self._body_of(self.posed, link)
+        return f"/world/links/{body}/robot/{link}" if moving else f"/world/robot/{link}"
+
+    def points(self, k: float = 1.0) -> np.ndarray:
+        """The world corners of the framed visuals' boxes at rest (times ``k``): what the camera keeps in view."""
+        if self.posed is None or not self._framed:
+            return np.zeros((0, 3))
+        out = []
+        for i in self._framed:
+            v = self.visuals[i]
+            lo, hi = v.vertices.min(0), v.vertices.max(0)
+            corners = np.array([[(lo, hi)[b >> a & 1][a] for a in range(3)] for b in range(8)])
+            T = self.posed.poses[v.link]
+            out.append(corners @ T[:3, :3].T + T[:3, 3])
+        return k * np.vstack(out)
+
+    def draw(self, k: float) -> None:
+        """Every visual, under its link's frame posed where the configuration puts the link."""
+        self.frames = {}
+        if self.posed is None:
+            return
+        links = list(self._link_nodes)
+        if links:
+            T = np.array([self.posed.poses[link] for link in links])
+            wxyz = quaternions(T[:, :3, :3]).tolist()
+            for link, p, q in zip(links, (k * T[:, :3, 3]).tolist(), wxyz):
+                h = self.frames[link] = self.nodes.add("frame", self._link_nodes[link], show_axes=False)
+                set_pose(h, p, q)
+        for v in self.visuals:
+            self.nodes.add("mesh_simple", v.node, (k * v.vertices).astype(np.float32), v.faces, color=v.color,
+                           opacity=v.opacity)
+
+    def draw_ghost(self, body: str, frame: str, k: float) -> bool:
+        """The visuals of ``body`` under the ghost's frame ``frame``, translucent; False if it has none."""
+        if self.posed is None or body not in self.bodies:
+            return False
+        for v in self.visuals:
+            if self._body_of(self.posed, v.link) != body:
+                continue
+            T = self.posed.poses[v.link]
+            verts = k * (v.vertices @ T[:3, :3].T + T[:3, 3])
+            self.nodes.add("mesh_simple", f"{frame}/robot/{v.link}/{v.node.rsplit('/', 1)[-1]}",
+                           verts.astype(np.float32), v.faces, color=COLORS["ghost"], opacity=self.style.ghost_opacity)
+        return True
