@@ -72,7 +72,7 @@ def charts(session, run) -> list[Chart]:
         idx = [i for i, t in enumerate(types) if t == kind and i < tr.dq.shape[1]]
         if idx:
             what = "rotation" if kind == "revolute" else "translation"
-            names = session.joint_names()
+            names = [j["name"] for j in session.drawn_model.get("joints", [])]
             out.append(Chart(with_unit(f"Joint {what} Δq", unit), f"Δq {what}", unit,
                              tuple(f"Δq {names[i]}" for i in idx), tuple(np.asarray(tr.dq[:, i], float) for i in idx)))
     return [c for c in out if c.columns]

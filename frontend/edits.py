@@ -484,3 +484,32 @@ def mark_edited(model: dict, loaded_as: str) -> dict:
     out["name"] = edited_name(name)
     out["lesson"] = edited_lesson(name, model.get("lesson"))
     return out
+
+
+def repose_robot(model: dict, values: dict[str, float]) -> dict:
+    """A robot model with its URDF joints ``values`` (joint name -> angle in rad, or metres for a
+    prismatic joint) merged into ``robot.configuration``, each contact carried with its link (the
+    engine's :func:`~grasp_explorer.engine.robot.repose`) and the object left where it is; the rest of
+    the document as it was.  EditRefused for a model without a robot, a value that is not a finite
+    number, an unknown or fixed joint (the engine's message)."""
+    from grasp_explorer.engine import Model, ModelError
+    from grasp_explorer.engine.errors import error_text
+    from grasp_explorer.engine.robot import repose
+
+    if not isinstance(model.get("robot"), dict):
+        raise EditRefused("this model has no robot section (no URDF joints to pose)")
+    clean: dict[str, float] = {}
+    for name, v in values.items():
+        v = float(v)
+        if not np.isfinite(v):
+            raise EditRefused(f"joint '{name}': the value must be a finite number, not {v}")
+        clean[str(name)] = v
+    try:
+        moved = repose(Model.model_validate(model), clean)
+    except (ModelError, ValueError) as exc:
+        raise EditRefused(error_text(exc) if isinstance(exc, ModelError) else str(exc)) from None
+    out = copy.deepcopy(model)
+    out["robot"]["configuration"] = {**out["robot"].get("configuration", {}), **clean}
+    for c, m in zip(out.get("contacts") or [], moved.contacts or []):
+        c["position"], c["normal"] = [float(x) for x in m.position], [float(x) for x in m.normal]
+    return out

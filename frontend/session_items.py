@@ -27,7 +27,16 @@ class SessionItems:
         return list(self.system.geometry.fixed_links)  # type: ignore[attr-defined]
 
     def link_names(self) -> list[str]:
+        """Every link a contact may name: ground and the model's links, or a robot model's URDF links."""
+        robot = getattr(self, "robot", None)
+        if robot is not None:
+            return list(robot.tree.links)
         return edits.link_names(self.model)
+
+    def set_robot_joints(self, values: dict[str, float]) -> bool:
+        """Pose a robot model's URDF joints (``values``: joint -> rad or m), its contacts moving with their
+        links and the object staying, as one undoable edit (:func:`~.edits.repose_robot`)."""
+        return self.revise(edits.repose_robot, values)
 
     def contact_names(self) -> list[str]:
         return edits.contact_names(self.model)

@@ -20,6 +20,7 @@ from ..rounding import json_bytes
 from ..session import Session
 from ..units import Units
 from ..uploads import read_json_upload
+from ..robot_sliders import RobotFolder
 from .base import Quiet, TabContext
 
 #: The contact models a dropdown offers, the default first.
@@ -366,6 +367,7 @@ class BuildPanel:
         self.click_add = self.mode["contact"]
         for key, box in self.mode.items():
             box.on_update(ctx.guarded(lambda _, key=key: self._mode_changed(key)))
+        self.robot = RobotFolder(gui, ctx, self.quiet)
         self.new = NewModelFolder(gui, ctx.guarded(lambda _: self.new_model()))
         self.adding = NewItemsFolder(gui)
         with gui.add_folder("Selected contact"):
@@ -379,6 +381,8 @@ class BuildPanel:
                                      "compliance_torque": lambda c: transmits_torsion(c["model"])}
         self._joints_folder(gui)
         self.links = LinksFolder(gui, ctx)
+        self.robot.locked = [self.add_joint_button, self.joint_parent, self.new_joint_type, self.joints.pick,
+                             self.mode["finger"], self.mode["joint"], self.links.add_button, self.links.delete_button]
         with gui.add_folder("Files", expand_by_default=False):
             self.upload = gui.add_upload_button("Upload model JSON", mime_type="application/json")
             self.upload.on_upload(ctx.guarded(lambda _: self.uploaded()))
@@ -423,6 +427,7 @@ class BuildPanel:
             self.contacts.set_names(s.contact_names())
             self.joints.set_names(s.joint_names())
             self.links.refresh(s)
+            self.robot.refresh()
         self.contacts.sync()
         self.joints.sync()
         self.show_units()

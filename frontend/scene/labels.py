@@ -311,8 +311,8 @@ def resend_labels(ref: "weakref.ReferenceType[Any]", names: frozenset[str]) -> N
 
 
 def label_items(mech: Mechanism) -> list[LabelItem]:
-    """The labels of the mechanism's contacts, joints, moving links and fixed links' blocks (one each), in
-    that order.
+    """The labels of the mechanism's contacts, joints, moving links and fixed links' blocks (one each; a
+    robot's fixed body with meshes: one), in that order.
 
     A contact's label is not a child of the contact's frame (which sits at the contact): viser's client
     was seen to draw such labels at the wrong place after a preset change (the parent's transform applied
@@ -335,6 +335,8 @@ def label_items(mech: Mechanism) -> list[LabelItem]:
     count: dict[str, int] = {}
     for link, c in mech.fixed_boxes:  # one label per block, beside it (a link's first: ``…/label``)
         n = count[link] = count.get(link, -1) + 1
+        if n and link in mech.robot.bodies:  # a robot's fixed body is drawn whole (its meshes): one label
+            continue
         items.append(LabelItem("fixed", link, f"/world/fixed/{link}/label{n or ''}", f"{link} (fixed)", c))
     return items
 
