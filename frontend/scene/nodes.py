@@ -90,6 +90,14 @@ class NodeSet:
         # A label is kept and moved when only its position changed (the layout follows the view).
         movable = kind == "label" and "position" in kwargs
         key = digest((kind, args, {k: v for k, v in kwargs.items() if not (movable and k == "position")}))
+        return self._add(kind, name, key, movable, args, kwargs)
+
+    def add_keyed(self, kind: str, name: str, fingerprint: Any, *args: Any, **kwargs: Any) -> Any:
+        """:meth:`add` with the caller's own ``fingerprint`` of the arguments (a large mesh that the caller
+        knows unchanged is not hashed again)."""
+        return self._add(kind, name, digest(("keyed", kind, fingerprint)), False, args, kwargs)
+
+    def _add(self, kind: str, name: str, key: bytes, movable: bool, args: tuple, kwargs: dict) -> Any:
         existing = self.nodes.get(name) or self._previous.get(name)
         if existing is not None and self._keys.get(name) == key and not existing._impl.removed:
             self.nodes[name] = existing

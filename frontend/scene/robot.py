@@ -27,7 +27,7 @@ import numpy as np
 import trimesh
 
 from ..geometry import cached_mesh, quaternions, shaded
-from .nodes import NodeSet, set_pose
+from .nodes import NodeSet, digest, set_pose
 from .style import COLORS, SceneStyle
 
 LOG = logging.getLogger("grasp_explorer.explorer")
@@ -40,15 +40,49 @@ OPAQUE_ALPHA = 0.99
 
 @dataclass(frozen=True)
 class DrawnVisual:
-    """One visual as drawn: its URDF ``link``, the ``node`` of its mesh, its vertices in the link's frame
-    (model units) and faces, its colour and opacity."""
+    """One visual as drawn: its URDF ``link`` and index ``n`` among the link's visuals, its vertices in
+    the link's frame (model units) and faces, its colour and opacity, the corners ``lo``, ``hi`` of its
+    box in the link's frame and a ``token`` (a fingerprint of all that)."""
 
     link: str
-    node: str
+    n: int
     vertices: np.ndarray
     faces: np.ndarray
     color: tuple[int, int, int]
     opacity: Optional[float]
+    lo: np.ndarray
+    hi: np.ndarray
+    token: bytes
+
+
+#: The visuals of recent robots (a tree is parsed once and cached: the same object for every edit).
+_PREPARED: dict[tuple[int, float], tuple[Any, list[DrawnVisual]]] = {}
+
+
+def prepared_visuals(tree: Any, to_model: float) -> list[DrawnVisual]:
+    """Every drawable visual of ``tree`` in its link's frame, in model units (``to_model`` per metre),
+    made once per tree and scale (a configuration edit reuses them)."""
+    key = (id(tree), float(to_model))
+    hit = _PREPARED.get(key)
+    if hit is not None and hit[0] is tree:
+        return hit[1]
+    out: list[DrawnVisual] = []
+    count: dict[str, int] = {}
+    for v in tree.visuals:
+        mesh = visual_mesh(v)
+        if mesh is None:
+            continue
+        T = np.asarray(v.T_origin, float)
+        verts = to_model * (np.asarray(mesh.vertices, float) @ T[:3, :3].T + T[:3, 3])
+        faces = np.asarray(mesh.faces, np.uint32)
+        n = count[v.link] = count.get(v.link, -1) + 1
+        color, opacity = visual_color(v.rgba)
+        out.append(DrawnVisual(v.link, n, verts, faces, color, opacity, verts.min(0), verts.max(0),
+                               digest((verts, faces, color, opacity))))
+    if len(_PREPARED) >= 8:
+        _PREPARED.clear()
+    _PREPARED[key] = (tree, out)  # the tree is kept with its visuals, so that its id stays its own
+    return out
 
 
 def _read_mesh(path: Path, scale: tuple[float, float, float]) -> trimesh.Trimesh:
@@ -101,85 +135,85 @@ class RobotMeshes:
         self.nodes, self.style = nodes, style
         self.posed: Optional[Any] = None
         self.visuals: list[DrawnVisual] = []
-        #: Each URDF link's frame node (its rest pose, display units), by link.
+        #: Each URDF link's frame node name, and once drawn its handle, by link.
+        self.link_nodes: dict[str, str] = {}
         self.frames: dict[str, Any] = {}
         #: The bodies that have meshes (their sticks are not drawn).
         self.bodies: set[str] = set()
+        self._framed: list[int] = []
+        self._display: dict[tuple[bytes, float], np.ndarray] = {}  # vertices in display units, by (token, k)
 
     def measure(self, posed: Optional[Any], moving: set[str], contact_links: set[str]) -> None:
         """The robot of this drawing (``posed``, a PosedRobot, or None): which visuals are drawn, and
         which of them the camera frames (those of a moving body or of a link that holds a contact)."""
-        self.posed, self.visuals, self.bodies = posed, [], set()
-        self._framed: list[int] = []
-        self._link_nodes: dict[str, str] = {}
+        self.posed, self.visuals, self.bodies, self._framed, self.link_nodes = posed, [], set(), [], {}
         if posed is None:
             return
-        to_model = float(posed.scale)
-        count: dict[str, int] = {}
-        for v in posed.tree.visuals:
-            mesh = visual_mesh(v)
-            if mesh is None:
-                continue
-            T = np.asarray(v.T_origin, float)
-            verts = to_model * (np.asarray(mesh.vertices, float) @ T[:3, :3].T + T[:3, 3])
-            n = count.get(v.link, 0)
-            count[v.link] = n + 1
-            body = posed.body.get(v.link, v.link)
-            color, opacity = visual_color(v.rgba)
-            frame = self._link_nodes[v.link] = self.link_node(v.link, body in moving)
-            self.visuals.append(DrawnVisual(v.link, f"{frame}/visual{n}", verts,
-                                            np.asarray(mesh.faces, np.uint32), color, opacity))
+        self.visuals = prepared_visuals(posed.tree, float(posed.scale))
+        for i, v in enumerate(self.visuals):
+            body = self.body_of(v.link)
             self.bodies.add(body)
+            if v.link not in self.link_nodes:
+                self.link_nodes[v.link] = (f"/world/links/{body}/robot/{v.link}" if body in moving
+                                           else f"/world/robot/{v.link}")
             if body in moving or v.link in contact_links:
-                self._framed.append(len(self.visuals) - 1)
+                self._framed.append(i)
 
-    @staticmethod
-    def _body_of(posed: Any, link: str) -> str:
-        return posed.body.get(link, link)
+    def body_of(self, link: str) -> str:
+        """The body (the expanded model's link) a URDF link belongs to."""
+        return self.posed.body.get(link, link)
 
-    def link_node(self, link: str, moving: bool) -> str:
-        """The frame node of a URDF link's visuals (under its body's frame when the body moves)."""
-        body = self._body_of(self.posed, link)
-        return f"/world/links/{body}/robot/{link}" if moving else f"/world/robot/{link}"
+    def node(self, v: DrawnVisual) -> str:
+        """The mesh node of a visual: a child of its link's frame."""
+        return f"{self.link_nodes[v.link]}/visual{v.n}"
 
     def points(self, k: float = 1.0) -> np.ndarray:
         """The world corners of the framed visuals' boxes at rest (times ``k``): what the camera keeps in view."""
         if self.posed is None or not self._framed:
             return np.zeros((0, 3))
+        bits = np.array([[b >> a & 1 for a in range(3)] for b in range(8)], bool)
         out = []
         for i in self._framed:
             v = self.visuals[i]
-            lo, hi = v.vertices.min(0), v.vertices.max(0)
-            corners = np.array([[(lo, hi)[b >> a & 1][a] for a in range(3)] for b in range(8)])
+            corners = np.where(bits, v.hi, v.lo)
             T = self.posed.poses[v.link]
             out.append(corners @ T[:3, :3].T + T[:3, 3])
         return k * np.vstack(out)
+
+    def _vertices(self, v: DrawnVisual, k: float) -> np.ndarray:
+        key = (v.token, float(k))
+        verts = self._display.get(key)
+        if verts is None:
+            if len(self._display) > 4 * max(len(self.visuals), 16):
+                self._display.clear()
+            verts = self._display[key] = (k * v.vertices).astype(np.float32)
+        return verts
 
     def draw(self, k: float) -> None:
         """Every visual, under its link's frame posed where the configuration puts the link."""
         self.frames = {}
         if self.posed is None:
             return
-        links = list(self._link_nodes)
+        links = list(self.link_nodes)
         if links:
             T = np.array([self.posed.poses[link] for link in links])
             wxyz = quaternions(T[:, :3, :3]).tolist()
             for link, p, q in zip(links, (k * T[:, :3, 3]).tolist(), wxyz):
-                h = self.frames[link] = self.nodes.add("frame", self._link_nodes[link], show_axes=False)
+                h = self.frames[link] = self.nodes.add("frame", self.link_nodes[link], show_axes=False)
                 set_pose(h, p, q)
         for v in self.visuals:
-            self.nodes.add("mesh_simple", v.node, (k * v.vertices).astype(np.float32), v.faces, color=v.color,
-                           opacity=v.opacity)
+            self.nodes.add_keyed("mesh_simple", self.node(v), (v.token, float(k)), self._vertices(v, k), v.faces,
+                                 color=v.color, opacity=v.opacity)
 
     def draw_ghost(self, body: str, frame: str, k: float) -> bool:
         """The visuals of ``body`` under the ghost's frame ``frame``, translucent; False if it has none."""
         if self.posed is None or body not in self.bodies:
             return False
         for v in self.visuals:
-            if self._body_of(self.posed, v.link) != body:
+            if self.body_of(v.link) != body:
                 continue
             T = self.posed.poses[v.link]
             verts = k * (v.vertices @ T[:3, :3].T + T[:3, 3])
-            self.nodes.add("mesh_simple", f"{frame}/robot/{v.link}/{v.node.rsplit('/', 1)[-1]}",
-                           verts.astype(np.float32), v.faces, color=COLORS["ghost"], opacity=self.style.ghost_opacity)
+            self.nodes.add("mesh_simple", f"{frame}/robot/{v.link}/visual{v.n}", verts.astype(np.float32), v.faces,
+                           color=COLORS["ghost"], opacity=self.style.ghost_opacity)
         return True
