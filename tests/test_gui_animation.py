@@ -107,7 +107,7 @@ def test_play_shows_the_actual_motion_on_every_preset(browser, app_server):
         assert len(rec.samples) >= 10, pid
         peak_move, surface, tip_gap = 0.0, 0.0, 0.0
         for smp in rec.samples:
-            frames = link_frames(s.model, smp["dq"])
+            frames = link_frames(s.drawn_model, smp["dq"])
             p_obj, R_obj = smp["object"]
             for i, name in enumerate(s.contact_names()):
                 R, p = frames.get(geo.contact_links[i], (np.eye(3), np.zeros(3)))
