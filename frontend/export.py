@@ -50,7 +50,7 @@ from .animation import FRAME_DT, FRAMES, TRANSIENT_FRAMES
 from .figure import Caption
 from .inputs import MAX_MAGNITUDE
 from .motion import session_sample_magnification, swing_gain
-from .scene import (COLORS, FAMILIES, FOV, LABEL_GROUPS, LABELS_OFF, NAMED_VIEWS, Arrows, CameraView, Scene,
+from .scene import (COLORS, FAMILIES, FOV, LABEL_GROUPS, LABELS_OFF, NAMED_VIEWS, STYLE, Arrows, CameraView, Scene,
                     basis_color)
 from .session import Session
 from .view_state import CONE_STATES, ViewState
@@ -389,15 +389,19 @@ class HtmlExporter:
                     if serializer in ws._record_handles:
                         ws._record_handles.remove(serializer)
                 server.scene.reset()
-            cap = caption(s, req.arrows, _labels(req), compare=req.compare_t is not None, motion=motion)
+            cap = caption(s, req.arrows, _labels(req, s), compare=req.compare_t is not None, motion=motion)
             page = _with_overlay(page, cap, req.dark)
             return ExportResult(page, time.perf_counter() - t0, frames, duration)
         finally:
             self._lock.release()
 
 
-def _labels(req: ExportRequest) -> dict[str, bool]:
+def _labels(req: ExportRequest, s: Optional[Session] = None) -> dict[str, bool]:
+    """The label groups shown: the request's, else the explorer's defaults (joint labels only up to
+    ``max_joint_labels`` joints, as a tab shows a new model: a hand of 16 joints without them)."""
     labels = {key: key not in LABELS_OFF for key, _ in LABEL_GROUPS}
+    if s is not None:
+        labels["joints"] = len(s.drawn_model.get("joints", [])) <= STYLE.max_joint_labels
     labels.update(req.labels or {})
     return labels
 
@@ -407,7 +411,7 @@ def _record(client: _ExportClient, s: Session, req: ExportRequest, serializer) -
     view_state = ViewState()
     scene = Scene(client, s, view_state, lambda fn: fn, lambda event: None)
     scene.draw_static(camera=True)
-    for group, on in _labels(req).items():
+    for group, on in _labels(req, s).items():
         if view_state.labels.get(group) != on:
             scene.set_labels(group, on)
     view = req.camera if req.camera is not None else (None if req.view is None else scene.named_view(req.view))

@@ -43,7 +43,7 @@ def figure_file(req: ExportRequest, fmt: str = "svg", size: tuple[int, int] = (1
         view_state = ViewState(arrows=req.arrows)
         scene = Scene(client, s, view_state, lambda fn: fn, lambda event: None)
         scene.draw_static(camera=True)
-        for group, on in _labels(req).items():
+        for group, on in _labels(req, s).items():
             if view_state.labels.get(group) != on:
                 scene.set_labels(group, on)
         view = req.camera if req.camera is not None else scene.named_view(req.view or "fit")
