@@ -110,7 +110,10 @@ def test_each_label_nearest_its_own_element(tab, preset):
 
 
 def test_one_label_per_fixed_block(tab, preset):
-    blocks = tab.scene.fixed_boxes
+    # (A robot's fixed body drawn by its meshes has no blocks to label: one label, at its first place.)
+    robot, seen = tab.scene.mech.robot.bodies, set()
+    blocks = [(link, c) for link, c in tab.scene.fixed_boxes
+              if link not in robot or not (link in seen or seen.add(link))]
     labels = [s for s in tab.scene.labels if s.group == "fixed"]
     assert len(labels) == len(blocks), preset
     assert len({s.handle.name for s in labels}) == len(labels)

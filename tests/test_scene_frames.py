@@ -103,7 +103,7 @@ def reference_standoff(scene, i: int, fh: np.ndarray, n: np.ndarray) -> float:
 def test_batched_arrows_are_arrow_by_arrow(tab, pid):
     tab.do(lambda: tab.session.load_preset(pid), camera=True)
     scene = tab.scene
-    n_joints = len(tab.session.model.get("joints", []))
+    n_joints = len(tab.session.drawn_model.get("joints", []))
     rng = np.random.default_rng(11)
     for pose in range(3):  # at rest, then displaced (the normals turn with the links)
         with tab.lock, tab.client.atomic():
