@@ -134,7 +134,9 @@ class Mechanism:
         self.moving = [j["child"] for j in self.joints]
         self.robot.measure(getattr(source, "robot", None), set(self.moving),
                            {c.get("link") for c in source.model.get("contacts") or []})
-        pts = np.vstack([self.mesh.vertices, geo.contact_positions, geo.joint_origins.reshape(-1, 3), self.robot.points()])
+        # (A robot's meshes are framed by the camera, fit_points, but do not set the display scale: the
+        # scene's diagonal, which the animations' magnifications are measured against, is the mechanism's.)
+        pts = np.vstack([self.mesh.vertices, geo.contact_positions, geo.joint_origins.reshape(-1, 3)])
         diag = float(np.linalg.norm(pts.max(0) - pts.min(0))) or 1.0
         fitted = 2.0 / diag
         kept = keep and self._measured and 1.0 / KEEP_SCALE <= self.k / fitted <= KEEP_SCALE
