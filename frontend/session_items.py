@@ -27,17 +27,16 @@ class SessionItems:
         return list(self.system.geometry.fixed_links)  # type: ignore[attr-defined]
 
     def link_names(self) -> list[str]:
-        """The links a contact can go on: a robot model's URDF links, else :func:`~.edits.link_names`."""
-        robot = self.robot()
-        return list(robot.tree.links) if robot is not None else edits.link_names(self.model)
+        """Every link a contact may name: ground and the model's links, or a robot model's URDF links."""
+        robot = getattr(self, "robot", None)
+        if robot is not None:
+            return list(robot.tree.links)
+        return edits.link_names(self.model)
 
-    def robot(self):
-        """A robot model's posed URDF (:class:`~grasp_explorer.engine.robot.PosedRobot`), None for a
-        model without a ``robot`` section (a draft's is posed from the document)."""
-        if not self.model.get("robot"):
-            return None
-        posed = getattr(self.system, "robot", None)  # type: ignore[attr-defined]
-        return posed if posed is not None else robot_picking.pose_document(self.model)
+    def set_robot_joints(self, values: dict[str, float]) -> bool:
+        """Pose a robot model's URDF joints (``values``: joint -> rad or m), its contacts moving with their
+        links and the object staying, as one undoable edit (:func:`~.edits.repose_robot`)."""
+        return self.revise(edits.repose_robot, values)
 
     def contact_names(self) -> list[str]:
         return edits.contact_names(self.model)
@@ -59,7 +58,7 @@ class SessionItems:
     def nearest_link(self, point) -> str:
         """Where a contact added at ``point`` goes: a robot model's link whose mesh is nearest
         (:func:`~.robot_picking.nearest_link`), else :func:`~.edits.nearest_link` (else the base link)."""
-        robot = self.robot()
+        robot = self.robot
         if robot is not None:
             return robot_picking.nearest_link(robot, point)
         return edits.nearest_link(self.model, point, self.base_link())

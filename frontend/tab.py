@@ -128,6 +128,8 @@ class Tab:
         self.view_state = ViewState()
         self.scene = Scene(client, self.session, self.view_state, self.guarded,
                            lambda event: self.build.scene_click(event))
+        # A robot's link meshes take clicks too: a contact on that link (Build tab, Add contact on click).
+        self.scene.mech.robot.on_click = self.guarded(lambda link, event: self.build.link_click(link, event))
         self.animator = Animator(f"animation-{client.client_id}", self.lock, client.atomic, lambda: self.closed,
                                  lambda text: self.show_error(text, edit=False))
         gui = client.gui

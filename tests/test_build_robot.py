@@ -80,7 +80,7 @@ def test_a_click_on_the_sphere_goes_on_the_nearest_fingertip(hand):
 def test_the_link_dropdown_lists_the_urdf_links_and_changes_the_link(hand):
     tab, c, r = hand
     s, build = tab.session, tab.build
-    links = list(s.robot().tree.links)
+    links = list(s.robot.tree.links)
     assert list(build.adding.link.options) == [NEAREST] + links
     p = contact_point(s, "index")
     click(tab, c + r * (p - c) / np.linalg.norm(p - c), c - p)
@@ -127,7 +127,7 @@ def test_a_pointer_event_on_a_link_mesh(hand):
     sphere is nearest the point the ray met; with no click mode ticked, nothing happens."""
     tab, c, r = hand
     s, build = tab.session, tab.build
-    mesh = rp.posed_link_meshes(s.robot())["link_11.0_tip"]
+    mesh = rp.posed_link_meshes(s.robot)["link_11.0_tip"]
     k_face = int(np.argmax(mesh.area_faces))  # the tip's largest face, outward
     target, out = mesh.triangles_center[k_face], mesh.face_normals[k_face]
     event = SimpleNamespace(ray_origin=tuple(tab.scene.k * (target + 200.0 * out)), ray_direction=tuple(-out))
@@ -135,7 +135,7 @@ def test_a_pointer_event_on_a_link_mesh(hand):
     tab.guarded(lambda e: build.link_click("link_11.0_tip", e))(event)
     assert s.error is None and len(s.contact_names()) == before + 1
     added = s.item("contacts", build.contacts.selected)
-    hit = rp.pick_link(s.robot(), "link_11.0_tip", target + 200.0 * out, -out)
+    hit = rp.pick_link(s.robot, "link_11.0_tip", target + 200.0 * out, -out)
     assert added["link"] == "link_11.0_tip"
     np.testing.assert_array_equal(added["position"], rp.nearest_object_point(tab.scene.mesh, hit)[0])
     build.mode["contact"].value = False

@@ -23,6 +23,7 @@ from ..rounding import json_bytes
 from ..session import Session
 from ..units import Units
 from ..uploads import UPLOAD_ACCEPT, clear_notice, load_upload, read_model_upload, refused_notice
+from ..robot_sliders import RobotFolder
 from .base import Quiet, TabContext
 
 __all__ = ["BuildPanel", "ItemEditor", "BLANK", "NEAREST", "NONE", "move_item", "set_compliance"]
@@ -264,6 +265,7 @@ class BuildPanel:
         self.click_add = self.mode["contact"]
         for key, box in self.mode.items():
             box.on_update(ctx.guarded(lambda _, key=key: self._mode_changed(key)))
+        self.robot = RobotFolder(gui, ctx, self.quiet)
         self.new = NewModelFolder(gui, ctx.guarded(lambda _: self.new_model()))
         self.adding = NewItemsFolder(gui)
         with gui.add_folder("Selected contact"):
@@ -277,6 +279,8 @@ class BuildPanel:
                                      "compliance_torque": lambda c: transmits_torsion(c["model"])}
         self._joints_folder(gui)
         self.links = LinksFolder(gui, ctx)
+        self.robot.locked = [self.add_joint_button, self.joint_parent, self.new_joint_type, self.joints.pick,
+                             self.mode["finger"], self.mode["joint"], self.links.add_button, self.links.delete_button]
         with gui.add_folder("Files", expand_by_default=False):
             self.upload = gui.add_upload_button("Upload model JSON, URDF or zip", mime_type=UPLOAD_ACCEPT,
                                                 hint="a model's JSON, a robot's .urdf, or a .zip of a URDF with its meshes")
@@ -322,6 +326,7 @@ class BuildPanel:
             self.contacts.set_names(s.contact_names())
             self.joints.set_names(s.joint_names())
             self.links.refresh(s)
+            self.robot.refresh()
         self._robot_modes(bool(s.model.get("robot")))
         self.contacts.sync()
         self.joints.sync()
@@ -417,7 +422,7 @@ class BuildPanel:
     def link_click(self, link: str, event: viser.SceneNodePointerEvent) -> None:
         """A click on the mesh of a robot's link ``link`` (its node's on_click; scene units) while *Add
         contact on click* is ticked: :meth:`contact_from_link_click` where the ray meets the link."""
-        posed = self.ctx.session.robot()
+        posed = self.ctx.session.robot
         if not self.mode["contact"].value or posed is None or link not in posed.poses:
             return
         origin = np.asarray(event.ray_origin, float) / self.ctx.scene.k
