@@ -12,25 +12,31 @@ import numpy as np
 
 from support import open_on_preset, scroll_to, screen_point, shot, wait_for, wait_ms
 from grasp_explorer.frontend.geometry import pick_surface
+from grasp_explorer.frontend.robot_picking import posed_link_meshes
 
 SPHERE = "allegro_fingertip_sphere"
 
 
 def visible_point_near(tab, contact: str, link: str):
-    """A point of the drawn sphere within a few mm of ``contact``, facing the camera, that the camera's ray
-    meets first and whose nearest link is ``link``: (the point, its place in display units)."""
+    """A point of the drawn sphere within 12 mm of ``contact``, facing the camera, that the camera's ray
+    meets first (neither the sphere nor a link's mesh in front of it: a click on a link's mesh puts the
+    contact on that link) and whose nearest link is ``link``: (the point, its place in display units)."""
     s = tab.session
     c = np.asarray(s.model["object"]["center"], float)
     r = float(s.model["object"]["shape"]["radius"])
     p0 = np.asarray(s.item("contacts", contact)["position"], float)
     eye = np.asarray(tab.client.camera.position, float) / tab.scene.k
+    links = posed_link_meshes(s.robot)
     best = None
     rng = np.random.default_rng(41)
     for v in rng.normal(size=(400, 3)):
-        q = p0 + 8.0 * v / np.linalg.norm(v)
+        q = p0 + 12.0 * v / np.linalg.norm(v)
         q = c + r * (q - c) / np.linalg.norm(q - c)
         hit = pick_surface(tab.scene.mesh, eye, q - eye)
         if hit is None or np.linalg.norm(hit[0] - q) > 0.5:  # hidden behind the sphere itself
+            continue
+        if any((h := pick_surface(m, eye, q - eye)) is not None and np.linalg.norm(h[0] - eye) < np.linalg.norm(q - eye)
+               for m in links.values()):  # a link's mesh is in front (the click would land on the link)
             continue
         facing = float((q - c) @ (eye - q)) / (r * np.linalg.norm(eye - q))
         if facing > 0.35 and s.nearest_link(hit[0]) == link and (best is None or facing > best[0]):
@@ -40,12 +46,13 @@ def visible_point_near(tab, contact: str, link: str):
 
 
 def look_at_the_contact(tab, contact: str) -> None:
-    """The camera moved to look at the sphere's centre from outside ``contact`` (and a little above)."""
+    """The camera moved to look at the sphere's centre from outside ``contact`` and below (the palm-down hand
+    above the sphere is then behind it, and the sphere's side next to the contact is in sight)."""
     s, k = tab.session, tab.scene.k
     c = np.asarray(s.model["object"]["center"], float)
     r = float(s.model["object"]["shape"]["radius"])
     out = np.asarray(s.item("contacts", contact)["position"], float) - c
-    view = out / np.linalg.norm(out) + np.array([0.0, 0.0, 0.5])
+    view = out / np.linalg.norm(out) + np.array([0.0, 0.0, -0.7])  # from below: the hand is above the sphere
     eye = c + 7.0 * r * view / np.linalg.norm(view)
     cam = tab.client.camera
     with tab.client.atomic():
