@@ -20,11 +20,10 @@ from typing import Any, Callable, Optional
 
 import numpy as np
 
-from grasp_explorer.engine import Decomposition, Model, ModelError, PhysicsError, Response, command, decompose, load_model
+from grasp_explorer.engine import Decomposition, ModelError, PhysicsError, Response, command, decompose, load_model
 from grasp_explorer.engine.contacts import PLANAR_ROWS
 from grasp_explorer.engine.errors import error_text
 from grasp_explorer.engine.optimize import contact_operators, friction_margins
-from grasp_explorer.engine.robot import pose_robot
 from grasp_explorer.presets import DEFAULT_MODEL, preset_ids, read_preset
 
 from . import coordinates, edits
@@ -34,6 +33,7 @@ from .edits import (DEFAULT_COMPLIANCE, DEFAULT_FRICTION, EDITED, VECTOR_FIELDS,
                     NoSuchItem, draft_system, file_stem, is_draft)
 from .inputs import InputError
 from .session_items import SessionItems
+from .session_robot import SessionRobot
 from .view_state import ContactRow, ForceFrame
 
 __all__ = ["Session", "UNDO_DEPTH", "DEFAULT_COMPLIANCE", "DEFAULT_FRICTION", "VECTOR_FIELDS", "ContactRow",
@@ -44,7 +44,7 @@ UNDO_DEPTH = 50
 
 
 @dataclass
-class Session(SessionItems):
+class Session(SessionItems, SessionRobot):
     """The state of one tab (see the module docstring); its model's items and their edits are the methods
     of :class:`~.session_items.SessionItems`."""
 
@@ -185,47 +185,6 @@ class Session(SessionItems):
     def system(self):
         """The decomposed system (a draft's :class:`DraftSystem`: its geometry, no matrices)."""
         return self.decomposition.system if self.decomposition is not None else self.draft
-
-    @property
-    def robot(self) -> Optional[Any]:
-        """A robot model's posed URDF (:class:`~grasp_explorer.engine.robot.PosedRobot`), None otherwise."""
-        return self._drawn_pair()[0]
-
-    @property
-    def robot_meshes(self) -> Optional[Callable[[str], Any]]:
-        """An uploaded robot's meshes by URDF file name, when the model is on the robot uploaded last
-        (:func:`~grasp_explorer.frontend.uploads.uploaded_meshes`); None otherwise (a shipped robot's
-        meshes are files)."""
-        from .uploads import uploaded_meshes
-
-        return uploaded_meshes(self)
-
-    @property
-    def drawn_model(self) -> dict:
-        """The model as the scene draws and the animations move it: the document itself, or for a robot
-        model (one with a ``robot`` section) the expanded version-1 model its URDF stands for (its links
-        and joints at the configuration, each contact's ``link`` its body: README "Robots"), built once
-        per state.  The document (:attr:`model`) stays what is edited, downloaded and shared."""
-        return self._drawn_pair()[1]
-
-    def _drawn_pair(self) -> tuple[Optional[Any], dict]:
-        doc, system = self.model, self.system
-        cached = self._drawn
-        if cached is not None and cached[0] is doc and cached[1] is system:
-            return cached[2]
-        pair: tuple[Optional[Any], dict] = (None, doc)
-        if isinstance(doc, dict) and doc.get("robot") is not None:
-            posed = getattr(system, "robot", None)
-            if posed is None:  # a draft (no contacts): pose it here (the URDF is parsed once, cached)
-                posed = pose_robot(Model.model_validate(doc))
-            expanded = posed.expanded.model_dump(exclude_none=True)
-            drawn = {k: v for k, v in doc.items() if k != "robot"}
-            drawn["links"], drawn["joints"] = expanded.get("links", []), expanded.get("joints", [])
-            drawn["contacts"] = [{**c, "link": posed.body.get(c.get("link"), c.get("link"))}
-                                 for c in doc.get("contacts") or []]
-            pair = (posed, drawn)
-        self._drawn = (doc, system, pair)
-        return pair
 
     @property
     def dims(self) -> dict[str, int]:
