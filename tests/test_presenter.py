@@ -304,8 +304,9 @@ def test_detach_and_release_stop_the_presenter_s_looping_animation_and_the_indic
             teacher.animate.play()
             assert teacher.playing.shown == "▶ Playing: Δq/Δu swing (looping)"
             assert eventually(lambda: student.animator.busy and student.animator.frames_drawn > 2)
-            assert student.playing.shown == "▶ Playing: the presenter's Δq/Δu swing (looping)"
-            assert student.playing.md.visible and student.playing.stop_button.visible
+            # The follower's indicator is set by its animation thread: waited for, not read at once.
+            assert eventually(lambda: student.playing.shown == "▶ Playing: the presenter's Δq/Δu swing (looping)")
+            assert eventually(lambda: student.playing.md.visible and student.playing.stop_button.visible)
             assert eventually(lambda: not same_drawing(drawn(student), rest, scale))  # it moves
             if round_ == "detach":
                 student.teach.detach()
