@@ -37,6 +37,8 @@ class DynamicsPanel:
         self._draft = DraftHold()
         self.motion_buttons: list[Union[viser.GuiButtonHandle, viser.GuiMarkdownHandle]] = []
         self.plots: list[viser.GuiUplotHandle] = []
+        self._motions: list = []  # the motions the buttons play (Motion)
+        self._motion_shape: Optional[list[bool]] = None  # which motion rows have a button
         self.run: Optional[TransientRun] = None  # the last transient
         self.playing = False  # a transient is being played
         self.quiet = Quiet()
@@ -73,9 +75,9 @@ class DynamicsPanel:
         from grasp_explorer.engine import ModelError, PhysicsError
 
         ctx = self.ctx
-        for handle in self.motion_buttons + self.plots:
+        for handle in self.plots:
             handle.remove()
-        self.motion_buttons, self.plots, self.run = [], [], None
+        self.plots, self.run = [], None
         self.csv_button.disabled, self.csv_md.content = True, ""
         self.time_slider.disabled = True
         self.transient_md.content = "Press *Play transient* for the response to a step (set y on the Explore tab first)."
@@ -84,25 +86,46 @@ class DynamicsPanel:
             dyn = s.dynamics()
         except (ModelError, PhysicsError) as exc:
             self.summary_md.content = f"**The dynamics cannot be built:** {md_text(error_text(exc), MAX_MESSAGE)}"
+            self._motions = []
+            self._show_motion_rows([])
             return
         self.summary_md.content = dynamics_markdown(s, dyn)
         units = Units.of(s.system.units)
         self.step_force.label = plain_text(f"Δw force ({units.force})")
         self.step_moment.label = plain_text(f"Δw moment ({units.torque})")
         self.horizon.value = float(f"{dyn.horizon:.3g}")
+        self._motions = dyn.basis_motions()
+        rows: list[tuple[Optional[str], str]] = []
+        for m in self._motions:
+            what = ("links move, the contacts and the object stay" if m.kind == "redundant"
+                    else "links and object move together, no contact deforms")
+            rows.append((f"Animate {m.label} ({m.kind})", f"{m.label}: {what}. {motion_text(s, m.dq, m.du)}"))
+        self._show_motion_rows(rows or [(None, "Γ = 0: nothing can move without deforming a contact.")])
+
+    def _show_motion_rows(self, rows: list[tuple[Optional[str], str]]) -> None:
+        """The motion folder's buttons (label, or None for none) and their lines: the widgets of the last
+        system kept and relabelled when there are as many (an edit such as a joint slider's changes the
+        numbers, not the list), made again otherwise.  Button i plays ``self._motions[i]``."""
+        shape = [label is not None for label, _ in rows]
+        if shape == self._motion_shape:
+            handles = iter(self.motion_buttons)
+            for label, text in rows:
+                if label is not None and (b := next(handles)).label != label:
+                    b.label = label
+                if (md := next(handles)).content != text:
+                    md.content = text
+            return
+        for handle in self.motion_buttons:
+            handle.remove()
+        self.motion_buttons, self._motion_shape = [], shape
+        gui, ctx = self.ctx.client.gui, self.ctx
         with self.motion_folder:
-            motions = dyn.basis_motions()
-            if not motions:
-                self.motion_buttons.append(ctx.client.gui.add_markdown(
-                    "Γ = 0: nothing can move without deforming a contact."))
-            for m in motions:
-                what = ("links move, the contacts and the object stay" if m.kind == "redundant"
-                        else "links and object move together, no contact deforms")
-                b = ctx.client.gui.add_button(f"Animate {m.label} ({m.kind})")
-                b.on_click(ctx.guarded(lambda _, m=m: self.play_motion(m)))
-                self.motion_buttons.append(b)
-                self.motion_buttons.append(ctx.client.gui.add_markdown(
-                    f"{m.label}: {what}. {motion_text(s, m.dq, m.du)}"))
+            for i, (label, text) in enumerate(rows):
+                if label is not None:
+                    b = gui.add_button(label)
+                    b.on_click(ctx.guarded(lambda _, i=i: self.play_motion(self._motions[i])))
+                    self.motion_buttons.append(b)
+                self.motion_buttons.append(gui.add_markdown(text))
 
     def leave_sample(self) -> bool:
         """Whether the mechanism should go back to rest: it shows a transient's sample and none plays."""
@@ -312,7 +335,7 @@ class DynamicsPanel:
         """A draft (no contacts yet): no motions, no transient; *Play transient* waits for a contact."""
         for handle in self.motion_buttons + self.plots:
             handle.remove()
-        self.motion_buttons, self.plots, self.run = [], [], None
+        self.motion_buttons, self.plots, self.run, self._motion_shape = [], [], None, None
         self.csv_button.disabled, self.csv_md.content = True, ""
         self.summary_md.content = line
         self.transient_md.content = ""
