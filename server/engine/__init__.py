@@ -14,7 +14,8 @@ Modules: :mod:`.model` (the file format), :mod:`.contacts` (contact models and
 their layout), :mod:`.system` (G, J, C, K), :mod:`.decomposition` (eq. 18-31),
 :mod:`.response` (eq. 22-26), :mod:`.optimize` (§6), :mod:`.dynamics` (1996),
 :mod:`.linalg` (scale-aware rank decisions), :mod:`.batch` and :mod:`.sweep`
-(many systems at once), :mod:`.errors`.  The same public names are importable
+(many systems at once), :mod:`.urdf` and :mod:`.robot` (URDF robots posed into a model's joints),
+:mod:`.robot_package` (a robot's uploaded files), :mod:`.errors`.  The same public names are importable
 from :mod:`grasp_explorer` itself.
 """
 
