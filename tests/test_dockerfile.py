@@ -359,7 +359,7 @@ def replay(context: Path, tmp: Path) -> list[str]:
             status, _, body = get(f"{base}/api/models", token=token)
             assert status == 200
             ids = sorted(p["id"] for p in json.loads(body))
-            assert ids == sorted(p.stem for p in (ROOT / "models").glob("*.json")) and len(ids) == 11, ids
+            assert ids == sorted(p.stem for p in (ROOT / "models").glob("*.json")) and len(ids) >= 14, ids  # the robot presets too
 
             status, ctype, body = get(f"{base}/", token=token)
             assert status == 200 and ctype.startswith("text/html"), (status, ctype)

@@ -40,7 +40,7 @@ def scene_nodes(tab) -> dict:
 
 
 def model_names(tab) -> set[str]:
-    m = tab.session.model
+    m = tab.session.drawn_model  # a robot model's joints and bodies are those its URDF expands to
     geo = tab.session.system.geometry
     return ({c["name"] for c in m["contacts"]} | {j["name"] for j in m.get("joints", [])}
             | {j["child"] for j in m.get("joints", [])} | set(geo.fixed_links))
