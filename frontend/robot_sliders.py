@@ -10,7 +10,7 @@ import math
 from typing import Any, Optional
 
 from .panels.base import Quiet, TabContext
-from .text import md_text
+from .text import md_text, plain_text
 
 #: At most this many joint sliders are shown (the first in the URDF's order).
 MAX_SLIDERS = 40
@@ -89,7 +89,7 @@ class RobotFolder:
             for j in shown:
                 lo, hi = slider_range(j)
                 unit = "rad" if j.revolute else "m"
-                slider = self.gui.add_slider(f"{j.name} ({unit})", min=lo, max=hi, step=(hi - lo) / STEPS,
+                slider = self.gui.add_slider(plain_text(f"{j.name} ({unit})"), min=lo, max=hi, step=(hi - lo) / STEPS,
                                              initial_value=min(max(0.0, lo), hi))
                 slider.on_update(self.ctx.guarded(lambda _, name=j.name: self._moved(name)))
                 self.sliders[j.name] = slider
